@@ -37,6 +37,13 @@ if(LEVER_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(LEVER_FUZZ)
+  # The library needs coverage instrumentation as well, or libFuzzer cannot see into the
+  # parser it is fuzzing; UBSan must abort so that its reports count as findings.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 file(GLOB LEVER_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 add_library(lever STATIC ${LEVER_SOURCES})

@@ -197,9 +197,14 @@ std::vector<Mode> TwoBodyModel::modes() const {
 double TwoBodyModel::c_factor() const {
   // omega' is the precession mode's share of w = Omega2 + i Omega3 at EOG for a unit nose
   // pitch rate (§5): the other modes are the bending vibration that averages out.
+  Params unit = Params::Zero();
+  unit(kThetaRateN0) = 1.0;
+  return std::abs(precession_rate_at_eog(unit));
+}
+
+std::complex<double> TwoBodyModel::precession_rate_at_eog(const Params& p) const {
   const int k = precession_index_;
-  const Complex w_slow = (V_(0, k) + kI * V_(1, k)) * eta0_(k, kThetaRateN0);
-  return std::abs(w_slow);
+  return (V_(0, k) + kI * V_(1, k)) * (eta0_.row(k) * p.cast<Complex>())(0);
 }
 
 double TwoBodyModel::c_factor_paper_formula() const {

@@ -94,6 +94,12 @@ class TwoBodyModel {
   /// Computed exactly from the precession mode's share of the Eq. (6) state.
   double c_factor() const;
 
+  /// The precession mode's transverse angular velocity of body 1 at EOG, Omega2 + i Omega3,
+  /// for the EOG state of p (angles and rates; misalignment has no share at t = 0). Its
+  /// magnitude stays constant after EOG while its direction turns slowly at I_A Omega1 / I_T:
+  /// this is the mallaunch rate with the bending vibration averaged out.
+  std::complex<double> precession_rate_at_eog(const Params& p) const;
+
   /// Same ratio from the paper's printed formula, for comparison in docs and reports.
   double c_factor_paper_formula() const;
 
