@@ -1,0 +1,84 @@
+// Command-line tests of lever-sim: refusals, and the flight it writes.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "lever/lever_csv.hpp"
+#include "support/run_command.hpp"
+
+using lever::test::run_tool;
+
+namespace {
+const char* kPaperFlags =
+    "--rocket gem8 --pitch0-mrad 0.8722 --yaw0-mrad 0.1947 --pitch-rate0-mrad-s -387 "
+    "--yaw-rate0-mrad-s 128.5 --alpha-y-mrad 0.685 --alpha-z-mrad 3.214";
+
+bool one_line(const std::string& s) { return !s.empty() && s.find('\n') == s.size() - 1; }
+}  // namespace
+
+TEST_CASE("lever-sim refuses bad flags and bad rocket files with one line and status 2", "[lever_sim][cli]") {
+  const auto dir = lever::test::scratch_dir("lever-sim-bad");
+  {
+    std::ofstream f(dir / "negative.toml");
+    f << lever::test::slurp(std::string(LEVER_SOURCE_DIR) + "/datasets/gem8.toml");
+  }
+  std::string text = lever::test::slurp(dir / "negative.toml");
+  text.replace(text.find("mass_kg = 50.51"), 15, "mass_kg = -50.5");
+  std::ofstream(dir / "negative.toml") << text;
+  std::ofstream(dir / "garbage.toml") << "name = \"x\"\n[body1\nmass_kg = 1\n";
+
+  for (const std::string& args :
+       {std::string(""), std::string("--rocket nosuchrocket"), "--rocket " + (dir / "negative.toml").string(),
+        "--rocket " + (dir / "garbage.toml").string(), std::string("--rocket gem8 --dt-ms 0"),
+        std::string("--rocket gem8 --dt-ms -1"), std::string("--rocket gem8 --t-end-ms -5"),
+        std::string("--rocket gem8 --noise-mrad -0.1"), std::string("--rocket gem8 --pitch0-mrad abc"),
+        std::string("--rocket gem8 --model modalish"), std::string("--rocket gem8 --unknown-flag 1")}) {
+    const auto r = run_tool("lever-sim", args);
+    INFO("args: " << args << "\nstderr: " << r.err);
+    CHECK(r.exit_code == 2);
+    CHECK(one_line(r.err));
+    CHECK(r.err.rfind("lever-sim: ", 0) == 0);
+    CHECK(r.out.empty());
+  }
+  const auto neg = run_tool("lever-sim", "--rocket " + (dir / "negative.toml").string());
+  CHECK(neg.err.find("body1.mass_kg") != std::string::npos);
+}
+
+TEST_CASE("lever-sim closed-form and nonlinear flights agree and parse as lever-csv", "[lever_sim][cli]") {
+  const auto closed = run_tool("lever-sim", std::string(kPaperFlags) + " --model closed-form --dt-ms 2");
+  const auto nonlinear = run_tool("lever-sim", std::string(kPaperFlags) + " --model nonlinear --dt-ms 2");
+  REQUIRE(closed.exit_code == 0);
+  REQUIRE(nonlinear.exit_code == 0);
+  const auto a = lever::parse_lever_csv(closed.out, "closed");
+  const auto b = lever::parse_lever_csv(nonlinear.out, "nonlinear");
+  REQUIRE(a.pitch.time_ms.size() == 126);  // 0, 2, ..., 250 ms
+  REQUIRE(b.yaw.time_ms.size() == 126);
+  CHECK(a.rocket_ref == "gem8");
+  CHECK(a.pitch.value_mrad[0] == Approx(0.8722).margin(1e-6));  // Theta_n0 at EOG
+  CHECK(a.yaw.value_mrad[0] == Approx(0.1947).margin(1e-6));
+  double max_diff = 0.0;
+  for (std::size_t i = 0; i < a.pitch.time_ms.size(); ++i)
+    max_diff = std::max({max_diff, std::abs(a.pitch.value_mrad[i] - b.pitch.value_mrad[i]),
+                         std::abs(a.yaw.value_mrad[i] - b.yaw.value_mrad[i])});
+  CHECK(max_diff < 0.005);  // mrad: the linear-vs-nonlinear bound of issue 2
+}
+
+TEST_CASE("lever-sim noise has the requested standard deviation and follows the seed", "[lever_sim][cli]") {
+  const std::string base = std::string(kPaperFlags) + " --t-end-ms 2000 --dt-ms 0.5";
+  const auto clean = lever::parse_lever_csv(run_tool("lever-sim", base).out, "clean");
+  const auto noisy = lever::parse_lever_csv(run_tool("lever-sim", base + " --noise-mrad 0.1 --seed 5").out, "n");
+  const auto again = lever::parse_lever_csv(run_tool("lever-sim", base + " --noise-mrad 0.1 --seed 5").out, "n");
+  const auto other = lever::parse_lever_csv(run_tool("lever-sim", base + " --noise-mrad 0.1 --seed 6").out, "n");
+  double sum2 = 0.0, sum = 0.0;
+  const std::size_t n = clean.pitch.value_mrad.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const double e = noisy.pitch.value_mrad[i] - clean.pitch.value_mrad[i];
+    sum += e;
+    sum2 += e * e;
+  }
+  // 4001 samples: the sample std is within 5% of 0.1 mrad with overwhelming probability.
+  CHECK(std::sqrt(sum2 / n) == Approx(0.1).epsilon(0.05));
+  CHECK(std::abs(sum / n) < 0.01);
+  CHECK(noisy.pitch.value_mrad == again.pitch.value_mrad);
+  CHECK(noisy.pitch.value_mrad != other.pitch.value_mrad);
+}

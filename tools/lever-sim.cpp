@@ -1,0 +1,77 @@
+// lever-sim: simulate a free flight after end-of-guidance and write lever-csv v1.
+// Argument parsing only; the work is lever::simulate_flight (src/simulate.cpp).
+#include <iostream>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "lever/atomic_file.hpp"
+#include "lever/errors.hpp"
+#include "lever/simulate.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "lever-sim: simulate the nose pitch and yaw of a spinning rocket after end-of-guidance\n"
+      "(two-body model) and write them as lever-csv v1. Angles in mrad, rates in mrad/s,\n"
+      "times in ms after EOG. Every flag but --rocket defaults to zero."};
+  std::string rocket_arg, output, model_name = "closed-form", flight = "simulated";
+  double pitch0 = 0, yaw0 = 0, pitch_rate0 = 0, yaw_rate0 = 0, alpha_y = 0, alpha_z = 0;
+  double t_end_ms = 250.0, dt_ms = 1.0, noise_mrad = 0.0;
+  std::uint64_t seed = 1;
+  app.add_option("--rocket", rocket_arg, "rocket preset (gem7, gem8) or rocket TOML file")->required();
+  app.add_option("--pitch0-mrad", pitch0, "nose pitch Theta_n0 at EOG [mrad]");
+  app.add_option("--yaw0-mrad", yaw0, "nose yaw Psi_n0 at EOG [mrad]");
+  app.add_option("--pitch-rate0-mrad-s", pitch_rate0, "nose pitch rate dTheta_n0 at EOG [mrad/s]");
+  app.add_option("--yaw-rate0-mrad-s", yaw_rate0, "nose yaw rate dPsi_n0 at EOG [mrad/s]");
+  app.add_option("--alpha-y-mrad", alpha_y, "thrust misalignment alpha_y [mrad]");
+  app.add_option("--alpha-z-mrad", alpha_z, "thrust misalignment alpha_z [mrad]");
+  app.add_option("--t-end-ms", t_end_ms, "end of the record [ms after EOG]")->capture_default_str();
+  app.add_option("--dt-ms", dt_ms, "sample interval [ms]")->capture_default_str();
+  app.add_option("--model", model_name, "closed-form (linear two-body) or nonlinear (two rigid bodies)")
+      ->check(CLI::IsMember({"closed-form", "nonlinear"}))
+      ->capture_default_str();
+  app.add_option("--noise-mrad", noise_mrad, "standard deviation of Gaussian noise per sample [mrad]");
+  app.add_option("--seed", seed, "noise seed")->capture_default_str();
+  app.add_option("--flight", flight, "flight label for the `# flight:` line")->capture_default_str();
+  app.add_option("-o,--output", output, "output file (default: standard output)");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    std::cout << app.help();
+    return lever::kExitOk;
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "lever-sim: " << e.what() << " (see --help)\n";
+    return lever::kExitUsage;
+  }
+
+  try {
+    lever::SimRequest request;
+    request.rocket = lever::resolve_rocket(rocket_arg);
+    request.rocket_ref = rocket_arg;
+    request.flight = flight;
+    request.truth << pitch0 * 1e-3, yaw0 * 1e-3, pitch_rate0 * 1e-3, yaw_rate0 * 1e-3, alpha_y * 1e-3,
+        alpha_z * 1e-3;
+    request.t_end_ms = t_end_ms;
+    request.dt_ms = dt_ms;
+    request.model = model_name == "nonlinear" ? lever::SimModel::kNonlinear : lever::SimModel::kClosedForm;
+    request.noise_mrad = noise_mrad;
+    request.seed = seed;
+    const lever::LeverRecord record = lever::simulate_flight(request);
+    std::ostringstream text;
+    lever::write_lever_csv(text, record);
+    if (output.empty()) {
+      std::cout << text.str();
+    } else {
+      lever::write_file_atomically(output, text.str());
+    }
+  } catch (const lever::InputError& e) {
+    std::cerr << "lever-sim: " << e.what() << '\n';
+    return lever::kExitUsage;
+  } catch (const std::exception& e) {
+    std::cerr << "lever-sim: " << e.what() << '\n';
+    return lever::kExitUsage;
+  }
+  return lever::kExitOk;
+}
