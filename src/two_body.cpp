@@ -132,6 +132,8 @@ TwoBodyModel::TwoBodyModel(const Rocket& rocket, ThrustModel thrust)
   s_ = solver.eigenvalues();
   V_ = solver.eigenvectors();
   const Eigen::PartialPivLU<Eigen::Matrix<Complex, 6, 6>> Vlu(V_);
+  V_inv_ = Vlu.inverse();
+  I_inv_ = matrices_.I.inverse();
   // A defective (non-diagonalizable) A would make V singular: refuse rather than mislead.
   const double rcond = 1.0 / (V_.cwiseAbs().rowwise().sum().maxCoeff() *
                               Vlu.inverse().cwiseAbs().rowwise().sum().maxCoeff());
@@ -147,20 +149,11 @@ TwoBodyModel::TwoBodyModel(const Rocket& rocket, ThrustModel thrust)
           rocket.name, k, s_(k).real(), s_(k).imag()));
   }
 
-  const Eigen::Matrix<double, 6, 2> Ia_T = matrices_.I.lu().solve(matrices_.T_alpha);
   for (int j = 0; j < kNumParams; ++j) {
-    Params unit = Params::Zero();
-    unit(j) = 1.0;
-    if (j == kAlphaY || j == kAlphaZ) {
-      eta0_.col(j).setZero();
-      euler0_(j) = 0.0;
-      g_.col(j) = Vlu.solve(Ia_T.col(j - kAlphaY).cast<Complex>());
-    } else {
-      const EogState e = eog_state(rocket, unit);
-      eta0_.col(j) = Vlu.solve(e.x0.cast<Complex>());
-      euler0_(j) = Complex(e.Theta0_rad, e.Psi0_rad);
-      g_.col(j).setZero();
-    }
+    const LinearInput in = parameter_input(j);
+    eta0_.col(j) = V_inv_ * in.x0.cast<Complex>();
+    g_.col(j) = V_inv_ * (I_inv_ * in.forcing).cast<Complex>();
+    euler0_(j) = in.euler0;
   }
 
   // The precession mode: of the positive-whirl modes, the one slowest from the ground.
@@ -216,8 +209,7 @@ double TwoBodyModel::c_factor_paper_formula() const {
   return (B2 - B1 + sigma_term) / (q.I_T_kg_m2 - q.I_A_kg_m2) * q.k1 - q.k1 / q.k2;
 }
 
-void TwoBodyModel::evaluate(const Params& p, double t, Vector6* x, Complex* euler,
-                            Complex* nose) const {
+void TwoBodyModel::evaluate(const Params& p, double t, Vector6* x, Complex* euler) const {
   const Eigen::Matrix<Complex, 6, 1> eta0 = eta0_ * p.cast<Complex>();
   const Eigen::Matrix<Complex, 6, 1> g = g_ * p.cast<Complex>();
   const Complex spin_i = kI * spin_rad_s_;
@@ -233,59 +225,89 @@ void TwoBodyModel::evaluate(const Params& p, double t, Vector6* x, Complex* eule
     // Theta + i Psi = integral of e^{i Phi} (Omega2 + i Omega3): Eqs. (4), (T4).
     sum_euler += (V_(0, k) + kI * V_(1, k)) * (eta0(k) * qk + g(k) * (qk - q0) / s_(k));
   }
-  if (x) *x = (V_ * eta).real();
-  if (euler) *euler = sum_euler;
-  if (nose) {
-    Complex bend(0.0);
-    for (int k = 0; k < 6; ++k) bend += (V_(4, k) + kI * V_(5, k)) * eta(k);
-    *nose = sum_euler + e_spin * bend;  // Eq. (5) in complex form
-  }
+  *x = (V_ * eta).real();
+  *euler = sum_euler;
 }
 
 NoseAngles TwoBodyModel::nose_angles(const Params& p, double t_s) const {
-  Complex nose;
-  evaluate(p, t_s, nullptr, nullptr, &nose);
-  return {nose.real(), nose.imag()};
+  Eigen::Matrix<double, 1, 1> pitch, yaw;
+  const Eigen::Matrix<Complex, 1, 1> euler0 = euler0_ * p.cast<Complex>();
+  modal_influence(eta0_ * p.cast<Complex>(), g_ * p.cast<Complex>(), euler0, std::span(&t_s, 1), pitch, yaw);
+  return {pitch(0, 0), yaw(0, 0)};
 }
 
 TwoBodyModel::State TwoBodyModel::state(const Params& p, double t_s) const {
   State st;
   Complex euler;
-  evaluate(p, t_s, &st.x, &euler, nullptr);
+  evaluate(p, t_s, &st.x, &euler);
   st.Theta_rad = euler.real();
   st.Psi_rad = euler.imag();
   return st;
 }
 
+LinearInput TwoBodyModel::parameter_input(int j) const {
+  LinearInput in;
+  Params unit = Params::Zero();
+  unit(j) = 1.0;
+  if (j == kAlphaY || j == kAlphaZ) {
+    in.forcing = matrices_.T_alpha.col(j - kAlphaY);
+  } else {
+    const EogState e = eog_state(rocket_, unit);
+    in.x0 = e.x0;
+    in.euler0 = Complex(e.Theta0_rad, e.Psi0_rad);
+  }
+  return in;
+}
+
 void TwoBodyModel::influence(std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
                              Eigen::Ref<Eigen::MatrixXd> yaw) const {
-  // Precomputed per mode and parameter so that each sample costs 13 complex exponentials.
+  modal_influence(eta0_, g_, euler0_, t_s, pitch, yaw);
+}
+
+void TwoBodyModel::influence(std::span<const LinearInput> inputs, std::span<const double> t_s,
+                             Eigen::Ref<Eigen::MatrixXd> pitch, Eigen::Ref<Eigen::MatrixXd> yaw) const {
+  const auto n = static_cast<Eigen::Index>(inputs.size());
+  ModalColumns eta0(6, n), g(6, n);
+  Eigen::Matrix<Complex, 1, Eigen::Dynamic> euler0(1, n);
+  for (Eigen::Index c = 0; c < n; ++c) {
+    const LinearInput& in = inputs[static_cast<std::size_t>(c)];
+    eta0.col(c) = V_inv_ * in.x0.cast<Complex>();
+    g.col(c) = V_inv_ * (I_inv_ * in.forcing).cast<Complex>();
+    euler0(c) = in.euler0;
+  }
+  modal_influence(eta0, g, euler0, t_s, pitch, yaw);
+}
+
+void TwoBodyModel::modal_influence(const ModalColumns& eta0, const ModalColumns& g,
+                                   const Eigen::Matrix<Complex, 1, Eigen::Dynamic>& euler0,
+                                   std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
+                                   Eigen::Ref<Eigen::MatrixXd> yaw) const {
+  // Per sample: 13 complex exponentials, then a 6-term sum per input (Eqs. T2, T4, T5).
   Eigen::Matrix<Complex, 6, 1> rate_row, bend_row;  // (V1 + i V2)_k, (V5 + i V6)_k
   for (int k = 0; k < 6; ++k) {
     rate_row(k) = V_(0, k) + kI * V_(1, k);
     bend_row(k) = V_(4, k) + kI * V_(5, k);
   }
   const Complex spin_i = kI * spin_rad_s_;
+  const Eigen::Index n_inputs = eta0.cols();
   for (std::size_t i = 0; i < t_s.size(); ++i) {
     const double t = t_s[i];
     const Complex e_spin = std::exp(spin_i * t);
     const Complex q0 = phi1(spin_i, t, e_spin);
-    Eigen::Matrix<Complex, 6, 1> e_s, p1, qk, qg;
+    Eigen::Matrix<Complex, 6, 1> a_eta0, a_g;  // weights of eta0 and g in the nose angle
     for (int k = 0; k < 6; ++k) {
-      e_s(k) = std::exp(s_(k) * t);
-      p1(k) = phi1(s_(k), t, e_s(k));
+      const Complex e_s = std::exp(s_(k) * t);
+      const Complex p1 = phi1(s_(k), t, e_s);
       const Complex z = s_(k) + spin_i;
-      qk(k) = phi1(z, t, std::exp(z * t));
-      qg(k) = (qk(k) - q0) / s_(k);
+      const Complex qk = phi1(z, t, std::exp(z * t));
+      a_eta0(k) = rate_row(k) * qk + e_spin * bend_row(k) * e_s;
+      a_g(k) = rate_row(k) * (qk - q0) / s_(k) + e_spin * bend_row(k) * p1;
     }
-    for (int j = 0; j < kNumParams; ++j) {
-      Complex n = euler0_(j);
-      for (int k = 0; k < 6; ++k) {
-        const Complex eta = e_s(k) * eta0_(k, j) + p1(k) * g_(k, j);
-        n += rate_row(k) * (eta0_(k, j) * qk(k) + g_(k, j) * qg(k)) + e_spin * bend_row(k) * eta;
-      }
-      pitch(static_cast<Eigen::Index>(i), j) = n.real();
-      yaw(static_cast<Eigen::Index>(i), j) = n.imag();
+    const auto row = static_cast<Eigen::Index>(i);
+    for (Eigen::Index c = 0; c < n_inputs; ++c) {
+      const Complex n = euler0(c) + (a_eta0.transpose() * eta0.col(c))(0) + (a_g.transpose() * g.col(c))(0);
+      pitch(row, c) = n.real();
+      yaw(row, c) = n.imag();
     }
   }
 }

@@ -239,3 +239,23 @@ TEST_CASE("a rocket that does not spin is refused by the closed form", "[two_bod
   rocket.spin_rate_rad_s = 0.0;
   CHECK_THROWS_AS(TwoBodyModel(rocket), ModelError);
 }
+
+TEST_CASE("influence of general linear inputs reproduces the parameter influences", "[two_body]") {
+  const TwoBodyModel model(rocket_preset("gem7"));
+  std::vector<LinearInput> inputs;
+  for (int j = 0; j < kNumParams; ++j) inputs.push_back(model.parameter_input(j));
+  // A seventh input: a state that Eq. (6) cannot produce (extra rigid rate), which must
+  // superpose linearly with the others.
+  LinearInput extra;
+  extra.x0(0) = 0.01;
+  inputs.push_back(extra);
+  std::vector<double> t_s = {0.0, 0.013, 0.1, 0.2499};
+  Eigen::MatrixXd p1(4, 6), y1(4, 6), p2(4, 7), y2(4, 7);
+  model.influence(t_s, p1, y1);
+  model.influence(inputs, t_s, p2, y2);
+  CHECK((p2.leftCols(6) - p1).cwiseAbs().maxCoeff() < 1e-12);
+  CHECK((y2.leftCols(6) - y1).cwiseAbs().maxCoeff() < 1e-12);
+  // The extra rigid rate: at t = 0 it moves nothing, later the nose drifts in pitch.
+  CHECK(std::abs(p2(0, 6)) < 1e-15);
+  CHECK(p2(1, 6) == Approx(0.01 * 0.013).epsilon(0.2));
+}

@@ -77,6 +77,15 @@ struct Mode {
   double damping_ratio;             ///< -Re s / |s| (body axes)
 };
 
+/// A linear input of Eq. (1): an initial state x0, initial Euler angles of body 1
+/// (Theta0 + i Psi0) and a constant forcing f added to T (I dx/dt = B x + T + f). Each of the
+/// six parameters is such an input; the model extensions of the discrepancy workflow add more.
+struct LinearInput {
+  Vector6 x0 = Vector6::Zero();
+  std::complex<double> euler0 = 0.0;
+  Vector6 forcing = Vector6::Zero();
+};
+
 /// Closed-form solution of Eqs. (1), (4), (5) for constant spin. Immutable after
 /// construction; safe to share between threads.
 class TwoBodyModel {
@@ -108,6 +117,14 @@ class TwoBodyModel {
   void influence(std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
                  Eigen::Ref<Eigen::MatrixXd> yaw) const;
 
+  /// Nose responses to arbitrary linear inputs: pitch(i, c), yaw(i, c) for input c at t_s[i]
+  /// (matrices t_s.size() x inputs.size()).
+  void influence(std::span<const LinearInput> inputs, std::span<const double> t_s,
+                 Eigen::Ref<Eigen::MatrixXd> pitch, Eigen::Ref<Eigen::MatrixXd> yaw) const;
+
+  /// The linear input of a unit value of parameter j.
+  LinearInput parameter_input(int j) const;
+
   /// Nose angles for the parameter set p at time t_s after EOG.
   NoseAngles nose_angles(const Params& p, double t_s) const;
 
@@ -120,14 +137,21 @@ class TwoBodyModel {
   State state(const Params& p, double t_s) const;
 
  private:
-  void evaluate(const Params& p, double t_s, Vector6* x, std::complex<double>* euler,
-                std::complex<double>* nose) const;
+  // State x(t) and Theta + i Psi of body 1 (Eqs. T2, T4).
+  void evaluate(const Params& p, double t_s, Vector6* x, std::complex<double>* euler) const;
+  using ModalColumns = Eigen::Matrix<std::complex<double>, 6, Eigen::Dynamic>;
+  void modal_influence(const ModalColumns& eta0, const ModalColumns& g,
+                       const Eigen::Matrix<std::complex<double>, 1, Eigen::Dynamic>& euler0,
+                       std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
+                       Eigen::Ref<Eigen::MatrixXd> yaw) const;
 
   Rocket rocket_;
   LinearMatrices matrices_;
   double spin_rad_s_;
   Eigen::Matrix<std::complex<double>, 6, 1> s_;   // eigenvalues of A = I^-1 B
   Eigen::Matrix<std::complex<double>, 6, 6> V_;   // right eigenvectors (columns)
+  Eigen::Matrix<std::complex<double>, 6, 6> V_inv_;
+  Matrix6 I_inv_;
   // Per parameter j: modal initial amplitudes eta0(:, j) and modal forcing g(:, j).
   Eigen::Matrix<std::complex<double>, 6, kNumParams> eta0_;
   Eigen::Matrix<std::complex<double>, 6, kNumParams> g_;
