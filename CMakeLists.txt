@@ -50,7 +50,8 @@ add_library(lever STATIC ${LEVER_SOURCES})
 target_include_directories(lever PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(lever
   PUBLIC Eigen3::Eigen Ceres::ceres fmt::fmt nlohmann_json::nlohmann_json
-  PRIVATE lever_warnings tomlplusplus::tomlplusplus Boost::headers TBB::tbb PkgConfig::PLPLOT Threads::Threads)
+  PRIVATE lever_warnings tomlplusplus::tomlplusplus Boost::headers TBB::tbb PkgConfig::PLPLOT Threads::Threads
+          CLI11::CLI11)
 target_compile_definitions(lever PRIVATE LEVER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # One executable per user-facing job; each only parses arguments and calls the library.

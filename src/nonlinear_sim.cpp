@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <functional>
 #include <stdexcept>
 
 #include <Eigen/Cholesky>
@@ -107,13 +106,19 @@ NonlinearSystem::NonlinearSystem(const Rocket& rocket, const Params& p, const No
             .asDiagonal();
   J2_ = Eigen::Vector3d(b2.axial_inertia_kg_m2, b2.transverse_inertia_kg_m2, b2.transverse_inertia_kg_m2)
             .asDiagonal();
+  if (options.imbalance_rad.squaredNorm() > 0.0) {
+    // Dynamic imbalance: principal axes T = exp([eps]x) of the geometric ones, J2 = T D T^T.
+    const Vector3d eps(0.0, options.imbalance_rad.x(), options.imbalance_rad.y());
+    const Matrix3d T = Eigen::AngleAxisd(eps.norm(), eps.normalized()).toRotationMatrix();
+    J2_ = T * J2_ * T.transpose();
+  }
   J1_inv_ = J1_.inverse();
   J2_inv_ = J2_.inverse();
   a1_R_ = Vector3d(b1.l_m, 0, 0);
   a2_R_ = Vector3d(-b2.r_m, 0, 0);
   a1_P_ = Vector3d(-b1.r_m, 0, 0);
   a2_Q_ = Vector3d(b2.l_m, 0, 0);
-  // Hidden-effect hook (stiffness / damping factor): scale k_ and c_ here.
+  // A stiffness or damping factor (hidden effects) is applied to the Rocket by the caller.
   k_ = rocket.stiffness_N_m_per_rad;
   c_ = rocket.damping_N_m_s_per_rad;
   // Thrust direction in body-1 axes (formats.md section 3), applied at P.
@@ -122,7 +127,6 @@ NonlinearSystem::NonlinearSystem(const Rocket& rocket, const Params& p, const No
 
 Accelerations NonlinearSystem::accelerations(const State& x, double t) const {
   const Kinematics k = kinematics(x);
-  static_cast<void>(t);  // time-dependent loads (hidden-effect hook: aero moment ~ t^2) use t
 
   // Applied forces (OXYZ) and torques about C_j (body-j axes), gyroscopic terms included:
   // J dw/dt = tau - w x J w.
@@ -140,8 +144,11 @@ Accelerations NonlinearSystem::accelerations(const State& x, double t) const {
   const Vector3d tau_s = -k_ * rotation_vector(k.qrel) - c_ * wr_perp;
   tau2 += k.Rrel.transpose() * tau_s;
   tau1 -= tau_s;
-  // Hidden-effect hook (static aero moment proportional to t^2 times angle of attack): add
-  // it to tau1 / tau2 here.
+  if (options_.aero_k_N_m_per_rad_s2 != 0.0) {
+    // Static aero moment on body 1: K t^2 (e1 x X), restoring e1 toward the launch line.
+    const Vector3d e1 = k.R1.col(0);
+    tau1 += k.R1.transpose() * (options_.aero_k_N_m_per_rad_s2 * t * t * e1.cross(Vector3d::UnitX()));
+  }
 
   // Constraint Jacobian G (4 x 12) acting on (a1, dw1, a2, dw2), and gamma, so that the
   // acceleration-level constraints read G acc = gamma.
@@ -291,9 +298,10 @@ State NonlinearSystem::eog_state() const {
   const Eigen::FullPivLU<Eigen::Matrix4d> lu(A);
   if (!lu.isInvertible()) throw ModelError("nonlinear simulation: singular end-of-guidance rate equations");
   const Rates r = rates(lu.solve(-r0));
-  const Vector3d W1 = r.W1, W2 = r.W2;
-  // Hidden-effect hook (extra rigid-body rate at EOG): add the same inertial vector to W1 and
-  // W2 here (keeps omega_r, hence the twist constraint); the velocities below follow.
+  // An extra rigid-body rate (launcher motion) turns both bodies alike: omega_r, hence the
+  // twist constraint, is unchanged, and the velocities below follow (rigid rotation about P).
+  const Vector3d launcher(0.0, options_.launcher_rate_rad_s.x(), options_.launcher_rate_rad_s.y());
+  const Vector3d W1 = r.W1 + launcher, W2 = r.W2 + launcher;
 
   // Positions and velocities with P at the origin, at rest (any X speed would do).
   const Vector3d xC1 = b1.r_m * e1;

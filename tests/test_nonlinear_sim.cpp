@@ -8,6 +8,7 @@
 #include <catch2/catch.hpp>
 
 #include "lever/errors.hpp"
+#include "lever/lever_csv.hpp"
 #include "lever/nonlinear_sim.hpp"
 #include "lever/rocket.hpp"
 
@@ -240,8 +241,8 @@ void check_constraint_derivatives(const nl::NonlinearSystem& sys, const nl::Stat
               << ", scale = " << lin_scale);
   CHECK((dgap - c.gap_rate_m_s).norm() < 1e-9 * (1.0 + c.gap_rate_m_s.norm()));
   CHECK(std::abs(dtwist(0) - 0.5 * c.twist_rate_form) < 1e-9 * (1.0 + std::abs(c.twist_rate_form)));
-  CHECK(dgap_rate.norm() < 1e-8 * lin_scale);
-  CHECK(std::abs(dtwist_rate(0)) < 1e-8 * lin_scale);
+  CHECK(dgap_rate.norm() < 1e-9 * lin_scale);
+  CHECK(std::abs(dtwist_rate(0)) < 1e-9 * lin_scale);
 }
 
 }  // namespace
@@ -256,7 +257,8 @@ TEST_CASE("nonlinear: constraint velocity and acceleration forms match finite di
       nl::State x;
       for (double& v : x) v = g(gen);
       for (int o : {nl::kQuat, nl::kBody2 + nl::kQuat}) {
-        const double norm = std::sqrt(x[o] * x[o] + x[o + 1] * x[o + 1] + x[o + 2] * x[o + 2] + x[o + 3] * x[o + 3]);
+        const double norm =
+            std::sqrt(x[o] * x[o] + x[o + 1] * x[o + 1] + x[o + 2] * x[o + 2] + x[o + 3] * x[o + 3]);
         for (int i = 0; i < 4; ++i) x[o + i] /= norm;
       }
       x[nl::kOmega] += r.spin_rate_rad_s;
@@ -289,7 +291,9 @@ TEST_CASE("nonlinear: a very stiff joint gives the torque-free axisymmetric rigi
     double t_end_s;
     double tol_stiff;  // max nose-axis error at k = 1e10
   };
-  for (const RigidCase& rc : {RigidCase{"gem8", 2.0, 2e-6}, RigidCase{"gem7", 1.0, 2e-6}}) {
+  // The cost grows as t_end sqrt(k) (explicit RK at the stability limit of the ~10 kHz joint
+  // mode), hence the short spans; the rigid coning over them is still ~0.03..0.06 rad.
+  for (const RigidCase& rc : {RigidCase{"gem8", 0.5, 4e-6}, RigidCase{"gem7", 0.25, 4e-6}}) {
     INFO(rc.rocket);
     Rocket r = without_thrust(lever::rocket_preset(rc.rocket));
     const lever::DerivedQuantities d = lever::derive(r);
@@ -305,15 +309,108 @@ TEST_CASE("nonlinear: a very stiff joint gives the torque-free axisymmetric rigi
       // Precession rate of the paper (small-cone form) within the cone's correction.
       CHECK(rate == Approx(d.I_A_kg_m2 * r.spin_rate_rad_s / d.I_T_kg_m2).epsilon(0.2));
       const Eigen::Vector3d b = Eigen::AngleAxisd(rate * rc.t_end_s, H.normalized()) * s[0].nose_axis;
-      CHECK((b - s[0].nose_axis).norm() > 0.05);  // the rigid-body coning is large
+      CHECK((b - s[0].nose_axis).norm() > 0.02);  // the rigid-body coning is large
       return (s[1].nose_axis - b).norm();
     };
     const double stiff = deviation(1e10);
     const double nominal = deviation(r.stiffness_N_m_per_rad);
     INFO("nose-axis deviation from the rigid body: k = 1e10: " << stiff << ", nominal k: " << nominal);
     CHECK(stiff < rc.tol_stiff);
-    CHECK(nominal > 5 * stiff);  // the flexible rocket is measurably not rigid
+    CHECK(nominal > 20 * stiff);  // the flexible rocket is measurably not rigid
   }
+}
+
+TEST_CASE("nonlinear: thrust at P balances linear and angular momentum of the system", "[nonlinear]") {
+  // Internal joint loads cancel: m1 a1 + m2 a2 = F and dH/dt about the mass centre C equals
+  // (P - C) x F, with F = F_T R1 (1, alpha_z, -alpha_y)/|.| the thrust (formats.md section 3).
+  for (const Case& c : {Case{"gem8", paper_params(true)}, Case{"gem7", large_params()}}) {
+    Rocket r = lever::rocket_preset(c.rocket);
+    Params p = c.p;
+    p(lever::kAlphaY) = 0.02;  // large misalignment: a wrong thrust moment shows clearly
+    p(lever::kAlphaZ) = -0.03;
+    const nl::NonlinearSystem sys(r, p);
+    nl::State x = sys.eog_state();
+    const std::vector<double> t{0.0, 0.03, 0.12};
+    const auto states = nl::integrate(sys, x, 0.0, t);
+    const double m1 = r.body1.mass_kg, m2 = r.body2.mass_kg;
+    const Eigen::Vector3d J1(r.body1.axial_inertia_kg_m2, r.body1.transverse_inertia_kg_m2,
+                             r.body1.transverse_inertia_kg_m2);
+    const Eigen::Vector3d J2(r.body2.axial_inertia_kg_m2, r.body2.transverse_inertia_kg_m2,
+                             r.body2.transverse_inertia_kg_m2);
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      const nl::State& y = states[i];
+      auto v3 = [&](int o) { return Eigen::Vector3d(y[o], y[o + 1], y[o + 2]); };
+      auto qt = [&](int o) { return Eigen::Quaterniond(y[o], y[o + 1], y[o + 2], y[o + 3]).normalized(); };
+      const Eigen::Matrix3d R1 = qt(nl::kQuat).toRotationMatrix();
+      const Eigen::Matrix3d R2 = qt(nl::kBody2 + nl::kQuat).toRotationMatrix();
+      const Eigen::Vector3d x1 = v3(nl::kPos), x2 = v3(nl::kBody2 + nl::kPos);
+      const Eigen::Vector3d w1 = v3(nl::kOmega), w2 = v3(nl::kBody2 + nl::kOmega);
+      const nl::Accelerations a = sys.accelerations(y, t[i]);
+      const Eigen::Vector3d F =
+          r.thrust_N * R1 * Eigen::Vector3d(1.0, p(lever::kAlphaZ), -p(lever::kAlphaY)).normalized();
+      CHECK((m1 * a.a1 + m2 * a.a2 - F).norm() < 1e-9 * F.norm());
+      const Eigen::Vector3d xC = (m1 * x1 + m2 * x2) / (m1 + m2);
+      const Eigen::Vector3d aC = (m1 * a.a1 + m2 * a.a2) / (m1 + m2);
+      // dH/dt = sum R_j (J_j dw_j + w_j x J_j w_j) + m_j (x_j - xC) x (a_j - aC).
+      const Eigen::Vector3d dH =
+          R1 * (J1.cwiseProduct(a.domega1) + w1.cross(J1.cwiseProduct(w1))) +
+          R2 * (J2.cwiseProduct(a.domega2) + w2.cross(J2.cwiseProduct(w2))) + m1 * (x1 - xC).cross(a.a1 - aC) +
+          m2 * (x2 - xC).cross(a.a2 - aC);
+      const Eigen::Vector3d moment = (sys.position_P(y) - xC).cross(F);
+      INFO(c.rocket << " t = " << t[i] << " dH/dt = " << dH.transpose()
+                    << ", (P - C) x F = " << moment.transpose());
+      CHECK((dH - moment).norm() < 1e-8 * moment.norm());
+    }
+  }
+}
+
+TEST_CASE("nonlinear: the spin torque T_A about x1 changes H by its impulse", "[nonlinear]") {
+  // Thrust 0: dH/dt = T_A e1(t), so H(t) - H(0) = T_A * integral of the body-1 axis.
+  const Rocket r = without_thrust(lever::rocket_preset("gem8"));
+  NonlinearOptions opt;
+  opt.spin_torque_N_m = 12.0;
+  const auto s = lever::simulate_nonlinear(r, paper_params(false), grid(0.05, 500), opt);
+  Eigen::Vector3d impulse = Eigen::Vector3d::Zero();
+  for (std::size_t i = 1; i < s.size(); ++i) {
+    impulse += 0.5 * (s[i].t_s - s[i - 1].t_s) * opt.spin_torque_N_m * (s[i].body1_axis + s[i - 1].body1_axis);
+  }
+  const Eigen::Vector3d dH = s.back().angular_momentum_N_m_s - s.front().angular_momentum_N_m_s;
+  INFO("dH = " << dH.transpose() << ", impulse = " << impulse.transpose());
+  CHECK((dH - impulse).norm() < 1e-6 * impulse.norm());
+  // Eq. (2): the spin rate grows at about T_A / I_A.
+  const double dspin = s.back().omega1_rad_s.dot(s.back().body1_axis) -
+                       s.front().omega1_rad_s.dot(s.front().body1_axis);
+  CHECK(dspin == Approx(opt.spin_torque_N_m * 0.05 / lever::derive(r).I_A_kg_m2).epsilon(0.02));
+}
+
+TEST_CASE("nonlinear: the shipped GEM 8 data are this physics plus 0.1 mrad noise", "[nonlinear]") {
+  // datasets/gem8/README.md: an independent nonlinear simulation with these truths, Gaussian
+  // noise sigma = 0.10 mrad. Our simulation with the same truths must leave residuals with an
+  // RMS of about 0.1 mrad and nothing beyond ~4 sigma.
+  const auto rec = lever::read_lever_csv(std::string(LEVER_SOURCE_DIR) + "/datasets/gem8/lever.csv");
+  const Rocket r = lever::rocket_preset("gem8");
+  const Params p = paper_params(true);
+  double sum2 = 0, worst = 0;
+  int n = 0;
+  for (int channel = 0; channel < 2; ++channel) {
+    const lever::Channel& ch = channel == 0 ? rec.pitch : rec.yaw;
+    std::vector<double> t;
+    for (double ms : ch.time_ms) t.push_back((ms - rec.t_eog_ms) * 1e-3);
+    const auto s = lever::simulate_nonlinear(r, p, t);
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      const double model_mrad = 1e3 * (channel == 0 ? s[i].pitch_rad : s[i].yaw_rad);
+      const double res = ch.value_mrad[i] - model_mrad;
+      sum2 += res * res;
+      worst = std::max(worst, std::abs(res));
+      ++n;
+    }
+  }
+  const double rms = std::sqrt(sum2 / n);
+  INFO("residual RMS " << rms << " mrad, max " << worst << " mrad over " << n << " samples");
+  CHECK(n == 47);
+  CHECK(rms > 0.06);
+  CHECK(rms < 0.14);
+  CHECK(worst < 0.4);
 }
 
 TEST_CASE("nonlinear: invalid sample times are rejected", "[nonlinear]") {

@@ -2,6 +2,7 @@
 // Argument parsing only; the work is lever::simulate_flight (src/simulate.cpp).
 #include <iostream>
 #include <sstream>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
@@ -14,7 +15,7 @@ int main(int argc, char** argv) {
   CLI::App app{
       "lever-sim: simulate the nose pitch and yaw of a spinning rocket after end-of-guidance\n"
       "(two-body model) and write them as lever-csv v1. Angles in mrad, rates in mrad/s,\n"
-      "times in ms after EOG. Every flag but --rocket defaults to zero."};
+      "times in ms after EOG. Every flag but --rocket (and --guidance-ms) defaults to zero."};
   std::string rocket_arg, output, model_name = "closed-form", flight = "simulated";
   double pitch0 = 0, yaw0 = 0, pitch_rate0 = 0, yaw_rate0 = 0, alpha_y = 0, alpha_z = 0;
   double t_end_ms = 250.0, dt_ms = 1.0, noise_mrad = 0.0;
@@ -28,9 +29,40 @@ int main(int argc, char** argv) {
   app.add_option("--alpha-z-mrad", alpha_z, "thrust misalignment alpha_z [mrad]");
   app.add_option("--t-end-ms", t_end_ms, "end of the record [ms after EOG]")->capture_default_str();
   app.add_option("--dt-ms", dt_ms, "sample interval [ms]")->capture_default_str();
-  app.add_option("--model", model_name, "closed-form (linear two-body) or nonlinear (two rigid bodies)")
-      ->check(CLI::IsMember({"closed-form", "nonlinear"}))
+  app.add_option("--model", model_name,
+                 "closed-form (linear two-body), nonlinear (two rigid bodies) or modal (slender beam from the "
+                 "launcher through EOG, docs/modal-model.md)")
+      ->check(CLI::IsMember({"closed-form", "nonlinear", "modal"}))
       ->capture_default_str();
+  double guidance_ms = 69.7, mode1_mm = 0.0;
+  std::string beam_file;
+  CLI::Option* modal_flags[] = {
+      app.add_option("--guidance-ms", guidance_ms, "modal: time on the launcher before EOG [ms]")->capture_default_str(),
+      app.add_option("--mode1-amplitude-mm", mode1_mm,
+                     "modal: first guidance bending mode excited in the vertical plane at the start of guidance, "
+                     "largest deflection [mm]"),
+      app.add_option("--beam", beam_file, "modal: beam v1 TOML (default: the equivalent beam of --rocket)")};
+  // Hidden effects (docs/diagnose.md): put into the truth, not marked in the file.
+  lever::HiddenEffects hidden;
+  std::vector<double> bias_mrad, launcher_mrad_s;
+  app.add_option("--sensor-bias-mrad", bias_mrad, "hidden: offsets P,Y added to pitch and yaw [mrad]")
+      ->delimiter(',')
+      ->expected(2);
+  app.add_option("--spin-accel-rad-s2", hidden.spin_accel_rad_s2,
+                 "hidden: spin acceleration from a spin torque T_A = I_A A [rad/s^2]");
+  app.add_option("--stiffness-factor", hidden.stiffness_factor, "hidden: true joint stiffness / file's [1]");
+  app.add_option("--damping-factor", hidden.damping_factor, "hidden: true joint damping / file's [1]");
+  app.add_option("--launcher-rate-mrad-s", launcher_mrad_s,
+                 "hidden: extra rigid-body rate Y,Z of the whole rocket at EOG [mrad/s]")
+      ->delimiter(',')
+      ->expected(2);
+  app.add_option("--imbalance-rad", hidden.imbalance_rad, "hidden: tilt of the forward body's principal axes [rad]");
+  app.add_option("--imbalance-phase-rad", hidden.imbalance_phase_rad,
+                 "hidden: direction of that tilt in body-2 axes, 0 = about y2 [rad]");
+  app.add_option("--aero-k", hidden.aero_k,
+                 "hidden: static aero moment K t^2 x angle of attack on the rigid body [N m/(rad s^2)]");
+  app.add_option("--eog-offset-ms", hidden.eog_offset_ms,
+                 "hidden: the true EOG happened this long before the file's t = 0 [ms]");
   app.add_option("--noise-mrad", noise_mrad, "standard deviation of Gaussian noise per sample [mrad]");
   app.add_option("--seed", seed, "noise seed")->capture_default_str();
   app.add_option("--flight", flight, "flight label for the `# flight:` line")->capture_default_str();
@@ -56,6 +88,17 @@ int main(int argc, char** argv) {
     request.t_end_ms = t_end_ms;
     request.dt_ms = dt_ms;
     request.model = model_name == "nonlinear" ? lever::SimModel::kNonlinear : lever::SimModel::kClosedForm;
+    if (model_name == "modal") request.model = lever::SimModel::kModal;
+    for (const CLI::Option* o : modal_flags) {
+      if (o->count() > 0 && request.model != lever::SimModel::kModal)
+        throw lever::ModelError(fmt::format("{} needs --model modal", o->get_name()));
+    }
+    request.guidance_ms = guidance_ms;
+    request.mode1_amplitude_mm = mode1_mm;
+    request.beam_file = beam_file;
+    if (bias_mrad.size() == 2) hidden.sensor_bias_mrad = {bias_mrad[0], bias_mrad[1]};
+    if (launcher_mrad_s.size() == 2) hidden.launcher_rate_mrad_s = {launcher_mrad_s[0], launcher_mrad_s[1]};
+    request.hidden = hidden;
     request.noise_mrad = noise_mrad;
     request.seed = seed;
     const lever::LeverRecord record = lever::simulate_flight(request);

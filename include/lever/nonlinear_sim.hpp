@@ -30,6 +30,16 @@ namespace lever {
 /// neutral default; the places that consume them are marked in src/nonlinear_sim.cpp.
 struct NonlinearOptions {
   double spin_torque_N_m = 0;  ///< T_A of Eq. (2): torque about x1 on body 1
+  // Hidden effects (docs/diagnose.md); the neutral defaults give the shipped data's physics.
+  /// Extra rigid-body rate of the whole rocket at EOG about OXYZ's Y and Z axes (launcher
+  /// motion): added to both bodies after the Eq. (6)-like EOG state is built.
+  Eigen::Vector2d launcher_rate_rad_s = Eigen::Vector2d::Zero();
+  /// Tilt of body 2's principal axes from its geometric axes: rotation vector (0, y, z) in
+  /// body-2 axes (dynamic imbalance, products of inertia).
+  Eigen::Vector2d imbalance_rad = Eigen::Vector2d::Zero();
+  /// Static aerodynamic moment K t^2 (e1 x X) on body 1 (restoring for K > 0): dynamic
+  /// pressure ~ t^2 under constant thrust, angle of attack of body 1's axis e1 to the launch line.
+  double aero_k_N_m_per_rad_s2 = 0;
   double rel_tol = 1e-11;      ///< relative tolerance of the Runge-Kutta-Fehlberg 7(8) control
   double abs_tol = 1e-13;      ///< absolute tolerance (state units: m, m/s, 1, rad/s)
 };

@@ -1,0 +1,595 @@
+// Tests of `lever-fit batch` and `lever-fit merge` (batch.hpp, docs/batch.md): an archive of
+// 500 simulated GEM 8 flights, a few deliberately broken, fitted in-process and by the real
+// executable; single-flight equality, error records, determinism across --jobs, --resume,
+// SIGTERM and SIGKILL midway, shards merged.
+#include <catch2/catch.hpp>
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "lever/batch.hpp"
+#include "lever/cli_fit.hpp"
+#include "lever/lever_csv.hpp"
+#include "lever/progress.hpp"
+#include "lever/rocket.hpp"
+#include "lever/simulate.hpp"
+#include "support/run_command.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using lever::test::run_tool;
+using lever::test::scratch_dir;
+using lever::test::slurp;
+
+namespace {
+
+std::string flight_csv(int i, bool with_rocket = true) {
+  lever::SimRequest req;
+  req.rocket = lever::rocket_preset("gem8");
+  req.rocket_ref = with_rocket ? "gem8" : "";
+  req.flight = fmt::format("sim-{:04}", i);
+  std::mt19937_64 rng(static_cast<std::uint64_t>(i) + 12345u);
+  std::normal_distribution<double> angle(0.0, 1e-3), rate(0.0, 0.25);
+  req.truth << angle(rng), angle(rng), rate(rng), rate(rng), angle(rng), angle(rng);
+  req.t_end_ms = 200.0;
+  req.dt_ms = 8.0;  // 26 instants, both channels: GEM 8 size (47 samples)
+  req.noise_mrad = 0.05;
+  req.seed = static_cast<std::uint64_t>(i) + 1u;
+  std::ostringstream out;
+  lever::write_lever_csv(out, lever::simulate_flight(req));
+  std::string text = out.str();
+  if (!with_rocket) {
+    // No `# rocket:` line at all.
+    std::string kept;
+    std::istringstream in(text);
+    for (std::string line; std::getline(in, line);) {
+      if (line.rfind("# rocket:", 0) != 0) kept += line + "\n";
+    }
+    text = kept;
+  }
+  return text;
+}
+
+void write_text(const fs::path& p, const std::string& text) {
+  fs::create_directories(p.parent_path());
+  std::ofstream(p, std::ios::binary) << text;
+}
+
+std::string replace_first(std::string s, const std::string& from, const std::string& to) {
+  const auto k = s.find(from);
+  REQUIRE(k != std::string::npos);
+  return s.replace(k, from.size(), to);
+}
+
+struct Archive {
+  fs::path dir;
+  std::vector<std::string> good;                 ///< paths as the batch names them
+  std::map<std::string, std::string> broken;     ///< path -> part of the expected error
+};
+
+/// `count` flights under dir/<year>/flight-NNNN.csv; with `broken`, six of them spoiled.
+Archive make_archive(const std::string& name, int count, bool broken) {
+  Archive a;
+  a.dir = scratch_dir(name);
+  const std::map<int, std::pair<std::string, std::string>> spoil = {
+      {17, {"header", "yaw_furlong"}}, {111, {"header", "yaw_furlong"}}, {42, {"nan", "nan"}},
+      {333, {"nan", "nan"}},           {250, {"rocket", "no rocket"}},  {499, {"rocket", "no rocket"}}};
+  for (int i = 0; i < count; ++i) {
+    const fs::path p = a.dir / fmt::format("{}", 2015 + i % 5) / fmt::format("flight-{:04}.csv", i);
+    const auto s = broken ? spoil.find(i) : spoil.end();
+    if (s == spoil.end()) {
+      write_text(p, flight_csv(i));
+      a.good.push_back(p.lexically_normal().generic_string());
+      continue;
+    }
+    std::string text = flight_csv(i, s->second.first != "rocket");
+    if (s->second.first == "header") text = replace_first(text, "yaw_mrad", "yaw_furlong");
+    if (s->second.first == "nan") {
+      // The third data row's pitch value.
+      std::size_t pos = text.find("time_ms");
+      for (int k = 0; k < 3; ++k) pos = text.find('\n', pos) + 1;
+      const std::size_t comma = text.find(',', pos);
+      const std::size_t comma2 = text.find(',', comma + 1);
+      text.replace(comma + 1, comma2 - comma - 1, "nan");
+    }
+    write_text(p, text);
+    a.broken[p.lexically_normal().generic_string()] = s->second.second;
+  }
+  std::sort(a.good.begin(), a.good.end());
+  return a;
+}
+
+const Archive& archive500() {
+  static const Archive a = make_archive("batch-archive-500", 500, true);
+  return a;
+}
+
+const Archive& archive2000() {
+  static const Archive a = make_archive("batch-archive-2000", 2000, false);
+  return a;
+}
+
+lever::BatchOptions options(const fs::path& input, const fs::path& out, int jobs) {
+  lever::BatchOptions o;
+  o.inputs = {input.string()};
+  o.outdir = out;
+  o.jobs = jobs;
+  o.progress = lever::ProgressMode::kNone;
+  o.handle_signals = false;
+  return o;
+}
+
+lever::BatchStats run_in_process(const lever::BatchOptions& o, std::string* log = nullptr) {
+  std::ostringstream err;
+  const lever::BatchStats s = lever::run_batch(o, err);
+  if (log) *log = err.str();
+  return s;
+}
+
+std::vector<json> read_jsonl(const fs::path& p) {
+  std::vector<json> out;
+  std::ifstream in(p, std::ios::binary);
+  for (std::string line; std::getline(in, line);) out.push_back(json::parse(line));  // throws if torn
+  return out;
+}
+
+std::string last_line(const std::string& s) {
+  std::string t = s;
+  while (!t.empty() && t.back() == '\n') t.pop_back();
+  const auto nl = t.rfind('\n');
+  return nl == std::string::npos ? t : t.substr(nl + 1);
+}
+
+/// The single-flight `--json` result in-process (run_fit), or its error line.
+struct Single {
+  int status;
+  json report;
+  std::string error;
+};
+Single single(const std::string& path) {
+  lever::FitCommand cmd;
+  cmd.data_path = path;
+  cmd.json = true;
+  std::ostringstream out, err;
+  Single s;
+  s.status = lever::run_fit(cmd, out, err);
+  if (s.status == 0) s.report = json::parse(out.str());
+  std::string e = err.str();
+  if (e.rfind("lever-fit: ", 0) == 0) e = e.substr(11);
+  while (!e.empty() && e.back() == '\n') e.pop_back();
+  s.error = e;
+  return s;
+}
+
+/// The reference unsharded run of the 500 archive (jobs 1), made once.
+const fs::path& reference500() {
+  static const fs::path out = [] {
+    const fs::path o = scratch_dir("batch-out-ref500");
+    const lever::BatchStats s = run_in_process(options(archive500().dir, o, 1));
+    REQUIRE(s.total == 500);
+    return o;
+  }();
+  return out;
+}
+
+/// An uninterrupted run of the 2000 archive, made once.
+const fs::path& reference2000() {
+  static const fs::path out = [] {
+    const fs::path o = scratch_dir("batch-out-ref2000");
+    const lever::BatchStats s = run_in_process(options(archive2000().dir, o, 2));
+    REQUIRE(s.total == 2000);
+    REQUIRE(s.failed == 0);
+    return o;
+  }();
+  return out;
+}
+
+bool same_files(const fs::path& a, const fs::path& b) {
+  return slurp(a / "results.jsonl") == slurp(b / "results.jsonl") && slurp(a / "summary.csv") == slurp(b / "summary.csv");
+}
+
+std::vector<std::string> leftovers(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string n = e.path().filename().string();
+    if (n != "results.jsonl" && n != "summary.csv" && n != ".lever-batch.lock") names.push_back(n);
+  }
+  return names;
+}
+
+/// Start `lever-fit args...` in the background (stdout and stderr to files in `dir`).
+pid_t spawn_lever_fit(const std::vector<std::string>& args, const fs::path& dir) {
+  const std::string exe = std::string(LEVER_BINARY_DIR) + "/lever-fit";
+  std::vector<std::string> all = {exe};
+  all.insert(all.end(), args.begin(), args.end());
+  const std::string out = (dir / "spawn.out").string(), err = (dir / "spawn.err").string();
+  const pid_t pid = ::fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    const int o = ::open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int e = ::open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(o, 1);
+    ::dup2(e, 2);
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    ::execv(exe.c_str(), argv.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
+/// Wait until the journal of `out` holds at least `lines` results (or the process ended).
+void wait_for_results(pid_t pid, const fs::path& out, std::size_t lines) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::error_code ec;
+    const fs::path j = out / "journal.jsonl";
+    if (fs::exists(j, ec)) {
+      const std::string text = slurp(j);
+      if (static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n')) >= lines) return;
+    }
+    int status = 0;
+    REQUIRE(::waitpid(pid, &status, WNOHANG) == 0);  // still running
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  FAIL("no results appeared");
+}
+
+}  // namespace
+
+TEST_CASE("batch: hashes, shards, manifest cells, progress text", "[batch]") {
+  CHECK(lever::fnv1a64("") == 0xcbf29ce484222325ull);
+  CHECK(lever::fnv1a64("a") == 0xaf63dc4c8601ec8cull);
+  CHECK(lever::fnv1a64("foobar") == 0x85944171f73967e8ull);
+  CHECK(lever::hash_string(0xaf63dc4c8601ec8cull) == "fnv1a64:af63dc4c8601ec8c");
+
+  CHECK(lever::parse_shard("3/8").index == 3);
+  CHECK(lever::parse_shard("3/8").count == 8);
+  for (const char* bad : {"0/3", "4/3", "1", "a/b", "1/0", "-1/2", "1/2x", "/2"}) {
+    INFO(bad);
+    CHECK_THROWS_AS(lever::parse_shard(bad), std::invalid_argument);
+  }
+  // Stable (depends on the path only) and roughly even.
+  std::vector<int> counts(4, 0);
+  for (int i = 0; i < 4000; ++i) {
+    const std::string rel = fmt::format("{}/flight-{:04}.csv", 2015 + i % 5, i);
+    const int s = lever::shard_of(rel, 4);
+    REQUIRE(s >= 1);
+    REQUIRE(s <= 4);
+    CHECK(s == lever::shard_of(rel, 4));
+    ++counts[static_cast<std::size_t>(s - 1)];
+  }
+  for (int c : counts) CHECK(std::abs(c - 1000) < 120);
+
+  // Summary rows quote what needs quoting and leave absent numbers empty.
+  const nlohmann::ordered_json r = {{"path", "a,b.csv"}, {"flight", "x\"y"}, {"status", "error"},
+                                    {"hash", nullptr},   {"rocket", "gem8"},  {"error", "a.csv:3:1: bad \"cell\""}};
+  const std::string row = lever::summary_row(r);
+  CHECK(row.rfind("\"a,b.csv\",\"x\"\"y\",error,,gem8,", 0) == 0);
+  CHECK(row.find("\"a.csv:3:1: bad \"\"cell\"\"\"") != std::string::npos);
+  const auto cells = [](const std::string& s) {
+    std::size_t n = 1;
+    bool q = false;
+    for (char c : s) {
+      if (c == '"') q = !q;
+      if (c == ',' && !q) ++n;
+    }
+    return n;
+  };
+  CHECK(cells(row) == cells(lever::summary_header()));
+
+  CHECK(lever::Progress::format_duration(4.2) == "5 s");
+  CHECK(lever::Progress::format_duration(125) == "2:05");
+  CHECK(lever::Progress::format_duration(3725) == "1:02:05");
+  std::ostringstream sink;
+  const lever::Progress bar(sink, lever::Progress::Style::kBar, 200, "lever-fit batch", 10.0);
+  const std::string b = bar.render(50, 2, 100.0, 1.0);
+  CHECK(b.find(" 25% [#######.....................] 50/200 flights, 100/s, 2 s left, 2 failed") == 0);
+  const lever::Progress lines(sink, lever::Progress::Style::kLines, 200, "lever-fit batch", 10.0);
+  CHECK(lines.render(50, 0, 100.0, 1.0) == "lever-fit batch: 50/200 flights (25%), 100/s, 1 s elapsed, about 2 s left");
+}
+
+TEST_CASE("batch: 500 flights equal their single-flight --json results; broken ones carry their errors", "[batch]") {
+  const Archive& a = archive500();
+  const fs::path& out = reference500();
+  const std::vector<json> lines = read_jsonl(out / "results.jsonl");
+  REQUIRE(lines.size() == 500);
+  std::vector<std::string> paths;
+  for (const json& l : lines) paths.push_back(l["path"]);
+  CHECK(std::is_sorted(paths.begin(), paths.end()));
+
+  std::size_t good = 0, bad = 0;
+  for (const json& l : lines) {
+    const std::string path = l["path"];
+    INFO(path);
+    CHECK(l["schema"] == "lever-fit-batch/1");
+    CHECK(l["hash"] == lever::hash_string(lever::fnv1a64(slurp(path))));
+    const Single s = single(path);  // in-process: the code path of `lever-fit PATH --json`
+    if (a.broken.count(path) > 0) {
+      ++bad;
+      CHECK(l["status"] == "error");
+      CHECK(l["report"].is_null());
+      CHECK(l["exit_status"] == s.status);
+      CHECK(s.status == 3);
+      CHECK(l["error"] == s.error);
+      const std::string e = l["error"];
+      CHECK(e.find(path) != std::string::npos);
+      CHECK(e.find('\n') == std::string::npos);
+      CHECK(e.find(a.broken.at(path)) != std::string::npos);
+    } else {
+      ++good;
+      CHECK(l["status"] == "ok");
+      CHECK(l["error"].is_null());
+      REQUIRE(s.status == 0);
+      CHECK(l["report"] == s.report);
+      CHECK(l["flight"] == s.report["input"]["flight"]);
+    }
+  }
+  CHECK(good == 494);
+  CHECK(bad == 6);
+
+  // The real executable, for a sample of ten good flights.
+  for (std::size_t k = 0; k < 10; ++k) {
+    const std::string& path = a.good[k * 47];
+    const auto it = std::find_if(lines.begin(), lines.end(), [&](const json& l) { return l["path"] == path; });
+    REQUIRE(it != lines.end());
+    const lever::test::CommandResult r = run_tool("lever-fit", "'" + path + "' --json");
+    INFO(path << "\n" << r.err);
+    REQUIRE(r.exit_code == 0);
+    CHECK((*it)["report"] == json::parse(r.out));
+  }
+
+  // summary.csv: header plus one row per flight, in the same order.
+  std::ifstream csv(out / "summary.csv");
+  std::string header;
+  std::getline(csv, header);
+  CHECK(header == lever::summary_header());
+  std::size_t rows = 0;
+  for (std::string row; std::getline(csv, row); ++rows) {
+    REQUIRE(rows < paths.size());
+    CHECK(row.rfind(paths[rows] + ",", 0) == 0);
+  }
+  CHECK(rows == 500);
+}
+
+TEST_CASE("batch: --jobs 1 and --jobs 2 (the executable) give byte-identical outputs; exit status 5", "[batch]") {
+  const Archive& a = archive500();
+  const fs::path out2 = scratch_dir("batch-out-jobs2");
+  const fs::path plot = out2.parent_path() / "batch-mallaunch.png";
+  const lever::test::CommandResult r = run_tool(
+      "lever-fit", "batch '" + a.dir.string() + "' -o '" + out2.string() + "' --jobs 2 --summary-plot '" + plot.string() + "'");
+  INFO(r.err);
+  CHECK(r.exit_code == lever::kExitSomeFailed);
+  CHECK(r.out.empty());
+  const std::string summary = last_line(r.err);
+  CHECK(summary.find("500 flights: 494 ok, 6 failed") != std::string::npos);
+  CHECK(same_files(reference500(), out2));
+  CHECK(leftovers(out2).empty());
+  // The histogram is a PNG.
+  const std::string png = slurp(plot);
+  REQUIRE(png.size() > 1000);
+  CHECK(png.substr(1, 3) == "PNG");
+}
+
+TEST_CASE("batch: --resume after a complete run does no work and changes nothing", "[batch]") {
+  const Archive& a = archive500();
+  const fs::path out = scratch_dir("batch-out-resume");
+  fs::copy(reference500(), out, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+  lever::BatchOptions o = options(a.dir, out, 2);
+  o.resume = true;
+  const lever::BatchStats s = run_in_process(o);
+  CHECK(s.fitted == 0);
+  CHECK(s.reused == 500);
+  CHECK(s.ok == 494);
+  CHECK(s.failed == 6);
+  CHECK(s.exit_status() == lever::kExitSomeFailed);
+  CHECK(same_files(reference500(), out));
+
+  SECTION("--retry-failed fits the failed ones again, and only them") {
+    o.retry_failed = true;
+    const lever::BatchStats t = run_in_process(o);
+    CHECK(t.fitted == 6);
+    CHECK(t.reused == 494);
+    CHECK(same_files(reference500(), out));
+  }
+  SECTION("a changed file is fitted again") {
+    const std::string path = a.good[3];
+    const std::string original = slurp(path);
+    write_text(path, replace_first(original, "# flight: ", "# flight: changed-"));
+    const lever::BatchStats t = run_in_process(o);
+    write_text(path, original);
+    CHECK(t.fitted == 1);
+    const std::vector<json> lines = read_jsonl(out / "results.jsonl");
+    const auto it = std::find_if(lines.begin(), lines.end(), [&](const json& l) { return l["path"] == path; });
+    REQUIRE(it != lines.end());
+    CHECK((*it)["flight"].get<std::string>().rfind("changed-", 0) == 0);
+  }
+  SECTION("another rocket is another setting") {
+    o.rocket = "gem7";
+    const lever::BatchStats t = run_in_process(o);
+    CHECK(t.reused == 0);
+    CHECK(t.fitted == 500);
+  }
+}
+
+TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes them", "[batch]") {
+  const Archive& a = archive2000();
+  const fs::path& ref = reference2000();
+  const fs::path out = scratch_dir("batch-out-sigterm");
+  const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "1"}, out.parent_path());
+  wait_for_results(pid, out, 50);
+  REQUIRE(::kill(pid, SIGTERM) == 0);
+  int status = 0;
+  REQUIRE(::waitpid(pid, &status, 0) == pid);
+  const std::string err = slurp(out.parent_path() / "spawn.err");
+  INFO(err);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 128 + SIGTERM);
+  CHECK(last_line(err).find("stopped by SIGTERM") != std::string::npos);
+
+  const std::vector<json> partial = read_jsonl(out / "results.jsonl");  // every line parses
+  CHECK(partial.size() >= 50);
+  CHECK(partial.size() < 2000);
+  CHECK(leftovers(out).empty());  // no journal, no temporary file
+  std::ifstream csv(out / "summary.csv");
+  std::size_t rows = 0;
+  for (std::string row; std::getline(csv, row);) ++rows;
+  CHECK(rows == partial.size() + 1);
+
+  lever::BatchOptions o = options(a.dir, out, 2);
+  o.resume = true;
+  const lever::BatchStats s = run_in_process(o);
+  CHECK(s.reused == partial.size());
+  CHECK(s.fitted == 2000 - partial.size());
+  CHECK(same_files(ref, out));
+}
+
+TEST_CASE("batch: SIGKILL midway never leaves a half file; --resume uses the journal", "[batch]") {
+  const Archive& a = archive2000();
+  const fs::path& ref = reference2000();
+  const fs::path out = scratch_dir("batch-out-sigkill");
+  const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "1"}, out.parent_path());
+  wait_for_results(pid, out, 50);
+  REQUIRE(::kill(pid, SIGKILL) == 0);
+  int status = 0;
+  REQUIRE(::waitpid(pid, &status, 0) == pid);
+  CHECK(WIFSIGNALED(status));
+  // No final file was started: they only ever appear whole, by rename.
+  CHECK_FALSE(fs::exists(out / "results.jsonl"));
+  CHECK_FALSE(fs::exists(out / "summary.csv"));
+  const std::string journal = slurp(out / "journal.jsonl");
+  const auto complete = static_cast<std::size_t>(std::count(journal.begin(), journal.end(), '\n'));
+  CHECK(complete >= 50);
+
+  lever::BatchOptions o = options(a.dir, out, 2);
+  o.resume = true;
+  const lever::BatchStats s = run_in_process(o);
+  CHECK(s.reused == complete);
+  CHECK(s.fitted == 2000 - complete);
+  CHECK(same_files(ref, out));
+  CHECK(leftovers(out).empty());
+}
+
+TEST_CASE("batch: two shards merged equal the unsharded run", "[batch]") {
+  const Archive& a = archive500();
+  const fs::path s1 = scratch_dir("batch-out-shard1"), s2 = scratch_dir("batch-out-shard2");
+  const fs::path merged = scratch_dir("batch-out-merged");
+  lever::BatchOptions o = options(a.dir, s1, 2);
+  o.shard = lever::parse_shard("1/2");
+  const lever::BatchStats r1 = run_in_process(o);
+  o.outdir = s2;
+  o.shard = lever::parse_shard("2/2");
+  const lever::BatchStats r2 = run_in_process(o);
+  CHECK(r1.total + r2.total == 500);
+  CHECK(r1.total > 200);
+  CHECK(r2.total > 200);
+  // Disjoint shares, by the relative path.
+  std::set<std::string> first;
+  for (const json& l : read_jsonl(s1 / "results.jsonl")) {
+    first.insert(l["path"]);
+    CHECK(lever::shard_of(l["rel"].get<std::string>(), 2) == 1);
+  }
+  for (const json& l : read_jsonl(s2 / "results.jsonl")) CHECK(first.count(l["path"]) == 0);
+
+  const lever::test::CommandResult r =
+      run_tool("lever-fit", "merge '" + s2.string() + "' '" + s1.string() + "' -o '" + merged.string() + "'");
+  INFO(r.err);
+  CHECK(r.exit_code == lever::kExitSomeFailed);
+  CHECK(last_line(r.err).find("500 flights from 2 folders: 494 ok, 6 failed") != std::string::npos);
+  CHECK(same_files(reference500(), merged));
+
+  // A shard merged with itself is harmless; a path with two different results is refused.
+  const fs::path again = scratch_dir("batch-out-merged-again");
+  const lever::test::CommandResult twice =
+      run_tool("lever-fit", "merge '" + s1.string() + "' '" + s1.string() + "' -o '" + again.string() + "'");
+  CHECK(twice.exit_code != 2);
+  CHECK(slurp(again / "results.jsonl") == slurp(s1 / "results.jsonl"));
+  const fs::path other = scratch_dir("batch-out-shard1-changed");
+  std::string text = slurp(s1 / "results.jsonl");
+  text = replace_first(text, "\"flight\":\"sim-", "\"flight\":\"changed-");
+  write_text(other / "results.jsonl", text);
+  const lever::test::CommandResult clash =
+      run_tool("lever-fit", "merge '" + s1.string() + "' '" + other.string() + "' -o '" + again.string() + "'");
+  CHECK(clash.exit_code == 2);
+  CHECK(clash.err.find("different results") != std::string::npos);
+}
+
+TEST_CASE("batch: manifest with rockets and labels, --diagnose, bad invocations", "[batch]") {
+  const Archive& a = archive500();
+  const fs::path dir = scratch_dir("batch-manifest");
+  // Relative paths against the manifest's folder; one rocket file, one preset, one from the CSV.
+  fs::create_directories(dir / "data");
+  fs::copy_file(a.good[0], dir / "data" / "one.csv");
+  fs::copy_file(a.good[1], dir / "data" / "two.csv");
+  fs::copy_file(a.good[2], dir / "data" / "three.csv");
+  fs::copy_file(std::string(LEVER_SOURCE_DIR) + "/datasets/gem8.toml", dir / "gem8-copy.toml");
+  write_text(dir / "list.csv",
+             "# archive of three\npath,rocket,flight\ndata/one.csv,gem8-copy.toml,first\n\"data/two.csv\",gem8,\n"
+             "data/three.csv,,third\n");
+  const fs::path out = dir / "out";
+  lever::BatchOptions o = options(dir / "list.csv", out, 2);
+  o.diagnose = true;
+  const lever::BatchStats s = run_in_process(o);
+  CHECK(s.total == 3);
+  CHECK(s.ok == 3);
+  const std::vector<json> lines = read_jsonl(out / "results.jsonl");
+  REQUIRE(lines.size() == 3);
+  const std::string base = dir.lexically_normal().generic_string();
+  CHECK(lines[0]["path"] == base + "/data/one.csv");
+  CHECK(lines[0]["rel"] == "data/one.csv");
+  CHECK(lines[0]["flight"] == "first");
+  CHECK(lines[0]["rocket"] == base + "/gem8-copy.toml");
+  CHECK(lines[0]["report"]["rocket"]["source"] == base + "/gem8-copy.toml");
+  CHECK(lines[2]["path"] == base + "/data/two.csv");
+  CHECK(lines[2]["rocket"] == "gem8");
+  CHECK(lines[1]["path"] == base + "/data/three.csv");
+  CHECK(lines[1]["flight"] == "third");
+  CHECK(lines[1]["rocket"] == "gem8");  // from the CSV's `# rocket:` line
+  for (const json& l : lines) {
+    REQUIRE(l["diagnose"].is_object());
+    CHECK(l["diagnose"]["effects_found"].is_array());
+  }
+  // The rocket file is part of the settings: changing it refits that flight only.
+  o.resume = true;
+  std::string toml = slurp(dir / "gem8-copy.toml");
+  write_text(dir / "gem8-copy.toml", toml + "\n# touched\n");
+  const lever::BatchStats t = run_in_process(o);
+  CHECK(t.fitted == 1);
+  CHECK(t.reused == 2);
+
+  // Bad manifests and invocations.
+  write_text(dir / "bad.csv", "path,rocket,colour\nx.csv,gem8,red\n");
+  lever::test::CommandResult r = run_tool("lever-fit", "batch '" + (dir / "bad.csv").string() + "' -o '" + (dir / "o2").string() + "'");
+  CHECK(r.exit_code == 3);
+  CHECK(r.err.find("unknown manifest column 'colour'") != std::string::npos);
+  r = run_tool("lever-fit", "batch '" + (dir / "nowhere").string() + "' -o '" + (dir / "o2").string() + "'");
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("no such file or folder") != std::string::npos);
+  r = run_tool("lever-fit", "batch '" + a.dir.string() + "' -o '" + (dir / "o2").string() + "' --shard 3/2");
+  CHECK(r.exit_code == 2);
+  CHECK(r.err.find("--shard") != std::string::npos);
+  r = run_tool("lever-fit", "batch '" + a.dir.string() + "'");
+  CHECK(r.exit_code == 2);
+  r = run_tool("lever-fit", "batch --help");
+  CHECK(r.exit_code == 0);
+  CHECK(r.out.find("--resume") != std::string::npos);
+}

@@ -1,0 +1,213 @@
+// Tests of the report (module report) and the figure (module plot): the mallaunch rate and its
+// propagated uncertainty, the misalignment's mean-rate map against the rotating-torque
+// estimate, the JSON schema, the residual CSV, and the PNG/SVG files.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <sstream>
+#include <unistd.h>
+#include <string>
+
+#include <Eigen/Dense>
+
+#include "lever/fit.hpp"
+#include "lever/graphical.hpp"
+#include "lever/lever_csv.hpp"
+#include "lever/plot.hpp"
+#include "lever/report.hpp"
+#include "lever/rocket.hpp"
+
+using namespace lever;
+
+namespace {
+const TwoBodyModel& gem8() {
+  static const TwoBodyModel model(rocket_preset("gem8"));
+  return model;
+}
+std::string lever_csv() { return std::string(LEVER_SOURCE_DIR) + "/datasets/gem8/lever.csv"; }
+
+Report gem8_report(Method method) {
+  const FitSamples s = select_samples(read_lever_csv(lever_csv()));
+  ReportContext ctx;
+  ctx.input_path = "lever.csv";
+  ctx.flight = "GEM8-lsq-truth";
+  ctx.rocket_source = "gem8";
+  ctx.method = method;
+  std::optional<FitResult> f;
+  std::optional<GraphicalResult> g;
+  if (method != Method::kGraphical) f = fit(gem8(), s);
+  if (method != Method::kLeastSquares) g = graphical(gem8(), s);
+  return make_report(ctx, gem8(), s, f, g);
+}
+
+std::filesystem::path temp_dir(const std::string& tag) {
+  const auto d = std::filesystem::temp_directory_path() / ("lever_report_test_" + tag + "_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(d);
+  return d;
+}
+}  // namespace
+
+TEST_CASE("mallaunch rate: omega' = C (dTheta_n0, dPsi_n0) and its propagated sigma", "[report]") {
+  const FitResult f = fit(gem8(), select_samples(read_lever_csv(lever_csv())));
+  const Mallaunch m = mallaunch(gem8(), f.value, f.covariance);
+  const double C = gem8().c_factor();
+  CHECK(m.c_factor == C);
+  CHECK(m.rate_pitch_mrad_s == Approx(C * f.value(kThetaRateN0)));
+  CHECK(m.rate_yaw_mrad_s == Approx(C * f.value(kPsiRateN0)));
+  CHECK(m.magnitude_mrad_s == Approx(std::hypot(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s)));
+  // Seed paper: "an estimated magnitude ... of about 111 mrad/s" from its least-squares rates;
+  // our exact C (0.276) gives 112.5 mrad/s for the paper's rates, so the GEM 8 fit lands there.
+  CHECK(m.magnitude_mrad_s == Approx(111.0).margin(3.0 * m.sigma_mrad_s));
+  // First-order propagation against sampling the estimate's distribution.
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n01;
+  const Eigen::LLT<Eigen::Matrix2d> llt(f.covariance.block<2, 2>(kThetaRateN0, kThetaRateN0));
+  double s1 = 0.0, s2 = 0.0;
+  const int draws = 20000;
+  for (int i = 0; i < draws; ++i) {
+    const Eigen::Vector2d r = Eigen::Vector2d(f.value(kThetaRateN0), f.value(kPsiRateN0)) +
+                              llt.matrixL() * Eigen::Vector2d(n01(rng), n01(rng));
+    const double mag = C * r.norm();
+    s1 += mag;
+    s2 += mag * mag;
+  }
+  const double sd = std::sqrt(s2 / draws - std::pow(s1 / draws, 2));
+  CHECK(m.sigma_mrad_s == Approx(sd).epsilon(0.03));
+  CHECK(m.goal_mrad_s == 10.0);
+}
+
+TEST_CASE("the misalignment's mean rate matches the rotating-torque drift", "[report]") {
+  // A body-fixed torque F_T l_C alpha spinning at Omega1 makes the mean axis drift at
+  // F_T l_C alpha / (I_T Omega1), perpendicular to alpha; the model's map must agree to a few
+  // percent (the rest is the joint's bending and the thrust's sideways part).
+  const DerivedQuantities q = derive(gem8().rocket());
+  const double drift = gem8().rocket().thrust_N * q.l_C_m / (q.I_T_kg_m2 * gem8().rocket().spin_rate_rad_s);
+  const Eigen::Matrix2d A = misalignment_rate_map(gem8());
+  INFO("map " << A << " hand formula " << drift);
+  // Axisymmetric: a rotation-scaling [[a, b], [-b, a]] of (alpha_y, alpha_z).
+  CHECK(A(0, 0) == Approx(A(1, 1)));
+  CHECK(A(0, 1) == Approx(-A(1, 0)));
+  CHECK(std::hypot(A(0, 0), A(0, 1)) == Approx(drift).epsilon(0.03));
+  // Perpendicular to alpha, turned further by the slow precession of the mean axis (0.127 Hz
+  // for GEM 8) over the half-span of the 0.2 s line fit.
+  double precession_rad_s = 0.0;
+  for (const Mode& m : gem8().modes()) {
+    if (m.kind == "precession") precession_rad_s = 2.0 * std::numbers::pi * m.inertial_frequency_hz;
+  }
+  CHECK(std::atan2(A(0, 0), A(0, 1)) == Approx(precession_rad_s * 0.1).epsilon(0.2));
+}
+
+TEST_CASE("JSON report: schema lever-fit/1 with the documented keys", "[report][json]") {
+  const Report r = gem8_report(Method::kBoth);
+  const nlohmann::ordered_json j = to_json(r);
+  CHECK(j.begin().key() == "schema");
+  CHECK(j["schema"] == "lever-fit/1");
+  CHECK(j["input"]["path"] == "lever.csv");
+  CHECK(j["rocket"]["name"] == "GEM 8");
+  CHECK(j["method"] == "both");
+  const FitResult& f = *r.least_squares;
+  const char* keys[] = {"theta_n0_mrad", "psi_n0_mrad", "theta_rate_n0_mrad_s", "psi_rate_n0_mrad_s",
+                        "alpha_y_mrad", "alpha_z_mrad"};
+  for (int k = 0; k < kNumParams; ++k) {
+    INFO(keys[k]);
+    REQUIRE(j["estimates"].contains(keys[k]));
+    CHECK(j["estimates"][keys[k]]["value"].get<double>() == f.value(k));
+    CHECK(j["estimates"][keys[k]]["sigma"].get<double>() == f.sigma(k));
+    REQUIRE(j["graphical"]["estimates"].contains(keys[k]));
+  }
+  CHECK(j["mallaunch"]["c_factor"].get<double>() == gem8().c_factor());
+  CHECK(j["mallaunch"]["rate_mrad_s"]["value"].get<double>() > 100.0);
+  CHECK(j["mallaunch"]["rate_mrad_s"]["sigma"].get<double>() > 0.0);
+  CHECK(j["residuals"]["pitch_rms_mrad"].get<double>() == f.pitch.rms_mrad);
+  CHECK(j["residuals"]["yaw_rms_mrad"].get<double>() == f.yaw.rms_mrad);
+  const auto& corr = j["correlations"]["matrix"];
+  REQUIRE(corr.size() == 6);
+  for (int a = 0; a < 6; ++a) {
+    CHECK(corr[a][a].get<double>() == 1.0);
+    for (int b = 0; b < 6; ++b) CHECK(corr[a][b].get<double>() == Approx(corr[b][a].get<double>()));
+  }
+  CHECK(j["warnings"].is_array());
+  CHECK(j["sigma_basis"] == "white");
+  // Round trip through text.
+  const auto back = nlohmann::json::parse(j.dump());
+  CHECK(back["estimates"]["alpha_z_mrad"]["value"].get<double>() == f.value(kAlphaZ));
+}
+
+TEST_CASE("JSON report of the graphical method alone", "[report][json]") {
+  const Report r = gem8_report(Method::kGraphical);
+  const nlohmann::ordered_json j = to_json(r);
+  CHECK(j["method"] == "graphical");
+  CHECK(j["sigma_basis"] == "graphical");
+  CHECK(j["estimates"]["theta_rate_n0_mrad_s"]["value"].get<double>() == r.graphical->value(kThetaRateN0));
+  CHECK(j["residuals"]["pitch_rms_mrad"].get<double>() > 0.05);
+  CHECK(j["graphical"]["readings"].contains("pitch_mean_rate"));
+}
+
+TEST_CASE("terminal table", "[report]") {
+  const std::string t = format_table(gem8_report(Method::kBoth));
+  for (const char* s : {"Theta_n0", "alpha_z", "95% interval", "Ljung-Box", "noise mrad", "Correlations",
+                        "Comparison", "C = 0.2760", "k1 = 1.2154", "I_T = 99.499", "EXCEEDS", "misalignment alone"}) {
+    INFO(s);
+    CHECK(t.find(s) != std::string::npos);
+  }
+  CHECK(t.back() == '\n');
+}
+
+TEST_CASE("residual CSV: union of instants, data minus model", "[report]") {
+  const Report r = gem8_report(Method::kLeastSquares);
+  const std::string csv = residuals_csv(r);
+  std::istringstream in(csv);
+  std::string line;
+  int rows = 0, pitch_cells = 0, yaw_cells = 0;
+  bool header = false;
+  double first_pitch = 0.0;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    if (!header) {
+      CHECK(line == "time_ms,pitch_residual_mrad,yaw_residual_mrad");
+      header = true;
+      continue;
+    }
+    ++rows;
+    const auto c1 = line.find(','), c2 = line.find(',', c1 + 1);
+    const std::string p = line.substr(c1 + 1, c2 - c1 - 1), y = line.substr(c2 + 1);
+    if (!p.empty()) {
+      if (pitch_cells == 0) first_pitch = std::stod(p);
+      ++pitch_cells;
+    }
+    if (!y.empty()) ++yaw_cells;
+  }
+  CHECK(rows == 30);  // 17 shared + 5 pitch-only + 8 yaw-only instants
+  CHECK(pitch_cells == 22);
+  CHECK(yaw_cells == 25);
+  CHECK(first_pitch == Approx(r.least_squares->pitch.residual_mrad[0]).margin(1e-6));
+  // data minus model
+  CHECK(r.least_squares->pitch.residual_mrad[0] ==
+        Approx(r.samples.pitch.value_mrad[0] - r.least_squares->pitch.model_mrad[0]));
+}
+
+TEST_CASE("plot files: PNG and SVG", "[report][plot]") {
+  const Report r = gem8_report(Method::kBoth);
+  const auto dir = temp_dir("plot");
+  const auto png = dir / "fit.png";
+  const auto svg = dir / "fit.svg";
+  write_plot(png, r);
+  write_plot(svg, r);
+  REQUIRE(std::filesystem::exists(png));
+  CHECK(std::filesystem::file_size(png) > 20000);
+  std::ifstream f(png, std::ios::binary);
+  char sig[8] = {};
+  f.read(sig, 8);
+  CHECK(std::string(sig + 1, 3) == "PNG");
+  std::ifstream s(svg);
+  const std::string text((std::istreambuf_iterator<char>(s)), std::istreambuf_iterator<char>());
+  CHECK(text.find("<svg") != std::string::npos);
+  CHECK_FALSE(std::filesystem::exists(dir / "fit.png.part"));
+  CHECK_THROWS_AS(write_plot(dir / "fit.pdf", r), std::invalid_argument);
+  CHECK_THROWS_AS(write_plot(dir / "no_such_dir" / "fit.png", r), std::runtime_error);
+  std::filesystem::remove_all(dir);
+}
