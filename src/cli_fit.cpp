@@ -1,5 +1,6 @@
 // The lever-fit command (cli_fit.hpp).
 #include "lever/cli_fit.hpp"
+#include "lever/cli_diagnose.hpp"
 #include "lever/batch.hpp"
 
 #include <array>
@@ -239,7 +240,7 @@ int not_yet_available(int, char** argv, std::ostream&, std::ostream& err) {
 
 // The subcommand hook: fill in `run` when a subcommand is implemented.
 constexpr std::array<Subcommand, 3> kSubcommands = {{
-    {"diagnose", "model-discrepancy diagnostics of a fit", nullptr},
+    {"diagnose", "find where model and data disagree and name the missing effect", run_diagnose_command},
     {"batch", "fit many records and tabulate the results", run_batch_command},
     {"merge", "join the outputs of batch shards (lever-fit merge OUTDIR... -o OUT)", run_merge_command},
 }};

@@ -302,3 +302,23 @@ std::string describe(const Rocket& r) {
 }
 
 }  // namespace lever
+
+namespace lever {
+
+Rocket rocket_for_record(const std::string& rocket_flag, const std::string& rocket_ref,
+                         const std::filesystem::path& csv_path, std::string* source) {
+  if (!rocket_flag.empty()) {
+    if (source) *source = rocket_flag;
+    return resolve_rocket(rocket_flag);
+  }
+  if (!rocket_ref.empty()) {
+    if (source) *source = rocket_ref;
+    return resolve_rocket(rocket_ref, csv_path.parent_path());
+  }
+  throw InputError(csv_path.string(), 0, 0,
+                   fmt::format("no rocket: the file has no '# rocket:' line and --rocket was not given "
+                               "(presets: {}; or a rocket TOML file)",
+                               fmt::join(preset_names(), ", ")));
+}
+
+}  // namespace lever

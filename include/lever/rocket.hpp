@@ -73,3 +73,14 @@ Rocket resolve_rocket(const std::string& name_or_path,
 void validate(const Rocket& rocket, const std::string& source);
 
 }  // namespace lever
+
+namespace lever {
+
+/// The rocket of an optical-lever record (issue 3): `rocket_flag` (a preset or a path as given
+/// on the command line) when not empty, else the record's `# rocket:` line (a path there is
+/// relative to the CSV's folder), else an InputError naming the CSV that lists the presets.
+/// `source` (optional) receives the reference used, for messages and reports.
+Rocket rocket_for_record(const std::string& rocket_flag, const std::string& rocket_ref,
+                         const std::filesystem::path& csv_path, std::string* source = nullptr);
+
+}  // namespace lever
