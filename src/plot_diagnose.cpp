@@ -87,7 +87,7 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
   const std::vector<double> tp = ms(samples.pitch), ty = ms(samples.yaw);
 
 
-  const std::filesystem::path tmp = path.parent_path() / ("." + path.filename().string() + ".tmp");
+  const std::filesystem::path tmp = path.parent_path() / fmt::format(".{}.tmp", path.filename().string());
   {
     std::lock_guard<std::mutex> lock(g_diagnose_plot_mutex);
     plsdev(device);
