@@ -888,7 +888,12 @@ std::vector<BatchFlight> collect_flights(const std::vector<std::string>& inputs)
 
 std::string summary_header() {
   std::string h = "path,flight,status,hash,rocket,pitch_samples,yaw_samples";
-  for (int j = 0; j < kNumParams; ++j) h += "," + param_key(j) + "," + param_sigma_key(j);
+  for (int j = 0; j < kNumParams; ++j) {
+    h += ',';
+    h += param_key(j);
+    h += ',';
+    h += param_sigma_key(j);
+  }
   h += ",mallaunch_rate_mrad_s,mallaunch_rate_sigma_mrad_s,exceeds_goal,misalignment_rate_mrad_s,"
        "pitch_rms_mrad,yaw_rms_mrad,whiteness_p,sigma_basis,warnings,effects_found,error";
   return h;
@@ -899,43 +904,50 @@ std::string summary_row(const ojson& r) {
     const auto it = r.find(key);
     return it != r.end() && it->is_string() ? it->get<std::string>() : std::string();
   };
+  const auto add = [](std::string& out, const std::string& cell) {
+    out += ',';
+    out += cell;
+  };
   std::string row = csv_cell(str("path"));
-  row += "," + csv_cell(str("flight"));
-  row += "," + csv_cell(str("status"));
-  row += "," + csv_cell(str("hash"));
-  row += "," + csv_cell(str("rocket"));
+  add(row, csv_cell(str("flight")));
+  add(row, csv_cell(str("status")));
+  add(row, csv_cell(str("hash")));
+  add(row, csv_cell(str("rocket")));
   const ojson* rep = at(r, {"report"});
   const bool have = rep != nullptr && rep->is_object();
   const ojson kNull;
   const ojson& report = have ? *rep : kNull;
-  row += "," + num_cell(at(report, {"input", "pitch_samples"}));
-  row += "," + num_cell(at(report, {"input", "yaw_samples"}));
+  add(row, num_cell(at(report, {"input", "pitch_samples"})));
+  add(row, num_cell(at(report, {"input", "yaw_samples"})));
   for (int j = 0; j < kNumParams; ++j) {
     const std::string key = param_key(j);
-    row += "," + num_cell(at(report, {"estimates", key.c_str(), "value"}));
-    row += "," + num_cell(at(report, {"estimates", key.c_str(), "sigma"}));
+    add(row, num_cell(at(report, {"estimates", key.c_str(), "value"})));
+    add(row, num_cell(at(report, {"estimates", key.c_str(), "sigma"})));
   }
-  row += "," + num_cell(at(report, {"mallaunch", "rate_mrad_s", "value"}));
-  row += "," + num_cell(at(report, {"mallaunch", "rate_mrad_s", "sigma"}));
+  add(row, num_cell(at(report, {"mallaunch", "rate_mrad_s", "value"})));
+  add(row, num_cell(at(report, {"mallaunch", "rate_mrad_s", "sigma"})));
   const ojson* exceeds = at(report, {"mallaunch", "exceeds_goal"});
   row += ",";
   if (exceeds != nullptr && exceeds->is_boolean()) row += exceeds->get<bool>() ? "true" : "false";
-  row += "," + num_cell(at(report, {"mallaunch", "misalignment_rate_mrad_s", "value"}));
-  row += "," + num_cell(at(report, {"residuals", "pitch_rms_mrad"}));
-  row += "," + num_cell(at(report, {"residuals", "yaw_rms_mrad"}));
-  row += "," + num_cell(at(report, {"residuals", "ljung_box", "p_value"}));
+  add(row, num_cell(at(report, {"mallaunch", "misalignment_rate_mrad_s", "value"})));
+  add(row, num_cell(at(report, {"residuals", "pitch_rms_mrad"})));
+  add(row, num_cell(at(report, {"residuals", "yaw_rms_mrad"})));
+  add(row, num_cell(at(report, {"residuals", "ljung_box", "p_value"})));
   const ojson* basis = at(report, {"sigma_basis"});
-  row += "," + csv_cell(basis != nullptr && basis->is_string() ? basis->get<std::string>() : std::string());
+  add(row, csv_cell(basis != nullptr && basis->is_string() ? basis->get<std::string>() : std::string()));
   const ojson* warnings = at(report, {"warnings"});
   row += ",";
   if (warnings != nullptr && warnings->is_array()) row += std::to_string(warnings->size());
   row += ",";
   if (const ojson* d = at(r, {"diagnose", "effects_found"}); d != nullptr && d->is_array()) {
     std::string names;
-    for (const auto& e : *d) names += (names.empty() ? "" : ";") + (e.is_string() ? e.get<std::string>() : e.dump());
+    for (const auto& e : *d) {
+      if (!names.empty()) names += ';';
+      names += e.is_string() ? e.get<std::string>() : e.dump();
+    }
     row += csv_cell(names.empty() ? "none" : names);
   }
-  row += "," + csv_cell(str("error"));
+  add(row, csv_cell(str("error")));
   return row;
 }
 

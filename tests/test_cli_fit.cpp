@@ -16,6 +16,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "lever/cli_fit.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -181,9 +183,16 @@ TEST_CASE("lever-fit: bad invocations exit 2", "[cli]") {
   check_failure(sb.run({data, "--method", "graphical", "--loss", "huber:0.3"}), 2, "--loss");
   check_failure(sb.run({data, "--residuals", (sb.dir() / "no_dir" / "r.csv").string()}), 2, "--residuals");
   check_failure(sb.run({}), 2, "no data file");
-  check_failure(sb.run({"diagnose", data}), 2, "not yet available");
-  check_failure(sb.run({"batch"}), 2, "not yet available");
-  check_failure(sb.run({"merge", "a.csv", "b.csv"}), 2, "not yet available");
+  // A first argument equal to a subcommand word goes to that subcommand (implemented or not):
+  // a flag it does not know is a bad invocation there too, not a data file named "diagnose".
+  for (const char* word : {"diagnose", "batch", "merge"}) {
+    INFO(word);
+    const Run r = sb.run({word, "--no-such-flag-for-any-subcommand"});
+    CHECK(r.status == 2);
+    CHECK(r.out.empty());
+    CHECK(lines(r.err) == 1);
+    CHECK(r.err.find("diagnose.csv") == std::string::npos);
+  }
   // No partial output files either.
   CHECK_FALSE(fs::exists(sb.dir() / "fit.pdf"));
 }
@@ -295,4 +304,19 @@ TEST_CASE("lever-fit: --help explains every flag with units", "[cli]") {
     INFO(s);
     CHECK(h.out.find(s) != std::string::npos);
   }
+}
+
+TEST_CASE("lever-fit: the subcommand table and its not-yet-available entries", "[cli]") {
+  // The hook of cli_fit.hpp: the three words are in the table, anything else is a data file.
+  for (const char* word : {"diagnose", "batch", "merge"}) CHECK(lever::find_subcommand(word) != nullptr);
+  CHECK(lever::find_subcommand("data.csv") == nullptr);
+  CHECK(lever::subcommands().size() >= 3);
+  // An entry without an implementation answers "not yet available" with status 2.
+  const lever::Subcommand pending{"future", "a later subcommand", nullptr};
+  std::ostringstream out, err;
+  char word[] = "future";
+  char* argv[] = {word, nullptr};
+  CHECK(lever::run_subcommand(pending, 1, argv, out, err) == 2);
+  CHECK(out.str().empty());
+  CHECK(err.str() == "lever-fit: subcommand 'future' is not yet available\n");
 }

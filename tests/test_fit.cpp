@@ -180,6 +180,15 @@ TEST_CASE("a Huber loss resists outliers that pull plain least squares off", "[f
   o.loss = parse_loss("cauchy:0.3");
   const FitResult cauchy = fit(gem8(), s, o);
   for (int j = 0; j < kNumParams; ++j) CHECK(std::abs(cauchy.value(j) - truth(j)) < 3.0 * clean(j));
+
+  // A solve that stops before converging is a FitError, not a silently wrong estimate.
+  o.max_iterations = 1;
+  try {
+    (void)fit(gem8(), s, o);
+    FAIL("no FitError");
+  } catch (const FitError& e) {
+    CHECK(std::string(e.what()).find("did not converge") != std::string::npos);
+  }
 }
 
 TEST_CASE("--fix holds a parameter exactly and never widens the others", "[fit][fix]") {
