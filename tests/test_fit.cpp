@@ -191,7 +191,7 @@ TEST_CASE("a Huber loss resists outliers that pull plain least squares off", "[f
   }
 }
 
-TEST_CASE("--fix holds a parameter exactly and never widens the others", "[fit][fix]") {
+TEST_CASE("fixing a parameter (--fix) holds it exactly and never widens the others", "[fit][fix]") {
   const FitSamples s = gem8_samples("lever.csv");
   FitOptions o;
   o.pitch_noise_mrad = 0.1;  // same weights in both fits, so that sigmas compare exactly
