@@ -68,6 +68,9 @@ if(LEVER_BUILD_TESTS)
   include(Catch)
   file(GLOB LEVER_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*.cpp)
   add_executable(lever_tests ${LEVER_TEST_SOURCES})
+  # Catch2's main pulls in <regex>, in which GCC 12 with ASan at -O2 reports false
+  # -Wmaybe-uninitialized positives; our own sources keep the warning.
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/tests/main.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
   target_link_libraries(lever_tests PRIVATE lever lever_warnings Catch2::Catch2 Boost::headers)
   target_compile_definitions(lever_tests PRIVATE
     LEVER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
