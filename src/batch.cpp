@@ -194,15 +194,18 @@ class Fd {
 // --- Result lines ----------------------------------------------------------------------------
 
 /// Where a complete result line is: file (index into the sources), offset, length (no '\n').
+/// In the journal a result line may be followed by its summary row, on a line of its own
+/// starting with '#' (row_len > 0): rebuilding then needs no parsing.
 struct Loc {
   int src = -1;
   std::uint64_t off = 0;
   std::uint32_t len = 0;
+  std::uint32_t row_len = 0;  ///< the row is at off + len + 2 ("\n#")
   bool valid() const { return src >= 0; }
 };
 
-std::string read_at(int fd, const Loc& loc) {
-  std::string s(loc.len, '\0');
+std::string read_at(int fd, const Loc& loc, std::size_t extra = 0) {
+  std::string s(loc.len + extra, '\0');
   std::size_t got = 0;
   while (got < s.size()) {
     const ssize_t n = ::pread(fd, s.data() + got, s.size() - got, static_cast<off_t>(loc.off + got));
@@ -363,9 +366,112 @@ std::string header_rocket(std::string_view text) {
 
 struct FlightOutcome {
   std::string line;   ///< the results.jsonl line, no newline
+  std::string row;    ///< its summary.csv row, no newline
   bool ok = false;
   std::string error;  ///< one line, for standard error
 };
+
+/// The members of a report that summary_row() and the line's label read, parsed from its
+/// text; the rest (covariance, autocorrelations, modes, ...) is skipped without being built.
+ojson parse_summary_fields(const std::string& text) {
+  std::vector<std::string> path;  // keys from the top object down to the current one
+  const auto keep = [&path](std::size_t depth, const std::string& key) {
+    const std::string_view parent = depth >= 2 ? std::string_view(path[depth - 2]) : std::string_view();
+    const std::string_view grand = depth >= 3 ? std::string_view(path[depth - 3]) : std::string_view();
+    switch (depth) {
+      case 1:
+        return key == "input" || key == "estimates" || key == "sigma_basis" || key == "mallaunch" ||
+               key == "residuals" || key == "warnings";
+      case 2:
+        if (parent == "input") return key == "flight" || key == "pitch_samples" || key == "yaw_samples";
+        if (parent == "mallaunch")
+          return key == "rate_mrad_s" || key == "exceeds_goal" || key == "misalignment_rate_mrad_s" || key == "goal_mrad_s";
+        if (parent == "residuals") return key == "pitch_rms_mrad" || key == "yaw_rms_mrad" || key == "ljung_box";
+        return true;
+      case 3:
+        if (grand == "estimates") return key == "value" || key == "sigma";
+        if (parent == "ljung_box") return key == "p_value";
+        return true;
+      default:
+        return true;
+    }
+  };
+  ojson j = ojson::parse(
+      text,
+      [&](int depth, ojson::parse_event_t event, ojson& parsed) {
+        if (event != ojson::parse_event_t::key || depth < 1) return true;
+        const auto d = static_cast<std::size_t>(depth);
+        path.resize(d);
+        path[d - 1] = parsed.get<std::string>();
+        return keep(d, path[d - 1]);
+      },
+      false);
+  return j;
+}
+
+/// Compact JSON from nlohmann's indented output: whitespace outside strings removed, which
+/// gives exactly its compact dump (so the report is not parsed and printed a second time).
+std::string minify_json(std::string_view text) {
+  std::string out(text.size(), '\0');
+  char* o = out.data();
+  bool in_string = false, escaped = false;
+  for (const char c : text) {
+    if (in_string) {
+      *o++ = c;
+      if (escaped) {
+        escaped = false;
+      } else if (c == '\\') {
+        escaped = true;
+      } else if (c == '"') {
+        in_string = false;
+      }
+    } else if (c == '"') {
+      in_string = true;
+      *o++ = c;
+    } else if (c != ' ' && c != '\n' && c != '\r' && c != '\t') {
+      *o++ = c;
+    }
+  }
+  out.resize(static_cast<std::size_t>(o - out.data()));
+  return out;
+}
+
+constexpr auto kDumpReplace = ojson::error_handler_t::replace;
+
+/// The fields of a result line before its report.
+ojson result_head(const BatchFlight& f, const std::string& label, const std::optional<std::string>& bytes,
+                  std::uint64_t settings, const std::string& rocket_ref, int status, const std::string& error) {
+  ojson j;
+  j["schema"] = kBatchSchema;
+  j["path"] = f.path;
+  j["rel"] = f.rel;
+  j["flight"] = label;
+  j["hash"] = bytes ? ojson(hash_string(fnv1a64(*bytes))) : ojson(nullptr);
+  j["settings"] = hash_string(settings);
+  j["rocket"] = rocket_ref;
+  j["status"] = status == kExitOk ? "ok" : "error";
+  j["exit_status"] = status;
+  j["error"] = status == kExitOk ? ojson(nullptr) : ojson(error);
+  return j;
+}
+
+/// The line `head + report + diagnose` (report given as compact text) and its summary row.
+FlightOutcome finish_outcome(ojson head, const std::string& report_text, ojson report, ojson diag) {
+  FlightOutcome o;
+  o.ok = head["status"] == "ok";
+  if (!o.ok) o.error = head["error"].get<std::string>();
+  o.line = head.dump(-1, ' ', false, kDumpReplace);
+  o.line.pop_back();  // the closing brace
+  o.line += ",\"report\":";
+  o.line += report_text;
+  o.line += ",\"diagnose\":";
+  o.line += diag.dump(-1, ' ', false, kDumpReplace);
+  o.line += '}';
+  head["report"] = std::move(report);
+  head["diagnose"] = std::move(diag);
+  o.row = summary_row(head);
+  return o;
+}
 
 /// The first line of a tool's error output without the program prefix.
 std::string error_line(const std::string& text) {
@@ -403,8 +509,9 @@ FlightOutcome process_flight(const BatchFlight& f, const std::optional<std::stri
   int status = run_fit(cmd, out, err);
   ojson report(nullptr), diag(nullptr);
   std::string error;
+  const std::string text = status == kExitOk ? out.str() : std::string();
   if (status == kExitOk) {
-    report = ojson::parse(out.str(), nullptr, false);
+    report = parse_summary_fields(text);
     if (report.is_discarded()) {
       status = kExitFit;
       error = fmt::format("{}: internal error: the report is not valid JSON", f.path);
@@ -426,25 +533,10 @@ FlightOutcome process_flight(const BatchFlight& f, const std::optional<std::stri
   }
   std::string label = f.flight;
   if (label.empty() && report.is_object()) label = report["input"].value("flight", std::string());
-
-  ojson j;
-  j["schema"] = kBatchSchema;
-  j["path"] = f.path;
-  j["rel"] = f.rel;
-  j["flight"] = label;
-  j["hash"] = bytes ? ojson(hash_string(fnv1a64(*bytes))) : ojson(nullptr);
-  j["settings"] = hash_string(settings);
-  j["rocket"] = rocket_ref;
-  j["status"] = status == kExitOk ? "ok" : "error";
-  j["exit_status"] = status;
-  j["error"] = status == kExitOk ? ojson(nullptr) : ojson(error);
-  j["report"] = std::move(report);
-  j["diagnose"] = std::move(diag);
-  FlightOutcome o;
-  o.line = j.dump(-1, ' ', false, ojson::error_handler_t::replace);
-  o.ok = status == kExitOk;
-  o.error = std::move(error);
-  return o;
+  // A report is kept when the fit succeeded, even if --diagnose then failed.
+  const std::string report_text = report.is_object() ? minify_json(text) : std::string("null");
+  return finish_outcome(result_head(f, label, bytes, settings, rocket_ref, status, error), report_text,
+                        std::move(report), std::move(diag));
 }
 
 // --- Summary CSV -----------------------------------------------------------------------------
@@ -494,6 +586,8 @@ double mallaunch_rate(const ojson& result) {
   return v != nullptr && v->is_number() ? v->get<double>() : std::nan("");
 }
 
+std::vector<std::string> split_csv(std::string_view line);
+
 // --- Rebuilding the final files ------------------------------------------------------------
 
 struct RebuildTotals {
@@ -512,6 +606,10 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
   summary.append(summary_header());
   summary.append("\n");
   RebuildTotals totals;
+  const std::size_t rate_column = [] {
+    const std::vector<std::string> names = split_csv(summary_header());
+    return static_cast<std::size_t>(std::find(names.begin(), names.end(), "mallaunch_rate_mrad_s") - names.begin());
+  }();
   struct Item {
     std::string line, row;
     bool ok = false;
@@ -531,12 +629,28 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
               }
               const Loc& loc = locs[next++];
               auto item = std::make_shared<Item>();
-              item->line = read_at(fds[static_cast<std::size_t>(loc.src)], loc);
+              if (loc.row_len > 0) {
+                std::string both = read_at(fds[static_cast<std::size_t>(loc.src)], loc, 2 + loc.row_len);
+                item->row = both.substr(loc.len + 2);
+                both.resize(loc.len);
+                item->line = std::move(both);
+              } else {
+                item->line = read_at(fds[static_cast<std::size_t>(loc.src)], loc);
+              }
               return item;
             }) &
             tbb::make_filter<std::shared_ptr<Item>, std::shared_ptr<Item>>(
                 tbb::filter_mode::parallel,
-                [](std::shared_ptr<Item> item) {
+                [&](std::shared_ptr<Item> item) {
+                  if (!item->row.empty()) {
+                    // Status and rate from the stored row.
+                    const std::vector<std::string> cells = split_csv(item->row);
+                    item->ok = cells.size() > 2 && cells[2] == "ok";
+                    if (item->ok && cells.size() > rate_column && !cells[rate_column].empty()) {
+                      item->rate = std::strtod(cells[rate_column].c_str(), nullptr);
+                    }
+                    return item;
+                  }
                   const ojson j = ojson::parse(item->line, nullptr, false);
                   if (j.is_discarded()) throw std::runtime_error("a stored result line is not valid JSON");
                   item->row = summary_row(j);
@@ -997,13 +1111,24 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
     return static_cast<std::size_t>(it - flights.begin());
   };
   const auto index_source = [&](int fd, int src) {
+    std::optional<std::size_t> last;  // the flight of the previous line, if it was a result
     return scan_lines(fd, [&](std::string_view line, std::uint64_t off) {
+      if (!line.empty() && line.front() == '#') {
+        // A summary row right after its result line.
+        if (last && prev[*last].loc.src == src && prev[*last].loc.off + prev[*last].loc.len + 1 == off) {
+          prev[*last].loc.row_len = static_cast<std::uint32_t>(line.size() - 1);
+        }
+        last.reset();
+        return;
+      }
+      last.reset();
       const auto keys = line_keys(line);
       if (!keys) return;
       const auto i = index_of(keys->path);
       if (!i) return;
+      last = i;
       Prev& p = prev[*i];
-      p.loc = Loc{src, off, static_cast<std::uint32_t>(line.size())};
+      p.loc = Loc{src, off, static_cast<std::uint32_t>(line.size()), 0};
       p.ok = keys->ok;
       p.has_hashes = keys->hash && keys->settings;
       p.hash = keys->hash.value_or(0);
@@ -1036,6 +1161,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   struct Finished {
     std::size_t index;
     std::string line;  // empty: reuse the previous line
+    std::string row;
   };
   std::mutex mutex;
   std::condition_variable wake;
@@ -1066,7 +1192,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
           p.settings == settings) {
         {
           const std::lock_guard<std::mutex> lk(mutex);
-          pending.push_back({i, std::string()});
+          pending.push_back({i, std::string(), std::string()});
         }
         ++reused;
         (p.ok ? ok_count : failed)++;
@@ -1079,26 +1205,15 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
       o = process_flight(f, bytes, settings, rocket_arg, rocket_ref, opt.diagnose);
     } catch (const std::exception& e) {
       // Fault isolation: whatever happens to one flight is that flight's error.
-      ojson j;
-      j["schema"] = kBatchSchema;
-      j["path"] = f.path;
-      j["rel"] = f.rel;
-      j["flight"] = f.flight;
-      j["hash"] = bytes ? ojson(hash_string(fnv1a64(*bytes))) : ojson(nullptr);
-      j["settings"] = hash_string(settings);
-      j["rocket"] = rocket_ref;
-      j["status"] = "error";
-      j["exit_status"] = static_cast<int>(kExitFit);
-      o.error = fmt::format("{}: internal error: {}", f.path, e.what());
-      j["error"] = o.error;
-      j["report"] = nullptr;
-      j["diagnose"] = nullptr;
-      o.line = j.dump(-1, ' ', false, ojson::error_handler_t::replace);
-      o.ok = false;
+      std::string what = e.what();
+      std::replace(what.begin(), what.end(), '\n', ' ');
+      o = finish_outcome(result_head(f, f.flight, bytes, settings, rocket_ref, kExitFit,
+                                     fmt::format("{}: internal error: {}", f.path, what)),
+                         "null", nullptr, nullptr);
     }
     {
       const std::lock_guard<std::mutex> lk(mutex);
-      pending.push_back({i, std::move(o.line)});
+      pending.push_back({i, std::move(o.line), std::move(o.row)});
       if (!o.ok) messages.push_back(std::move(o.error));
     }
     (o.ok ? ok_count : failed)++;
@@ -1150,8 +1265,11 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
       if (fin.line.empty()) {
         loc[fin.index] = prev[fin.index].loc;
       } else {
-        loc[fin.index] = Loc{1, journal_end + buffer.size(), static_cast<std::uint32_t>(fin.line.size())};
+        loc[fin.index] = Loc{1, journal_end + buffer.size(), static_cast<std::uint32_t>(fin.line.size()),
+                             static_cast<std::uint32_t>(fin.row.size())};
         buffer += fin.line;
+        buffer += "\n#";
+        buffer += fin.row;
         buffer += '\n';
       }
     }
@@ -1369,6 +1487,7 @@ void write_mallaunch_histogram(const fs::path& file, const std::vector<double>& 
       n > 0 ? fmt::format("{} fitted flights: median {:.2f} mrad/s, 90th percentile {:.2f}, max {:.2f}; {} above the goal ({:.1f}%)",
                           n, quantile(0.5), quantile(0.9), max_rate, above, 100.0 * static_cast<double>(above) / static_cast<double>(n))
             : std::string("no fitted flights");
+  const std::string legend = "bars: blue at or below the goal, red above it";
 
   const std::lock_guard<std::mutex> lock(g_histogram_mutex);
   PLINT previous = 0;
@@ -1426,6 +1545,9 @@ void write_mallaunch_histogram(const fs::path& file, const std::vector<double>& 
   plmtex("t", 3.2, 0.5, 0.5, fmt::format("Mallaunch rates of a batch — {}", title).c_str());
   plschr(0.0, 0.7);
   plmtex("t", 1.4, 0.5, 0.5, stats_line.c_str());
+  plschr(0.0, 0.65);
+  plcol0(1);
+  plptex(0.99 * xmax, 0.94 * ymax, 1.0, 0.0, 1.0, legend.c_str());
   plend1();
   if (previous != stream) plsstrm(previous);
 

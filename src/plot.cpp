@@ -15,6 +15,13 @@
 #include <fmt/format.h>
 #include <plplot.h>
 
+#if defined(__SANITIZE_ADDRESS__)
+// LeakSanitizer: fontconfig, which cairo uses for the text, keeps process-lifetime caches that
+// it never frees. They are not leaks of this program; without this every sanitized run that
+// draws a figure would fail at exit.
+extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfig.so\n"; }
+#endif
+
 namespace lever {
 
 namespace {

@@ -86,13 +86,13 @@ struct Archive {
 };
 
 /// `count` flights under dir/<year>/flight-NNNN.csv; with `broken`, six of them spoiled.
-Archive make_archive(const std::string& name, int count, bool broken) {
+Archive make_archive(const std::string& name, std::size_t count, bool broken) {
   Archive a;
   a.dir = scratch_dir(name);
   const std::map<int, std::pair<std::string, std::string>> spoil = {
       {17, {"header", "yaw_furlong"}}, {111, {"header", "yaw_furlong"}}, {42, {"nan", "nan"}},
       {333, {"nan", "nan"}},           {250, {"rocket", "no rocket"}},  {499, {"rocket", "no rocket"}}};
-  for (int i = 0; i < count; ++i) {
+  for (int i = 0; i < static_cast<int>(count); ++i) {
     const fs::path p = a.dir / fmt::format("{}", 2015 + i % 5) / fmt::format("flight-{:04}.csv", i);
     const auto s = broken ? spoil.find(i) : spoil.end();
     if (s == spoil.end()) {
@@ -117,13 +117,16 @@ Archive make_archive(const std::string& name, int count, bool broken) {
   return a;
 }
 
+/// The archive that is killed midway: big enough that 50 results come long before the end.
+constexpr std::size_t kBig = 1200;
+
 const Archive& archive500() {
   static const Archive a = make_archive("batch-archive-500", 500, true);
   return a;
 }
 
-const Archive& archive2000() {
-  static const Archive a = make_archive("batch-archive-2000", 2000, false);
+const Archive& archive_big() {
+  static const Archive a = make_archive("batch-archive-big", kBig, false);
   return a;
 }
 
@@ -190,12 +193,12 @@ const fs::path& reference500() {
   return out;
 }
 
-/// An uninterrupted run of the 2000 archive, made once.
-const fs::path& reference2000() {
+/// An uninterrupted run of the big archive, made once.
+const fs::path& reference_big() {
   static const fs::path out = [] {
-    const fs::path o = scratch_dir("batch-out-ref2000");
-    const lever::BatchStats s = run_in_process(options(archive2000().dir, o, 2));
-    REQUIRE(s.total == 2000);
+    const fs::path o = scratch_dir("batch-out-ref-big");
+    const lever::BatchStats s = run_in_process(options(archive_big().dir, o, 2));
+    REQUIRE(s.total == kBig);
     REQUIRE(s.failed == 0);
     return o;
   }();
@@ -237,6 +240,18 @@ pid_t spawn_lever_fit(const std::vector<std::string>& args, const fs::path& dir)
   return pid;
 }
 
+/// Complete result lines of a journal (each is followed by a '#' line with its summary row).
+std::size_t journal_results(const std::string& text) {
+  std::size_t n = 0, pos = 0;
+  while (pos < text.size()) {
+    const auto nl = text.find('\n', pos);
+    if (nl == std::string::npos) break;
+    if (text[pos] == '{') ++n;
+    pos = nl + 1;
+  }
+  return n;
+}
+
 /// Wait until the journal of `out` holds at least `lines` results (or the process ended).
 void wait_for_results(pid_t pid, const fs::path& out, std::size_t lines) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
@@ -244,8 +259,7 @@ void wait_for_results(pid_t pid, const fs::path& out, std::size_t lines) {
     std::error_code ec;
     const fs::path j = out / "journal.jsonl";
     if (fs::exists(j, ec)) {
-      const std::string text = slurp(j);
-      if (static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n')) >= lines) return;
+      if (journal_results(slurp(j)) >= lines) return;
     }
     int status = 0;
     REQUIRE(::waitpid(pid, &status, WNOHANG) == 0);  // still running
@@ -363,10 +377,43 @@ TEST_CASE("batch: 500 flights equal their single-flight --json results; broken o
   std::string header;
   std::getline(csv, header);
   CHECK(header == lever::summary_header());
+  std::vector<std::string> names;
+  {
+    std::stringstream hs(header);
+    for (std::string c; std::getline(hs, c, ',');) names.push_back(c);
+  }
+  const auto column = [&](const std::string& name) {
+    const auto it = std::find(names.begin(), names.end(), name);
+    REQUIRE(it != names.end());
+    return static_cast<std::size_t>(it - names.begin());
+  };
+  const auto fmt_num = [](const json& v) { return v.is_number_float() ? fmt::format("{}", v.get<double>()) : v.dump(); };
   std::size_t rows = 0;
   for (std::string row; std::getline(csv, row); ++rows) {
     REQUIRE(rows < paths.size());
     CHECK(row.rfind(paths[rows] + ",", 0) == 0);
+    const json& l = lines[rows];
+    if (l["status"] != "ok") {
+      CHECK(row.find(",error,") != std::string::npos);
+      continue;
+    }
+    std::vector<std::string> cells;
+    std::stringstream rs(row);
+    for (std::string c; std::getline(rs, c, ',');) cells.push_back(c);
+    if (!row.empty() && row.back() == ',') cells.emplace_back();
+    REQUIRE(cells.size() == names.size());
+    const json& rep = l["report"];
+    CHECK(cells[column("status")] == "ok");
+    CHECK(cells[column("pitch_samples")] == fmt_num(rep["input"]["pitch_samples"]));
+    CHECK(cells[column("theta_n0_mrad")] == fmt_num(rep["estimates"]["theta_n0_mrad"]["value"]));
+    CHECK(cells[column("psi_rate_n0_sigma_mrad_s")] == fmt_num(rep["estimates"]["psi_rate_n0_mrad_s"]["sigma"]));
+    CHECK(cells[column("mallaunch_rate_mrad_s")] == fmt_num(rep["mallaunch"]["rate_mrad_s"]["value"]));
+    CHECK(cells[column("exceeds_goal")] == rep["mallaunch"]["exceeds_goal"].dump());
+    CHECK(cells[column("whiteness_p")] == fmt_num(rep["residuals"]["ljung_box"]["p_value"]));
+    CHECK(cells[column("sigma_basis")] == rep["sigma_basis"].get<std::string>());
+    CHECK(cells[column("warnings")] == std::to_string(rep["warnings"].size()));
+    CHECK(cells[column("effects_found")].empty());
+    CHECK(cells[column("error")].empty());
   }
   CHECK(rows == 500);
 }
@@ -432,8 +479,8 @@ TEST_CASE("batch: --resume after a complete run does no work and changes nothing
 }
 
 TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes them", "[batch]") {
-  const Archive& a = archive2000();
-  const fs::path& ref = reference2000();
+  const Archive& a = archive_big();
+  const fs::path& ref = reference_big();
   const fs::path out = scratch_dir("batch-out-sigterm");
   const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "1"}, out.parent_path());
   wait_for_results(pid, out, 50);
@@ -448,7 +495,7 @@ TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes th
 
   const std::vector<json> partial = read_jsonl(out / "results.jsonl");  // every line parses
   CHECK(partial.size() >= 50);
-  CHECK(partial.size() < 2000);
+  CHECK(partial.size() < kBig);
   CHECK(leftovers(out).empty());  // no journal, no temporary file
   std::ifstream csv(out / "summary.csv");
   std::size_t rows = 0;
@@ -459,13 +506,13 @@ TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes th
   o.resume = true;
   const lever::BatchStats s = run_in_process(o);
   CHECK(s.reused == partial.size());
-  CHECK(s.fitted == 2000 - partial.size());
+  CHECK(s.fitted == kBig - partial.size());
   CHECK(same_files(ref, out));
 }
 
 TEST_CASE("batch: SIGKILL midway never leaves a half file; --resume uses the journal", "[batch]") {
-  const Archive& a = archive2000();
-  const fs::path& ref = reference2000();
+  const Archive& a = archive_big();
+  const fs::path& ref = reference_big();
   const fs::path out = scratch_dir("batch-out-sigkill");
   const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "1"}, out.parent_path());
   wait_for_results(pid, out, 50);
@@ -477,14 +524,14 @@ TEST_CASE("batch: SIGKILL midway never leaves a half file; --resume uses the jou
   CHECK_FALSE(fs::exists(out / "results.jsonl"));
   CHECK_FALSE(fs::exists(out / "summary.csv"));
   const std::string journal = slurp(out / "journal.jsonl");
-  const auto complete = static_cast<std::size_t>(std::count(journal.begin(), journal.end(), '\n'));
+  const std::size_t complete = journal_results(journal);
   CHECK(complete >= 50);
 
   lever::BatchOptions o = options(a.dir, out, 2);
   o.resume = true;
   const lever::BatchStats s = run_in_process(o);
   CHECK(s.reused == complete);
-  CHECK(s.fitted == 2000 - complete);
+  CHECK(s.fitted == kBig - complete);
   CHECK(same_files(ref, out));
   CHECK(leftovers(out).empty());
 }

@@ -36,6 +36,7 @@ bash tools/setup-deps.sh
 step "Release build (build/)"
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DLEVER_WERROR=ON
 cmake --build build
+rm -rf build/test-scratch  # per-process folders of earlier runs
 ctest --test-dir build --output-on-failure -j2
 
 if $quick; then
@@ -46,6 +47,7 @@ step "ASan + UBSan build (build-asan/)"
 cmake -S . -B build-asan -G Ninja -DLEVER_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DLEVER_BUILD_BENCHMARKS=OFF
 cmake --build build-asan
+rm -rf build-asan/test-scratch
 ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-asan --output-on-failure -j2
 

@@ -31,6 +31,7 @@
 #include "lever/detail/odeint.hpp"
 #include "lever/fit.hpp"
 #include "lever/lever_csv.hpp"
+#include "lever/report.hpp"
 #include "lever/rocket.hpp"
 #include "lever/simulate.hpp"
 #include "lever/two_body.hpp"
@@ -116,6 +117,18 @@ void BM_SingleFlightJson(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_SingleFlightJson)->Unit(benchmark::kMicrosecond);
+
+void BM_MisalignmentRateMap(benchmark::State& state) {
+  // A pure function of the rocket that the report evaluates for every flight (mallaunch()).
+  for (auto _ : state) benchmark::DoNotOptimize(lever::misalignment_rate_map(gem8()));
+}
+BENCHMARK(BM_MisalignmentRateMap)->Unit(benchmark::kMicrosecond);
+
+void BM_ModelConstruction(benchmark::State& state) {
+  const lever::Rocket r = lever::rocket_preset("gem8");
+  for (auto _ : state) benchmark::DoNotOptimize(lever::TwoBodyModel(r));
+}
+BENCHMARK(BM_ModelConstruction)->Unit(benchmark::kMicrosecond);
 
 // --- Batch throughput -------------------------------------------------------------------------
 

@@ -25,9 +25,12 @@ inline std::string slurp(const std::filesystem::path& path) {
   return s.str();
 }
 
-/// A fresh scratch folder under the build tree, emptied first.
+/// A fresh scratch folder under the build tree, emptied first. It is private to this process:
+/// ctest runs each test case as its own process, in parallel, and two processes sharing a
+/// folder would overwrite each other's archives midway.
 inline std::filesystem::path scratch_dir(const std::string& name) {
-  const std::filesystem::path dir = std::filesystem::path(LEVER_BINARY_DIR) / "test-scratch" / name;
+  const std::filesystem::path dir =
+      std::filesystem::path(LEVER_BINARY_DIR) / "test-scratch" / std::to_string(::getpid()) / name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
