@@ -33,6 +33,13 @@ target_compile_options(lever_warnings INTERFACE -Wall -Wextra -Wpedantic)
 if(LEVER_WERROR)
   target_compile_options(lever_warnings INTERFACE -Werror)
 endif()
+if(LEVER_SANITIZE OR LEVER_FUZZ)
+  # Eigen stops trusting glibc's 16-byte aligned malloc under __SANITIZE_ADDRESS__ and then
+  # offsets its own allocations; Debian's libceres is built without ASan and frees such
+  # Eigen storage with plain free() (e.g. in Covariance::GetCovarianceBlockInTangentSpace),
+  # which ASan reports as a bad free. Keep Eigen's allocator the same on both sides.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+endif()
 if(LEVER_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)

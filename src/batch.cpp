@@ -484,8 +484,7 @@ std::string error_line(const std::string& text) {
 
 ojson diagnose_json(const BatchFlight& f, const std::string& bytes, const std::string& rocket_arg) {
   const LeverRecord record = parse_lever_csv(bytes, f.path);
-  const Rocket rocket = rocket_arg.empty() ? resolve_rocket(record.rocket_ref, fs::path(f.path).parent_path())
-                                           : resolve_rocket(rocket_arg);
+  const Rocket rocket = rocket_for_record(rocket_arg, record.rocket_ref, f.path);
   const DiagnoseResult d = diagnose(rocket, select_samples(record));
   const ExtendedFit& base = d.steps.front().fit;
   const ExtendedFit& last = d.final_step().fit;

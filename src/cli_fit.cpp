@@ -154,19 +154,7 @@ int run(const FitCommand& cmd, std::ostream& out) {
   ropt.drop_before_eog = cmd.drop_before_eog;
   const LeverRecord record = read_lever_csv(cmd.data_path, ropt);
   std::string rocket_source;
-  Rocket rocket;
-  if (!cmd.rocket.empty()) {
-    rocket_source = cmd.rocket;
-    rocket = resolve_rocket(cmd.rocket);
-  } else if (!record.rocket_ref.empty()) {
-    rocket_source = record.rocket_ref;
-    rocket = resolve_rocket(record.rocket_ref, std::filesystem::path(cmd.data_path).parent_path());
-  } else {
-    throw InputError(cmd.data_path, 0, 0,
-                     fmt::format("no rocket: the file has no '# rocket:' line and --rocket was not given "
-                                 "(presets: {}; or a rocket TOML file)",
-                                 fmt::join(preset_names(), ", ")));
-  }
+  const Rocket rocket = rocket_for_record(cmd.rocket, record.rocket_ref, cmd.data_path, &rocket_source);
   const TwoBodyModel model = build_model(rocket, rocket_source);
   const FitSamples samples = select_samples(record, cmd.t_max_ms);
   int n_free = 0;

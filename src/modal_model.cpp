@@ -3,10 +3,7 @@
 #include "lever/modal_model.hpp"
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
-#include <cstring>
-#include <fstream>
 #include <numbers>
 #include <optional>
 #include <sstream>
@@ -16,6 +13,7 @@
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
+#include "lever/detail/toml_input.hpp"
 #include "lever/detail/odeint.hpp"  // GCC 12 false-positive warning silenced there
 #include "lever/errors.hpp"
 #include "lever/two_body.hpp"
@@ -114,14 +112,7 @@ void validate(const Beam& beam, const std::string& source) {
 }
 
 Beam parse_beam_toml(std::string_view text, const std::string& source) {
-  toml::table root;
-  try {
-    root = toml::parse(text, source);
-  } catch (const toml::parse_error& e) {
-    const auto& begin = e.source().begin;
-    throw InputError(source, static_cast<int>(begin.line), static_cast<int>(begin.column),
-                     fmt::format("invalid TOML: {}", e.description()));
-  }
+  const toml::table root = detail::parse_toml(text, source);
   Beam b;
   const toml::node* name = root.get("name");
   if (name == nullptr || !name->is_string()) throw InputError(source, 0, 0, "missing string key name");
@@ -159,13 +150,7 @@ Beam parse_beam_toml(std::string_view text, const std::string& source) {
 }
 
 Beam load_beam_file(const std::filesystem::path& path) {
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw InputError(path.string(), 0, 0, "cannot read file: is a directory");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path.string(), 0, 0, fmt::format("cannot read file: {}", std::strerror(errno)));
-  std::ostringstream text;
-  text << in.rdbuf();
-  return parse_beam_toml(text.str(), path.string());
+  return parse_beam_toml(detail::read_text_file(path), path.string());
 }
 
 std::string format_beam_toml(const Beam& b, std::string_view comment) {

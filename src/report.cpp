@@ -6,6 +6,7 @@
 #include <iterator>
 #include <map>
 #include <numbers>
+#include <vector>
 
 #include <Eigen/Dense>
 #include <fmt/format.h>
@@ -70,10 +71,28 @@ std::string_view to_string(Method method) {
   return "least-squares";
 }
 
-Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) {
+namespace {
+
+/// Everything the alpha influence functions depend on: the rocket (Eq. 5 geometry, Eq. 6),
+/// the matrices of Eq. (1) (which carry the thrust model) and the window.
+std::vector<double> rate_map_key(const TwoBodyModel& model, double span_s) {
+  const Rocket& r = model.rocket();
+  const LinearMatrices& m = model.matrices();
+  std::vector<double> key;
+  key.reserve(96);
+  for (const RigidBody* b : {&r.body1, &r.body2}) {
+    key.insert(key.end(), {b->mass_kg, b->axial_inertia_kg_m2, b->transverse_inertia_kg_m2, b->r_m, b->l_m, b->radius_m});
+  }
+  key.insert(key.end(), {r.stiffness_N_m_per_rad, r.damping_N_m_s_per_rad, r.thrust_N, r.spin_rate_rad_s, span_s});
+  key.insert(key.end(), m.I.data(), m.I.data() + m.I.size());
+  key.insert(key.end(), m.B.data(), m.B.data() + m.B.size());
+  key.insert(key.end(), m.T_alpha.data(), m.T_alpha.data() + m.T_alpha.size());
+  return key;
+}
+
+Eigen::Matrix2d compute_misalignment_rate_map(const TwoBodyModel& model, double span_s) {
   // Least-squares line through the alpha influence functions on a fine grid: its slope is
   // the drift of the mean axis (the spin-synchronous wobble and the bending average out).
-  span_s = std::max(span_s, 0.05);
   const int n = 401;
   std::vector<double> t(n);
   for (int i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = span_s * i / (n - 1);
@@ -91,6 +110,24 @@ Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) 
     map(1, a) = qr.solve(hy.col(kAlphaY + a))(1);
   }
   return map;
+}
+
+}  // namespace
+
+Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) {
+  span_s = std::max(span_s, 0.05);
+  // A pure function of the rocket that every report needs (401 instants of the influence
+  // functions: four times the cost of a 50-sample fit). A batch refits thousands of flights of
+  // one rocket, so each thread keeps the last map it made; the key compares every input
+  // exactly, so a different rocket or thrust model is never served a stale map.
+  thread_local std::vector<double> last_key;
+  thread_local Eigen::Matrix2d last_map;
+  std::vector<double> key = rate_map_key(model, span_s);
+  if (key != last_key) {
+    last_map = compute_misalignment_rate_map(model, span_s);
+    last_key = std::move(key);
+  }
+  return last_map;
 }
 
 Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov) {

@@ -1,9 +1,6 @@
 // Rocket v1 TOML files (formats.md section 2): loading, validation and the
 // `--print-rocket` table. Derived quantities and presets live in rocket.cpp.
-#include <cerrno>
 #include <cmath>
-#include <cstring>
-#include <fstream>
 #include <map>
 #include <numbers>
 #include <optional>
@@ -16,6 +13,7 @@
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
+#include "lever/detail/toml_input.hpp"
 #include "lever/errors.hpp"
 #include "lever/rocket.hpp"
 
@@ -200,28 +198,10 @@ RigidBody read_body(TomlReader& reader, const std::string& name) {
   return b;
 }
 
-std::string read_file(const std::filesystem::path& path) {
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw InputError(path.string(), 0, 0, "cannot read file: is a directory");
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path.string(), 0, 0, fmt::format("cannot read file: {}", std::strerror(errno)));
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw InputError(path.string(), 0, 0, "cannot read file: read error");
-  return text.str();
-}
-
 }  // namespace
 
 Rocket parse_rocket_toml(std::string_view text, const std::string& source) {
-  toml::table root;
-  try {
-    root = toml::parse(text, source);
-  } catch (const toml::parse_error& e) {
-    const auto& begin = e.source().begin;
-    throw InputError(source, static_cast<int>(begin.line), static_cast<int>(begin.column),
-                     fmt::format("invalid TOML: {}", e.description()));
-  }
+  const toml::table root = detail::parse_toml(text, source);
   // Unknown keys are ignored on purpose: files may carry notes or future fields.
   TomlReader reader(root, source);
   Rocket r;
@@ -243,7 +223,7 @@ Rocket parse_rocket_toml(std::string_view text, const std::string& source) {
 }
 
 Rocket load_rocket_file(const std::filesystem::path& path) {
-  return parse_rocket_toml(read_file(path), path.string());
+  return parse_rocket_toml(detail::read_text_file(path), path.string());
 }
 
 Rocket resolve_rocket(const std::string& name_or_path, const std::filesystem::path& base_dir) {

@@ -6,15 +6,12 @@
 
 #include "lever/effects.hpp"
 #include "lever/nonlinear_sim.hpp"
+#include "support/paper_values.hpp"
 
 using namespace lever;
+using lever::test::paper_gem8_lsq;
 
 namespace {
-Params paper_gem8_lsq() {
-  Params p;
-  p << 0.8722e-3, 0.1947e-3, -0.387, 0.1285, 0.685e-3, 3.214e-3;  // seed paper, GEM 8
-  return p;
-}
 std::vector<double> grid(double t_end_s, double dt_s, double t0 = 0.0) {
   std::vector<double> t;
   for (int i = 0; t0 + i * dt_s <= t_end_s + 1e-12; ++i) t.push_back(t0 + i * dt_s);

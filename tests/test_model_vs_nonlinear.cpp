@@ -10,18 +10,13 @@
 
 #include "lever/nonlinear_sim.hpp"
 #include "lever/two_body.hpp"
+#include "support/paper_values.hpp"
 
 using namespace lever;
+using lever::test::paper_gem8_lsq;
 using Complex = std::complex<double>;
 
 namespace {
-
-Params paper_gem8_lsq() {
-  // Seed paper, "Analysis of Optical Lever Data": GEM 8 least-squares estimates.
-  Params p;
-  p << 0.8722e-3, 0.1947e-3, -0.387, 0.1285, 0.685e-3, 3.214e-3;
-  return p;
-}
 
 std::vector<double> grid(double t_end_s, double dt_s) {
   std::vector<double> t;

@@ -11,6 +11,7 @@
 #include <sstream>
 #include <unistd.h>
 #include <string>
+#include <thread>
 
 #include <Eigen/Dense>
 
@@ -99,6 +100,37 @@ TEST_CASE("the misalignment's mean rate matches the rotating-torque drift", "[re
     if (m.kind == "precession") precession_rad_s = 2.0 * std::numbers::pi * m.inertial_frequency_hz;
   }
   CHECK(std::atan2(A(0, 0), A(0, 1)) == Approx(precession_rad_s * 0.1).epsilon(0.2));
+}
+
+TEST_CASE("the misalignment rate map is remembered per rocket, never served stale", "[report]") {
+  // Each thread remembers its last map (a batch refits many flights of one rocket). A map made
+  // in a fresh thread, where nothing is remembered, is the reference for each model.
+  const TwoBodyModel gem7(rocket_preset("gem7"));
+  const TwoBodyModel couple(gem8().rocket(), ThrustModel::kPureCouple);
+  Rocket stiffer = gem8().rocket();
+  stiffer.stiffness_N_m_per_rad *= 1.5;
+  const TwoBodyModel stiff(stiffer);
+  const auto fresh = [](const TwoBodyModel& m, double span_s) {
+    Eigen::Matrix2d out;
+    std::thread([&] { out = misalignment_rate_map(m, span_s); }).join();
+    return out;
+  };
+  const Eigen::Matrix2d ref8 = fresh(gem8(), 0.2), ref7 = fresh(gem7, 0.2);
+  const Eigen::Matrix2d ref_couple = fresh(couple, 0.2), ref_stiff = fresh(stiff, 0.2);
+  const Eigen::Matrix2d ref8_short = fresh(gem8(), 0.1);
+  // The inputs really differ (otherwise this test could not fail).
+  CHECK((ref8 - ref7).norm() > 1e-3 * ref8.norm());
+  CHECK((ref8 - ref_couple).norm() > 1e-6 * ref8.norm());
+  CHECK((ref8 - ref_stiff).norm() > 1e-6 * ref8.norm());
+  CHECK((ref8 - ref8_short).norm() > 1e-3 * ref8.norm());
+  for (int round = 0; round < 2; ++round) {
+    CHECK(misalignment_rate_map(gem8(), 0.2) == ref8);
+    CHECK(misalignment_rate_map(gem7, 0.2) == ref7);
+    CHECK(misalignment_rate_map(couple, 0.2) == ref_couple);
+    CHECK(misalignment_rate_map(stiff, 0.2) == ref_stiff);
+    CHECK(misalignment_rate_map(gem8(), 0.1) == ref8_short);
+    CHECK(misalignment_rate_map(gem8(), 0.2) == ref8);
+  }
 }
 
 TEST_CASE("JSON report: schema lever-fit/1 with the documented keys", "[report][json]") {

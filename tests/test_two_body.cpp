@@ -15,18 +15,13 @@
 
 #include "lever/errors.hpp"
 #include "lever/two_body.hpp"
+#include "support/paper_values.hpp"
 
 using namespace lever;
+using lever::test::paper_gem8_lsq;
 using Complex = std::complex<double>;
 
 namespace {
-
-Params paper_gem8_lsq() {
-  // Seed paper, "Analysis of Optical Lever Data": GEM 8 least-squares estimates.
-  Params p;
-  p << 0.8722e-3, 0.1947e-3, -0.387, 0.1285, 0.685e-3, 3.214e-3;
-  return p;
-}
 
 Params random_params(std::mt19937& rng) {
   std::uniform_real_distribution<double> angle(-2e-3, 2e-3), rate(-0.5, 0.5), alpha(-5e-3, 5e-3);

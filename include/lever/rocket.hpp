@@ -66,10 +66,10 @@ Rocket parse_rocket_toml(std::string_view text, const std::string& source);
 Rocket resolve_rocket(const std::string& name_or_path,
                       const std::filesystem::path& base_dir = {});
 
-/// Throws InputError(source, 0, 0, "...key...") when a value is not physical:
-/// positive masses and inertias, transverse inertia not below half the axial one
-/// (triangle inequality of a body's principal inertias), d1 > 0, d2 > 0, k > 0, c >= 0,
-/// finite thrust and spin.
+/// Throws InputError(source, 0, 0, "...key...") at the first value that is not physical:
+/// every number finite; positive masses, inertias and radii; transverse inertia not below
+/// half the axial one (triangle inequality of a body's principal inertias); d1 > 0, d2 > 0,
+/// k > 0, c >= 0; a nonzero spin rate (the closed form is for spinning rockets).
 void validate(const Rocket& rocket, const std::string& source);
 
 }  // namespace lever
