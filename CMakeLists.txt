@@ -52,14 +52,51 @@ if(LEVER_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-file(GLOB LEVER_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
-add_library(lever STATIC ${LEVER_SOURCES})
-target_include_directories(lever PUBLIC ${PROJECT_SOURCE_DIR}/include)
-target_link_libraries(lever
-  PUBLIC Eigen3::Eigen Ceres::ceres fmt::fmt nlohmann_json::nlohmann_json
-  PRIVATE lever_warnings tomlplusplus::tomlplusplus Boost::headers TBB::tbb PkgConfig::PLPLOT Threads::Threads
-          CLI11::CLI11)
-target_compile_definitions(lever PRIVATE LEVER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The library in layers (docs/architecture.md). Each folder of src/ is one layer; a layer
+# may include the headers of the layers listed before it, never after.
+set(LEVER_CORE_SOURCES
+  src/common/errors.cpp
+  src/model/rocket.cpp
+  src/model/two_body.cpp
+  src/model/nonlinear_sim.cpp
+  src/model/beam_modes.cpp
+  src/model/modal_model.cpp
+  src/model/effects.cpp
+  src/io/toml_input.cpp
+  src/io/rocket_file.cpp
+  src/io/lever_csv.cpp
+  src/io/atomic_file.cpp
+  src/estimation/fit.cpp
+  src/estimation/graphical.cpp
+  src/estimation/residual_tests.cpp
+  src/estimation/discrepancy.cpp
+  src/report/report.cpp
+  src/report/plot.cpp
+  src/report/plot_diagnose.cpp
+  src/sim/simulate.cpp
+)
+# The front ends: batch driver and the command-line glue (the only users of CLI11 and TBB).
+set(LEVER_APP_SOURCES
+  src/batch/batch.cpp
+  src/batch/progress.cpp
+  src/app/cli_fit.cpp
+  src/app/cli_batch.cpp
+  src/app/cli_diagnose.cpp
+)
+add_library(lever_core STATIC ${LEVER_CORE_SOURCES})
+target_include_directories(lever_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
+target_link_libraries(lever_core
+  PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
+  PRIVATE lever_warnings Ceres::ceres tomlplusplus::tomlplusplus Boost::headers PkgConfig::PLPLOT Threads::Threads)
+set_target_properties(lever_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+add_library(lever_app STATIC ${LEVER_APP_SOURCES})
+target_link_libraries(lever_app
+  PUBLIC lever_core
+  PRIVATE lever_warnings CLI11::CLI11 TBB::tbb PkgConfig::PLPLOT Threads::Threads Boost::headers)
+# Old name kept for the tests and benchmarks that link "everything".
+add_library(lever INTERFACE)
+target_link_libraries(lever INTERFACE lever_app lever_core)
 
 # One executable per user-facing job; each only parses arguments and calls the library.
 file(GLOB LEVER_TOOLS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/*.cpp)
@@ -87,7 +124,13 @@ if(LEVER_BUILD_TESTS)
     get_filename_component(tool_name ${tool_src} NAME_WE)
     add_dependencies(lever_tests ${tool_name})
   endforeach()
-  catch_discover_tests(lever_tests WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  if(LEVER_SANITIZE)
+    # Long statistical matrices are tagged [slow] and run in the Release build only: under
+    # the sanitizers they would take most of CI's time and test nothing new about memory.
+    catch_discover_tests(lever_tests TEST_SPEC "~[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  else()
+    catch_discover_tests(lever_tests WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  endif()
 endif()
 
 if(LEVER_BUILD_BENCHMARKS)
@@ -96,7 +139,7 @@ if(LEVER_BUILD_BENCHMARKS)
   foreach(bench_src ${LEVER_BENCH_SOURCES})
     get_filename_component(bench_name ${bench_src} NAME_WE)
     add_executable(${bench_name} ${bench_src})
-    target_link_libraries(${bench_name} PRIVATE lever lever_warnings benchmark::benchmark)
+    target_link_libraries(${bench_name} PRIVATE lever lever_warnings benchmark::benchmark Ceres::ceres)
     target_compile_definitions(${bench_name} PRIVATE LEVER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       LEVER_BINARY_DIR="${PROJECT_BINARY_DIR}")
   endforeach()

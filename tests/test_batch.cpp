@@ -25,12 +25,12 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
-#include "lever/batch.hpp"
-#include "lever/cli_fit.hpp"
-#include "lever/lever_csv.hpp"
-#include "lever/progress.hpp"
-#include "lever/rocket.hpp"
-#include "lever/simulate.hpp"
+#include "lever/batch/batch.hpp"
+#include "lever/app/cli_fit.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/batch/progress.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/sim/simulate.hpp"
 #include "support/run_command.hpp"
 
 namespace fs = std::filesystem;

@@ -16,7 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "lever/cli_fit.hpp"
+#include "lever/app/cli_fit.hpp"
 
 namespace fs = std::filesystem;
 

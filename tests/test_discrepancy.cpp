@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "lever/discrepancy.hpp"
-#include "lever/simulate.hpp"
+#include "lever/estimation/discrepancy.hpp"
+#include "lever/sim/simulate.hpp"
 
 using namespace lever;
 

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <vector>
 
-#include "lever/effects.hpp"
-#include "lever/nonlinear_sim.hpp"
+#include "lever/model/effects.hpp"
+#include "lever/model/nonlinear_sim.hpp"
 #include "support/paper_values.hpp"
 
 using namespace lever;

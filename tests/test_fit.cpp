@@ -11,10 +11,10 @@
 #include <string>
 
 #include "lever/errors.hpp"
-#include "lever/fit.hpp"
-#include "lever/lever_csv.hpp"
-#include "lever/rocket.hpp"
-#include "lever/two_body.hpp"
+#include "lever/estimation/fit.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/model/two_body.hpp"
 
 using namespace lever;
 

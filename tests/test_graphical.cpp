@@ -8,11 +8,11 @@
 #include <string>
 
 #include "lever/errors.hpp"
-#include "lever/fit.hpp"
-#include "lever/graphical.hpp"
-#include "lever/lever_csv.hpp"
-#include "lever/report.hpp"
-#include "lever/rocket.hpp"
+#include "lever/estimation/fit.hpp"
+#include "lever/estimation/graphical.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/report/report.hpp"
+#include "lever/model/rocket.hpp"
 
 using namespace lever;
 

@@ -8,7 +8,7 @@
 #include <string>
 
 #include "lever/errors.hpp"
-#include "lever/lever_csv.hpp"
+#include "lever/io/lever_csv.hpp"
 
 using Catch::Matchers::Contains;
 using lever::InputError;

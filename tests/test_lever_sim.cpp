@@ -3,7 +3,7 @@
 
 #include <cmath>
 
-#include "lever/lever_csv.hpp"
+#include "lever/io/lever_csv.hpp"
 #include "support/run_command.hpp"
 
 using lever::test::run_tool;

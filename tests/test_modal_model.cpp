@@ -13,11 +13,11 @@
 
 #include <Eigen/Dense>
 
-#include "lever/beam_modes.hpp"
+#include "lever/model/beam_modes.hpp"
 #include "lever/errors.hpp"
-#include "lever/lever_csv.hpp"
-#include "lever/modal_model.hpp"
-#include "lever/two_body.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/modal_model.hpp"
+#include "lever/model/two_body.hpp"
 #include "support/run_command.hpp"
 
 using namespace lever;

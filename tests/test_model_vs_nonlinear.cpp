@@ -8,8 +8,8 @@
 #include <numbers>
 #include <vector>
 
-#include "lever/nonlinear_sim.hpp"
-#include "lever/two_body.hpp"
+#include "lever/model/nonlinear_sim.hpp"
+#include "lever/model/two_body.hpp"
 #include "support/paper_values.hpp"
 
 using namespace lever;

@@ -8,9 +8,9 @@
 #include <catch2/catch.hpp>
 
 #include "lever/errors.hpp"
-#include "lever/lever_csv.hpp"
-#include "lever/nonlinear_sim.hpp"
-#include "lever/rocket.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/nonlinear_sim.hpp"
+#include "lever/model/rocket.hpp"
 
 using lever::NonlinearOptions;
 using lever::NonlinearSample;

@@ -15,12 +15,12 @@
 
 #include <Eigen/Dense>
 
-#include "lever/fit.hpp"
-#include "lever/graphical.hpp"
-#include "lever/lever_csv.hpp"
-#include "lever/plot.hpp"
-#include "lever/report.hpp"
-#include "lever/rocket.hpp"
+#include "lever/estimation/fit.hpp"
+#include "lever/estimation/graphical.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/report/plot.hpp"
+#include "lever/report/report.hpp"
+#include "lever/model/rocket.hpp"
 
 using namespace lever;
 

@@ -6,7 +6,7 @@
 #include <string>
 
 #include "lever/errors.hpp"
-#include "lever/rocket.hpp"
+#include "lever/model/rocket.hpp"
 
 using Catch::Matchers::Contains;
 using Catch::Matchers::StartsWith;

@@ -11,10 +11,10 @@
 
 #include <Eigen/Dense>
 #include <Eigen/Eigenvalues>
-#include "lever/detail/odeint.hpp"
+#include "lever/model/detail/odeint.hpp"
 
 #include "lever/errors.hpp"
-#include "lever/two_body.hpp"
+#include "lever/model/two_body.hpp"
 #include "support/paper_values.hpp"
 
 using namespace lever;

@@ -6,7 +6,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "lever/cli_fit.hpp"
+#include "lever/app/cli_fit.hpp"
 #include "lever/errors.hpp"
 
 namespace {

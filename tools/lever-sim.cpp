@@ -7,9 +7,9 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
-#include "lever/atomic_file.hpp"
+#include "lever/io/atomic_file.hpp"
 #include "lever/errors.hpp"
-#include "lever/simulate.hpp"
+#include "lever/sim/simulate.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{

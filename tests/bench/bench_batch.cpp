@@ -26,15 +26,15 @@
 #include <ceres/ceres.h>
 #include <fmt/format.h>
 
-#include "lever/batch.hpp"
-#include "lever/cli_fit.hpp"
-#include "lever/detail/odeint.hpp"
-#include "lever/fit.hpp"
-#include "lever/lever_csv.hpp"
-#include "lever/report.hpp"
-#include "lever/rocket.hpp"
-#include "lever/simulate.hpp"
-#include "lever/two_body.hpp"
+#include "lever/batch/batch.hpp"
+#include "lever/app/cli_fit.hpp"
+#include "lever/model/detail/odeint.hpp"
+#include "lever/estimation/fit.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/report/report.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/sim/simulate.hpp"
+#include "lever/model/two_body.hpp"
 
 namespace fs = std::filesystem;
 

@@ -3,8 +3,8 @@
 // for a flight with a hidden spin drift (two rounds, with the time-varying integrator).
 #include <benchmark/benchmark.h>
 
-#include "lever/discrepancy.hpp"
-#include "lever/simulate.hpp"
+#include "lever/estimation/discrepancy.hpp"
+#include "lever/sim/simulate.hpp"
 
 namespace {
 lever::FitSamples flight(double spin_accel) {

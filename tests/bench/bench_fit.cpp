@@ -9,11 +9,11 @@
 #include <Eigen/Dense>
 #include <ceres/ceres.h>
 
-#include "lever/fit.hpp"
-#include "lever/graphical.hpp"
-#include "lever/lever_csv.hpp"
-#include "lever/rocket.hpp"
-#include "lever/two_body.hpp"
+#include "lever/estimation/fit.hpp"
+#include "lever/estimation/graphical.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/model/two_body.hpp"
 
 namespace {
 

@@ -8,8 +8,8 @@
 
 #include <vector>
 
-#include "lever/modal_model.hpp"
-#include "lever/two_body.hpp"
+#include "lever/model/modal_model.hpp"
+#include "lever/model/two_body.hpp"
 
 namespace {
 

@@ -8,7 +8,7 @@
 #include <string_view>
 
 #include "lever/errors.hpp"
-#include "lever/lever_csv.hpp"
+#include "lever/io/lever_csv.hpp"
 
 namespace {
 

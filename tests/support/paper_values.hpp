@@ -1,6 +1,6 @@
 #pragma once
 // Values printed in the seed paper that several tests start from.
-#include "lever/two_body.hpp"
+#include "lever/model/two_body.hpp"
 
 namespace lever::test {
 

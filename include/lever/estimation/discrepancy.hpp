@@ -1,0 +1,112 @@
+#pragma once
+// The discrepancy workflow (issue 4): fit the base two-body model, locate where model and
+// data disagree, name the missing physical effect from the catalog of effects.hpp by
+// nested-model tests and BIC in a forward selection, add it, and show the gap shrink.
+// Statistics and physics: docs/diagnose.md.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "lever/model/effects.hpp"
+#include "lever/estimation/fit.hpp"
+#include "lever/estimation/residual_tests.hpp"
+#include "lever/model/rocket.hpp"
+
+namespace lever {
+
+struct DiagnoseOptions {
+  std::vector<Effect> candidates;  ///< empty: the whole catalog
+  double significance = 0.01;      ///< level of each step's test, shared by its candidates
+  int max_effects = 3;
+};
+
+/// A least-squares fit of an extended model (unweighted, in mrad).
+struct ExtendedFit {
+  std::vector<Effect> effects;
+  std::vector<ExtendedParamInfo> params;
+  Eigen::VectorXd theta;       ///< estimates, fit units (effects.hpp)
+  Eigen::VectorXd sigma;       ///< 1-sigma from the Jacobian, scaled by the residual variance
+  Eigen::MatrixXd covariance;
+  int n = 0;                   ///< samples
+  int p = 0;                   ///< parameters
+  double rss = 0.0;            ///< sum of squared residuals, mrad^2
+  double noise_mrad = 0.0;     ///< sqrt(rss / (n - p))
+  double pitch_rms_mrad = 0.0, yaw_rms_mrad = 0.0, max_abs_residual_mrad = 0.0;
+  double bic = 0.0;
+  double whiteness_p = 1.0;    ///< Ljung-Box over both channels
+  std::vector<double> pitch_residual_mrad, yaw_residual_mrad;  ///< data - model
+  std::vector<double> pitch_model_mrad, yaw_model_mrad;
+
+  /// Value and sigma of a named parameter (NaN when absent).
+  double value(const std::string& name) const;
+  double sigma_of(const std::string& name) const;
+};
+
+/// Fit the extended model, starting from `start` (fit units). Nonlinear parameters whose
+/// effect is new (value still neutral in start) are first located on a grid (docs §G).
+ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, const Eigen::VectorXd& start);
+
+/// Where and how the residuals of a fit disagree with white noise.
+struct ResidualDiagnostics {
+  struct Window {
+    std::string channel;  ///< "pitch" or "yaw"
+    double t_start_ms = 0.0, t_end_ms = 0.0;
+    int samples = 0;
+    double max_abs_mrad = 0.0;
+  };
+  struct Line {
+    std::string channel;
+    double frequency_hz = 0.0;
+    double power = 0.0;
+    double false_alarm = 1.0;
+    std::string relation;  ///< the nearest model frequency combination, e.g. "bending (ground)"
+  };
+  double noise_mrad = 0.0;                 ///< the sigma the windows are measured in
+  std::vector<Window> windows;             ///< runs of |residual| > 3 sigma
+  residual_tests::TestResult ljung_box;    ///< both channels pooled
+  residual_tests::TestResult runs;         ///< both channels pooled
+  residual_tests::TestResult trend_pitch, trend_yaw;
+  std::vector<Line> lines;                 ///< dominant residual frequencies
+};
+
+/// Residual diagnostics of a fit; `noise_mrad` > 0 overrides the fit's own sigma estimate.
+ResidualDiagnostics diagnose_residuals(const Rocket& rocket, const FitSamples& samples, const ExtendedFit& fit,
+                                       double noise_mrad = 0.0);
+
+struct CandidateTest {
+  Effect effect;
+  double rss = 0.0;
+  double bic = 0.0;
+  double f_statistic = 0.0;
+  double p_value = 1.0;
+  bool significant = false;
+};
+
+struct DiagnoseStep {
+  std::optional<Effect> added;  ///< none for the base model
+  ExtendedFit fit;
+  double f_statistic = 0.0;     ///< against the previous step
+  double p_value = 1.0;
+  std::vector<CandidateTest> candidates;  ///< the tests that chose this step's effect
+};
+
+struct DiagnoseResult {
+  std::vector<DiagnoseStep> steps;          ///< steps[0] is the base model
+  std::vector<std::string> effects_found;   ///< names, in the order added
+  ResidualDiagnostics base_diagnostics, final_diagnostics;
+  std::vector<CandidateTest> rejected;      ///< the last round's candidates (none significant)
+  double c_factor = 0.0;
+  /// Mallaunch under the final model: vibration-induced C (dTheta_n0, dPsi_n0), plus a
+  /// launcher rate when that effect was found ("other" sources, seed paper).
+  Eigen::Vector2d vibration_rate_mrad_s = Eigen::Vector2d::Zero();
+  Eigen::Vector2d other_rate_mrad_s = Eigen::Vector2d::Zero();
+  double vibration_rate_sigma_mrad_s = 0.0;
+  const DiagnoseStep& final_step() const { return steps.back(); }
+};
+
+DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const DiagnoseOptions& options = {});
+
+}  // namespace lever

@@ -1,0 +1,132 @@
+#pragma once
+// The catalog of physical effects that the base two-body fit leaves out, each a model
+// extension with its own parameters (issue 4; physics and signatures in docs/diagnose.md).
+//
+// An extended model predicts the nose angles from a parameter vector
+//   theta = [ linear parameters | nonlinear parameters ]
+// The prediction is linear in the first block for fixed values of the second:
+//   nose = G(nonlinear) * linear,
+// where G holds influence functions: of the six base parameters and of the linear effects
+// (sensor bias, launcher rate, dynamic imbalance). The nonlinear parameters (spin
+// acceleration, stiffness and damping factors, aerodynamic coefficient, EOG time offset)
+// change G itself. Effects whose dynamics are time-varying (spin drift, aero moment) are
+// integrated numerically (fixed-step RK4 on the linear time-varying Eq. (1)); all others use
+// the closed form.
+//
+// Units of theta ("fit units"): angles and misalignments mrad, rates mrad/s, then each
+// effect's own unit (EffectParam::unit). Predictions are in mrad.
+
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "lever/model/rocket.hpp"
+#include "lever/model/two_body.hpp"
+
+namespace lever {
+
+enum class Effect : int {
+  kSensorBias = 0,
+  kSpinRateDrift,
+  kJointStiffness,
+  kJointDamping,
+  kLauncherRate,
+  kDynamicImbalance,
+  kAeroMoment,
+  kEogTimeOffset,
+};
+inline constexpr int kNumEffects = 8;
+
+struct EffectParam {
+  std::string name;  ///< e.g. "bias_pitch_mrad"
+  std::string unit;
+  double neutral;    ///< value at which the effect is absent
+  double fd_step;    ///< finite-difference step (nonlinear parameters only)
+  bool linear;       ///< enters the prediction linearly
+};
+
+struct EffectInfo {
+  Effect effect;
+  std::string name;     ///< the issue's name, e.g. "sensor_bias"
+  std::string summary;  ///< one line for reports
+  std::vector<EffectParam> params;
+};
+
+/// All effects, in the order of the Effect enum.
+const std::vector<EffectInfo>& effect_catalog();
+const EffectInfo& effect_info(Effect effect);
+std::optional<Effect> effect_from_name(std::string_view name);
+
+/// One parameter of an extended model, for reports.
+struct ExtendedParamInfo {
+  std::string name;
+  std::string unit;
+  int effect = -1;  ///< index of the Effect, or -1 for the six base parameters
+  bool linear = true;
+  double neutral = 0.0;
+  double fd_step = 0.0;
+};
+
+class ExtendedModel {
+ public:
+  /// Effects are kept in catalog order whatever the order given; duplicates are dropped.
+  ExtendedModel(const Rocket& rocket, std::vector<Effect> effects);
+
+  const Rocket& rocket() const { return rocket_; }
+  const std::vector<Effect>& effects() const { return effects_; }
+  bool time_varying() const { return time_varying_; }
+
+  int num_params() const { return static_cast<int>(params_.size()); }
+  int num_linear() const { return num_linear_; }
+  int num_nonlinear() const { return num_params() - num_linear_; }
+  const std::vector<ExtendedParamInfo>& params() const { return params_; }
+  /// Index in theta of a named parameter, or -1.
+  int index_of(std::string_view name) const;
+
+  /// theta for the base parameters p (SI) with every effect at its neutral value.
+  Eigen::VectorXd neutral_theta(const Params& base_si) const;
+
+  /// The design matrices G for the nonlinear parameters nl (size num_nonlinear()): rows are
+  /// the sample times (seconds after the file's t_eog), columns the linear parameters.
+  void design(const Eigen::VectorXd& nl, std::span<const double> pitch_t_s, std::span<const double> yaw_t_s,
+              Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const;
+
+  /// Nose angles in mrad for theta.
+  void predict(const Eigen::VectorXd& theta, std::span<const double> pitch_t_s,
+               std::span<const double> yaw_t_s, Eigen::VectorXd& pitch_mrad, Eigen::VectorXd& yaw_mrad) const;
+
+ private:
+  struct NonlinearValues {
+    double spin_accel_rad_s2 = 0.0;
+    double stiffness_factor = 1.0;
+    double damping_factor = 1.0;
+    double aero_k = 0.0;
+    double eog_offset_ms = 0.0;
+  };
+  NonlinearValues unpack(const Eigen::VectorXd& nl) const;
+  // Linear inputs of Eq. (1) for the model-state columns (base, launcher rate, imbalance),
+  // for a rocket with the given joint; bias columns are added separately.
+  std::vector<LinearInput> state_inputs(const Rocket& rocket, double spin_rad_s) const;
+  void design_closed_form(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                          Eigen::MatrixXd& yaw) const;
+  void design_time_varying(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                           Eigen::MatrixXd& yaw) const;
+
+  Rocket rocket_;
+  std::vector<Effect> effects_;
+  std::vector<ExtendedParamInfo> params_;
+  int num_linear_ = 0;
+  int num_state_columns_ = 0;  // base 6 + launcher 2 + imbalance 2 (those active)
+  bool has_bias_ = false, has_launcher_ = false, has_imbalance_ = false;
+  bool time_varying_ = false;
+};
+
+/// Integration step of the time-varying path, s (RK4; 0.05 ms keeps its error near 1e-7
+/// of the response for the GEM rockets' 120 Hz body-frame bending).
+inline constexpr double kTimeVaryingStep_s = 0.05e-3;
+
+}  // namespace lever

@@ -1,0 +1,56 @@
+#pragma once
+// Synthetic optical-lever flights: the library side of `lever-sim`. A flight is the nose
+// pitch and yaw of the closed-form two-body model or of the nonlinear simulation, sampled
+// on a regular grid after EOG, with optional Gaussian noise, as a lever-csv v1 record.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/model/two_body.hpp"
+
+namespace lever {
+
+enum class SimModel { kClosedForm, kNonlinear, kModal };
+
+/// Physics put into the truth without marking it in the file (issue 4; docs/diagnose.md).
+/// Every default is neutral. The nonlinear model puts each into its own equations; the
+/// closed-form model uses the extended linear model of effects.hpp.
+struct HiddenEffects {
+  Eigen::Vector2d sensor_bias_mrad = Eigen::Vector2d::Zero();  ///< added to pitch, yaw samples
+  double spin_accel_rad_s2 = 0.0;   ///< dOmega1/dt from a spin torque T_A = I_A a (Eq. 2)
+  double stiffness_factor = 1.0;    ///< true k = factor x rocket file's k
+  double damping_factor = 1.0;      ///< true c = factor x rocket file's c
+  Eigen::Vector2d launcher_rate_mrad_s = Eigen::Vector2d::Zero();  ///< extra rigid rate at EOG (Y, Z)
+  double imbalance_rad = 0.0;       ///< tilt of body 2's principal axes
+  double imbalance_phase_rad = 0.0; ///< direction of that tilt in body-2 axes (0: about y2)
+  double aero_k = 0.0;              ///< static aero moment K t^2 x angle of attack, N m/(rad s^2)
+  double eog_offset_ms = 0.0;       ///< the true EOG happened this long before the file's t = 0
+  bool any() const;
+};
+
+struct SimRequest {
+  Rocket rocket;
+  std::string rocket_ref;  ///< written to `# rocket:` (preset name or path)
+  std::string flight = "simulated";
+  Params truth = Params::Zero();  ///< SI: rad, rad/s
+  double t_end_ms = 250.0;
+  double dt_ms = 1.0;
+  SimModel model = SimModel::kClosedForm;
+  double noise_mrad = 0.0;  ///< standard deviation of independent Gaussian noise per sample
+  std::uint64_t seed = 1;
+  HiddenEffects hidden;
+  // Modal model only (SimModel::kModal, modal_model.hpp): the EOG state is not given but
+  // computed from the guidance phase, so truth must have zero nose angles and rates.
+  double guidance_ms = 69.7;        ///< time on the launcher before EOG
+  double mode1_amplitude_mm = 0.0;  ///< first guidance mode, vertical plane, at the start
+  std::string beam_file;            ///< beam v1 TOML; empty: equivalent_beam(rocket)
+};
+
+/// Simulate the flight. Throws ModelError for a request that makes no sense
+/// (non-positive dt, t_end < 0, negative noise, more than 10 million samples).
+LeverRecord simulate_flight(const SimRequest& request);
+
+}  // namespace lever

@@ -1,0 +1,125 @@
+// `lever-fit batch` and `lever-fit merge`: argument parsing (CLI11) for batch.hpp.
+#include <exception>
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <ostream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "lever/batch/batch.hpp"
+#include "lever/app/cli_fit.hpp"
+#include "lever/errors.hpp"
+
+namespace lever {
+
+namespace {
+
+constexpr const char* kExitText =
+    "Exit status: 0 every flight fitted; 5 the run completed and at least one flight failed (each is\n"
+    "recorded in results.jsonl and summary.csv with its one-line error); 2 bad invocation or the output\n"
+    "folder cannot be written; 3 bad manifest; 128+N stopped by signal N (130 SIGINT, 143 SIGTERM): the\n"
+    "outputs hold the flights done so far, finish with --resume. Details: docs/batch.md.";
+
+/// Parse with CLI11: nullopt to go on, else the exit status (help printed, or a usage error).
+std::optional<int> parse(CLI::App& app, int argc, char** argv, std::ostream& out, std::ostream& err) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) {
+      out << app.help();
+      return kExitOk;
+    }
+    print_error(err, fmt::format("{} (see {} --help)", e.what(), app.get_name()));
+    return kExitUsage;
+  }
+  return std::nullopt;
+}
+
+int guarded(std::ostream& err, const std::function<int()>& body) {
+  try {
+    return body();
+  } catch (const InputError& e) {
+    print_error(err, e.what());
+    return kExitInput;
+  } catch (const std::invalid_argument& e) {
+    print_error(err, e.what());
+    return kExitUsage;
+  } catch (const std::exception& e) {
+    print_error(err, e.what());
+    return kExitUsage;
+  }
+}
+
+}  // namespace
+
+int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& err) {
+  CLI::App app{
+      "lever-fit batch: fit every flight of an archive in parallel (and diagnose it with --diagnose), with\n"
+      "results sorted by path in OUTDIR/results.jsonl (one JSON object per flight; a good flight's \"report\" is\n"
+      "its `lever-fit FILE --json` object) and OUTDIR/summary.csv (one row per flight).",
+      "lever-fit batch"};
+  app.footer(kExitText);
+  app.get_formatter()->column_width(30);
+  BatchOptions o;
+  std::string outdir, shard, plot, progress = "auto";
+  app.add_option("INPUT", o.inputs,
+                 "folders (searched recursively for *.csv), manifest CSVs (header path,rocket[,flight]; paths relative "
+                 "to the manifest) or single flight files")
+      ->required();
+  app.add_option("-o,--output", outdir, "output folder (created): results.jsonl, summary.csv")->required();
+  app.add_option("-j,--jobs", o.jobs, "worker threads (default: all cores)")->check(CLI::NonNegativeNumber);
+  app.add_flag("--diagnose", o.diagnose, "also run the model-discrepancy workflow on each fitted flight (effects found)");
+  app.add_flag("--resume", o.resume,
+               "keep the results already in OUTDIR whose input content and settings are unchanged (failed ones too, "
+               "unless --retry-failed); fit the rest");
+  app.add_flag("--retry-failed", o.retry_failed, "with --resume: fit again the flights whose result is an error");
+  app.add_option("--shard", shard,
+                 "I/N: take the I-th of N stable shares of the flights (by a hash of the relative path), 1 <= I <= N");
+  app.add_option("--rocket", o.rocket,
+                 "rocket for every flight: preset (gem7, gem8) or rocket v1 TOML file; default: the manifest's rocket "
+                 "column, else each CSV's '# rocket:' line");
+  app.add_option("--summary-plot", plot,
+                 "draw the distribution of mallaunch rates against the 10 mrad/s goal to FILE.png or FILE.svg");
+  app.add_option("--progress", progress, "auto (a bar on a terminal, else plain lines), bar, lines or none")
+      ->check(CLI::IsMember({"auto", "bar", "lines", "none"}));
+  app.add_option("--progress-interval", o.progress_interval_s, "seconds between plain progress lines (default 10)")
+      ->check(CLI::PositiveNumber);
+  if (const auto status = parse(app, argc, argv, out, err)) return *status;
+  return guarded(err, [&] {
+    o.outdir = outdir;
+    o.summary_plot = plot;
+    if (!shard.empty()) o.shard = parse_shard(shard);
+    o.progress = progress == "bar"    ? ProgressMode::kBar
+                 : progress == "lines" ? ProgressMode::kLines
+                 : progress == "none"  ? ProgressMode::kNone
+                                       : ProgressMode::kAuto;
+    return run_batch(o, err).exit_status();
+  });
+}
+
+int run_merge_command(int argc, char** argv, std::ostream& out, std::ostream& err) {
+  CLI::App app{
+      "lever-fit merge: join the outputs of batch runs (shards) into one results.jsonl and summary.csv,\n"
+      "sorted by path: the same files one unsharded run writes.",
+      "lever-fit merge"};
+  app.footer(
+      "Exit status: 0 every merged flight ok; 5 at least one merged flight failed; 2 bad invocation, an\n"
+      "unreadable OUTDIR, or one path with different results in two OUTDIRs.");
+  std::vector<std::string> dirs;
+  std::string outdir, plot;
+  app.add_option("OUTDIR", dirs, "output folders of `lever-fit batch` runs")->required();
+  app.add_option("-o,--output", outdir, "output folder (created)")->required();
+  app.add_option("--summary-plot", plot, "histogram of mallaunch rates to FILE.png or FILE.svg");
+  if (const auto status = parse(app, argc, argv, out, err)) return *status;
+  return guarded(err, [&] {
+    std::vector<std::filesystem::path> paths(dirs.begin(), dirs.end());
+    return run_merge(paths, outdir, plot, err).exit_status();
+  });
+}
+
+}  // namespace lever

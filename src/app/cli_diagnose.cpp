@@ -1,0 +1,281 @@
+// `lever-fit diagnose`: argument handling, report and JSON of the discrepancy workflow.
+#include "lever/app/cli_diagnose.hpp"
+
+#include <cmath>
+#include <ostream>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "lever/app/cli_fit.hpp"
+#include "lever/errors.hpp"
+#include "lever/io/lever_csv.hpp"
+
+namespace lever {
+
+namespace {
+
+std::string step_name(const DiagnoseStep& step) {
+  return step.added ? "+ " + effect_info(*step.added).name : "base two-body model";
+}
+
+std::string effect_params(const DiagnoseStep& step) {
+  if (!step.added) return "-";
+  std::string s;
+  const ExtendedFit& f = step.fit;
+  for (std::size_t i = 0; i < f.params.size(); ++i) {
+    if (f.params[i].effect != static_cast<int>(*step.added)) continue;
+    if (!s.empty()) s += ", ";
+    s += fmt::format("{} = {:.4g} +- {:.2g} {}", f.params[i].name, f.theta(static_cast<Eigen::Index>(i)),
+                     f.sigma(static_cast<Eigen::Index>(i)), f.params[i].unit);
+  }
+  return s;
+}
+
+void diagnostics_block(std::string& out, const char* title, const ResidualDiagnostics& d) {
+  out += fmt::format("{}\n", title);
+  out += fmt::format("  noise (residual sigma) {:.4f} mrad; ", d.noise_mrad);
+  if (d.windows.empty()) {
+    out += "no sample beyond 3 sigma\n";
+  } else {
+    out += fmt::format("{} window(s) beyond 3 sigma:\n", d.windows.size());
+    for (const auto& w : d.windows)
+      out += fmt::format("    {:<5} {:7.2f} .. {:7.2f} ms  {:3d} samples  max |r| {:.3f} mrad\n", w.channel,
+                         w.t_start_ms, w.t_end_ms, w.samples, w.max_abs_mrad);
+  }
+  out += fmt::format("  whiteness: Ljung-Box Q = {:.1f} on {:.0f} lags, p = {:.3g} ({}); runs test p = {:.3g}\n",
+                     d.ljung_box.statistic, d.ljung_box.dof, d.ljung_box.p_value,
+                     d.ljung_box.p_value < 0.01 ? "NOT white" : "white", d.runs.p_value);
+  out += fmt::format("  trend: pitch slope p = {:.3g}, yaw slope p = {:.3g}\n", d.trend_pitch.p_value,
+                     d.trend_yaw.p_value);
+  for (const auto& l : d.lines)
+    out += fmt::format("  line: {:<5} {:7.2f} Hz  power {:5.1f}  false-alarm {:.2g}  ~ {}\n", l.channel,
+                       l.frequency_hz, l.power, l.false_alarm, l.relation);
+}
+
+}  // namespace
+
+std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_path, const std::string& rocket_name,
+                             double significance) {
+  const ExtendedFit& base = r.steps.front().fit;
+  std::string out = fmt::format("lever-fit diagnose: {} (rocket {}, {} samples)\n\n", data_path, rocket_name, base.n);
+  diagnostics_block(out, "Where the base model and the data disagree", r.base_diagnostics);
+
+  out += fmt::format("\nForward selection (each round: F-test at {} / candidates, and a lower BIC)\n", significance);
+  auto candidates_table = [&](const std::vector<CandidateTest>& tests, const std::string& title) {
+    if (tests.empty()) return;
+    out += fmt::format("  {}\n", title);
+    out += fmt::format("    {:<18} {:>11} {:>9} {:>10} {:>10}  {}\n", "candidate", "RSS mrad^2", "F", "p", "BIC",
+                       "");
+    for (const auto& t : tests)
+      out += fmt::format("    {:<18} {:>11.4f} {:>9.2f} {:>10.3g} {:>10.1f}  {}\n", effect_info(t.effect).name, t.rss,
+                         t.f_statistic, t.p_value, t.bic, t.significant ? "significant" : "");
+  };
+  for (std::size_t i = 1; i < r.steps.size(); ++i)
+    candidates_table(r.steps[i].candidates, fmt::format("round {}: added {}", i, effect_info(*r.steps[i].added).name));
+  candidates_table(r.rejected, fmt::format("round {}: nothing significant, search stops", r.steps.size()));
+
+  out += "\nThe gap, step by step\n";
+  out += fmt::format("  {:<4} {:<26} {:>10} {:>10} {:>9} {:>9} {:>9}  {}\n", "step", "model", "pitch rms", "yaw rms",
+                     "max |r|", "white p", "BIC", "added parameters (1 sigma)");
+  for (std::size_t i = 0; i < r.steps.size(); ++i) {
+    const ExtendedFit& f = r.steps[i].fit;
+    out += fmt::format("  {:<4} {:<26} {:>10.4f} {:>10.4f} {:>9.4f} {:>9.3g} {:>9.1f}  {}\n", i, step_name(r.steps[i]),
+                       f.pitch_rms_mrad, f.yaw_rms_mrad, f.max_abs_residual_mrad, f.whiteness_p, f.bic,
+                       effect_params(r.steps[i]));
+  }
+  out += "  (rms and max |r| in mrad)\n\n";
+  if (r.effects_found.empty()) {
+    out += fmt::format("Verdict: no missing effect: the base model explains the data to the noise ({:.4f} mrad).\n",
+                       r.final_step().fit.noise_mrad);
+  } else {
+    std::string names;
+    for (const auto& n : r.effects_found) {
+      if (!names.empty()) names += ", ";
+      names += n;
+    }
+    out += fmt::format("Verdict: missing effect{}: {}\n", r.effects_found.size() > 1 ? "s" : "", names);
+    diagnostics_block(out, "\nResiduals under the final model", r.final_diagnostics);
+  }
+
+  const ExtendedFit& last = r.final_step().fit;
+  out += "\nEOG estimates under the final model\n";
+  for (int j = 0; j < kNumParams; ++j)
+    out += fmt::format("  {:<22} {:>10.4f} +- {:<8.3g} {}\n", last.params[static_cast<std::size_t>(j)].name,
+                       last.theta(j), last.sigma(j), last.params[static_cast<std::size_t>(j)].unit);
+  const double vib = r.vibration_rate_mrad_s.norm();
+  out += fmt::format("\nMallaunch under the final model (C = {:.4f})\n", r.c_factor);
+  out += fmt::format("  vibration-induced omega' = C (dTheta_n0, dPsi_n0) = ({:.2f}, {:.2f}) mrad/s, |omega'| = {:.2f} "
+                     "+- {:.2f} mrad/s\n",
+                     r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y(), vib, r.vibration_rate_sigma_mrad_s);
+  if (r.other_rate_mrad_s.squaredNorm() > 0) {
+    const Eigen::Vector2d total = r.vibration_rate_mrad_s + r.other_rate_mrad_s;
+    out += fmt::format("  other sources (launcher rate) ({:.2f}, {:.2f}) mrad/s; total |omega| = {:.2f} mrad/s\n",
+                       r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y(), total.norm());
+  }
+  out += fmt::format("  goal < 10 mrad/s: {}\n", vib < 10.0 ? "met" : "NOT met");
+  return out;
+}
+
+nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string& data_path,
+                                      const std::string& rocket_name, double significance) {
+  using json = nlohmann::ordered_json;
+  auto diag = [](const ResidualDiagnostics& d) {
+    json j;
+    j["noise_mrad"] = d.noise_mrad;
+    j["windows"] = json::array();
+    for (const auto& w : d.windows)
+      j["windows"].push_back({{"channel", w.channel}, {"t_start_ms", w.t_start_ms}, {"t_end_ms", w.t_end_ms},
+                              {"samples", w.samples}, {"max_abs_mrad", w.max_abs_mrad}});
+    j["ljung_box"] = {{"q", d.ljung_box.statistic}, {"lags", d.ljung_box.dof}, {"p", d.ljung_box.p_value}};
+    j["runs_test_p"] = d.runs.p_value;
+    j["trend_p"] = {{"pitch", d.trend_pitch.p_value}, {"yaw", d.trend_yaw.p_value}};
+    j["lines"] = json::array();
+    for (const auto& l : d.lines)
+      j["lines"].push_back({{"channel", l.channel}, {"frequency_hz", l.frequency_hz}, {"power", l.power},
+                            {"false_alarm", l.false_alarm}, {"relation", l.relation}});
+    return j;
+  };
+  json j;
+  j["schema"] = "lever-fit-diagnose/1";
+  j["input"] = data_path;
+  j["rocket"] = rocket_name;
+  j["significance"] = significance;
+  j["effects_found"] = r.effects_found;
+  j["base_diagnostics"] = diag(r.base_diagnostics);
+  j["steps"] = json::array();
+  for (const DiagnoseStep& s : r.steps) {
+    json step;
+    step["model"] = s.added ? effect_info(*s.added).name : "base";
+    step["f_statistic"] = s.f_statistic;
+    step["p_value"] = s.p_value;
+    json params = json::object();
+    for (std::size_t i = 0; i < s.fit.params.size(); ++i)
+      params[s.fit.params[i].name] = {{"value", s.fit.theta(static_cast<Eigen::Index>(i))},
+                                      {"sigma", s.fit.sigma(static_cast<Eigen::Index>(i))},
+                                      {"unit", s.fit.params[i].unit}};
+    step["parameters"] = params;
+    step["residuals"] = {{"pitch_rms_mrad", s.fit.pitch_rms_mrad},
+                         {"yaw_rms_mrad", s.fit.yaw_rms_mrad},
+                         {"max_abs_mrad", s.fit.max_abs_residual_mrad},
+                         {"whiteness_p", s.fit.whiteness_p}};
+    step["bic"] = s.fit.bic;
+    json cands = json::array();
+    for (const auto& c : s.candidates)
+      cands.push_back({{"effect", effect_info(c.effect).name}, {"rss", c.rss}, {"f", c.f_statistic},
+                       {"p", c.p_value}, {"bic", c.bic}, {"significant", c.significant}});
+    step["candidates"] = cands;
+    j["steps"].push_back(step);
+  }
+  j["final_diagnostics"] = diag(r.final_diagnostics);
+  j["mallaunch"] = {{"c_factor", r.c_factor},
+                    {"rate_mrad_s", {{"value", r.vibration_rate_mrad_s.norm()}, {"sigma", r.vibration_rate_sigma_mrad_s}}},
+                    {"components_mrad_s", {r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y()}},
+                    {"other_rate_mrad_s", {r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y()}},
+                    {"goal_mrad_s", 10.0}};
+  return j;
+}
+
+int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream& err) {
+  CLI::App app{"lever-fit diagnose: fit the base two-body model, locate where model and data disagree, name the\n"
+               "missing physical effect from the catalog, add it and show the gap shrink (docs/diagnose.md).",
+               "lever-fit diagnose"};
+  std::string data_path, rocket_flag, plot_path, effects_text;
+  bool json = false, drop_before_eog = false;
+  double significance = 0.01;
+  int max_effects = 3;
+  app.add_option("data", data_path, "optical-lever samples, lever-csv v1")->required();
+  app.add_option("--rocket", rocket_flag, "rocket preset (gem7, gem8) or rocket TOML; default: the CSV's '# rocket:'");
+  app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/1)");
+  app.add_option("--plot", plot_path, "before/after figure: FILE.png or FILE.svg");
+  std::string catalog;
+  for (const EffectInfo& e : effect_catalog()) {
+    if (!catalog.empty()) catalog += ',';
+    catalog += e.name;
+  }
+  app.add_option("--effects", effects_text, "candidate effects, comma-separated (default all: " + catalog + ")");
+  app.add_option("--significance", significance, "test level of each selection round (0 < level < 1)")
+      ->capture_default_str();
+  app.add_option("--max-effects", max_effects, "at most this many effects are added")->capture_default_str();
+  app.add_flag("--drop-before-eog", drop_before_eog, "drop samples before t_eog instead of rejecting the file");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    out << app.help();
+    return kExitOk;
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) {
+      out << app.help();
+      return kExitOk;
+    }
+    print_error(err, std::string(e.what()) + " (see lever-fit diagnose --help)");
+    return kExitUsage;
+  }
+
+  DiagnoseOptions options;
+  if (!(significance > 0.0 && significance < 1.0)) {
+    print_error(err, fmt::format("--significance must be between 0 and 1 (got {})", significance));
+    return kExitUsage;
+  }
+  if (max_effects < 0 || max_effects > kNumEffects) {
+    print_error(err, fmt::format("--max-effects must be 0..{} (got {})", kNumEffects, max_effects));
+    return kExitUsage;
+  }
+  options.significance = significance;
+  options.max_effects = max_effects;
+  if (!effects_text.empty()) {
+    std::stringstream ss(effects_text);
+    std::string name;
+    while (std::getline(ss, name, ',')) {
+      const auto e = effect_from_name(name);
+      if (!e) {
+        print_error(err, fmt::format("--effects: unknown effect '{}' (known: {})", name, catalog));
+        return kExitUsage;
+      }
+      options.candidates.push_back(*e);
+    }
+  }
+  if (!plot_path.empty()) {
+    const std::string ext = std::filesystem::path(plot_path).extension().string();
+    if (ext != ".png" && ext != ".svg") {
+      print_error(err, fmt::format("--plot: {}: unsupported format (use a .png or .svg file name)", plot_path));
+      return kExitUsage;
+    }
+  }
+
+  try {
+    ReadOptions ropt;
+    ropt.drop_before_eog = drop_before_eog;
+    const LeverRecord record = read_lever_csv(data_path, ropt);
+    const Rocket rocket = rocket_for_record(rocket_flag, record.rocket_ref, data_path);
+    try {
+      TwoBodyModel check(rocket);
+    } catch (const ModelError& e) {
+      throw InputError(data_path, 0, 0, e.what());
+    }
+    const FitSamples samples = select_samples(record);
+    if (static_cast<int>(samples.size()) <= kNumParams)
+      throw InputError(data_path, 0, 0,
+                       fmt::format("{} samples cannot determine the {} parameters of the base model",
+                                   samples.size(), kNumParams));
+    const DiagnoseResult result = diagnose(rocket, samples, options);
+    const std::string text = json ? diagnosis_json(result, data_path, rocket.name, significance).dump(2) + "\n"
+                                  : format_diagnosis(result, data_path, rocket.name, significance);
+    if (!plot_path.empty()) write_diagnosis_plot(plot_path, rocket, samples, result);
+    out << text;
+    out.flush();
+    return kExitOk;
+  } catch (const InputError& e) {
+    print_error(err, e.what());
+    return kExitInput;
+  } catch (const FitError& e) {
+    print_error(err, fmt::format("{}: fit failed: {}", data_path, e.what()));
+    return kExitFit;
+  } catch (const std::exception& e) {
+    print_error(err, fmt::format("{}: {}", data_path, e.what()));
+    return kExitFit;
+  }
+}
+
+}  // namespace lever

@@ -1,0 +1,740 @@
+// Least-squares fit of the two-body influence functions (docs/fitting.md).
+//
+// Rows of the problem: one residual block per sample (pitch samples first, then yaw), each a
+// ceres::SizedCostFunction<1, 6> with residual (model - data) / sigma_channel and the
+// analytic Jacobian h_i / sigma_channel, h_i the precomputed influence row. Parameters in
+// display units (mrad, mrad/s), which are well scaled for the solver.
+#include "lever/estimation/fit.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <numeric>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+#include <boost/math/distributions/students_t.hpp>
+#include <boost/math/special_functions/gamma.hpp>
+#include <ceres/ceres.h>
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "lever/errors.hpp"
+
+namespace lever {
+
+namespace {
+constexpr double kMilli = 1000.0;  // rad -> mrad, rad/s -> mrad/s (same factor for all six)
+constexpr double kNormal95 = 1.959963984540054;
+// Singular values of the whitened, column-scaled Jacobian below this fraction of the largest
+// count as zero: condition number of J'J above 1e14, where double precision has ~2 digits left.
+constexpr double kRankTolerance = 1e-7;
+}  // namespace
+
+const std::array<std::string, kNumParams>& param_units() {
+  static const std::array<std::string, kNumParams> units = {"mrad",   "mrad", "mrad/s",
+                                                            "mrad/s", "mrad", "mrad"};
+  return units;
+}
+
+int param_index(std::string_view name) {
+  const auto& names = param_names();
+  for (int j = 0; j < kNumParams; ++j) {
+    if (names[static_cast<std::size_t>(j)] == name) return j;
+  }
+  return -1;
+}
+
+Params to_display(const Params& si) { return si * kMilli; }
+Params to_si(const Params& display) { return display / kMilli; }
+
+std::string LossSpec::str() const {
+  switch (kind) {
+    case LossKind::kHuber: return fmt::format("huber:{}", scale_mrad);
+    case LossKind::kCauchy: return fmt::format("cauchy:{}", scale_mrad);
+    case LossKind::kSquared: break;
+  }
+  return "none";
+}
+
+namespace {
+double parse_double(std::string_view text, const std::string& what) {
+  std::string s(text);
+  std::size_t used = 0;
+  double v = 0.0;
+  try {
+    v = std::stod(s, &used);
+  } catch (const std::exception&) {
+    throw std::invalid_argument(fmt::format("{}: '{}' is not a number", what, s));
+  }
+  if (used != s.size()) throw std::invalid_argument(fmt::format("{}: '{}' is not a number", what, s));
+  if (!std::isfinite(v)) throw std::invalid_argument(fmt::format("{}: '{}' is not finite", what, s));
+  return v;
+}
+}  // namespace
+
+LossSpec parse_loss(std::string_view text) {
+  if (text == "none" || text == "squared" || text == "l2") return {};
+  const auto colon = text.find(':');
+  const std::string_view kind = text.substr(0, colon);
+  LossSpec spec;
+  if (kind == "huber") {
+    spec.kind = LossKind::kHuber;
+  } else if (kind == "cauchy") {
+    spec.kind = LossKind::kCauchy;
+  } else {
+    throw std::invalid_argument(
+        fmt::format("--loss: unknown loss '{}' (use huber:S, cauchy:S with S in mrad, or none)", text));
+  }
+  if (colon == std::string_view::npos) {
+    throw std::invalid_argument(fmt::format("--loss: '{}' needs a scale in mrad, e.g. {}:0.3", text, kind));
+  }
+  spec.scale_mrad = parse_double(text.substr(colon + 1), "--loss scale");
+  if (!(spec.scale_mrad > 0.0)) {
+    throw std::invalid_argument(fmt::format("--loss: scale must be > 0 mrad (got '{}')", text.substr(colon + 1)));
+  }
+  return spec;
+}
+
+std::pair<int, double> parse_fix(std::string_view text) {
+  const auto eq = text.find('=');
+  if (eq == std::string_view::npos) {
+    throw std::invalid_argument(fmt::format("--fix: '{}' is not NAME=VALUE (names: {})", text,
+                                            fmt::join(param_names(), ", ")));
+  }
+  const std::string_view name = text.substr(0, eq);
+  const int j = param_index(name);
+  if (j < 0) {
+    throw std::invalid_argument(fmt::format("--fix: unknown parameter '{}' (names: {})", name,
+                                            fmt::join(param_names(), ", ")));
+  }
+  const double value = parse_double(text.substr(eq + 1), fmt::format("--fix {}", name));
+  return {j, value};
+}
+
+std::string_view to_string(NoiseSource source) {
+  switch (source) {
+    case NoiseSource::kGiven: return "given";
+    case NoiseSource::kEstimated: return "estimated";
+    case NoiseSource::kPooled: return "pooled";
+    case NoiseSource::kNone: break;
+  }
+  return "none";
+}
+
+namespace {
+void add_channel(const Channel& in, double t_eog_ms, std::optional<double> t_max_ms, ChannelSamples& out) {
+  for (std::size_t i = 0; i < in.time_ms.size(); ++i) {
+    const double rel_ms = in.time_ms[i] - t_eog_ms;
+    if (t_max_ms && rel_ms > *t_max_ms) continue;
+    out.t_s.push_back(rel_ms / 1000.0);
+    out.time_ms.push_back(in.time_ms[i]);
+    out.value_mrad.push_back(in.value_mrad[i]);
+    out.line.push_back(i < in.line.size() ? in.line[i] : 0);
+  }
+}
+
+void add_synthetic(const std::vector<double>& t_ms, const std::vector<double>& v, ChannelSamples& out) {
+  if (t_ms.size() != v.size()) throw std::invalid_argument("make_samples: times and values differ in length");
+  for (std::size_t i = 0; i < t_ms.size(); ++i) {
+    out.t_s.push_back(t_ms[i] / 1000.0);
+    out.time_ms.push_back(t_ms[i]);
+    out.value_mrad.push_back(v[i]);
+    out.line.push_back(0);
+  }
+}
+}  // namespace
+
+FitSamples select_samples(const LeverRecord& record, std::optional<double> t_max_ms) {
+  FitSamples s;
+  s.t_eog_ms = record.t_eog_ms;
+  add_channel(record.pitch, record.t_eog_ms, t_max_ms, s.pitch);
+  add_channel(record.yaw, record.t_eog_ms, t_max_ms, s.yaw);
+  return s;
+}
+
+FitSamples make_samples(const std::vector<double>& pitch_time_ms, const std::vector<double>& pitch_mrad,
+                        const std::vector<double>& yaw_time_ms, const std::vector<double>& yaw_mrad) {
+  FitSamples s;
+  add_synthetic(pitch_time_ms, pitch_mrad, s.pitch);
+  add_synthetic(yaw_time_ms, yaw_mrad, s.yaw);
+  return s;
+}
+
+Eigen::MatrixXd stacked_influence(const TwoBodyModel& model, const FitSamples& samples) {
+  const std::size_t np = samples.pitch.size(), ny = samples.yaw.size();
+  // Union of the instants (both channels are sorted): merge, remembering each sample's row.
+  std::vector<double> t;
+  t.reserve(np + ny);
+  std::vector<Eigen::Index> row_p(np), row_y(ny);
+  std::size_t i = 0, k = 0;
+  while (i < np || k < ny) {
+    const double tp = i < np ? samples.pitch.t_s[i] : std::numeric_limits<double>::infinity();
+    const double ty = k < ny ? samples.yaw.t_s[k] : std::numeric_limits<double>::infinity();
+    const double tn = std::min(tp, ty);
+    if (t.empty() || t.back() != tn) t.push_back(tn);
+    const auto r = static_cast<Eigen::Index>(t.size() - 1);
+    if (tp == tn) row_p[i++] = r;
+    if (ty == tn) row_y[k++] = r;
+  }
+  const auto n = static_cast<Eigen::Index>(t.size());
+  Eigen::MatrixXd hp(n, kNumParams), hy(n, kNumParams);
+  if (n > 0) model.influence(t, hp, hy);
+  Eigen::MatrixXd H(static_cast<Eigen::Index>(np + ny), kNumParams);
+  for (std::size_t a = 0; a < np; ++a) H.row(static_cast<Eigen::Index>(a)) = hp.row(row_p[a]);
+  for (std::size_t a = 0; a < ny; ++a) H.row(static_cast<Eigen::Index>(np + a)) = hy.row(row_y[a]);
+  return H;
+}
+
+void model_curves(const TwoBodyModel& model, const Params& value, const std::vector<double>& t_s,
+                  std::vector<double>& pitch_mrad, std::vector<double>& yaw_mrad) {
+  const auto n = static_cast<Eigen::Index>(t_s.size());
+  Eigen::MatrixXd hp(n, kNumParams), hy(n, kNumParams);
+  model.influence(t_s, hp, hy);
+  const Eigen::VectorXd p = hp * value, y = hy * value;
+  pitch_mrad.assign(p.data(), p.data() + n);
+  yaw_mrad.assign(y.data(), y.data() + n);
+}
+
+namespace stats {
+double chi2_sf(double q, int dof) {
+  if (dof <= 0) return 1.0;
+  if (!(q > 0.0)) return 1.0;
+  return boost::math::gamma_q(0.5 * dof, 0.5 * q);
+}
+
+double t95(int dof) {
+  if (dof <= 0) return kNormal95;
+  const boost::math::students_t dist(static_cast<double>(dof));
+  return boost::math::quantile(boost::math::complement(dist, 0.025));
+}
+}  // namespace stats
+
+namespace {
+
+/// One sample: r = (h . x - y) / sigma, dr/dx = h / sigma (h already divided by sigma).
+class SampleCost final : public ceres::SizedCostFunction<1, kNumParams> {
+ public:
+  SampleCost(const double* h_whitened, double y_whitened) : y_(y_whitened) {
+    std::copy(h_whitened, h_whitened + kNumParams, h_.begin());
+  }
+  bool Evaluate(double const* const* x, double* residual, double** jacobian) const override {
+    double s = -y_;
+    for (int j = 0; j < kNumParams; ++j) s += h_[static_cast<std::size_t>(j)] * x[0][j];
+    residual[0] = s;
+    if (jacobian != nullptr && jacobian[0] != nullptr) std::copy(h_.begin(), h_.end(), jacobian[0]);
+    return true;
+  }
+
+ private:
+  std::array<double, kNumParams> h_{};
+  double y_;
+};
+
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, kNumParams, Eigen::RowMajor>;
+
+/// The stacked problem: rows 0..np-1 pitch, np..N-1 yaw.
+struct Stacked {
+  RowMatrix H;          // influence rows (display units in, mrad out)
+  Eigen::VectorXd y;    // data, mrad
+  int np = 0, ny = 0;
+  int N() const { return np + ny; }
+};
+
+struct PassResult {
+  Params x = Params::Zero();
+  int iterations = 0;
+  Matrix6 cov = Matrix6::Zero();  // of the whitened problem, display units
+  std::string cov_algorithm;
+};
+
+std::unique_ptr<ceres::LossFunction> make_loss(const LossSpec& spec, double sigma) {
+  const double a = spec.scale_mrad / sigma;  // the scale in whitened units
+  switch (spec.kind) {
+    case LossKind::kHuber: return std::make_unique<ceres::HuberLoss>(a);
+    case LossKind::kCauchy: return std::make_unique<ceres::CauchyLoss>(a);
+    case LossKind::kSquared: break;
+  }
+  return nullptr;
+}
+
+/// One Ceres solve with weights 1/sigma per channel; optionally the covariance.
+PassResult solve(const Stacked& st, double sigma_pitch, double sigma_yaw, const LossSpec& loss,
+                 const Params& x0, const std::array<bool, kNumParams>& fixed, int max_iterations,
+                 bool want_covariance) {
+  PassResult out;
+  // The solver sees column-scaled parameters z_j = c_j x_j, c_j the norm of the whitened
+  // influence column: mrad and mrad/s are already well scaled for the GEM 8 records, but a
+  // short window or a single channel can leave columns differing by orders of magnitude, and
+  // the covariance's rank test should judge the shape of the columns, not their size.
+  std::array<double, kNumParams> c{};
+  for (int j = 0; j < kNumParams; ++j) {
+    double s2 = 0.0;
+    for (int i = 0; i < st.N(); ++i) {
+      const double w = st.H(i, j) / (i < st.np ? sigma_pitch : sigma_yaw);
+      s2 += w * w;
+    }
+    c[static_cast<std::size_t>(j)] = s2 > 0.0 ? std::sqrt(s2) : 1.0;
+  }
+  std::array<double, kNumParams> x{};
+  for (int j = 0; j < kNumParams; ++j) x[static_cast<std::size_t>(j)] = x0(j) * c[static_cast<std::size_t>(j)];
+
+  ceres::Problem::Options popt;
+  popt.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  popt.enable_fast_removal = false;
+  ceres::Problem problem(popt);
+  const auto loss_p = make_loss(loss, sigma_pitch);
+  const auto loss_y = make_loss(loss, sigma_yaw);
+  std::array<double, kNumParams> hw{};
+  for (int i = 0; i < st.N(); ++i) {
+    const bool is_pitch = i < st.np;
+    const double s = is_pitch ? sigma_pitch : sigma_yaw;
+    for (int j = 0; j < kNumParams; ++j) hw[static_cast<std::size_t>(j)] = st.H(i, j) / (s * c[static_cast<std::size_t>(j)]);
+    problem.AddResidualBlock(new SampleCost(hw.data(), st.y(i) / s), is_pitch ? loss_p.get() : loss_y.get(),
+                             x.data());
+  }
+  std::vector<int> constant;
+  for (int j = 0; j < kNumParams; ++j) {
+    if (fixed[static_cast<std::size_t>(j)]) constant.push_back(j);
+  }
+  const bool all_fixed = static_cast<int>(constant.size()) == kNumParams;
+  if (all_fixed) {
+    problem.SetParameterBlockConstant(x.data());
+  } else if (!constant.empty()) {
+    problem.SetManifold(x.data(), new ceres::SubsetManifold(kNumParams, constant));
+  }
+
+  if (!all_fixed) {
+    ceres::Solver::Options sopt;
+    sopt.linear_solver_type = ceres::DENSE_QR;
+    sopt.max_num_iterations = max_iterations;
+    sopt.num_threads = 1;
+    sopt.logging_type = ceres::SILENT;
+    sopt.minimizer_progress_to_stdout = false;
+    sopt.function_tolerance = 1e-12;
+    sopt.gradient_tolerance = 1e-12;
+    sopt.parameter_tolerance = 1e-12;
+    ceres::Solver::Summary summary;
+    ceres::Solve(sopt, &problem, &summary);
+    out.iterations = static_cast<int>(summary.iterations.size());
+    if (summary.termination_type != ceres::CONVERGENCE || !summary.IsSolutionUsable()) {
+      throw FitError(fmt::format("the solver did not converge ({}: {})",
+                                 ceres::TerminationTypeToString(summary.termination_type), summary.message));
+    }
+  }
+  for (int j = 0; j < kNumParams; ++j) out.x(j) = x[static_cast<std::size_t>(j)] / c[static_cast<std::size_t>(j)];
+
+  if (want_covariance && !all_fixed) {
+    ceres::Covariance::Options copt;
+    copt.algorithm_type = ceres::DENSE_SVD;
+    copt.num_threads = 1;
+    copt.apply_loss_function = true;
+    copt.min_reciprocal_condition_number = 1e-16;  // fit() has already rejected rank deficiency
+    ceres::Covariance covariance(copt);
+    const std::vector<std::pair<const double*, const double*>> blocks = {{x.data(), x.data()}};
+    if (!covariance.Compute(blocks, &problem)) {
+      throw FitError("the covariance could not be computed (the problem is rank-deficient)");
+    }
+    Eigen::Matrix<double, kNumParams, kNumParams, Eigen::RowMajor> cm;
+    covariance.GetCovarianceBlock(x.data(), x.data(), cm.data());
+    const Params inv_c = Eigen::Map<const Params>(c.data()).cwiseInverse();
+    out.cov = inv_c.asDiagonal() * cm * inv_c.asDiagonal();
+    for (int j : constant) {  // exactly zero, whatever the SVD round-off
+      out.cov.row(j).setZero();
+      out.cov.col(j).setZero();
+    }
+    out.cov_algorithm = "ceres::Covariance DENSE_SVD";
+  }
+  return out;
+}
+
+/// Row weights 1/sigma of each stacked row.
+Eigen::VectorXd row_weights(const Stacked& st, double sp, double sy) {
+  Eigen::VectorXd w(st.N());
+  w.head(st.np).setConstant(1.0 / sp);
+  w.tail(st.ny).setConstant(1.0 / sy);
+  return w;
+}
+
+/// Whitened Jacobian restricted to the free columns.
+Eigen::MatrixXd free_jacobian(const Stacked& st, const Eigen::VectorXd& w, const std::vector<int>& free) {
+  Eigen::MatrixXd J(st.N(), static_cast<Eigen::Index>(free.size()));
+  for (std::size_t k = 0; k < free.size(); ++k) {
+    J.col(static_cast<Eigen::Index>(k)) = st.H.col(free[k]).cwiseProduct(w);
+  }
+  return J;
+}
+
+/// Identifiability of the free parameters: condition number of J'J after column scaling;
+/// throws FitError naming the null-space parameters when rank-deficient.
+double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free, int N) {
+  const auto nf = static_cast<int>(free.size());
+  if (nf == 0) return 1.0;
+  const auto& names = param_names();
+  Eigen::VectorXd scale(nf);
+  std::vector<std::string> dead;
+  for (int k = 0; k < nf; ++k) {
+    scale(k) = J.col(k).norm();
+    if (!(scale(k) > 0.0)) dead.push_back(names[static_cast<std::size_t>(free[static_cast<std::size_t>(k)])]);
+  }
+  if (!dead.empty()) {
+    throw FitError(fmt::format("not identifiable: the data carry no information on {} (fix with --fix NAME=VALUE)",
+                               fmt::join(dead, ", ")));
+  }
+  const Eigen::MatrixXd S = J * scale.cwiseInverse().asDiagonal();
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(S, Eigen::ComputeFullV);
+  const Eigen::VectorXd& sv = svd.singularValues();
+  const double smax = sv(0);
+  int rank = 0;
+  for (Eigen::Index k = 0; k < sv.size(); ++k) {
+    if (sv(k) > kRankTolerance * smax) ++rank;
+  }
+  if (rank < nf) {
+    // Parameters with a sizeable share of the null space (V columns rank..nf-1).
+    const Eigen::MatrixXd null = svd.matrixV().rightCols(nf - rank);
+    std::vector<std::string> involved;
+    for (int k = 0; k < nf; ++k) {
+      if (null.row(k).norm() > 0.1) involved.push_back(names[static_cast<std::size_t>(free[static_cast<std::size_t>(k)])]);
+    }
+    const std::string why = N < nf ? fmt::format("{} samples for {} free parameters", N, nf)
+                                   : fmt::format("rank {} of {}", rank, nf);
+    throw FitError(fmt::format("not identifiable ({}): the data cannot separate {} (fix some with --fix NAME=VALUE "
+                               "or add samples)",
+                               why, fmt::join(involved, ", ")));
+  }
+  const double ratio = smax / sv(sv.size() - 1);
+  return ratio * ratio;
+}
+
+/// Condition number of J'J after scaling J's columns to unit length.
+double scaled_condition(const Eigen::MatrixXd& J) {
+  if (J.cols() == 0) return 1.0;
+  const Eigen::VectorXd inv = J.colwise().norm().cwiseInverse().transpose();
+  const Eigen::MatrixXd S = J * inv.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(S.transpose() * S, Eigen::EigenvaluesOnly);
+  const Eigen::VectorXd& ev = eig.eigenvalues();
+  return ev(0) > 0.0 ? ev(ev.size() - 1) / ev(0) : std::numeric_limits<double>::infinity();
+}
+
+/// Leverages (diagonal of the hat matrix) of the whitened free Jacobian.
+Eigen::VectorXd leverages(const Eigen::MatrixXd& J) {
+  if (J.cols() == 0) return Eigen::VectorXd::Zero(J.rows());
+  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(J);
+  const Eigen::MatrixXd Q = qr.householderQ() * Eigen::MatrixXd::Identity(J.rows(), J.cols());
+  return Q.rowwise().squaredNorm();
+}
+
+/// Weighted linear least squares over the free columns (fixed ones at x0): the exact
+/// minimiser for the squared loss, used as the solver's start.
+Params linear_solution(const Stacked& st, const Eigen::VectorXd& w, const std::vector<int>& free, const Params& x0) {
+  Params x = x0;
+  if (free.empty()) return x;
+  const Eigen::MatrixXd J = free_jacobian(st, w, free);
+  const Eigen::VectorXd rhs = (st.y - st.H * x0).cwiseProduct(w);
+  const Eigen::VectorXd dx = J.colPivHouseholderQr().solve(rhs);
+  for (std::size_t k = 0; k < free.size(); ++k) x(free[k]) = x0(free[k]) + dx(static_cast<Eigen::Index>(k));
+  return x;
+}
+
+double median_abs(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  for (double& x : v) x = std::abs(x);
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  double m = *mid;
+  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), mid));
+  return m;
+}
+
+/// Autocorrelation R(k) / R(0) of a sequence, lags 0..kmax.
+std::vector<double> autocorrelation(const std::vector<double>& u, int kmax, double* r0_out) {
+  const auto n = static_cast<int>(u.size());
+  std::vector<double> r(static_cast<std::size_t>(kmax + 1), 0.0);
+  for (int k = 0; k <= kmax; ++k) {
+    double s = 0.0;
+    for (int i = 0; i + k < n; ++i) s += u[static_cast<std::size_t>(i)] * u[static_cast<std::size_t>(i + k)];
+    r[static_cast<std::size_t>(k)] = s / n;
+  }
+  const double r0 = r[0];
+  if (r0_out) *r0_out = r0;
+  if (r0 > 0.0) {
+    for (double& x : r) x /= r0;
+  }
+  return r;
+}
+
+}  // namespace
+
+FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOptions& options) {
+  FitResult res;
+  Stacked st;
+  st.np = static_cast<int>(samples.pitch.size());
+  st.ny = static_cast<int>(samples.yaw.size());
+  const int N = st.N();
+  st.H.resize(N, kNumParams);
+  st.y.resize(N);
+  {
+    st.H = stacked_influence(model, samples);
+    for (int i = 0; i < st.np; ++i) st.y(i) = samples.pitch.value_mrad[static_cast<std::size_t>(i)];
+    for (int i = 0; i < st.ny; ++i) st.y(st.np + i) = samples.yaw.value_mrad[static_cast<std::size_t>(i)];
+  }
+
+  // Fixed and free parameters; the start point is the fixed values and zero elsewhere.
+  Params x0 = Params::Zero();
+  std::vector<int> free;
+  for (int j = 0; j < kNumParams; ++j) {
+    const auto& f = options.fixed[static_cast<std::size_t>(j)];
+    res.fixed[static_cast<std::size_t>(j)] = f.has_value();
+    if (f) {
+      if (!std::isfinite(*f)) throw FitError(fmt::format("--fix {}: value is not finite", param_names()[static_cast<std::size_t>(j)]));
+      x0(j) = *f;
+    } else {
+      free.push_back(j);
+    }
+  }
+  const int nf = static_cast<int>(free.size());
+  res.n_samples = N;
+  res.n_free = nf;
+  res.dof = N - nf;
+  for (const auto& given : {options.pitch_noise_mrad, options.yaw_noise_mrad}) {
+    if (given && !(*given > 0.0 && std::isfinite(*given))) throw FitError("a channel noise must be > 0 mrad");
+  }
+
+  if (N == 0) throw FitError("not identifiable: there are no samples in the fit window");
+  if (N < nf) {
+    // Rank can be at most N: name the null space from the (unweighted) Jacobian.
+    check_identifiable(free_jacobian(st, Eigen::VectorXd::Ones(N), free), free, N);
+    throw FitError(fmt::format("not identifiable: {} samples for {} free parameters", N, nf));
+  }
+  const bool estimate_pitch = st.np > 0 && !options.pitch_noise_mrad;
+  const bool estimate_yaw = st.ny > 0 && !options.yaw_noise_mrad;
+  const bool any_estimated = estimate_pitch || estimate_yaw;
+  if (any_estimated && res.dof <= 0) {
+    throw FitError(fmt::format("{} samples for {} free parameters leave no residual to estimate the noise "
+                               "(give --pitch-noise-mrad and --yaw-noise-mrad)",
+                               N, nf));
+  }
+  const bool robust = options.loss.kind != LossKind::kSquared;
+
+  // Pass 1: given sigmas where given, unit weights elsewhere.
+  double sp = options.pitch_noise_mrad.value_or(1.0);
+  double sy = options.yaw_noise_mrad.value_or(1.0);
+  check_identifiable(free_jacobian(st, row_weights(st, sp, sy), free), free, N);
+  // For the squared loss the first fit is the linear solution itself (no Ceres needed when the
+  // noise is to be estimated: it only provides residuals); robust losses need the solver.
+  PassResult pass;
+  if (robust || !any_estimated) {
+    const Params start = robust ? x0 : linear_solution(st, row_weights(st, sp, sy), free, x0);
+    pass = solve(st, sp, sy, options.loss, start, res.fixed, options.max_iterations, !any_estimated);
+    res.iterations += pass.iterations;
+  } else {
+    pass.x = linear_solution(st, row_weights(st, sp, sy), free, x0);
+  }
+
+  res.pitch.noise_source = st.np > 0 ? NoiseSource::kGiven : NoiseSource::kNone;
+  res.yaw.noise_source = st.ny > 0 ? NoiseSource::kGiven : NoiseSource::kNone;
+  if (any_estimated) {
+    const Eigen::VectorXd e = st.y - st.H * pass.x;  // data - model
+    const Eigen::VectorXd h = leverages(free_jacobian(st, row_weights(st, sp, sy), free));
+    const double dof_p = st.np - h.head(st.np).sum();
+    const double dof_y = st.ny - h.tail(st.ny).sum();
+    // Per-channel scale: sum of squares / dof, or for a robust loss the MAD, whose leverage
+    // correction sqrt(n / dof) keeps it consistent for small records.
+    auto scale = [&](int first, int n, double dof) {
+      if (robust) {
+        std::vector<double> v(e.data() + first, e.data() + first + n);
+        return 1.482602218505602 * median_abs(v) * std::sqrt(n / std::max(dof, 1e-9));
+      }
+      return std::sqrt(e.segment(first, n).squaredNorm() / dof);
+    };
+    const bool ok_p = estimate_pitch && dof_p >= options.min_channel_dof;
+    const bool ok_y = estimate_yaw && dof_y >= options.min_channel_dof;
+    if (ok_p) {
+      sp = scale(0, st.np, dof_p);
+      res.pitch.noise_source = NoiseSource::kEstimated;
+    }
+    if (ok_y) {
+      sy = scale(st.np, st.ny, dof_y);
+      res.yaw.noise_source = NoiseSource::kEstimated;
+    }
+    if ((estimate_pitch && !ok_p) || (estimate_yaw && !ok_y)) {
+      // Pool: one sigma over the channels to be estimated (all of them when both are).
+      double pooled = 0.0;
+      if (estimate_pitch && estimate_yaw) {
+        if (robust) {
+          std::vector<double> v(e.data(), e.data() + N);
+          pooled = 1.482602218505602 * median_abs(v) * std::sqrt(N / static_cast<double>(res.dof));
+        } else {
+          pooled = std::sqrt(e.squaredNorm() / res.dof);
+        }
+      } else {
+        pooled = estimate_pitch ? *options.yaw_noise_mrad : *options.pitch_noise_mrad;
+      }
+      if (estimate_pitch) {
+        sp = pooled;
+        res.pitch.noise_source = NoiseSource::kPooled;
+      }
+      if (estimate_yaw) {
+        sy = pooled;
+        res.yaw.noise_source = NoiseSource::kPooled;
+      }
+      res.warnings.push_back(fmt::format(
+          "too few samples to estimate the {} noise on its own: pooled sigma {:.4g} mrad used",
+          (estimate_pitch && !ok_p) && (estimate_yaw && !ok_y) ? "pitch and yaw"
+          : (estimate_pitch && !ok_p)                         ? "pitch"
+                                                              : "yaw",
+          pooled));
+    }
+    if (!(sp > 0.0) || !(sy > 0.0)) {
+      throw FitError("the residuals are zero: the noise cannot be estimated (give --pitch-noise-mrad and "
+                     "--yaw-noise-mrad)");
+    }
+    // Pass 2: weights 1/sigma, starting from pass 1.
+    const Params start = robust ? pass.x : linear_solution(st, row_weights(st, sp, sy), free, x0);
+    pass = solve(st, sp, sy, options.loss, start, res.fixed, options.max_iterations, true);
+    res.iterations += pass.iterations;
+  }
+  res.value = pass.x;
+  for (int j = 0; j < kNumParams; ++j) {
+    if (res.fixed[static_cast<std::size_t>(j)]) res.value(j) = x0(j);  // exactly the given value
+  }
+  res.covariance_algorithm = pass.cov_algorithm;
+  res.pitch.noise_mrad = st.np > 0 ? sp : 0.0;
+  res.yaw.noise_mrad = st.ny > 0 ? sy : 0.0;
+
+  // Residuals, chi2 and the per-channel statistics.
+  const Eigen::VectorXd w = row_weights(st, sp, sy);
+  const Eigen::MatrixXd J = free_jacobian(st, w, free);
+  res.condition_number = scaled_condition(J);
+  const Eigen::VectorXd model_v = st.H * res.value;
+  const Eigen::VectorXd e = st.y - model_v;
+  const Eigen::VectorXd u = e.cwiseProduct(w);  // whitened
+  res.chi2 = u.squaredNorm();
+  const Eigen::VectorXd lev = leverages(J);
+  auto fill_channel = [&](ChannelFit& ch, int first, int n) {
+    ch.n = n;
+    ch.residual_mrad.assign(e.data() + first, e.data() + first + n);
+    ch.model_mrad.assign(model_v.data() + first, model_v.data() + first + n);
+    ch.rms_mrad = n > 0 ? std::sqrt(e.segment(first, n).squaredNorm() / n) : 0.0;
+    ch.dof = n - lev.segment(first, n).sum();
+  };
+  fill_channel(res.pitch, 0, st.np);
+  fill_channel(res.yaw, st.np, st.ny);
+
+  // White covariance: Ceres' covariance of the whitened problem, rescaled by chi2/dof when
+  // a noise was estimated (robust fits: the MAD scale already is the estimate).
+  res.variance_factor = (any_estimated && !robust && res.dof > 0) ? res.chi2 / res.dof : 1.0;
+  const Matrix6 bread = pass.cov;  // (J'WJ)^-1, display units, zero rows for fixed params
+  res.cov_white = bread * res.variance_factor;
+
+  // Whiteness (Ljung-Box, both channels summed) and the coloured-residual correction.
+  Eigen::MatrixXd middle = Eigen::MatrixXd::Zero(nf, nf);
+  auto channel_colour = [&](ChannelFit& ch, int first, int n) {
+    if (n == 0) return;
+    std::vector<double> seq(u.data() + first, u.data() + first + n);
+    const int kmax = std::min(n - 1, std::max(1, n / 4));
+    double r0 = 0.0;
+    ch.acf = autocorrelation(seq, std::max(kmax, 0), &r0);
+    if (n >= 8) {
+      ch.ljung_box_lags = kmax;
+      double q = 0.0;
+      for (int k = 1; k <= kmax; ++k) q += ch.acf[static_cast<std::size_t>(k)] * ch.acf[static_cast<std::size_t>(k)] / (n - k);
+      ch.ljung_box_q = n * (n + 2.0) * q;
+    }
+    // Keep lags up to the last one outside the 95% band of a white sequence.
+    const double band = 1.959963984540054 / std::sqrt(static_cast<double>(n));
+    int K = 0;
+    for (int k = 1; k <= kmax && n >= 8; ++k) {
+      if (std::abs(ch.acf[static_cast<std::size_t>(k)]) > band) K = k;
+    }
+    ch.coloured_lags = K;
+    // R(k) of the whitened residuals with the channel's degrees-of-freedom correction, so
+    // that with K = 0 the correction reduces to the white covariance.
+    const double dof_factor = ch.dof > 0.5 ? n / ch.dof : 1.0;
+    for (int i = 0; i < n; ++i) {
+      for (int j = std::max(0, i - K); j <= std::min(n - 1, i + K); ++j) {
+        const double R = r0 * dof_factor * ch.acf[static_cast<std::size_t>(std::abs(i - j))];
+        middle.noalias() += R * J.row(first + i).transpose() * J.row(first + j);
+      }
+    }
+  };
+  channel_colour(res.pitch, 0, st.np);
+  channel_colour(res.yaw, st.np, st.ny);
+  res.ljung_box_q = res.pitch.ljung_box_q + res.yaw.ljung_box_q;
+  res.ljung_box_dof = res.pitch.ljung_box_lags + res.yaw.ljung_box_lags;
+  res.ljung_box_p = stats::chi2_sf(res.ljung_box_q, res.ljung_box_dof);
+
+  if (nf > 0) {
+    Eigen::MatrixXd bread_free(nf, nf);
+    for (int a = 0; a < nf; ++a) {
+      for (int b = 0; b < nf; ++b) bread_free(a, b) = bread(free[static_cast<std::size_t>(a)], free[static_cast<std::size_t>(b)]);
+    }
+    const Eigen::MatrixXd cf = bread_free * middle * bread_free;
+    for (int a = 0; a < nf; ++a) {
+      for (int b = 0; b < nf; ++b) res.cov_coloured(free[static_cast<std::size_t>(a)], free[static_cast<std::size_t>(b)]) = cf(a, b);
+    }
+  }
+  res.coloured_headline = res.ljung_box_dof > 0 && res.ljung_box_p < options.whiteness_level;
+  if (res.coloured_headline) {
+    // Coloured covariance, each sigma floored at the white one (never optimistic); the
+    // scaling D C D keeps the coloured correlations.
+    Params d = Params::Ones();
+    for (int j : free) {
+      const double cw = res.cov_white(j, j), cc = res.cov_coloured(j, j);
+      d(j) = cc > 0.0 ? std::max(1.0, std::sqrt(cw / cc)) : 0.0;
+    }
+    res.covariance = d.asDiagonal() * res.cov_coloured * d.asDiagonal();
+    for (int j : free) {
+      if (d(j) == 0.0) {  // coloured variance not positive: fall back to the white one for j
+        res.covariance.row(j) = res.cov_white.row(j);
+        res.covariance.col(j) = res.cov_white.col(j);
+      }
+    }
+  } else {
+    res.covariance = res.cov_white;
+  }
+  for (int j = 0; j < kNumParams; ++j) {
+    res.sigma_white(j) = std::sqrt(std::max(0.0, res.cov_white(j, j)));
+    res.sigma_coloured(j) = std::sqrt(std::max(0.0, res.cov_coloured(j, j)));
+    res.sigma(j) = std::sqrt(std::max(0.0, res.covariance(j, j)));
+  }
+  res.correlation = Matrix6::Identity();
+  for (int a = 0; a < kNumParams; ++a) {
+    for (int b = 0; b < kNumParams; ++b) {
+      if (a != b && res.sigma(a) > 0.0 && res.sigma(b) > 0.0) {
+        res.correlation(a, b) = res.covariance(a, b) / (res.sigma(a) * res.sigma(b));
+      } else if (a != b) {
+        res.correlation(a, b) = 0.0;
+      }
+    }
+  }
+  res.interval_factor = any_estimated ? stats::t95(res.dof) : kNormal95;
+
+  // Warnings.
+  if (st.np == 0) res.warnings.push_back("no pitch samples: the fit uses yaw only");
+  if (st.ny == 0) res.warnings.push_back("no yaw samples: the fit uses pitch only");
+  if (res.condition_number > options.ill_conditioning_limit) {
+    std::vector<std::string> pairs;
+    for (int a = 0; a < kNumParams; ++a) {
+      for (int b = a + 1; b < kNumParams; ++b) {
+        if (std::abs(res.correlation(a, b)) > 0.99) {
+          pairs.push_back(fmt::format("{}/{} ({:+.4f})", param_names()[static_cast<std::size_t>(a)],
+                                      param_names()[static_cast<std::size_t>(b)], res.correlation(a, b)));
+        }
+      }
+    }
+    res.warnings.push_back(fmt::format(
+        "ill-conditioned: condition number of the scaled J'J is {:.3g} (> {:.0e}){}{}", res.condition_number,
+        options.ill_conditioning_limit, pairs.empty() ? "" : "; strongly correlated: ", fmt::join(pairs, ", ")));
+  }
+  if (res.coloured_headline) {
+    res.warnings.push_back(fmt::format(
+        "residuals are not white (Ljung-Box Q = {:.2f}, {} lags, p = {:.3g} < {}): the headline 1-sigma values "
+        "are corrected for coloured residuals",
+        res.ljung_box_q, res.ljung_box_dof, res.ljung_box_p, options.whiteness_level));
+  }
+  return res;
+}
+
+}  // namespace lever

@@ -1,0 +1,407 @@
+// lever-csv v1 (formats.md section 1): strict reading and writing of optical-lever samples.
+// Reading is strict on purpose: a silently misread angle would bias the fit, so every
+// doubtful line is rejected with its line and CSV field index.
+#include "lever/io/lever_csv.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <numbers>
+#include <optional>
+#include <ostream>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <system_error>
+
+#include <fmt/format.h>
+
+#include "lever/errors.hpp"
+
+namespace lever {
+namespace {
+
+constexpr std::string_view kExpectedColumns =
+    "time_s|time_ms, pitch_rad|pitch_mrad|pitch_deg, yaw_rad|yaw_mrad|yaw_deg";
+
+bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && is_space(s.front())) s.remove_prefix(1);
+  while (!s.empty() && is_space(s.back())) s.remove_suffix(1);
+  return s;
+}
+
+bool is_blank(std::string_view s) { return trim(s).empty(); }
+
+/// Strict number: the whole (trimmed) cell must be a decimal floating-point literal.
+/// A leading '+' is tolerated because spreadsheets write it; "inf"/"nan" parse here and are
+/// rejected by the caller with a clearer message.
+std::optional<double> parse_number(std::string_view cell, bool* out_of_range = nullptr) {
+  if (cell.size() >= 2 && cell[0] == '+' && cell[1] != '-' && cell[1] != '+') cell.remove_prefix(1);
+  if (cell.empty()) return std::nullopt;
+  double value = 0.0;
+  const char* end = cell.data() + cell.size();
+  const auto [ptr, ec] = std::from_chars(cell.data(), end, value, std::chars_format::general);
+  if (ptr != end) return std::nullopt;
+  if (ec == std::errc::result_out_of_range) {
+    if (out_of_range != nullptr) *out_of_range = true;
+    return std::nullopt;
+  }
+  if (ec != std::errc()) return std::nullopt;
+  return value;
+}
+
+/// Shortest text that reads back as exactly `v`, with a ".0" so it looks like a decimal.
+std::string exact(double v) {
+  std::string s = fmt::format("{}", v);
+  if (s.find_first_of(".eEni") == std::string::npos) s += ".0";
+  return s;
+}
+
+enum class Quantity { time, pitch, yaw };
+
+struct Column {
+  Quantity quantity;
+  std::string name;  ///< as written in the header, e.g. "yaw_deg"
+  double to_canonical;  ///< factor to ms (time) or mrad (angles)
+};
+
+std::optional<Column> known_column(std::string_view name) {
+  constexpr double kMradPerDeg = 1000.0 * std::numbers::pi / 180.0;
+  struct Known {
+    std::string_view name;
+    Quantity quantity;
+    double factor;
+  };
+  static constexpr std::array<Known, 8> kKnown{{
+      {"time_s", Quantity::time, 1000.0},
+      {"time_ms", Quantity::time, 1.0},
+      {"pitch_rad", Quantity::pitch, 1000.0},
+      {"pitch_mrad", Quantity::pitch, 1.0},
+      {"pitch_deg", Quantity::pitch, kMradPerDeg},
+      {"yaw_rad", Quantity::yaw, 1000.0},
+      {"yaw_mrad", Quantity::yaw, 1.0},
+      {"yaw_deg", Quantity::yaw, kMradPerDeg},
+  }};
+  for (const Known& k : kKnown) {
+    if (k.name == name) return Column{k.quantity, std::string(name), k.factor};
+  }
+  return std::nullopt;
+}
+
+const char* quantity_name(Quantity q) {
+  switch (q) {
+    case Quantity::time: return "time";
+    case Quantity::pitch: return "pitch";
+    case Quantity::yaw: return "yaw";
+  }
+  return "?";
+}
+
+std::vector<std::string_view> split_lines(std::string_view text) {
+  std::vector<std::string_view> lines;
+  while (!text.empty()) {
+    const size_t nl = text.find('\n');
+    std::string_view line = text.substr(0, nl);
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);  // CRLF files
+    lines.push_back(line);
+    if (nl == std::string_view::npos) break;
+    text.remove_prefix(nl + 1);
+  }
+  return lines;
+}
+
+std::vector<std::string_view> split_cells(std::string_view line) {
+  std::vector<std::string_view> cells;
+  for (;;) {
+    const size_t comma = line.find(',');
+    cells.push_back(trim(line.substr(0, comma)));
+    if (comma == std::string_view::npos) break;
+    line.remove_prefix(comma + 1);
+  }
+  return cells;
+}
+
+bool is_snake_case(std::string_view key) {
+  if (key.empty() || key.front() < 'a' || key.front() > 'z') return false;
+  return std::all_of(key.begin(), key.end(),
+                     [](char c) { return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_'; });
+}
+
+class Parser {
+ public:
+  Parser(std::string_view text, std::string source, const ReadOptions& options)
+      : source_(std::move(source)), options_(options) {
+    // A UTF-8 byte-order mark (spreadsheet exports) is not part of the first line.
+    if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
+    lines_ = split_lines(text);
+    // Trailing blank lines are harmless; anywhere else a blank line is suspicious.
+    while (!lines_.empty() && is_blank(lines_.back())) lines_.pop_back();
+    record_.source = source_;
+  }
+
+  LeverRecord run() {
+    if (lines_.empty()) fail(1, 1, "empty file");
+    size_t i = 0;
+    for (; i < lines_.size() && trim(lines_[i]).starts_with('#'); ++i) read_metadata(line_number(i), lines_[i]);
+    if (i == lines_.size()) fail(line_number(i - 1), 1, "no header line after the metadata");
+    read_header(line_number(i), lines_[i]);
+    const int header_line = line_number(i);
+    if (i + 1 == lines_.size()) fail(header_line, 1, "no data rows after header");
+    for (++i; i < lines_.size(); ++i) read_row(line_number(i), lines_[i]);
+    if (record_.pitch.time_ms.empty() && record_.yaw.time_ms.empty()) {
+      fail(header_line, 1,
+           record_.dropped_before_eog > 0 ? "no samples at or after t_eog (all were dropped)"
+                                          : "no samples (every angle cell is empty)");
+    }
+    return std::move(record_);
+  }
+
+ private:
+  static int line_number(size_t index) { return static_cast<int>(index) + 1; }
+
+  [[noreturn]] void fail(int line, int column, const std::string& problem) const {
+    throw InputError(source_, line, column, problem);
+  }
+
+  void read_metadata(int line, std::string_view text) {
+    if (is_blank(text)) fail(line, 1, "blank line (only allowed at the end of the file)");
+    std::string_view body = trim(trim(text).substr(1));
+    const size_t colon = body.find(':');
+    if (colon == std::string_view::npos)
+      fail(line, 1, "metadata line must be '# key: value' (no ':' found)");
+    const std::string key(trim(body.substr(0, colon)));
+    const std::string value(trim(body.substr(colon + 1)));
+    if (!is_snake_case(key)) fail(line, 1, fmt::format("metadata key '{}' is not lower snake case", key));
+    if (!seen_keys_.insert(key).second) fail(line, 1, fmt::format("duplicate metadata key '{}'", key));
+    record_.metadata.emplace_back(key, value);
+    if (key == "flight") {
+      record_.flight = value;
+    } else if (key == "rocket") {
+      record_.rocket_ref = value;
+    } else if (key == "t_eog_ms") {
+      const std::optional<double> t = parse_number(value);
+      if (!t) fail(line, 1, fmt::format("t_eog_ms is not a number ('{}')", value));
+      if (!std::isfinite(*t)) fail(line, 1, fmt::format("t_eog_ms must be finite (got '{}'): NaN/inf not allowed", value));
+      record_.t_eog_ms = *t;
+    } else if (key != "note") {
+      record_.unknown_keys.push_back(key);
+    }
+  }
+
+  void read_header(int line, std::string_view text) {
+    if (is_blank(text)) fail(line, 1, "blank line (only allowed at the end of the file)");
+    const std::vector<std::string_view> cells = split_cells(text);
+    for (size_t c = 0; c < cells.size(); ++c) {
+      const int column = static_cast<int>(c) + 1;
+      const std::string_view name = cells[c];
+      if (name.empty()) fail(line, column, "empty column name in header");
+      std::optional<Column> known = known_column(name);
+      if (!known) {
+        if (name == "time" || name == "pitch" || name == "yaw")
+          fail(line, column, fmt::format("column '{}' has no unit suffix (expected {})", name, kExpectedColumns));
+        fail(line, column, fmt::format("unknown column '{}' (expected {})", name, kExpectedColumns));
+      }
+      for (const Column& seen : columns_) {
+        if (seen.quantity == known->quantity)
+          fail(line, column, fmt::format("two {} columns ('{}' and '{}')", quantity_name(seen.quantity), seen.name, name));
+      }
+      columns_.push_back(*known);
+    }
+    const auto has = [&](Quantity q) {
+      return std::any_of(columns_.begin(), columns_.end(), [q](const Column& c) { return c.quantity == q; });
+    };
+    if (!has(Quantity::time)) fail(line, 1, "no time column (expected time_s or time_ms)");
+    if (!has(Quantity::pitch) && !has(Quantity::yaw))
+      fail(line, 1, "no angle column (expected pitch_rad|pitch_mrad|pitch_deg and/or yaw_rad|yaw_mrad|yaw_deg)");
+  }
+
+  /// A cell's value in canonical units (ms or mrad), or nullopt when the cell is empty.
+  std::optional<double> read_cell(int line, int column, const Column& col, std::string_view cell) const {
+    if (cell.empty()) return std::nullopt;
+    bool out_of_range = false;
+    const std::optional<double> raw = parse_number(cell, &out_of_range);
+    if (out_of_range) fail(line, column, fmt::format("value '{}' in column {} is out of range", cell, col.name));
+    if (!raw) fail(line, column, fmt::format("non-numeric value '{}' in column {}", cell, col.name));
+    if (!std::isfinite(*raw)) fail(line, column, fmt::format("NaN/inf not allowed (got '{}' in column {})", cell, col.name));
+    const double value = *raw * col.to_canonical;
+    if (!std::isfinite(value))
+      fail(line, column, fmt::format("value '{}' in column {} is out of range after unit conversion", cell, col.name));
+    return value;
+  }
+
+  void read_row(int line, std::string_view text) {
+    if (is_blank(text)) fail(line, 1, "blank line (only allowed at the end of the file)");
+    if (trim(text).starts_with('#'))
+      fail(line, 1, "metadata line after the header (metadata must come before the header)");
+    const std::vector<std::string_view> cells = split_cells(text);
+    if (cells.size() != columns_.size()) {
+      const int column = static_cast<int>(std::min(cells.size(), columns_.size())) + 1;
+      fail(line, column, fmt::format("wrong number of cells: {} (the header has {})", cells.size(), columns_.size()));
+    }
+    std::optional<double> time_ms;
+    int time_column = 0;
+    std::optional<double> pitch_mrad;
+    std::optional<double> yaw_mrad;
+    for (size_t c = 0; c < cells.size(); ++c) {
+      const int column = static_cast<int>(c) + 1;
+      const std::optional<double> v = read_cell(line, column, columns_[c], cells[c]);
+      switch (columns_[c].quantity) {
+        case Quantity::time:
+          time_ms = v;
+          time_column = column;
+          break;
+        case Quantity::pitch: pitch_mrad = v; break;
+        case Quantity::yaw: yaw_mrad = v; break;
+      }
+    }
+    if (!time_ms) fail(line, time_column, "a row with no time (the time cell is empty)");
+    if (previous_time_ms_ && !(*time_ms > *previous_time_ms_)) {
+      fail(line, time_column,
+           fmt::format("time {} ms is not after previous {} ms (times must be strictly increasing)", exact(*time_ms),
+                       exact(*previous_time_ms_)));
+    }
+    previous_time_ms_ = time_ms;
+    const int samples = (pitch_mrad ? 1 : 0) + (yaw_mrad ? 1 : 0);
+    if (samples == 0) return;  // allowed: a row may carry no sample
+    if (*time_ms < record_.t_eog_ms) {
+      if (options_.drop_before_eog) {
+        record_.dropped_before_eog += samples;
+        return;
+      }
+      fail(line, time_column,
+           fmt::format("sample at {} ms is before t_eog {} ms (not free flight; drop such samples with "
+                       "--drop-before-eog)",
+                       exact(*time_ms), exact(record_.t_eog_ms)));
+    }
+    if (pitch_mrad) add(record_.pitch, *time_ms, *pitch_mrad, line);
+    if (yaw_mrad) add(record_.yaw, *time_ms, *yaw_mrad, line);
+  }
+
+  static void add(Channel& channel, double time_ms, double value_mrad, int line) {
+    channel.time_ms.push_back(time_ms);
+    channel.value_mrad.push_back(value_mrad);
+    channel.line.push_back(line);
+  }
+
+  std::string source_;
+  ReadOptions options_;
+  std::vector<std::string_view> lines_;
+  std::vector<Column> columns_;
+  std::set<std::string> seen_keys_;
+  std::optional<double> previous_time_ms_;
+  LeverRecord record_;
+};
+
+/// Metadata values cannot span lines. A lone '\r' is kept: the reader keeps it too (only a
+/// line's final '\r' is a CRLF ending), so a value read from a file is written back unchanged.
+std::string one_line(std::string value) {
+  std::replace(value.begin(), value.end(), '\n', ' ');
+  return value;
+}
+
+/// The record's metadata in file order, with the known keys taken from the record's fields
+/// (the caller may have changed them) and appended when the metadata list lacks them.
+std::vector<std::pair<std::string, std::string>> metadata_to_write(const LeverRecord& r) {
+  std::vector<std::pair<std::string, std::string>> out;
+  bool wrote_flight = false;
+  bool wrote_rocket = false;
+  bool wrote_t_eog = false;
+  for (const auto& [key, value] : r.metadata) {
+    if (key == "flight") {
+      if (wrote_flight) continue;
+      out.emplace_back(key, r.flight);
+      wrote_flight = true;
+    } else if (key == "rocket") {
+      if (wrote_rocket) continue;
+      out.emplace_back(key, r.rocket_ref);
+      wrote_rocket = true;
+    } else if (key == "t_eog_ms") {
+      if (wrote_t_eog) continue;
+      out.emplace_back(key, exact(r.t_eog_ms));
+      wrote_t_eog = true;
+    } else {
+      out.emplace_back(key, value);
+    }
+  }
+  if (!wrote_flight && !r.flight.empty()) out.emplace_back("flight", r.flight);
+  if (!wrote_rocket && !r.rocket_ref.empty()) out.emplace_back("rocket", r.rocket_ref);
+  if (!wrote_t_eog) out.emplace_back("t_eog_ms", exact(r.t_eog_ms));
+  return out;
+}
+
+struct Row {
+  std::optional<double> pitch_mrad;
+  std::optional<double> yaw_mrad;
+};
+
+std::map<double, Row> merge_channels(const LeverRecord& r) {
+  std::map<double, Row> rows;
+  auto merge = [&](const Channel& ch, std::optional<double> Row::*slot, const char* name) {
+    if (ch.time_ms.size() != ch.value_mrad.size())
+      throw std::invalid_argument(fmt::format("write_lever_csv: {} channel has unequal time and value counts", name));
+    for (size_t i = 0; i < ch.time_ms.size(); ++i) {
+      std::optional<double>& cell = rows[ch.time_ms[i]].*slot;
+      if (cell) throw std::invalid_argument(fmt::format("write_lever_csv: two {} samples at {} ms", name, ch.time_ms[i]));
+      cell = ch.value_mrad[i];
+    }
+  };
+  merge(r.pitch, &Row::pitch_mrad, "pitch");
+  merge(r.yaw, &Row::yaw_mrad, "yaw");
+  return rows;
+}
+
+/// 6 decimals (1 ns) as documented, unless rounding would merge two instants or move one
+/// across t_eog; then every time is written exactly so that the file still reads back.
+bool six_decimals_keep_order(const std::map<double, Row>& rows, double t_eog_ms) {
+  std::optional<double> previous;
+  for (const auto& [time_ms, unused] : rows) {
+    const std::optional<double> rounded = parse_number(fmt::format("{:.6f}", time_ms));
+    if (!rounded || (previous && !(*rounded > *previous))) return false;
+    if ((time_ms < t_eog_ms) != (*rounded < t_eog_ms)) return false;
+    previous = rounded;
+  }
+  return true;
+}
+
+}  // namespace
+
+LeverRecord parse_lever_csv(std::string_view text, const std::string& source, const ReadOptions& options) {
+  return Parser(text, source, options).run();
+}
+
+LeverRecord read_lever_csv(const std::filesystem::path& path, const ReadOptions& options) {
+  const std::string name = path.string();
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw InputError(name, 0, 0, "cannot read file: is a directory");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(name, 0, 0, fmt::format("cannot read file: {}", std::strerror(errno)));
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw InputError(name, 0, 0, "cannot read file: read error");
+  return parse_lever_csv(text.str(), name, options);
+}
+
+void write_lever_csv(std::ostream& out, const LeverRecord& record) {
+  for (const auto& [key, value] : metadata_to_write(record)) {
+    if (!is_snake_case(key))
+      throw std::invalid_argument(fmt::format("write_lever_csv: metadata key '{}' is not lower snake case", key));
+    out << "# " << key << ": " << one_line(value) << '\n';
+  }
+  out << "time_ms,pitch_mrad,yaw_mrad\n";
+  const std::map<double, Row> rows = merge_channels(record);
+  const bool rounded_times = six_decimals_keep_order(rows, record.t_eog_ms);
+  auto angle = [](const std::optional<double>& v) { return v ? fmt::format("{:.6f}", *v) : std::string(); };
+  for (const auto& [time_ms, row] : rows) {
+    const std::string time = rounded_times ? fmt::format("{:.6f}", time_ms) : exact(time_ms);
+    out << time << ',' << angle(row.pitch_mrad) << ',' << angle(row.yaw_mrad) << '\n';
+  }
+}
+
+}  // namespace lever

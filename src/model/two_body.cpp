@@ -1,0 +1,315 @@
+// Linearized two-body model: the matrices of Eq. (1) and its closed-form solution.
+// Every element is derived in docs/two-body-model.md; section numbers (§) refer to it.
+#include "lever/model/two_body.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
+#include <fmt/format.h>
+
+#include "lever/errors.hpp"
+
+namespace lever {
+
+using Complex = std::complex<double>;
+namespace {
+constexpr Complex kI{0.0, 1.0};
+
+// phi1(z, t) = (e^{z t} - 1) / z = integral_0^t e^{z tau} d tau, stable for small |z t|.
+Complex phi1(Complex z, double t, Complex ezt) {
+  const Complex zt = z * t;
+  if (std::abs(zt) < 1e-4) return t * (1.0 + zt * (0.5 + zt * (1.0 / 6.0 + zt / 24.0)));
+  return (ezt - 1.0) / z;
+}
+
+// A complex coefficient a + ib acting on the complex variable v2 + i v3 becomes the real
+// 2x2 block [[a, -b], [b, a]] on (v2, v3) (§3, "from complex to real form").
+void put_block(Matrix6& m, int row, int col, Complex coefficient) {
+  m(row, col) = coefficient.real();
+  m(row, col + 1) = -coefficient.imag();
+  m(row + 1, col) = coefficient.imag();
+  m(row + 1, col + 1) = coefficient.real();
+}
+
+// Share of a 6-vector in the "positive whirl" combination (v1 + i v2, v3 + i v4, v5 + i v6):
+// an eigenvector of the complex (3x3) form has it, its real-form conjugate has none.
+double positive_whirl_share(const Eigen::Matrix<Complex, 6, 1>& v) {
+  double plus = 0.0, minus = 0.0;
+  for (int p = 0; p < 3; ++p) {
+    plus += std::norm(v(2 * p) + kI * v(2 * p + 1));
+    minus += std::norm(v(2 * p) - kI * v(2 * p + 1));
+  }
+  return plus / (plus + minus);
+}
+}  // namespace
+
+const std::array<std::string, kNumParams>& param_names() {
+  static const std::array<std::string, kNumParams> names = {
+      "theta_n0", "psi_n0", "theta_rate_n0", "psi_rate_n0", "alpha_y", "alpha_z"};
+  return names;
+}
+
+LinearMatrices linear_matrices(const Rocket& rocket, ThrustModel thrust) {
+  const DerivedQuantities q = derive(rocket);
+  const double A2 = rocket.body2.axial_inertia_kg_m2;
+  const double J2 = rocket.body2.transverse_inertia_kg_m2;
+  const double r2 = rocket.body2.r_m;
+  const double L = rocket.body1.l_m + r2;  // C1 -> C2
+  const double s = q.sigma_kg;
+  const double mu2 = rocket.body2.mass_kg / q.m_kg;  // m2 / m: body 2's share of the thrust
+  const double W = rocket.spin_rate_rad_s;           // Omega_1
+  const double W2 = W * W;
+  const double FT = rocket.thrust_N;
+  const double k = rocket.stiffness_N_m_per_rad;
+  const double c = rocket.damping_N_m_s_per_rad;
+  const double IT = q.I_T_kg_m2;
+  const double IA = q.I_A_kg_m2;
+
+  // Complex form (§3), rows: (A) whole rocket about C, (B) body 2 about C2 with the joint
+  // force eliminated through the relative acceleration of C2 w.r.t. C1, (C) kinematics.
+  // Variables: w = Omega2 + i Omega3, u = omega2 + i omega3, h = theta2 + i theta3.
+  const double body2_coupling = J2 + s * r2 * L;  // d H_C / d u  (Eq. A5)
+  const Complex M[3][3] = {{IT, body2_coupling, 0.0},
+                           {body2_coupling, J2 + s * r2 * r2, 0.0},
+                           {0.0, 0.0, 1.0}};
+  const Complex K[3][3] = {
+      {-kI * (IT - IA) * W,                      // gyroscopic, rigid rocket (Eq. A6)
+       -kI * (2.0 * J2 - A2 + 2.0 * s * r2 * L) * W,  // Coriolis of body 2's relative rate
+       (J2 - A2 + s * r2 * L) * W2 + r2 * mu2 * FT},  // centrifugal + thrust on bent rocket
+      {-kI * (J2 - A2 + s * r2 * L) * W,
+       -kI * (2.0 * J2 - A2 + 2.0 * s * r2 * r2) * W - c,
+       (J2 - A2 + s * r2 * r2) * W2 + r2 * mu2 * FT - k},
+      {0.0, 1.0, 0.0}};
+  // Forcing per unit alpha_hat = alpha_z - i alpha_y (thrust direction (1, alpha_z, -alpha_y)).
+  const Complex F[3] = {-kI * FT * q.l_C_m,
+                        thrust == ThrustModel::kForceAtP ? -kI * r2 * mu2 * FT : Complex{0.0},
+                        0.0};
+
+  LinearMatrices out;
+  out.I.setZero();
+  out.B.setZero();
+  for (int row = 0; row < 3; ++row) {
+    for (int col = 0; col < 3; ++col) {
+      put_block(out.I, 2 * row, 2 * col, M[row][col]);
+      put_block(out.B, 2 * row, 2 * col, K[row][col]);
+    }
+    // f alpha_hat = (a + ib)(alpha_z - i alpha_y): y-row b alpha_y + a alpha_z,
+    // z-row -a alpha_y + b alpha_z.
+    const double a = F[row].real(), b = F[row].imag();
+    out.T_alpha(2 * row, 0) = b;
+    out.T_alpha(2 * row, 1) = a;
+    out.T_alpha(2 * row + 1, 0) = -a;
+    out.T_alpha(2 * row + 1, 1) = b;
+  }
+  return out;
+}
+
+EogState eog_state(const Rocket& rocket, const Params& p) {
+  const DerivedQuantities q = derive(rocket);
+  const double W = rocket.spin_rate_rad_s;
+  const double k1 = q.k1, k2 = q.k2;
+  EogState e;
+  e.x0(0) = -(k1 / k2) * p(kThetaRateN0);                    // Eq. (6a)
+  e.x0(1) = -(k1 / k2) * p(kPsiRateN0);                      // Eq. (6b)
+  e.x0(2) = k1 * (p(kThetaRateN0) + W * p(kPsiN0));          // Eq. (6c)
+  e.x0(3) = k1 * (p(kPsiRateN0) - W * p(kThetaN0));          // Eq. (6d)
+  e.x0(4) = k1 * p(kThetaN0);                                // Eq. (6e)
+  e.x0(5) = k1 * p(kPsiN0);                                  // Eq. (6f)
+  e.Theta0_rad = -e.x0(4) / k2;                              // Eq. (6g)
+  e.Psi0_rad = -e.x0(5) / k2;                                // Eq. (6h)
+  return e;
+}
+
+TwoBodyModel::TwoBodyModel(const Rocket& rocket, ThrustModel thrust)
+    : rocket_(rocket), matrices_(linear_matrices(rocket, thrust)), spin_rad_s_(rocket.spin_rate_rad_s) {
+  const Matrix6 A = matrices_.I.lu().solve(matrices_.B);
+  Eigen::EigenSolver<Matrix6> solver(A);
+  if (solver.info() != Eigen::Success) throw ModelError("eigen-decomposition of I^-1 B failed");
+  s_ = solver.eigenvalues();
+  V_ = solver.eigenvectors();
+  const Eigen::PartialPivLU<Eigen::Matrix<Complex, 6, 6>> Vlu(V_);
+  V_inv_ = Vlu.inverse();
+  I_inv_ = matrices_.I.inverse();
+  // A defective (non-diagonalizable) A would make V singular: refuse rather than mislead.
+  const double rcond = 1.0 / (V_.cwiseAbs().rowwise().sum().maxCoeff() *
+                              Vlu.inverse().cwiseAbs().rowwise().sum().maxCoeff());
+  if (!(rcond > 1e-10)) throw ModelError("two-body system matrix is (nearly) defective");
+
+  // The closed form divides by s_k and by s_k + i Omega1 (Eqs. T4-T5); both vanish only
+  // for a rocket that does not spin, which is outside this model's purpose.
+  for (int k = 0; k < 6; ++k) {
+    if (std::abs(s_(k)) < 1e-6 || std::abs(s_(k) + kI * spin_rad_s_) < 1e-9)
+      throw ModelError(fmt::format(
+          "closed form is degenerate for rocket '{}' (mode {} at s = {:.3g}{:+.3g}i rad/s): "
+          "the two-body closed form needs a spinning rocket",
+          rocket.name, k, s_(k).real(), s_(k).imag()));
+  }
+
+  for (int j = 0; j < kNumParams; ++j) {
+    const LinearInput in = parameter_input(j);
+    eta0_.col(j) = V_inv_ * in.x0.cast<Complex>();
+    g_.col(j) = V_inv_ * (I_inv_ * in.forcing).cast<Complex>();
+    euler0_(j) = in.euler0;
+  }
+
+  // The precession mode: of the positive-whirl modes, the one slowest from the ground.
+  double best = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 6; ++k) {
+    if (positive_whirl_share(V_.col(k)) < 0.5) continue;
+    const double inertial = std::abs((s_(k) + kI * spin_rad_s_).imag());
+    if (inertial < best) {
+      best = inertial;
+      precession_index_ = k;
+    }
+  }
+}
+
+std::vector<Mode> TwoBodyModel::modes() const {
+  std::vector<Mode> out;
+  for (int k = 0; k < 6; ++k) {
+    if (positive_whirl_share(V_.col(k)) < 0.5) continue;
+    Mode m;
+    m.kind = (k == precession_index_) ? "precession" : "bending";
+    m.eigenvalue = s_(k);
+    m.body_frequency_hz = std::abs(s_(k).imag()) / (2.0 * std::numbers::pi);
+    m.inertial_frequency_hz = std::abs((s_(k) + kI * spin_rad_s_).imag()) / (2.0 * std::numbers::pi);
+    m.damping_ratio = -s_(k).real() / std::abs(s_(k));
+    out.push_back(m);
+  }
+  std::sort(out.begin(), out.end(), [](const Mode& a, const Mode& b) {
+    if ((a.kind == "precession") != (b.kind == "precession")) return a.kind == "precession";
+    return a.inertial_frequency_hz < b.inertial_frequency_hz;
+  });
+  return out;
+}
+
+double TwoBodyModel::c_factor() const {
+  // omega' is the precession mode's share of w = Omega2 + i Omega3 at EOG for a unit nose
+  // pitch rate (§5): the other modes are the bending vibration that averages out.
+  Params unit = Params::Zero();
+  unit(kThetaRateN0) = 1.0;
+  return std::abs(precession_rate_at_eog(unit));
+}
+
+std::complex<double> TwoBodyModel::precession_rate_at_eog(const Params& p) const {
+  const int k = precession_index_;
+  return (V_(0, k) + kI * V_(1, k)) * (eta0_.row(k) * p.cast<Complex>())(0);
+}
+
+double TwoBodyModel::c_factor_paper_formula() const {
+  // The seed paper's printed formula with its GEM 8 reading B1 = A2, B2 = J2 (§5).
+  const DerivedQuantities q = derive(rocket_);
+  const double B1 = rocket_.body2.axial_inertia_kg_m2;
+  const double B2 = rocket_.body2.transverse_inertia_kg_m2;
+  const double sigma_term = q.sigma_kg * rocket_.body2.r_m * (rocket_.body1.l_m + rocket_.body1.r_m);
+  return (B2 - B1 + sigma_term) / (q.I_T_kg_m2 - q.I_A_kg_m2) * q.k1 - q.k1 / q.k2;
+}
+
+void TwoBodyModel::evaluate(const Params& p, double t, Vector6* x, Complex* euler) const {
+  const Eigen::Matrix<Complex, 6, 1> eta0 = eta0_ * p.cast<Complex>();
+  const Eigen::Matrix<Complex, 6, 1> g = g_ * p.cast<Complex>();
+  const Complex spin_i = kI * spin_rad_s_;
+  const Complex e_spin = std::exp(spin_i * t);
+  const Complex q0 = phi1(spin_i, t, e_spin);
+  Eigen::Matrix<Complex, 6, 1> eta;
+  Complex sum_euler = (euler0_ * p.cast<Complex>())(0);
+  for (int k = 0; k < 6; ++k) {
+    const Complex e_s = std::exp(s_(k) * t);
+    eta(k) = e_s * eta0(k) + phi1(s_(k), t, e_s) * g(k);  // Eq. (T2)
+    const Complex z = s_(k) + spin_i;
+    const Complex qk = phi1(z, t, std::exp(z * t));
+    // Theta + i Psi = integral of e^{i Phi} (Omega2 + i Omega3): Eqs. (4), (T4).
+    sum_euler += (V_(0, k) + kI * V_(1, k)) * (eta0(k) * qk + g(k) * (qk - q0) / s_(k));
+  }
+  *x = (V_ * eta).real();
+  *euler = sum_euler;
+}
+
+NoseAngles TwoBodyModel::nose_angles(const Params& p, double t_s) const {
+  Eigen::Matrix<double, 1, 1> pitch, yaw;
+  const Eigen::Matrix<Complex, 1, 1> euler0 = euler0_ * p.cast<Complex>();
+  modal_influence(eta0_ * p.cast<Complex>(), g_ * p.cast<Complex>(), euler0, std::span(&t_s, 1), pitch, yaw);
+  return {pitch(0, 0), yaw(0, 0)};
+}
+
+TwoBodyModel::State TwoBodyModel::state(const Params& p, double t_s) const {
+  State st;
+  Complex euler;
+  evaluate(p, t_s, &st.x, &euler);
+  st.Theta_rad = euler.real();
+  st.Psi_rad = euler.imag();
+  return st;
+}
+
+LinearInput TwoBodyModel::parameter_input(int j) const {
+  LinearInput in;
+  Params unit = Params::Zero();
+  unit(j) = 1.0;
+  if (j == kAlphaY || j == kAlphaZ) {
+    in.forcing = matrices_.T_alpha.col(j - kAlphaY);
+  } else {
+    const EogState e = eog_state(rocket_, unit);
+    in.x0 = e.x0;
+    in.euler0 = Complex(e.Theta0_rad, e.Psi0_rad);
+  }
+  return in;
+}
+
+void TwoBodyModel::influence(std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
+                             Eigen::Ref<Eigen::MatrixXd> yaw) const {
+  modal_influence(eta0_, g_, euler0_, t_s, pitch, yaw);
+}
+
+void TwoBodyModel::influence(std::span<const LinearInput> inputs, std::span<const double> t_s,
+                             Eigen::Ref<Eigen::MatrixXd> pitch, Eigen::Ref<Eigen::MatrixXd> yaw) const {
+  const auto n = static_cast<Eigen::Index>(inputs.size());
+  ModalColumns eta0(6, n), g(6, n);
+  Eigen::Matrix<Complex, 1, Eigen::Dynamic> euler0(1, n);
+  for (Eigen::Index c = 0; c < n; ++c) {
+    const LinearInput& in = inputs[static_cast<std::size_t>(c)];
+    eta0.col(c) = V_inv_ * in.x0.cast<Complex>();
+    g.col(c) = V_inv_ * (I_inv_ * in.forcing).cast<Complex>();
+    euler0(c) = in.euler0;
+  }
+  modal_influence(eta0, g, euler0, t_s, pitch, yaw);
+}
+
+void TwoBodyModel::modal_influence(const ModalColumns& eta0, const ModalColumns& g,
+                                   const Eigen::Matrix<Complex, 1, Eigen::Dynamic>& euler0,
+                                   std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
+                                   Eigen::Ref<Eigen::MatrixXd> yaw) const {
+  // Per sample: 13 complex exponentials, then a 6-term sum per input (Eqs. T2, T4, T5).
+  Eigen::Matrix<Complex, 6, 1> rate_row, bend_row;  // (V1 + i V2)_k, (V5 + i V6)_k
+  for (int k = 0; k < 6; ++k) {
+    rate_row(k) = V_(0, k) + kI * V_(1, k);
+    bend_row(k) = V_(4, k) + kI * V_(5, k);
+  }
+  const Complex spin_i = kI * spin_rad_s_;
+  const Eigen::Index n_inputs = eta0.cols();
+  for (std::size_t i = 0; i < t_s.size(); ++i) {
+    const double t = t_s[i];
+    const Complex e_spin = std::exp(spin_i * t);
+    const Complex q0 = phi1(spin_i, t, e_spin);
+    Eigen::Matrix<Complex, 6, 1> a_eta0, a_g;  // weights of eta0 and g in the nose angle
+    for (int k = 0; k < 6; ++k) {
+      const Complex e_s = std::exp(s_(k) * t);
+      const Complex p1 = phi1(s_(k), t, e_s);
+      const Complex z = s_(k) + spin_i;
+      const Complex qk = phi1(z, t, std::exp(z * t));
+      a_eta0(k) = rate_row(k) * qk + e_spin * bend_row(k) * e_s;
+      a_g(k) = rate_row(k) * (qk - q0) / s_(k) + e_spin * bend_row(k) * p1;
+    }
+    const auto row = static_cast<Eigen::Index>(i);
+    for (Eigen::Index c = 0; c < n_inputs; ++c) {
+      const Complex n = euler0(c) + (a_eta0.transpose() * eta0.col(c))(0) + (a_g.transpose() * g.col(c))(0);
+      pitch(row, c) = n.real();
+      yaw(row, c) = n.imag();
+    }
+  }
+}
+
+}  // namespace lever

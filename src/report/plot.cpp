@@ -1,0 +1,330 @@
+// Test-report figure with PLplot (plot.hpp). PLplot keeps global state: one figure at a time,
+// drawn in a stream of its own; its warnings are swallowed (the tools print one-line errors).
+#include "lever/report/plot.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+#include <system_error>
+#include <vector>
+
+#include <fmt/format.h>
+#include <plplot.h>
+
+#if defined(__SANITIZE_ADDRESS__)
+// LeakSanitizer: fontconfig, which cairo uses for the text, keeps process-lifetime caches that
+// it never frees. They are not leaks of this program; without this every sanitized run that
+// draws a figure would fail at exit.
+extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfig.so\n"; }
+#endif
+
+namespace lever {
+
+namespace {
+std::mutex g_plplot_mutex;  // PLplot is not thread-safe
+
+void swallow_abort(PLCHAR_VECTOR) {}
+
+std::string device_for(const std::filesystem::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (ext == ".png") return "pngcairo";
+  if (ext == ".svg") return "svgcairo";
+  return {};
+}
+
+bool device_available(const std::string& dev) {
+  PLCHAR_VECTOR* menu = nullptr;
+  PLCHAR_VECTOR* names = nullptr;
+  int n = 64;
+  std::vector<PLCHAR_VECTOR> m(static_cast<std::size_t>(n)), d(static_cast<std::size_t>(n));
+  menu = m.data();
+  names = d.data();
+  plgDevs(&menu, &names, &n);
+  for (int i = 0; i < n; ++i) {
+    if (names[i] != nullptr && dev == names[i]) return true;
+  }
+  return false;
+}
+
+// Palette (cmap0): index -> colour.
+enum Colour : PLINT { kBackground = 0, kInk = 1, kData = 2, kLsq = 3, kGraphical = 4, kGrid = 5, kBand = 6, kResid = 7 };
+
+void set_palette() {
+  PLINT r[] = {255, 40, 30, 200, 230, 215, 228, 30};
+  PLINT g[] = {255, 40, 30, 40, 140, 215, 233, 90};
+  PLINT b[] = {255, 40, 30, 40, 20, 215, 242, 190};
+  plscmap0(r, g, b, 8);
+}
+
+struct Range {
+  double lo, hi;
+};
+
+Range padded(const std::vector<double>& a, const std::vector<double>& b, double frac, double min_span) {
+  double lo = 1e300, hi = -1e300;
+  for (const auto* v : {&a, &b}) {
+    for (double x : *v) {
+      if (!std::isfinite(x)) continue;
+      lo = std::min(lo, x);
+      hi = std::max(hi, x);
+    }
+  }
+  if (lo > hi) return {-1.0, 1.0};
+  double span = std::max(hi - lo, min_span);
+  const double mid = 0.5 * (lo + hi);
+  lo = mid - 0.5 * span * (1.0 + 2.0 * frac);
+  hi = mid + 0.5 * span * (1.0 + 2.0 * frac);
+  return {lo, hi};
+}
+
+void frame(double x0, double x1, double y0, double y1, Range xr, Range yr, bool xlabels) {
+  plvpor(x0, x1, y0, y1);
+  plwind(xr.lo, xr.hi, yr.lo, yr.hi);
+  plcol0(kGrid);
+  plwidth(0.6);
+  pllsty(1);
+  plbox("g", 0.0, 0, "g", 0.0, 0);
+  plcol0(kInk);
+  plwidth(1.0);
+  plbox(xlabels ? "bcnst" : "bcst", 0.0, 0, "bcnstv", 0.0, 0);
+}
+
+void points(const std::vector<double>& x, const std::vector<double>& y, Colour c, double scale) {
+  if (x.empty()) return;
+  plcol0(c);
+  plssym(0.0, scale);
+  plpoin(static_cast<PLINT>(x.size()), x.data(), y.data(), 17);  // filled circle
+}
+
+void curve(const std::vector<double>& x, const std::vector<double>& y, Colour c, double width, PLINT style) {
+  if (x.size() < 2) return;
+  plcol0(c);
+  plwidth(width);
+  pllsty(style);
+  plline(static_cast<PLINT>(x.size()), x.data(), y.data());
+  pllsty(1);
+  plwidth(1.0);
+}
+
+/// Light band |y| <= s behind a residual panel, and the zero line.
+void noise_band(Range xr, double s) {
+  if (s > 0.0) {
+    PLFLT bx[4] = {xr.lo, xr.hi, xr.hi, xr.lo};
+    PLFLT by[4] = {-s, -s, s, s};
+    plcol0(kBand);
+    plfill(4, bx, by);
+  }
+  PLFLT zx[2] = {xr.lo, xr.hi};
+  PLFLT zy[2] = {0.0, 0.0};
+  plcol0(kInk);
+  plwidth(0.8);
+  plline(2, zx, zy);
+  plwidth(1.0);
+}
+
+void legend(bool with_graphical, bool with_lsq) {
+  // Fixed-size arrays: at most three entries (data, least squares, graphical).
+  std::array<PLINT, 3> opt{}, lc{}, ls{}, sc{}, sn{}, tc{}, bcol{}, bpat{};
+  std::array<PLFLT, 3> lw{}, ss{}, bsc{}, blw{};
+  std::array<PLCHAR_VECTOR, 3> text{}, sym{};
+  PLINT n = 0;
+  auto add = [&](PLINT kind, PLCHAR_VECTOR t, Colour c, PLINT style, PLFLT width, PLINT nsym, PLCHAR_VECTOR s) {
+    const auto k = static_cast<std::size_t>(n++);
+    opt[k] = kind;
+    text[k] = t;
+    lc[k] = c;
+    ls[k] = style;
+    lw[k] = width;
+    sc[k] = c;
+    ss[k] = 1.1;
+    sn[k] = nsym;
+    sym[k] = s;
+    tc[k] = kInk;
+  };
+  add(PL_LEGEND_SYMBOL, "optical lever data", kData, 1, 1.0, 1, "#(850)");  // Hershey filled circle
+  if (with_lsq) add(PL_LEGEND_LINE, "two-body model, least squares", kLsq, 1, 2.5, 0, "");
+  if (with_graphical) add(PL_LEGEND_LINE, "two-body model, graphical method", kGraphical, 2, 2.5, 0, "");
+  PLFLT w = 0.0, h = 0.0;
+  plvpor(0.0, 1.0, 0.0, 1.0);
+  plwind(0.0, 1.0, 0.0, 1.0);
+  plwidth(1.0);
+  pllegend(&w, &h, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX | PL_LEGEND_ROW_MAJOR,
+           PL_POSITION_TOP | PL_POSITION_INSIDE, 0.0, 0.105, 0.04, kBackground, kGrid, 1, 1, n, n, opt.data(), 1.0,
+           0.5, 2.0, 0.0, tc.data(), text.data(), bcol.data(), bpat.data(), bsc.data(), blw.data(), lc.data(),
+           ls.data(), lw.data(), sc.data(), ss.data(), sn.data(), sym.data());
+}
+}  // namespace
+
+bool plot_format_supported(const std::filesystem::path& path) { return !device_for(path).empty(); }
+
+void write_plot(const std::filesystem::path& path, const Report& report, const PlotOptions& options) {
+  const std::string dev = device_for(path);
+  if (dev.empty()) {
+    throw std::invalid_argument(
+        fmt::format("{}: unsupported plot format '{}' (use .png or .svg)", path.string(), path.extension().string()));
+  }
+  // Check that the destination is writable before PLplot (which exits on open errors) sees it.
+  std::filesystem::path tmp = path;
+  tmp += ".part";
+  {
+    std::ofstream probe(tmp, std::ios::binary | std::ios::trunc);
+    if (!probe) throw std::runtime_error(fmt::format("{}: cannot write the plot file", path.string()));
+  }
+
+  // Curves on a fine grid over the record.
+  const FitSamples& s = report.samples;
+  const TwoBodyModel& model = *report.model;
+  double t_end_ms = 0.0;
+  for (const auto* ch : {&s.pitch, &s.yaw}) {
+    if (ch->size() > 0) t_end_ms = std::max(t_end_ms, ch->t_s.back() * 1000.0);
+  }
+  t_end_ms = std::max(t_end_ms, 10.0);
+  const int n_curve = std::max(400, static_cast<int>(t_end_ms / 0.2));
+  std::vector<double> tc_s(static_cast<std::size_t>(n_curve)), tc_ms(static_cast<std::size_t>(n_curve));
+  for (int i = 0; i < n_curve; ++i) {
+    tc_ms[static_cast<std::size_t>(i)] = t_end_ms * i / (n_curve - 1);
+    tc_s[static_cast<std::size_t>(i)] = tc_ms[static_cast<std::size_t>(i)] / 1000.0;
+  }
+  std::vector<double> lsq_p, lsq_y, gr_p, gr_y;
+  if (report.least_squares) model_curves(model, report.least_squares->value, tc_s, lsq_p, lsq_y);
+  if (report.graphical) model_curves(model, report.graphical->value, tc_s, gr_p, gr_y);
+
+  // Data and residuals (data minus the primary model) per channel, time in ms after EOG.
+  struct Panel {
+    const char* label;
+    std::vector<double> t, y, r;
+    const std::vector<double>* lsq;
+    const std::vector<double>* gr;
+    double sigma;
+  };
+  Panel panels[2] = {{"pitch #gH#dn#u (mrad)", {}, {}, {}, &lsq_p, &gr_p, 0.0},
+                     {"yaw #gQ#dn#u (mrad)", {}, {}, {}, &lsq_y, &gr_y, 0.0}};
+  for (int c = 0; c < 2; ++c) {
+    const ChannelSamples& ch = c == 0 ? s.pitch : s.yaw;
+    Panel& p = panels[c];
+    std::vector<double> model_at;
+    std::vector<double> unused;
+    if (ch.size() > 0) {
+      if (c == 0) {
+        model_curves(model, report.value(), ch.t_s, model_at, unused);
+      } else {
+        model_curves(model, report.value(), ch.t_s, unused, model_at);
+      }
+    }
+    for (std::size_t i = 0; i < ch.size(); ++i) {
+      p.t.push_back(ch.t_s[i] * 1000.0);
+      p.y.push_back(ch.value_mrad[i]);
+      p.r.push_back(ch.value_mrad[i] - model_at[i]);
+    }
+    if (report.least_squares) {
+      p.sigma = c == 0 ? report.least_squares->pitch.noise_mrad : report.least_squares->yaw.noise_mrad;
+    } else {
+      p.sigma = report.graphical->noise_mrad;
+    }
+  }
+
+  std::string title = fmt::format("{} — {}", report.model->rocket().name, report.context.input_path);
+  if (!report.context.flight.empty()) title += fmt::format(" (flight {})", report.context.flight);
+  const Mallaunch m = mallaunch(model, report.value(), report.covariance());
+  const Params& v = report.value();
+  const Params& sg = report.sigma();
+  const std::string subtitle1 = fmt::format(
+      "{} (1#gs):   #gH#dn0#u = {:.3f} ± {:.3f} mrad    #gQ#dn0#u = {:.3f} ± {:.3f} mrad    "
+      "d#gH#dn0#u/dt = {:.0f} ± {:.0f} mrad/s    d#gQ#dn0#u/dt = {:.0f} ± {:.0f} mrad/s",
+      report.least_squares ? "Least squares" : "Graphical method", v(0), sg(0), v(1), sg(1), v(2), sg(2), v(3), sg(3));
+  const std::string subtitle2 = fmt::format(
+      "#ga#dy#u = {:.2f} ± {:.2f} mrad    #ga#dz#u = {:.2f} ± {:.2f} mrad    "
+      "vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)| = {:.1f} ± {:.1f} mrad/s  (C = {:.4f})",
+      v(4), sg(4), v(5), sg(5), m.magnitude_mrad_s, m.sigma_mrad_s, m.c_factor);
+
+  const std::lock_guard<std::mutex> lock(g_plplot_mutex);
+  if (!device_available(dev)) {
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    throw std::runtime_error(fmt::format("{}: the PLplot driver '{}' is not installed", path.string(), dev));
+  }
+  PLINT previous = 0;
+  plgstrm(&previous);
+  PLINT stream = 0;
+  plmkstrm(&stream);
+  plsabort(swallow_abort);
+  plsdev(dev.c_str());
+  plsfnam(tmp.string().c_str());
+  plspage(0.0, 0.0, options.width_px, options.height_px, 0, 0);
+  plsetopt("drvopt", "text_clipping=1");
+  set_palette();
+  plscolbg(255, 255, 255);
+  plinit();
+  pladv(0);
+  plfont(1);
+  constexpr double kText = 0.62;  // character scale of labels
+  plschr(0.0, kText);
+
+  // Title block: title, two lines of estimates, legend row.
+  plvpor(0.0, 1.0, 0.865, 1.0);
+  plwind(0.0, 1.0, 0.0, 1.0);
+  plcol0(kInk);
+  plschr(0.0, 0.95);
+  plptex(0.5, 0.83, 1.0, 0.0, 0.5, title.c_str());
+  plschr(0.0, 0.6);
+  plptex(0.5, 0.58, 1.0, 0.0, 0.5, subtitle1.c_str());
+  plptex(0.5, 0.41, 1.0, 0.0, 0.5, subtitle2.c_str());
+  plschr(0.0, kText);
+
+  const Range xr{-0.02 * t_end_ms, t_end_ms * 1.02};
+  const double col_x[2][2] = {{0.075, 0.485}, {0.575, 0.985}};
+  for (int c = 0; c < 2; ++c) {
+    const Panel& p = panels[c];
+    const double x0 = col_x[c][0], x1 = col_x[c][1];
+    // Angle panel.
+    std::vector<double> all = p.y;
+    all.insert(all.end(), p.lsq->begin(), p.lsq->end());
+    const Range yr = padded(all, *p.gr, 0.06, 0.5);
+    frame(x0, x1, 0.36, 0.80, xr, yr, false);
+    plmtex("l", 4.2, 0.5, 0.5, p.label);
+    plschr(0.0, 0.8);
+    plmtex("t", 0.7, 0.0, 0.0, c == 0 ? "Pitch" : "Yaw");
+    plschr(0.0, kText);
+    if (!p.gr->empty()) curve(tc_ms, *p.gr, kGraphical, 2.2, 2);
+    if (!p.lsq->empty()) curve(tc_ms, *p.lsq, kLsq, 2.2, 1);
+    points(p.t, p.y, kData, 1.2);
+    // Residual panel.
+    double rmax = 3.0 * p.sigma;
+    for (double r : p.r) rmax = std::max(rmax, std::abs(r));
+    const Range rr{-1.15 * rmax, 1.15 * rmax};
+    frame(x0, x1, 0.09, 0.31, xr, rr, true);
+    noise_band(xr, p.sigma);
+    plcol0(kInk);
+    plbox("bcst", 0.0, 0, "bcnstv", 0.0, 0);
+    points(p.t, p.r, kResid, 1.0);
+    plcol0(kInk);
+    plmtex("l", 4.2, 0.5, 0.5, "residual (mrad)");
+    plmtex("b", 2.8, 0.5, 0.5, "time after end-of-guidance (ms)");
+    plschr(0.0, 0.55);
+    plmtex("t", 0.6, 1.0, 1.0,
+           fmt::format("data − model;  band ±1#gs = ±{:.3f} mrad", p.sigma).c_str());
+    plschr(0.0, kText);
+  }
+  legend(report.graphical.has_value(), report.least_squares.has_value());
+  plend1();
+  if (previous != stream) plsstrm(previous);
+
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(tmp, ec);
+  if (ec || size == 0) {
+    std::filesystem::remove(tmp, ec);
+    throw std::runtime_error(fmt::format("{}: the plot could not be written", path.string()));
+  }
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    std::filesystem::remove(tmp, ec);
+    throw std::runtime_error(fmt::format("{}: cannot write the plot file ({})", path.string(), ec.message()));
+  }
+}
+
+}  // namespace lever

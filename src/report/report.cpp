@@ -1,0 +1,579 @@
+// The lever-fit report (report.hpp): table, JSON "lever-fit/1", residual CSV.
+#include "lever/report/report.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <map>
+#include <numbers>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "lever/errors.hpp"
+#include "lever/model/rocket.hpp"
+
+namespace lever {
+
+namespace {
+using json = nlohmann::ordered_json;
+
+// Symbols as the paper writes them, for the table.
+const std::array<const char*, kNumParams> kSymbols = {"Theta_n0", "Psi_n0", "dTheta_n0", "dPsi_n0", "alpha_y",
+                                                      "alpha_z"};
+
+std::string json_key(int j) {
+  std::string unit = param_units()[static_cast<std::size_t>(j)];
+  std::replace(unit.begin(), unit.end(), '/', '_');
+  return param_names()[static_cast<std::size_t>(j)] + "_" + unit;
+}
+
+/// Data minus model for a parameter set, per channel.
+void residuals_of(const TwoBodyModel& model, const FitSamples& s, const Params& value, std::vector<double>& rp,
+                  std::vector<double>& ry) {
+  std::vector<double> mp, my, unused;
+  if (s.pitch.size() > 0) model_curves(model, value, s.pitch.t_s, mp, unused);
+  if (s.yaw.size() > 0) model_curves(model, value, s.yaw.t_s, unused, my);
+  rp.resize(s.pitch.size());
+  ry.resize(s.yaw.size());
+  for (std::size_t i = 0; i < rp.size(); ++i) rp[i] = s.pitch.value_mrad[i] - mp[i];
+  for (std::size_t i = 0; i < ry.size(); ++i) ry[i] = s.yaw.value_mrad[i] - my[i];
+}
+
+double rms(const std::vector<double>& v) {
+  if (v.empty()) return 0.0;
+  double s = 0.0;
+  for (double x : v) s += x * x;
+  return std::sqrt(s / static_cast<double>(v.size()));
+}
+
+/// Plain JSON number or null for non-finite values (JSON has no NaN).
+json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+json value_sigma(double value, double sigma) { return json{{"value", num(value)}, {"sigma", num(sigma)}}; }
+
+std::string fmt_value(double v, int j) {
+  return j == kThetaRateN0 || j == kPsiRateN0 ? fmt::format("{:.1f}", v) : fmt::format("{:.4f}", v);
+}
+std::string fmt_sigma(double v, int j) {
+  return j == kThetaRateN0 || j == kPsiRateN0 ? fmt::format("{:.2f}", v) : fmt::format("{:.4f}", v);
+}
+}  // namespace
+
+std::string_view to_string(Method method) {
+  switch (method) {
+    case Method::kGraphical: return "graphical";
+    case Method::kBoth: return "both";
+    case Method::kLeastSquares: break;
+  }
+  return "least-squares";
+}
+
+namespace {
+
+/// Everything the alpha influence functions depend on: the rocket (Eq. 5 geometry, Eq. 6),
+/// the matrices of Eq. (1) (which carry the thrust model) and the window.
+std::vector<double> rate_map_key(const TwoBodyModel& model, double span_s) {
+  const Rocket& r = model.rocket();
+  const LinearMatrices& m = model.matrices();
+  std::vector<double> key;
+  key.reserve(96);
+  for (const RigidBody* b : {&r.body1, &r.body2}) {
+    key.insert(key.end(), {b->mass_kg, b->axial_inertia_kg_m2, b->transverse_inertia_kg_m2, b->r_m, b->l_m, b->radius_m});
+  }
+  key.insert(key.end(), {r.stiffness_N_m_per_rad, r.damping_N_m_s_per_rad, r.thrust_N, r.spin_rate_rad_s, span_s});
+  key.insert(key.end(), m.I.data(), m.I.data() + m.I.size());
+  key.insert(key.end(), m.B.data(), m.B.data() + m.B.size());
+  key.insert(key.end(), m.T_alpha.data(), m.T_alpha.data() + m.T_alpha.size());
+  return key;
+}
+
+Eigen::Matrix2d compute_misalignment_rate_map(const TwoBodyModel& model, double span_s) {
+  // Least-squares line through the alpha influence functions on a fine grid: its slope is
+  // the drift of the mean axis (the spin-synchronous wobble and the bending average out).
+  const int n = 401;
+  std::vector<double> t(n);
+  for (int i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = span_s * i / (n - 1);
+  Eigen::MatrixXd hp(n, kNumParams), hy(n, kNumParams);
+  model.influence(t, hp, hy);
+  Eigen::MatrixXd B(n, 2);
+  for (int i = 0; i < n; ++i) {
+    B(i, 0) = 1.0;
+    B(i, 1) = t[static_cast<std::size_t>(i)];
+  }
+  const auto qr = B.colPivHouseholderQr();
+  Eigen::Matrix2d map;
+  for (int a = 0; a < 2; ++a) {
+    map(0, a) = qr.solve(hp.col(kAlphaY + a))(1);
+    map(1, a) = qr.solve(hy.col(kAlphaY + a))(1);
+  }
+  return map;
+}
+
+}  // namespace
+
+Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) {
+  span_s = std::max(span_s, 0.05);
+  // A pure function of the rocket that every report needs (401 instants of the influence
+  // functions: four times the cost of a 50-sample fit). A batch refits thousands of flights of
+  // one rocket, so each thread keeps the last map it made; the key compares every input
+  // exactly, so a different rocket or thrust model is never served a stale map.
+  thread_local std::vector<double> last_key;
+  thread_local Eigen::Matrix2d last_map;
+  std::vector<double> key = rate_map_key(model, span_s);
+  if (key != last_key) {
+    last_map = compute_misalignment_rate_map(model, span_s);
+    last_key = std::move(key);
+  }
+  return last_map;
+}
+
+Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov) {
+  Mallaunch m;
+  m.c_factor = model.c_factor();
+  m.c_factor_paper = model.c_factor_paper_formula();
+  const double C = m.c_factor;
+  m.rate_pitch_mrad_s = C * value(kThetaRateN0);
+  m.rate_yaw_mrad_s = C * value(kPsiRateN0);
+  m.sigma_pitch_mrad_s = C * std::sqrt(std::max(0.0, cov(kThetaRateN0, kThetaRateN0)));
+  m.sigma_yaw_mrad_s = C * std::sqrt(std::max(0.0, cov(kPsiRateN0, kPsiRateN0)));
+  m.magnitude_mrad_s = std::hypot(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s);
+  // First-order propagation: |omega'| = C |r|, gradient C r / |r| on (dTheta_n0, dPsi_n0).
+  const Eigen::Vector2d r(value(kThetaRateN0), value(kPsiRateN0));
+  const Eigen::Matrix2d Crr = cov.block<2, 2>(kThetaRateN0, kThetaRateN0);
+  if (r.norm() > 0.0) {
+    const Eigen::Vector2d g = C * r / r.norm();
+    m.sigma_mrad_s = std::sqrt(std::max(0.0, g.dot(Crr * g)));
+  } else {
+    m.sigma_mrad_s = C * std::sqrt(std::max(0.0, Crr.trace() / 2.0));
+  }
+  const Eigen::Matrix2d A = misalignment_rate_map(model);
+  const Eigen::Vector2d alpha(value(kAlphaY), value(kAlphaZ));
+  const Eigen::Vector2d drift = A * alpha;
+  m.misalignment_pitch_mrad_s = drift(0);
+  m.misalignment_yaw_mrad_s = drift(1);
+  m.misalignment_mrad_s = drift.norm();
+  const Eigen::Matrix2d Caa = cov.block<2, 2>(kAlphaY, kAlphaY);
+  const Eigen::Matrix2d Cd = A * Caa * A.transpose();
+  if (drift.norm() > 0.0) {
+    const Eigen::Vector2d g = drift / drift.norm();
+    m.misalignment_sigma_mrad_s = std::sqrt(std::max(0.0, g.dot(Cd * g)));
+  } else {
+    m.misalignment_sigma_mrad_s = std::sqrt(std::max(0.0, Cd.trace() / 2.0));
+  }
+  return m;
+}
+
+const Params& Report::value() const { return least_squares ? least_squares->value : graphical->value; }
+const Params& Report::sigma() const { return least_squares ? least_squares->sigma : graphical->sigma; }
+const Matrix6& Report::covariance() const {
+  return least_squares ? least_squares->covariance : graphical->covariance;
+}
+
+Report make_report(const ReportContext& context, const TwoBodyModel& model, FitSamples samples,
+                   std::optional<FitResult> least_squares, std::optional<GraphicalResult> graphical) {
+  if (!least_squares && !graphical) throw std::invalid_argument("make_report: no estimate");
+  Report r;
+  r.context = context;
+  r.model = &model;
+  r.samples = std::move(samples);
+  r.least_squares = std::move(least_squares);
+  r.graphical = std::move(graphical);
+  if (context.dropped_before_eog > 0) {
+    r.warnings.push_back(fmt::format("{} sample(s) before t_eog were dropped (--drop-before-eog)",
+                                     context.dropped_before_eog));
+  }
+  for (const auto& k : context.unknown_metadata) r.warnings.push_back(fmt::format("unknown metadata key '{}' (kept)", k));
+  if (!r.least_squares && (context.pitch_noise_mrad || context.yaw_noise_mrad)) {
+    r.warnings.push_back("the graphical method estimates its own (pooled) noise: the given channel noise is not used");
+  }
+  if (r.least_squares) {
+    for (const auto& w : r.least_squares->warnings) r.warnings.push_back("least squares: " + w);
+  }
+  if (r.graphical) {
+    for (const auto& w : r.graphical->warnings) r.warnings.push_back("graphical: " + w);
+  }
+  const Mallaunch m = mallaunch(model, r.value(), r.covariance());
+  if (m.magnitude_mrad_s > m.goal_mrad_s) {
+    r.warnings.push_back(fmt::format("vibration-induced mallaunch rate {:.1f} mrad/s exceeds the {:.0f} mrad/s goal",
+                                     m.magnitude_mrad_s, m.goal_mrad_s));
+  }
+  return r;
+}
+
+// ---------------------------------------------------------------------------------------
+// Table
+
+namespace {
+void append_mallaunch(std::string& out, const Mallaunch& m, const char* label) {
+  auto it = std::back_inserter(out);
+  fmt::format_to(it, "  {:<26} omega'_20 = {:8.1f} +- {:5.1f}   omega'_30 = {:8.1f} +- {:5.1f}  mrad/s\n", label,
+                 m.rate_pitch_mrad_s, m.sigma_pitch_mrad_s, m.rate_yaw_mrad_s, m.sigma_yaw_mrad_s);
+  const double ratio = m.magnitude_mrad_s / m.goal_mrad_s;
+  fmt::format_to(it, "  {:<26} |omega'|  = {:8.1f} +- {:5.1f} mrad/s   ({:.1f} x the {:.0f} mrad/s goal: {})\n", "",
+                 m.magnitude_mrad_s, m.sigma_mrad_s, ratio, m.goal_mrad_s,
+                 m.magnitude_mrad_s > m.goal_mrad_s ? "EXCEEDS" : "within");
+  fmt::format_to(it,
+                 "  {:<26} misalignment alone: mean rate {:.1f} +- {:.1f} mrad/s (pitch {:+.1f}, yaw {:+.1f}), "
+                 "for context\n",
+                 "", m.misalignment_mrad_s, m.misalignment_sigma_mrad_s, m.misalignment_pitch_mrad_s,
+                 m.misalignment_yaw_mrad_s);
+}
+
+std::string window_text(const ReportContext& c) {
+  return c.t_max_ms ? fmt::format("t - t_eog <= {} ms", *c.t_max_ms) : std::string("whole record");
+}
+}  // namespace
+
+std::string format_table(const Report& report) {
+  const ReportContext& c = report.context;
+  const TwoBodyModel& model = *report.model;
+  const Rocket& rocket = model.rocket();
+  const DerivedQuantities q = derive(rocket);
+  std::string out;
+  auto it = std::back_inserter(out);
+  const bool both = report.least_squares && report.graphical;
+  const char* title = both ? "least squares and graphical method"
+                      : report.least_squares ? "least-squares fit"
+                                             : "graphical method";
+  fmt::format_to(it, "lever-fit: two-body model, {}\n", title);
+  fmt::format_to(it, "  input    {}{}\n", c.input_path, c.flight.empty() ? "" : fmt::format("  (flight {})", c.flight));
+  fmt::format_to(it, "  samples  {} pitch + {} yaw, t_eog = {} ms, window: {}\n", report.samples.pitch.size(),
+                 report.samples.yaw.size(), c.t_eog_ms, window_text(c));
+  fmt::format_to(it, "  rocket   {} ({})\n", rocket.name, c.rocket_source);
+  if (report.least_squares) {
+    const FitResult& f = *report.least_squares;
+    auto noise_text = [](const ChannelFit& ch) {
+      return ch.n == 0 ? std::string("-") : fmt::format("{:.4f} mrad {}", ch.noise_mrad, to_string(ch.noise_source));
+    };
+    fmt::format_to(it, "  fit      loss {}, noise pitch {}, yaw {}; {} samples, {} free parameters, {} dof\n",
+                   c.loss.str(), noise_text(f.pitch), noise_text(f.yaw), f.n_samples, f.n_free, f.dof);
+  }
+  out += "\n";
+
+  if (report.least_squares) {
+    const FitResult& f = *report.least_squares;
+    const bool t_dist = f.interval_factor > 1.96 + 1e-6;
+    fmt::format_to(it, "Estimates{}  (1-sigma: {}; 95% interval = estimate +- {:.3f} sigma{})\n",
+                   both ? " (least squares)" : "", f.sigma_basis(), f.interval_factor,
+                   t_dist ? fmt::format(", Student t with {} dof", f.dof) : std::string(", normal"));
+    fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", "symbol", "name", "unit",
+                   "estimate", "1-sigma", "95% interval", "white", "coloured");
+    for (int j = 0; j < kNumParams; ++j) {
+      const auto js = static_cast<std::size_t>(j);
+      if (f.fixed[js]) {
+        fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}\n", kSymbols[js], param_names()[js],
+                       param_units()[js], fmt_value(f.value(j), j), "fixed", "");
+        continue;
+      }
+      const double h = f.interval_factor * f.sigma(j);
+      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", kSymbols[js], param_names()[js],
+                     param_units()[js], fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j),
+                     fmt::format("[{}, {}]", fmt_value(f.value(j) - h, j), fmt_value(f.value(j) + h, j)),
+                     fmt_sigma(f.sigma_white(j), j), fmt_sigma(f.sigma_coloured(j), j));
+    }
+    fmt::format_to(it,
+                   "  whiteness: Ljung-Box Q = {:.2f} on {} lags, p = {:.3f} -> residuals {}; headline sigma = {}\n",
+                   f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.coloured_headline ? "NOT white" : "white",
+                   f.coloured_headline ? "coloured-corrected (Morelli-Klein), floored at white"
+                                       : "white (Ceres covariance)");
+    out += "\n";
+
+    out += "Residuals (data minus model)\n";
+    fmt::format_to(it, "  {:<7} {:>7} {:>11} {:>12} {:<10} {:>8} {:>10}\n", "channel", "samples", "RMS mrad",
+                   "noise mrad", "(source)", "LB Q", "acf lag 1");
+    for (const auto* ch : {&f.pitch, &f.yaw}) {
+      const char* name = ch == &f.pitch ? "pitch" : "yaw";
+      if (ch->n == 0) {
+        fmt::format_to(it, "  {:<7} {:>7}\n", name, 0);
+        continue;
+      }
+      fmt::format_to(it, "  {:<7} {:>7} {:>11.4f} {:>12.4f} {:<10} {:>8.2f} {:>10}\n", name, ch->n, ch->rms_mrad,
+                     ch->noise_mrad, fmt::format("({})", to_string(ch->noise_source)), ch->ljung_box_q,
+                     ch->acf.size() > 1 ? fmt::format("{:+.3f}", ch->acf[1]) : std::string("-"));
+    }
+    fmt::format_to(it, "  chi2 = {:.2f} for {} dof (variance factor {:.3f}); condition number of scaled J'J {:.3g}; "
+                   "{} solver iterations\n",
+                   f.chi2, f.dof, f.variance_factor, f.condition_number, f.iterations);
+    out += "\n";
+
+    out += "Correlations\n";
+    fmt::format_to(it, "  {:<10}", "");
+    for (int j = 0; j < kNumParams; ++j) fmt::format_to(it, " {:>9}", kSymbols[static_cast<std::size_t>(j)]);
+    out += "\n";
+    for (int a = 0; a < kNumParams; ++a) {
+      fmt::format_to(it, "  {:<10}", kSymbols[static_cast<std::size_t>(a)]);
+      for (int b = 0; b < kNumParams; ++b) {
+        if (b > a) {
+          out += "          ";
+        } else if (f.fixed[static_cast<std::size_t>(a)] || f.fixed[static_cast<std::size_t>(b)]) {
+          fmt::format_to(it, " {:>9}", "-");
+        } else {
+          fmt::format_to(it, " {:>9.3f}", f.correlation(a, b));
+        }
+      }
+      out += "\n";
+    }
+    out += "\n";
+  }
+
+  if (report.graphical) {
+    const GraphicalResult& g = *report.graphical;
+    out += "Graphical method: readings off the fitted curves (mean a + b t + c t^2 per channel + bending + spin "
+           "wobble)\n";
+    for (const Reading& r : g.readings) {
+      fmt::format_to(it, "  {:<18} {:>10.4g} +- {:<9.3g} {}\n", r.name, r.value, r.sigma, r.unit);
+    }
+    fmt::format_to(it, "  curve fit: {} terms, RMS {:.4f} mrad, noise {:.4f} mrad; EOG values read from {}\n",
+                   g.n_curve_terms, g.curve_rms_mrad, g.noise_mrad,
+                   g.eog_reading == EogReading::kCurve ? "the fitted curve" : "a local straight line");
+    out += "\n";
+    if (both) {
+      const FitResult& f = *report.least_squares;
+      out += "Comparison (as in the seed paper, Figs. 8 and 9)\n";
+      fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10}\n", "symbol", "unit", "least squares +- 1s",
+                     "graphical +- 1s", "diff/s_g");
+      for (int j = 0; j < kNumParams; ++j) {
+        const auto js = static_cast<std::size_t>(j);
+        const double d = g.sigma(j) > 0.0 ? (g.value(j) - f.value(j)) / g.sigma(j) : 0.0;
+        fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10.2f}\n", kSymbols[js], param_units()[js],
+                       fmt::format("{} +- {}", fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j)),
+                       fmt::format("{} +- {}", fmt_value(g.value(j), j), fmt_sigma(g.sigma(j), j)), d);
+      }
+    } else {
+      fmt::format_to(it, "Estimates (graphical; 1-sigma from the readings' noise)\n");
+      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", "symbol", "name", "unit", "estimate", "1-sigma");
+      for (int j = 0; j < kNumParams; ++j) {
+        const auto js = static_cast<std::size_t>(j);
+        fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", kSymbols[js], param_names()[js], param_units()[js],
+                       fmt_value(g.value(j), j), g.fixed[js] ? std::string("fixed") : fmt_sigma(g.sigma(j), j));
+      }
+      std::vector<double> rp, ry;
+      residuals_of(model, report.samples, g.value, rp, ry);
+      fmt::format_to(it, "  residual RMS of the two-body curve: pitch {:.4f} mrad, yaw {:.4f} mrad\n", rms(rp), rms(ry));
+    }
+    out += "\n";
+  }
+
+  out += "Mallaunch rate due to vibration: omega' = C (dTheta_n0, dPsi_n0)\n";
+  fmt::format_to(it, "  C = {:.4f} (precession share of the EOG state; the paper's printed formula gives {:.4f})\n",
+                 model.c_factor(), model.c_factor_paper_formula());
+  fmt::format_to(it, "  inputs: k1 = {:.4f}, k2 = {:.4f}, I_T = {:.3f} kg m^2, I_A = {:.4f} kg m^2, spin {:.2f} rad/s "
+                 "({:.2f} Hz)\n",
+                 q.k1, q.k2, q.I_T_kg_m2, q.I_A_kg_m2, rocket.spin_rate_rad_s,
+                 rocket.spin_rate_rad_s / (2.0 * std::numbers::pi));
+  if (report.least_squares) {
+    append_mallaunch(out, mallaunch(model, report.least_squares->value, report.least_squares->covariance),
+                     "least squares:");
+  }
+  if (report.graphical) {
+    append_mallaunch(out, mallaunch(model, report.graphical->value, report.graphical->covariance), "graphical:");
+  }
+  if (!report.warnings.empty()) {
+    out += "\nWarnings\n";
+    for (const auto& w : report.warnings) fmt::format_to(it, "  - {}\n", w);
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------
+// JSON
+
+namespace {
+json estimates_json(const Params& value, const Params& sigma, const std::array<bool, kNumParams>& fixed,
+                    double interval_factor, const Params* sigma_white, const Params* sigma_coloured) {
+  json e = json::object();
+  for (int j = 0; j < kNumParams; ++j) {
+    const auto js = static_cast<std::size_t>(j);
+    json v = value_sigma(value(j), sigma(j));
+    v["unit"] = param_units()[js];
+    v["fixed"] = fixed[js];
+    v["ci95"] = json::array({num(value(j) - interval_factor * sigma(j)), num(value(j) + interval_factor * sigma(j))});
+    if (sigma_white) v["sigma_white"] = num((*sigma_white)(j));
+    if (sigma_coloured) v["sigma_coloured"] = num((*sigma_coloured)(j));
+    e[json_key(j)] = v;
+  }
+  return e;
+}
+
+json matrix_json(const Matrix6& m) {
+  json rows = json::array();
+  for (int a = 0; a < kNumParams; ++a) {
+    json row = json::array();
+    for (int b = 0; b < kNumParams; ++b) row.push_back(num(m(a, b)));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+json mallaunch_json(const Mallaunch& m) {
+  return json{{"c_factor", num(m.c_factor)},
+              {"c_factor_paper_formula", num(m.c_factor_paper)},
+              {"rate_mrad_s", value_sigma(m.magnitude_mrad_s, m.sigma_mrad_s)},
+              {"pitch_rate_mrad_s", value_sigma(m.rate_pitch_mrad_s, m.sigma_pitch_mrad_s)},
+              {"yaw_rate_mrad_s", value_sigma(m.rate_yaw_mrad_s, m.sigma_yaw_mrad_s)},
+              {"goal_mrad_s", m.goal_mrad_s},
+              {"exceeds_goal", m.magnitude_mrad_s > m.goal_mrad_s},
+              {"misalignment_rate_mrad_s", value_sigma(m.misalignment_mrad_s, m.misalignment_sigma_mrad_s)},
+              {"misalignment_pitch_rate_mrad_s", num(m.misalignment_pitch_mrad_s)},
+              {"misalignment_yaw_rate_mrad_s", num(m.misalignment_yaw_mrad_s)}};
+}
+
+json correlation_json(const Matrix6& corr) {
+  json names = json::array();
+  for (const auto& n : param_names()) names.push_back(n);
+  return json{{"names", names}, {"matrix", matrix_json(corr)}};
+}
+
+Matrix6 correlation_of(const Matrix6& cov) {
+  Matrix6 c = Matrix6::Identity();
+  for (int a = 0; a < kNumParams; ++a) {
+    for (int b = 0; b < kNumParams; ++b) {
+      const double d = std::sqrt(cov(a, a) * cov(b, b));
+      if (a != b) c(a, b) = d > 0.0 ? cov(a, b) / d : 0.0;
+    }
+  }
+  return c;
+}
+
+json graphical_json(const TwoBodyModel& model, const FitSamples& s, const GraphicalResult& g) {
+  std::vector<double> rp, ry;
+  residuals_of(model, s, g.value, rp, ry);
+  json readings = json::object();
+  for (const Reading& r : g.readings) readings[r.name] = json{{"value", num(r.value)}, {"sigma", num(r.sigma)}, {"unit", r.unit}};
+  return json{{"estimates", estimates_json(g.value, g.sigma, g.fixed, 1.959963984540054, nullptr, nullptr)},
+              {"correlations", correlation_json(correlation_of(g.covariance))},
+              {"readings", readings},
+              {"eog_reading", g.eog_reading == EogReading::kCurve ? "curve" : "local-line"},
+              {"curve_terms", g.n_curve_terms},
+              {"curve_rms_mrad", num(g.curve_rms_mrad)},
+              {"noise_mrad", num(g.noise_mrad)},
+              {"residuals", json{{"pitch_rms_mrad", num(rms(rp))}, {"yaw_rms_mrad", num(rms(ry))}}},
+              {"mallaunch", mallaunch_json(mallaunch(model, g.value, g.covariance))}};
+}
+}  // namespace
+
+json to_json(const Report& report) {
+  const ReportContext& c = report.context;
+  const TwoBodyModel& model = *report.model;
+  const Rocket& rocket = model.rocket();
+  const DerivedQuantities q = derive(rocket);
+  json j;
+  j["schema"] = "lever-fit/1";
+  j["input"] = json{{"path", c.input_path},
+                    {"flight", c.flight},
+                    {"t_eog_ms", num(c.t_eog_ms)},
+                    {"t_max_ms", c.t_max_ms ? num(*c.t_max_ms) : json(nullptr)},
+                    {"pitch_samples", report.samples.pitch.size()},
+                    {"yaw_samples", report.samples.yaw.size()},
+                    {"dropped_before_eog", c.dropped_before_eog},
+                    {"unknown_metadata", c.unknown_metadata}};
+  json modes = json::array();
+  for (const Mode& m : model.modes()) {
+    modes.push_back(json{{"kind", m.kind},
+                         {"body_frequency_hz", num(m.body_frequency_hz)},
+                         {"inertial_frequency_hz", num(m.inertial_frequency_hz)},
+                         {"damping_ratio", num(m.damping_ratio)}});
+  }
+  j["rocket"] = json{{"name", rocket.name},
+                     {"source", c.rocket_source},
+                     {"k1", num(q.k1)},
+                     {"k2", num(q.k2)},
+                     {"I_T_kg_m2", num(q.I_T_kg_m2)},
+                     {"I_A_kg_m2", num(q.I_A_kg_m2)},
+                     {"l_C_m", num(q.l_C_m)},
+                     {"spin_rate_rad_s", num(rocket.spin_rate_rad_s)},
+                     {"thrust_N", num(rocket.thrust_N)},
+                     {"modes", modes}};
+  j["method"] = std::string(to_string(c.method));
+
+  const Params& value = report.value();
+  std::vector<double> rp, ry;
+  if (report.least_squares) {
+    const FitResult& f = *report.least_squares;
+    j["estimates"] = estimates_json(f.value, f.sigma, f.fixed, f.interval_factor, &f.sigma_white, &f.sigma_coloured);
+    j["sigma_basis"] = std::string(f.sigma_basis());
+    j["interval_factor"] = num(f.interval_factor);
+    j["correlations"] = correlation_json(f.correlation);
+    j["covariance"] = matrix_json(f.covariance);
+    auto channel = [](const ChannelFit& ch) {
+      return json{{"samples", ch.n},
+                  {"rms_mrad", num(ch.rms_mrad)},
+                  {"noise_mrad", num(ch.noise_mrad)},
+                  {"noise_source", std::string(to_string(ch.noise_source))},
+                  {"ljung_box_q", num(ch.ljung_box_q)},
+                  {"ljung_box_lags", ch.ljung_box_lags},
+                  {"coloured_lags", ch.coloured_lags},
+                  {"acf", ch.acf}};
+    };
+    j["residuals"] = json{{"pitch_rms_mrad", num(f.pitch.rms_mrad)},
+                          {"yaw_rms_mrad", num(f.yaw.rms_mrad)},
+                          {"pitch_noise_mrad", num(f.pitch.noise_mrad)},
+                          {"yaw_noise_mrad", num(f.yaw.noise_mrad)},
+                          {"chi2", num(f.chi2)},
+                          {"dof", f.dof},
+                          {"variance_factor", num(f.variance_factor)},
+                          {"ljung_box", json{{"q", num(f.ljung_box_q)},
+                                             {"dof", f.ljung_box_dof},
+                                             {"p_value", num(f.ljung_box_p)},
+                                             {"white", !f.coloured_headline}}},
+                          {"pitch", channel(f.pitch)},
+                          {"yaw", channel(f.yaw)}};
+    j["fit"] = json{{"loss", c.loss.str()},
+                    {"n_samples", f.n_samples},
+                    {"n_free", f.n_free},
+                    {"iterations", f.iterations},
+                    {"condition_number", num(f.condition_number)},
+                    {"covariance_algorithm", f.covariance_algorithm}};
+  } else {
+    const GraphicalResult& g = *report.graphical;
+    residuals_of(model, report.samples, g.value, rp, ry);
+    j["estimates"] = estimates_json(g.value, g.sigma, g.fixed, 1.959963984540054, nullptr, nullptr);
+    j["sigma_basis"] = "graphical";
+    j["interval_factor"] = 1.959963984540054;
+    j["correlations"] = correlation_json(correlation_of(g.covariance));
+    j["covariance"] = matrix_json(g.covariance);
+    j["residuals"] = json{{"pitch_rms_mrad", num(rms(rp))},
+                          {"yaw_rms_mrad", num(rms(ry))},
+                          {"pitch_noise_mrad", num(g.noise_mrad)},
+                          {"yaw_noise_mrad", num(g.noise_mrad)}};
+  }
+  j["mallaunch"] = mallaunch_json(mallaunch(model, value, report.covariance()));
+  if (report.graphical) j["graphical"] = graphical_json(model, report.samples, *report.graphical);
+  j["warnings"] = report.warnings;
+  return j;
+}
+
+// ---------------------------------------------------------------------------------------
+// Residual CSV
+
+std::string residuals_csv(const Report& report) {
+  const FitSamples& s = report.samples;
+  std::vector<double> rp, ry;
+  if (report.least_squares) {
+    rp = report.least_squares->pitch.residual_mrad;
+    ry = report.least_squares->yaw.residual_mrad;
+  } else {
+    residuals_of(*report.model, s, report.graphical->value, rp, ry);
+  }
+  // Union of instants on the file's clock; both channels are in increasing time order.
+  std::map<double, std::pair<std::optional<double>, std::optional<double>>> rows;
+  for (std::size_t i = 0; i < s.pitch.size(); ++i) rows[s.pitch.time_ms[i]].first = rp[i];
+  for (std::size_t i = 0; i < s.yaw.size(); ++i) rows[s.yaw.time_ms[i]].second = ry[i];
+  std::string out;
+  auto it = std::back_inserter(out);
+  fmt::format_to(it, "# lever-fit residuals: data minus model ({})\n",
+                 report.least_squares ? "least squares" : "graphical method");
+  fmt::format_to(it, "# input: {}\n", report.context.input_path);
+  fmt::format_to(it, "# t_eog_ms: {}\n", s.t_eog_ms);
+  out += "time_ms,pitch_residual_mrad,yaw_residual_mrad\n";
+  for (const auto& [t, v] : rows) {
+    fmt::format_to(it, "{:.6f},{},{}\n", t, v.first ? fmt::format("{:.6f}", *v.first) : std::string(),
+                   v.second ? fmt::format("{:.6f}", *v.second) : std::string());
+  }
+  return out;
+}
+
+}  // namespace lever

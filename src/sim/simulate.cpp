@@ -1,0 +1,129 @@
+#include "lever/sim/simulate.hpp"
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "lever/model/effects.hpp"
+#include "lever/errors.hpp"
+#include "lever/model/modal_model.hpp"
+#include "lever/model/nonlinear_sim.hpp"
+
+namespace lever {
+
+bool HiddenEffects::any() const {
+  return sensor_bias_mrad.squaredNorm() > 0 || spin_accel_rad_s2 != 0 || stiffness_factor != 1 ||
+         damping_factor != 1 || launcher_rate_mrad_s.squaredNorm() > 0 || imbalance_rad != 0 || aero_k != 0 ||
+         eog_offset_ms != 0;
+}
+
+LeverRecord simulate_flight(const SimRequest& request) {
+  if (!(request.dt_ms > 0.0) || !std::isfinite(request.dt_ms))
+    throw ModelError(fmt::format("--dt-ms must be positive (got {})", request.dt_ms));
+  if (!(request.t_end_ms >= 0.0) || !std::isfinite(request.t_end_ms))
+    throw ModelError(fmt::format("--t-end-ms must be >= 0 (got {})", request.t_end_ms));
+  if (!(request.noise_mrad >= 0.0) || !std::isfinite(request.noise_mrad))
+    throw ModelError(fmt::format("--noise-mrad must be >= 0 (got {})", request.noise_mrad));
+  if (!(request.hidden.stiffness_factor > 0.0) || !std::isfinite(request.hidden.stiffness_factor))
+    throw ModelError(fmt::format("--stiffness-factor must be positive (got {})", request.hidden.stiffness_factor));
+  if (!(request.hidden.damping_factor >= 0.0) || !std::isfinite(request.hidden.damping_factor))
+    throw ModelError(fmt::format("--damping-factor must be >= 0 (got {})", request.hidden.damping_factor));
+  const double count = std::floor(request.t_end_ms / request.dt_ms + 1e-9) + 1.0;
+  if (count > 1e7) throw ModelError(fmt::format("{:.0f} samples requested: at most 10 million", count));
+
+  const HiddenEffects& hidden = request.hidden;
+  // File times, and the model's time since the true EOG (§8 of docs/diagnose.md): samples
+  // that would fall before the true EOG are not written.
+  std::vector<double> time_ms, t_s;
+  for (int i = 0; i < static_cast<int>(count); ++i) {
+    const double t_file_ms = i * request.dt_ms;
+    const double tau_ms = t_file_ms + hidden.eog_offset_ms;
+    if (tau_ms < 0.0) continue;
+    time_ms.push_back(t_file_ms);
+    t_s.push_back(tau_ms * 1e-3);
+  }
+  Rocket rocket = request.rocket;
+  rocket.stiffness_N_m_per_rad *= hidden.stiffness_factor;
+  rocket.damping_N_m_s_per_rad *= hidden.damping_factor;
+
+  std::vector<NoseAngles> nose(t_s.size());
+  if (request.model == SimModel::kClosedForm && !hidden.any()) {
+    const TwoBodyModel model(rocket);
+    for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = model.nose_angles(request.truth, t_s[i]);
+  } else if (request.model == SimModel::kClosedForm) {
+    // The extended linear model with the rocket already changed, so only the other effects.
+    std::vector<Effect> effects = {Effect::kLauncherRate, Effect::kDynamicImbalance};
+    if (hidden.spin_accel_rad_s2 != 0.0) effects.push_back(Effect::kSpinRateDrift);
+    if (hidden.aero_k != 0.0) effects.push_back(Effect::kAeroMoment);
+    const ExtendedModel model(rocket, effects);
+    Eigen::VectorXd theta = model.neutral_theta(request.truth);
+    auto set = [&](const char* name, double v) {
+      if (const int i = model.index_of(name); i >= 0) theta(i) = v;
+    };
+    set("launcher_rate_y_mrad_s", hidden.launcher_rate_mrad_s.x());
+    set("launcher_rate_z_mrad_s", hidden.launcher_rate_mrad_s.y());
+    set("imbalance_y_mrad", 1e3 * hidden.imbalance_rad * std::cos(hidden.imbalance_phase_rad));
+    set("imbalance_z_mrad", 1e3 * hidden.imbalance_rad * std::sin(hidden.imbalance_phase_rad));
+    set("spin_accel_rad_s2", hidden.spin_accel_rad_s2);
+    set("aero_k_N_m_per_rad_s2", hidden.aero_k);
+    Eigen::VectorXd pitch, yaw;
+    model.predict(theta, t_s, t_s, pitch, yaw);
+    for (std::size_t i = 0; i < t_s.size(); ++i)
+      nose[i] = {pitch(static_cast<Eigen::Index>(i)) * 1e-3, yaw(static_cast<Eigen::Index>(i)) * 1e-3};
+  } else if (request.model == SimModel::kModal) {
+    if (hidden.any()) throw ModelError("hidden effects are simulated by --model nonlinear or closed-form, not modal");
+    if (request.truth.head<4>().cwiseAbs().maxCoeff() != 0.0)
+      throw ModelError("--model modal computes the EOG nose angles and rates from the guidance phase: give "
+                       "--guidance-ms and --mode1-amplitude-mm instead of --pitch0/--yaw0/--pitch-rate0/--yaw-rate0");
+    const Beam beam = request.beam_file.empty() ? equivalent_beam(request.rocket) : load_beam_file(request.beam_file);
+    const ModalModel model(beam, request.rocket);
+    ModalInputs in;
+    in.guidance_s = request.guidance_ms * 1e-3;
+    in.mode1_amplitude_m = request.mode1_amplitude_mm * 1e-3;
+    in.alpha_y_rad = request.truth(kAlphaY);
+    in.alpha_z_rad = request.truth(kAlphaZ);
+    const ModalRun run = model.simulate(in, t_s);
+    for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = {run.samples[i].pitch_rad, run.samples[i].yaw_rad};
+  } else {
+    NonlinearOptions options;
+    options.spin_torque_N_m = derive(rocket).I_A_kg_m2 * hidden.spin_accel_rad_s2;  // Eq. (2)
+    options.launcher_rate_rad_s = hidden.launcher_rate_mrad_s * 1e-3;
+    options.imbalance_rad = hidden.imbalance_rad *
+                            Eigen::Vector2d(std::cos(hidden.imbalance_phase_rad), std::sin(hidden.imbalance_phase_rad));
+    options.aero_k_N_m_per_rad_s2 = hidden.aero_k;
+    const auto samples = simulate_nonlinear(rocket, request.truth, t_s, options);
+    for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = {samples[i].pitch_rad, samples[i].yaw_rad};
+  }
+
+  LeverRecord record;
+  record.source = "lever-sim";
+  record.flight = request.flight;
+  record.rocket_ref = request.rocket_ref;
+  record.t_eog_ms = 0.0;
+  std::string model_name = request.model == SimModel::kClosedForm ? "closed-form" : "nonlinear";
+  if (request.model == SimModel::kModal)
+    model_name = fmt::format("modal model, guidance {} ms, mode-1 amplitude {} mm, beam {}", request.guidance_ms,
+                             request.mode1_amplitude_mm, request.beam_file.empty() ? "equivalent" : request.beam_file);
+  record.metadata = {{"flight", record.flight},
+                     {"rocket", record.rocket_ref},
+                     {"t_eog_ms", "0.0"},
+                     {"note", fmt::format("bias-corrected; simulated by lever-sim ({} model, noise {} mrad, seed {})",
+                                          model_name, request.noise_mrad, request.seed)}};
+  std::mt19937_64 rng(request.seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (std::size_t i = 0; i < t_s.size(); ++i) {
+    const double pitch_noise = request.noise_mrad * gauss(rng);
+    const double yaw_noise = request.noise_mrad * gauss(rng);
+    record.pitch.time_ms.push_back(time_ms[i]);
+    record.pitch.value_mrad.push_back(nose[i].pitch_rad * 1e3 + pitch_noise + hidden.sensor_bias_mrad.x());
+    record.pitch.line.push_back(0);
+    record.yaw.time_ms.push_back(time_ms[i]);
+    record.yaw.value_mrad.push_back(nose[i].yaw_rad * 1e3 + yaw_noise + hidden.sensor_bias_mrad.y());
+    record.yaw.line.push_back(0);
+  }
+  return record;
+}
+
+}  // namespace lever
