@@ -4,11 +4,15 @@
 // the samples.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
+#include <numbers>
 #include <random>
 #include <string>
 #include <vector>
+
+#include <fmt/format.h>
 
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/sim/simulate.hpp"
@@ -275,4 +279,309 @@ TEST_CASE("residual diagnostics locate the disagreement of a stiffness error", "
   // The dominant line is the bending vibration (about 92.5 Hz from the ground, or a spin
   // combination of it): a wrong stiffness is a wrong bending frequency.
   CHECK(d.lines.front().relation.find("bending") != std::string::npos);
+}
+
+// ---- issue 10: the verdict, the instrument effects, look-alikes --------------------------
+
+namespace {
+
+// A leftover that no catalog effect makes, added to the samples (pitch, yaw) after simulation.
+struct Extra {
+  double line_hz = 0.0;
+  Eigen::Vector2d line_mrad = Eigen::Vector2d::Zero();  // amplitude in pitch, yaw
+  double drift_mrad = 0.0;                              // warm-up drift of the pitch zero
+  double drift_tau_ms = 60.0;
+};
+
+FitSamples with_extra(FitSamples s, const Extra& e) {
+  auto add = [&](ChannelSamples& ch, double line_mrad, double drift_mrad) {
+    for (std::size_t i = 0; i < ch.size(); ++i) {
+      const double t = ch.t_s[i];
+      ch.value_mrad[i] += line_mrad * std::sin(2 * std::numbers::pi * e.line_hz * t + 0.3);
+      // 1 - exp(-t / tau): a zero that settles, not a constant offset (which is sensor_bias).
+      ch.value_mrad[i] += drift_mrad * (1.0 - std::exp(-t / (e.drift_tau_ms * 1e-3)));
+    }
+  };
+  add(s.pitch, e.line_mrad.x(), e.drift_mrad);
+  add(s.yaw, e.line_mrad.y(), 0.0);
+  return s;
+}
+
+bool contains(const std::vector<std::string>& v, const std::string& x) {
+  return std::find(v.begin(), v.end(), x) != v.end();
+}
+
+Flight clean_flight(const std::string& rocket, std::uint64_t seed, double dt_ms, bool jitter, double noise_mrad) {
+  Flight f;
+  f.rocket = rocket;
+  f.seed = seed;
+  f.dt_ms = dt_ms;
+  f.jitter = jitter;
+  f.noise_mrad = noise_mrad;
+  return f;
+}
+
+}  // namespace
+
+TEST_CASE("verdict: a clean record is complete, a 17 Hz mount vibration is unexplained and located",
+          "[discrepancy]") {
+  const Flight f = clean_flight("gem8", 401, 2.0, false, 0.05);
+  const FitSamples clean = simulate(f);
+  const DiagnoseResult ok = diagnose(rocket_preset("gem8"), clean);
+  CHECK(ok.verdict == Verdict::kComplete);
+  CHECK(ok.effects_found.empty());
+
+  // The issue's case: a strong line unrelated to the model in both channels.
+  Extra e;
+  e.line_hz = 17.0;
+  e.line_mrad = {0.3, 0.3};
+  DiagnoseOptions opt;
+  opt.noise_mrad = f.noise_mrad;
+  const DiagnoseResult bad = diagnose(rocket_preset("gem8"), with_extra(clean, e), opt);
+  CHECK(bad.verdict == Verdict::kUnexplained);
+  REQUIRE_FALSE(bad.unexplained.lines.empty());
+  const LeftoverLine& line = bad.unexplained.lines.front();
+  CHECK(line.frequency_hz == Approx(17.0).margin(1.0 / 0.25));  // within the resolution 1/T
+  CHECK(line.channels.size() == 2);
+  CHECK_FALSE(line.model_frequency);
+  CHECK(line.amplitude_mrad == Approx(0.3).epsilon(0.3));  // the injected amplitude
+  CHECK(contains(bad.unexplained.failed_checks, "lines"));
+  CHECK(contains(bad.unexplained.failed_checks, "noise"));  // 0.3 mrad left against 0.05 stated
+  CHECK_FALSE(bad.unexplained.causes.empty());
+}
+
+TEST_CASE("outliers: gross isolated samples are named, left out, and the gap closes", "[discrepancy]") {
+  Flight f = clean_flight("gem8", 402, 2.0, false, 0.05);
+  f.hidden.outlier_count = 3;
+  f.hidden.outlier_mrad = 1.5;  // 30 sigma
+  const FitSamples s = simulate(f);
+  Flight no = f;
+  no.hidden.outlier_count = 0;
+  const FitSamples truth = simulate(no);  // the same noise without the defects
+  std::vector<std::pair<std::string, double>> injected;
+  for (std::size_t i = 0; i < s.pitch.size(); ++i) {
+    if (s.pitch.value_mrad[i] != truth.pitch.value_mrad[i]) injected.emplace_back("pitch", s.pitch.time_ms[i]);
+    if (s.yaw.value_mrad[i] != truth.yaw.value_mrad[i]) injected.emplace_back("yaw", s.yaw.time_ms[i]);
+  }
+  REQUIRE(injected.size() == 3);
+  const DiagnoseResult r = diagnose(rocket_preset("gem8"), s);
+  CHECK(r.effects_found == std::vector<std::string>{"outliers"});
+  REQUIRE(r.outliers.size() == 3);
+  for (const auto& o : r.outliers)
+    CHECK(std::find(injected.begin(), injected.end(), std::make_pair(o.channel, o.time_ms)) != injected.end());
+  CHECK(r.verdict == Verdict::kExplained);
+  CHECK(r.steps.size() == 2);
+  CHECK(r.final_step().fit.noise_mrad < 1.2 * f.noise_mrad);
+  CHECK(r.steps.front().fit.noise_mrad > 2.0 * f.noise_mrad);  // before: the defects dominate
+}
+
+namespace {
+
+struct InstrumentCase {
+  Flight flight;
+  std::string effect;
+  std::string parameter;  // fitted parameter and its truth (none for outliers)
+  double truth = 0.0;
+};
+
+std::vector<InstrumentCase> instrument_cases() {
+  std::vector<InstrumentCase> v;
+  auto add = [&](std::string rocket, std::string effect, std::string param, double truth, HiddenEffects h, double dt,
+                 bool jitter, std::uint64_t seed, double noise) {
+    Flight f = clean_flight(rocket, seed, dt, jitter, noise);
+    f.hidden = h;
+    f.effects = {effect};
+    v.push_back({f, effect, param, truth});
+  };
+  HiddenEffects h;
+  h = {};
+  h.clock_scale = 0.015;
+  add("gem8", "clock_scale", "clock_scale", 0.015, h, 2.0, false, 501, 0.05);
+  h = {};
+  h.clock_scale = -0.01;
+  add("gem7", "clock_scale", "clock_scale", -0.01, h, 1.5, true, 502, 0.05);
+  h = {};
+  h.clock_scale = 0.02;
+  add("gem8", "clock_scale", "clock_scale", 0.02, h, 2.5, true, 503, 0.03);
+
+  // g = (P - Y) / (P + Y); the common gain (P + Y) / 2 is not seen (docs §10).
+  h = {};
+  h.channel_gain = {1.05, 0.95};
+  add("gem8", "channel_gain", "gain_difference", 0.05, h, 2.0, false, 511, 0.05);
+  h = {};
+  h.channel_gain = {1.0, 1.08};
+  add("gem7", "channel_gain", "gain_difference", -0.08 / 2.08, h, 1.5, true, 512, 0.04);
+  h = {};
+  h.channel_gain = {0.96, 1.02};
+  add("gem8", "channel_gain", "gain_difference", -0.06 / 1.98, h, 2.5, true, 513, 0.03);
+
+  h = {};
+  h.axis_skew_mrad = 60.0;
+  add("gem8", "axis_skew", "axis_skew_mrad", 60.0, h, 2.0, false, 521, 0.05);
+  h = {};
+  h.axis_skew_mrad = -80.0;
+  add("gem7", "axis_skew", "axis_skew_mrad", -80.0, h, 1.5, true, 522, 0.04);
+  h = {};
+  h.axis_skew_mrad = 40.0;
+  add("gem8", "axis_skew", "axis_skew_mrad", 40.0, h, 2.5, true, 523, 0.02);
+
+  h = {};
+  h.outlier_count = 3;
+  h.outlier_mrad = 1.0;
+  add("gem8", "outliers", "", 0.0, h, 2.0, false, 531, 0.05);
+  h = {};
+  h.outlier_count = 2;
+  h.outlier_mrad = 0.8;
+  add("gem7", "outliers", "", 0.0, h, 1.5, true, 532, 0.04);
+  h = {};
+  h.outlier_count = 5;
+  h.outlier_mrad = 0.6;
+  add("gem8", "outliers", "", 0.0, h, 2.5, true, 533, 0.05);
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("instrument effects are named, fitted to their truth, and close the gap", "[discrepancy][slow]") {
+  std::map<std::string, int> right;
+  for (const InstrumentCase& c : instrument_cases()) {
+    const FitSamples samples = simulate(c.flight);
+    const DiagnoseResult r = diagnose(rocket_preset(c.flight.rocket), samples);
+    const ExtendedFit& base = r.steps.front().fit;
+    const ExtendedFit& last = r.final_step().fit;
+    std::string found;
+    for (const auto& n : r.effects_found) found += n + " ";
+    INFO(c.flight.rocket << " seed " << c.flight.seed << " hidden " << c.effect << ": found [" << found << "] verdict "
+                         << verdict_name(r.verdict) << ", base noise " << base.noise_mrad << " final "
+                         << last.noise_mrad);
+    CHECK(base.noise_mrad > 2.0 * c.flight.noise_mrad);  // the effect is visible
+    const bool named = r.effects_found == std::vector<std::string>{c.effect};
+    CHECK(named);
+    if (!named) continue;
+    right[c.effect] += 1;
+    CHECK(r.verdict == Verdict::kExplained);
+    CHECK(last.pitch_rms_mrad < 1.3 * c.flight.noise_mrad);
+    CHECK(last.yaw_rms_mrad < 1.3 * c.flight.noise_mrad);
+    if (!c.parameter.empty()) {
+      INFO(c.parameter << " = " << last.value(c.parameter) << " +- " << last.sigma_of(c.parameter) << ", truth "
+                       << c.truth);
+      CHECK(std::abs(last.value(c.parameter) - c.truth) < 3.0 * last.sigma_of(c.parameter));
+    } else {
+      CHECK(static_cast<int>(r.outliers.size()) == c.flight.hidden.outlier_count);
+    }
+  }
+  for (const char* e : {"clock_scale", "channel_gain", "axis_skew", "outliers"}) {
+    INFO(e);
+    CHECK(right[e] == 3);
+  }
+}
+
+TEST_CASE("causes outside the catalog end unexplained, with the leftover described", "[discrepancy][slow]") {
+  struct Case {
+    Flight flight;
+    Extra extra;
+    bool line;  // the leftover is a line (else a drift)
+  };
+  std::vector<Case> cases;
+  auto add = [&](Flight f, double hz, Eigen::Vector2d amp, double drift, double tau_ms) {
+    Extra e;
+    e.line_hz = hz;
+    e.line_mrad = amp;
+    e.drift_mrad = drift;
+    e.drift_tau_ms = tau_ms;
+    cases.push_back({f, e, hz > 0});
+  };
+  add(clean_flight("gem8", 601, 2.0, false, 0.05), 17.0, {0.3, 0.3}, 0.0, 60.0);
+  add(clean_flight("gem7", 602, 1.5, true, 0.05), 31.0, {0.2, 0.0}, 0.0, 60.0);
+  add(clean_flight("gem8", 603, 2.5, false, 0.03), 45.0, {0.0, 0.15}, 0.0, 60.0);
+  add(clean_flight("gem7", 604, 2.0, false, 0.05), 8.0, {0.25, 0.25}, 0.0, 60.0);
+  add(clean_flight("gem8", 605, 2.0, false, 0.05), 0.0, {0.0, 0.0}, 0.6, 60.0);
+  add(clean_flight("gem7", 606, 2.0, true, 0.04), 0.0, {0.0, 0.0}, -0.5, 100.0);
+  int closed = 0;
+  for (const Case& c : cases) {
+    const FitSamples samples = with_extra(simulate(c.flight), c.extra);
+    const DiagnoseResult r = diagnose(rocket_preset(c.flight.rocket), samples);
+    std::string found;
+    for (const auto& n : r.effects_found) found += n + " ";
+    std::string failed;
+    for (const auto& n : r.unexplained.failed_checks) failed += n + " ";
+    INFO(c.flight.rocket << " seed " << c.flight.seed << " line " << c.extra.line_hz << " Hz drift "
+                         << c.extra.drift_mrad << ": found [" << found << "] verdict " << verdict_name(r.verdict)
+                         << " failed [" << failed << "]");
+    if (r.verdict != Verdict::kUnexplained) {
+      ++closed;
+      continue;
+    }
+    CHECK_FALSE(r.unexplained.causes.empty());
+    if (c.line) {
+      REQUIRE_FALSE(r.unexplained.lines.empty());
+      CHECK(r.unexplained.lines.front().frequency_hz == Approx(c.extra.line_hz).margin(1.5 / 0.25));
+      CHECK_FALSE(r.unexplained.lines.front().model_frequency);
+    }
+  }
+  INFO("closed by a catalog effect with a passing residual: " << closed << " of " << cases.size());
+  CHECK(closed <= 1);
+}
+
+TEST_CASE("clean records: at most 2% name an effect, at most 2% are unexplained", "[discrepancy][slow]") {
+  // 104 records: GEM 7 and GEM 8; dense (100-200 samples per channel) and sparse (20-30,
+  // irregular); noise 0.02-0.1 mrad. Nonlinear simulation, so the linear model is not exact.
+  std::mt19937_64 rng(4242);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int named = 0, unexplained = 0, total = 0;
+  std::string log;
+  for (int i = 0; i < 104; ++i) {
+    const bool gem8 = i % 2 == 0, sparse = (i / 2) % 2 == 1;
+    const int per_channel = sparse ? 20 + static_cast<int>(u(rng) * 11) : 100 + static_cast<int>(u(rng) * 101);
+    const double noise = 0.02 + 0.08 * u(rng);
+    Flight f = clean_flight(gem8 ? "gem8" : "gem7", 1000 + static_cast<std::uint64_t>(i),
+                            250.0 / (per_channel - 1) * (sparse ? 0.7 : 1.0), sparse, noise);
+    const DiagnoseResult r = diagnose(rocket_preset(f.rocket), simulate(f));
+    ++total;
+    if (!r.effects_found.empty()) {
+      ++named;
+      log += fmt::format("{} seed {} named {}; ", f.rocket, f.seed, r.effects_found.front());
+    }
+    if (r.verdict == Verdict::kUnexplained) {
+      ++unexplained;
+      std::string failed;
+      for (const auto& n : r.unexplained.failed_checks) failed += n + " ";
+      log += fmt::format("{} seed {} unexplained [{}]; ", f.rocket, f.seed, failed);
+    }
+  }
+  INFO(log);
+  INFO("named " << named << " of " << total << ", unexplained " << unexplained << " of " << total);
+  CHECK(named <= static_cast<int>(0.02 * total));
+  CHECK(unexplained <= static_cast<int>(0.02 * total));
+  WARN("clean records: named " << named << " of " << total << ", unexplained " << unexplained);
+}
+
+TEST_CASE("a gain or a rotation common to both channels is absorbed exactly by the base model", "[discrepancy]") {
+  // docs/diagnose.md §10-§11: the model is linear in its six parameters and has no preferred
+  // transverse direction, so both change nothing the fit can see, only the estimates.
+  SimRequest req;
+  req.rocket = rocket_preset("gem8");
+  req.truth = paper_values();
+  req.dt_ms = 2.0;
+  req.hidden.channel_gain = {1.1, 1.1};
+  const FitSamples gained = select_samples(simulate_flight(req));
+  const ExtendedModel base(req.rocket, {});
+  const ExtendedFit f = fit_extended(base, gained, base.neutral_theta(Params::Zero()));
+  CHECK(f.noise_mrad < 1e-6);
+  for (int j = 0; j < kNumParams; ++j) CHECK(f.theta(j) == Approx(1.1 * 1e3 * req.truth(j)).epsilon(1e-6));
+
+  req.hidden = {};
+  FitSamples turned = select_samples(simulate_flight(req));
+  const double phi = 0.3;  // both axes turned by 0.3 rad about the launch line
+  for (std::size_t i = 0; i < turned.pitch.size(); ++i) {
+    const double p = turned.pitch.value_mrad[i], y = turned.yaw.value_mrad[i];
+    turned.pitch.value_mrad[i] = std::cos(phi) * p - std::sin(phi) * y;
+    turned.yaw.value_mrad[i] = std::sin(phi) * p + std::cos(phi) * y;
+  }
+  const ExtendedFit r = fit_extended(base, turned, base.neutral_theta(Params::Zero()));
+  CHECK(r.noise_mrad < 1e-6);
+  // Lengths are kept: the nose angle, its rate and the misalignment, each turned by phi.
+  CHECK(std::hypot(r.theta(0), r.theta(1)) == Approx(1e3 * std::hypot(req.truth(0), req.truth(1))).epsilon(1e-6));
+  CHECK(std::hypot(r.theta(2), r.theta(3)) == Approx(1e3 * std::hypot(req.truth(2), req.truth(3))).epsilon(1e-6));
+  CHECK(std::hypot(r.theta(4), r.theta(5)) == Approx(1e3 * std::hypot(req.truth(4), req.truth(5))).epsilon(1e-6));
 }

@@ -23,7 +23,8 @@ double max_abs(const Eigen::VectorXd& v) { return v.cwiseAbs().maxCoeff(); }
 TEST_CASE("catalog names are the issue's", "[effects]") {
   const std::vector<std::string> expected = {"sensor_bias",       "spin_rate_drift",   "joint_stiffness",
                                              "joint_damping",     "launcher_rate",     "dynamic_imbalance",
-                                             "aero_moment",       "eog_time_offset"};
+                                             "aero_moment",       "eog_time_offset",   "clock_scale",
+                                             "channel_gain",      "axis_skew",         "outliers"};
   REQUIRE(effect_catalog().size() == expected.size());
   for (std::size_t i = 0; i < expected.size(); ++i) {
     CHECK(effect_catalog()[i].name == expected[i]);
@@ -99,4 +100,30 @@ TEST_CASE("spin-rate drift matches the nonlinear simulation with a spin torque",
   INFO("spin drift model error " << err_drift << " mrad; constant-spin model error " << err_base << " mrad");
   CHECK(err_drift < 0.005);
   CHECK(err_base > 20.0 * err_drift);
+}
+
+TEST_CASE("instrument effects: the lever's clock, gains and axes act on the closed form as stated", "[effects]") {
+  // Independent formulation: the base closed form evaluated at the true instants and mixed by
+  // the lever's axes and gains by hand (docs/diagnose.md §9-§11).
+  const Rocket rocket = rocket_preset("gem8");
+  const TwoBodyModel base(rocket);
+  const ExtendedModel model(rocket, {Effect::kClockScale, Effect::kChannelGain, Effect::kAxisSkew});
+  REQUIRE_FALSE(model.time_varying());
+  const std::vector<double> tp = grid(0.2, 0.0071), ty = grid(0.19, 0.0093, 0.001);
+  const double e = 0.013, g = -0.04, skew = 0.07;  // skew in rad
+  Eigen::VectorXd theta = model.neutral_theta(paper_gem8_lsq());
+  theta(model.index_of("clock_scale")) = e;
+  theta(model.index_of("gain_difference")) = g;
+  theta(model.index_of("axis_skew_mrad")) = skew * 1e3;
+  Eigen::VectorXd pitch, yaw;
+  model.predict(theta, tp, ty, pitch, yaw);
+  const double c = std::cos(skew / 2), s = std::sin(skew / 2);
+  for (std::size_t i = 0; i < tp.size(); ++i) {
+    const NoseAngles n = base.nose_angles(paper_gem8_lsq(), (1 + e) * tp[i]);
+    CHECK(pitch(static_cast<Eigen::Index>(i)) == Approx((1 + g) * (c * n.pitch_rad + s * n.yaw_rad) * 1e3).margin(1e-10));
+  }
+  for (std::size_t i = 0; i < ty.size(); ++i) {
+    const NoseAngles n = base.nose_angles(paper_gem8_lsq(), (1 + e) * ty[i]);
+    CHECK(yaw(static_cast<Eigen::Index>(i)) == Approx((1 - g) * (s * n.pitch_rad + c * n.yaw_rad) * 1e3).margin(1e-10));
+  }
 }

@@ -82,3 +82,41 @@ TEST_CASE("lever-sim noise has the requested standard deviation and follows the 
   CHECK(noisy.pitch.value_mrad == again.pitch.value_mrad);
   CHECK(noisy.pitch.value_mrad != other.pitch.value_mrad);
 }
+
+TEST_CASE("lever-sim hides the lever's own defects: clock, gains, skew, outliers", "[lever_sim][cli]") {
+  const std::string base = std::string(kPaperFlags) + " --model closed-form --dt-ms 1";
+  const auto plain = lever::parse_lever_csv(run_tool("lever-sim", base).out, "plain");
+  REQUIRE(plain.pitch.value_mrad.size() == 251);
+  // True time = (1 + e) x file time: the sample written at 100 ms is the truth at 101 ms.
+  const auto clock = lever::parse_lever_csv(run_tool("lever-sim", base + " --clock-scale 0.01").out, "clock");
+  CHECK(clock.pitch.time_ms[100] == Approx(100.0));
+  CHECK(clock.pitch.value_mrad[100] == Approx(plain.pitch.value_mrad[101]).margin(2e-4));
+  CHECK(clock.yaw.value_mrad[200] == Approx(plain.yaw.value_mrad[202]).margin(2e-4));
+  const auto gain = lever::parse_lever_csv(run_tool("lever-sim", base + " --channel-gain 2,0.5").out, "gain");
+  for (std::size_t i : {0u, 57u, 250u}) {
+    CHECK(gain.pitch.value_mrad[i] == Approx(2.0 * plain.pitch.value_mrad[i]).margin(2e-4));
+    CHECK(gain.yaw.value_mrad[i] == Approx(0.5 * plain.yaw.value_mrad[i]).margin(2e-4));
+  }
+  // Axes 90 deg - 0.2 rad apart: each channel reads sin(0.1) of the other angle.
+  const auto skew = lever::parse_lever_csv(run_tool("lever-sim", base + " --axis-skew-mrad 200").out, "skew");
+  const double c = std::cos(0.1), s = std::sin(0.1);
+  CHECK(skew.pitch.value_mrad[80] == Approx(c * plain.pitch.value_mrad[80] + s * plain.yaw.value_mrad[80]).margin(2e-4));
+  CHECK(skew.yaw.value_mrad[80] == Approx(s * plain.pitch.value_mrad[80] + c * plain.yaw.value_mrad[80]).margin(2e-4));
+  const auto bad = lever::parse_lever_csv(run_tool("lever-sim", base + " --outliers 4,5").out, "outliers");
+  int moved = 0;
+  for (std::size_t i = 0; i < plain.pitch.value_mrad.size(); ++i)
+    for (const auto* ch : {&bad.pitch, &bad.yaw}) {
+      const double d = ch->value_mrad[i] - (ch == &bad.pitch ? plain.pitch.value_mrad[i] : plain.yaw.value_mrad[i]);
+      if (std::abs(d) > 1e-3) {
+        ++moved;
+        CHECK(std::abs(d) == Approx(5.0).margin(1e-3));
+      }
+    }
+  CHECK(moved == 4);
+  for (const char* args : {" --channel-gain 0,1", " --clock-scale 0.7", " --outliers -1,2", " --outliers 1.5,2"}) {
+    const auto r = run_tool("lever-sim", base + args);
+    INFO(args << ": " << r.err);
+    CHECK(r.exit_code == 2);
+    CHECK(one_line(r.err));
+  }
+}

@@ -1,5 +1,6 @@
 // lever-sim: simulate a free flight after end-of-guidance and write lever-csv v1.
 // Argument parsing only; the work is lever::simulate_flight (src/simulate.cpp).
+#include <cmath>
 #include <iostream>
 #include <sstream>
 #include <vector>
@@ -63,6 +64,18 @@ int main(int argc, char** argv) {
                  "hidden: static aero moment K t^2 x angle of attack on the rigid body [N m/(rad s^2)]");
   app.add_option("--eog-offset-ms", hidden.eog_offset_ms,
                  "hidden: the true EOG happened this long before the file's t = 0 [ms]");
+  // The instrument (docs/diagnose.md §9-§12).
+  std::vector<double> gains, outliers;
+  app.add_option("--clock-scale", hidden.clock_scale,
+                 "hidden: the lever's clock error e, true time = (1 + e) x file time [1]");
+  app.add_option("--channel-gain", gains, "hidden: scale factors P,Y of the pitch and yaw channels [1]")
+      ->delimiter(',')
+      ->expected(2);
+  app.add_option("--axis-skew-mrad", hidden.axis_skew_mrad,
+                 "hidden: the lever's axes are 90 deg minus this apart [mrad]");
+  app.add_option("--outliers", outliers, "hidden: N,SIZE: N isolated samples displaced by +-SIZE [mrad]")
+      ->delimiter(',')
+      ->expected(2);
   app.add_option("--noise-mrad", noise_mrad, "standard deviation of Gaussian noise per sample [mrad]");
   app.add_option("--seed", seed, "noise seed")->capture_default_str();
   app.add_option("--flight", flight, "flight label for the `# flight:` line")->capture_default_str();
@@ -98,6 +111,13 @@ int main(int argc, char** argv) {
     request.beam_file = beam_file;
     if (bias_mrad.size() == 2) hidden.sensor_bias_mrad = {bias_mrad[0], bias_mrad[1]};
     if (launcher_mrad_s.size() == 2) hidden.launcher_rate_mrad_s = {launcher_mrad_s[0], launcher_mrad_s[1]};
+    if (gains.size() == 2) hidden.channel_gain = {gains[0], gains[1]};
+    if (outliers.size() == 2) {
+      if (outliers[0] < 0 || outliers[0] != std::floor(outliers[0]) || outliers[0] > 1e6)
+        throw lever::ModelError(fmt::format("--outliers: the count must be a whole number >= 0 (got {})", outliers[0]));
+      hidden.outlier_count = static_cast<int>(outliers[0]);
+      hidden.outlier_mrad = outliers[1];
+    }
     request.hidden = hidden;
     request.noise_mrad = noise_mrad;
     request.seed = seed;

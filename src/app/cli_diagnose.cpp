@@ -1,6 +1,7 @@
 // `lever-fit diagnose`: argument handling, report and JSON of the discrepancy workflow.
 #include "lever/app/cli_diagnose.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <ostream>
 #include <sstream>
@@ -20,8 +21,9 @@ std::string step_name(const DiagnoseStep& step) {
   return step.added ? "+ " + effect_info(*step.added).name : "base two-body model";
 }
 
-std::string effect_params(const DiagnoseStep& step) {
+std::string effect_params(const DiagnoseStep& step, const DiagnoseResult& r) {
   if (!step.added) return "-";
+  if (*step.added == Effect::kOutliers) return fmt::format("{} sample(s) left out", r.outliers.size());
   std::string s;
   const ExtendedFit& f = step.fit;
   for (std::size_t i = 0; i < f.params.size(); ++i) {
@@ -31,6 +33,72 @@ std::string effect_params(const DiagnoseStep& step) {
                      f.sigma(static_cast<Eigen::Index>(i)), f.params[i].unit);
   }
   return s;
+}
+
+std::string join(const std::vector<std::string>& names, const char* sep) {
+  std::string s;
+  for (const auto& n : names) {
+    if (!s.empty()) s += sep;
+    s += n;
+  }
+  return s;
+}
+
+// What the catalog's instrument effects cannot see (docs/diagnose.md §10, §11).
+void identifiability_notes(std::string& out, const DiagnoseResult& r) {
+  auto found = [&](const char* name) {
+    return std::find(r.effects_found.begin(), r.effects_found.end(), name) != r.effects_found.end();
+  };
+  if (found("channel_gain"))
+    out += "  note: only the difference of the channel gains is seen; a gain common to both scales every angle,\n"
+           "        rate and misalignment above (and the mallaunch rate) by that gain, unseen.\n";
+  if (found("axis_skew"))
+    out += "  note: only the skew of the lever axes is seen; a rotation common to both axes turns the nose\n"
+           "        angles, rates and misalignment above by that angle about the launch line, unseen.\n";
+}
+
+void verdict_block(std::string& out, const DiagnoseResult& r) {
+  const std::string names = join(r.effects_found, " + ");
+  std::string alts;
+  for (const auto& a : r.alternatives) alts += ", or equally " + join(a, " + ");
+  if (r.verdict == Verdict::kComplete) {
+    out += fmt::format("Verdict: complete: no missing effect; the residual passes every test (noise {:.4f} mrad).\n",
+                       r.final_step().fit.noise_mrad);
+  } else if (r.verdict == Verdict::kExplained) {
+    out += fmt::format("Verdict: explained by {}{}; the residual then passes every test (noise {:.4f} mrad).\n", names,
+                       alts, r.final_step().fit.noise_mrad);
+  } else {
+    out += fmt::format("Verdict: unexplained: {}; the final residual fails: {}.\n",
+                       names.empty() ? std::string("no catalog effect is significant") : "named " + names + alts,
+                       join(r.unexplained.failed_checks, ", "));
+  }
+  if (!r.alternatives.empty())
+    out += fmt::format("  look-alikes: {}{}: this record cannot tell them apart (BIC within 2, docs/diagnose.md §L).\n",
+                       names, alts);
+  if (!r.outliers.empty()) {
+    out += fmt::format("  outliers left out of the fit ({}):\n", r.outliers.size());
+    for (const auto& o : r.outliers)
+      out += fmt::format("    {:<5} {:8.2f} ms  residual {:+.3f} mrad  {:.1f} sigma\n", o.channel, o.time_ms,
+                         o.residual_mrad, o.size_sigma);
+  }
+  identifiability_notes(out, r);
+  if (r.verdict != Verdict::kUnexplained) return;
+  const Unexplained& u = r.unexplained;
+  out += "What is left, and where\n";
+  for (const auto& l : u.lines)
+    out += fmt::format("  line {:7.2f} Hz in {}: amplitude {:.3f} mrad, false-alarm {:.2g}, {}\n", l.frequency_hz,
+                       join(l.channels, " and "), l.amplitude_mrad, l.false_alarm,
+                       l.model_frequency ? "at a model frequency: " + l.relation : std::string("unrelated to every model frequency"));
+  for (const auto& o : u.outliers)
+    out += fmt::format("  outlier {:<5} {:8.2f} ms: residual {:+.3f} mrad, {:.1f} sigma\n", o.channel, o.time_ms,
+                       o.residual_mrad, o.size_sigma);
+  for (const auto& t : u.trends)
+    out += fmt::format("  trend in {}: {:+.4g} mrad/s (p = {:.2g})\n", t.channel, t.slope_mrad_s, t.p_value);
+  for (const auto& w : u.windows)
+    out += fmt::format("  window {:<5} {:7.2f} .. {:7.2f} ms beyond 3 sigma ({} samples, max |r| {:.3f} mrad)\n",
+                       w.channel, w.t_start_ms, w.t_end_ms, w.samples, w.max_abs_mrad);
+  out += "Plausible causes outside the catalog\n";
+  for (const auto& c : u.causes) out += "  - " + c + "\n";
 }
 
 void diagnostics_block(std::string& out, const char* title, const ResidualDiagnostics& d) {
@@ -72,9 +140,13 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
       out += fmt::format("    {:<18} {:>11.4f} {:>9.2f} {:>10.3g} {:>10.1f}  {}\n", effect_info(t.effect).name, t.rss,
                          t.f_statistic, t.p_value, t.bic, t.significant ? "significant" : "");
   };
-  for (std::size_t i = 1; i < r.steps.size(); ++i)
-    candidates_table(r.steps[i].candidates, fmt::format("round {}: added {}", i, effect_info(*r.steps[i].added).name));
-  candidates_table(r.rejected, fmt::format("round {}: nothing significant, search stops", r.steps.size()));
+  for (std::size_t i = 1, round = 1; i < r.steps.size(); ++i) {
+    if (*r.steps[i].added == Effect::kOutliers) continue;
+    candidates_table(r.steps[i].candidates, fmt::format("round {}: added {}", round++, effect_info(*r.steps[i].added).name));
+  }
+  int rounds = 0;
+  for (const auto& st : r.steps) rounds += st.added && *st.added != Effect::kOutliers ? 1 : 0;
+  candidates_table(r.rejected, fmt::format("round {}: nothing significant, search stops", rounds + 1));
 
   out += "\nThe gap, step by step\n";
   out += fmt::format("  {:<4} {:<26} {:>10} {:>10} {:>9} {:>9} {:>9}  {}\n", "step", "model", "pitch rms", "yaw rms",
@@ -83,22 +155,14 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
     const ExtendedFit& f = r.steps[i].fit;
     out += fmt::format("  {:<4} {:<26} {:>10.4f} {:>10.4f} {:>9.4f} {:>9.3g} {:>9.1f}  {}\n", i, step_name(r.steps[i]),
                        f.pitch_rms_mrad, f.yaw_rms_mrad, f.max_abs_residual_mrad, f.whiteness_p, f.bic,
-                       effect_params(r.steps[i]));
+                       effect_params(r.steps[i], r));
   }
   out += "  (rms and max |r| in mrad)\n\n";
-  if (r.effects_found.empty()) {
-    out += fmt::format("Verdict: no missing effect: the base model explains the data to the noise ({:.4f} mrad).\n",
-                       r.final_step().fit.noise_mrad);
-  } else {
-    std::string names;
-    for (const auto& n : r.effects_found) {
-      if (!names.empty()) names += ", ";
-      names += n;
-    }
-    out += fmt::format("Verdict: missing effect{}: {}\n", r.effects_found.size() > 1 ? "s" : "", names);
-    diagnostics_block(out, "\nResiduals under the final model", r.final_diagnostics);
-  }
-
+  diagnostics_block(out, "Residuals under the final model", r.final_diagnostics);
+  out += "  verdict tests (each at the verdict level / their number):";
+  for (const auto& c : r.checks) out += fmt::format(" {} p = {:.3g}{}", c.name, c.p_value, c.rejected ? " REJECTED" : "");
+  out += "\n\n";
+  verdict_block(out, r);
   const ExtendedFit& last = r.final_step().fit;
   out += "\nEOG estimates under the final model\n";
   for (int j = 0; j < kNumParams; ++j)
@@ -169,6 +233,40 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
     j["steps"].push_back(step);
   }
   j["final_diagnostics"] = diag(r.final_diagnostics);
+  j["verdict"] = verdict_name(r.verdict);
+  j["checks"] = json::array();
+  for (const auto& c : r.checks) j["checks"].push_back({{"test", c.name}, {"p", c.p_value}, {"rejected", c.rejected}});
+  auto outlier_json = [](const std::vector<OutlierSample>& v) {
+    json a = json::array();
+    for (const auto& o : v)
+      a.push_back({{"channel", o.channel}, {"time_ms", o.time_ms}, {"residual_mrad", o.residual_mrad},
+                   {"size_sigma", o.size_sigma}});
+    return a;
+  };
+  j["outliers"] = outlier_json(r.outliers);
+  j["alternatives"] = r.alternatives;
+  if (r.verdict == Verdict::kUnexplained) {
+    const Unexplained& u = r.unexplained;
+    json uj;
+    uj["failed_checks"] = u.failed_checks;
+    uj["lines"] = json::array();
+    for (const auto& l : u.lines)
+      uj["lines"].push_back({{"frequency_hz", l.frequency_hz}, {"channels", l.channels},
+                             {"amplitude_mrad", l.amplitude_mrad}, {"false_alarm", l.false_alarm},
+                             {"model_frequency", l.model_frequency}, {"relation", l.relation}});
+    uj["outliers"] = outlier_json(u.outliers);
+    uj["trends"] = json::array();
+    for (const auto& t : u.trends)
+      uj["trends"].push_back({{"channel", t.channel}, {"slope_mrad_s", t.slope_mrad_s}, {"p", t.p_value}});
+    uj["windows"] = json::array();
+    for (const auto& w : u.windows)
+      uj["windows"].push_back({{"channel", w.channel}, {"t_start_ms", w.t_start_ms}, {"t_end_ms", w.t_end_ms},
+                               {"samples", w.samples}, {"max_abs_mrad", w.max_abs_mrad}});
+    uj["causes"] = u.causes;
+    j["unexplained"] = uj;
+  } else {
+    j["unexplained"] = nullptr;
+  }
   j["mallaunch"] = {{"c_factor", r.c_factor},
                     {"rate_mrad_s", {{"value", r.vibration_rate_mrad_s.norm()}, {"sigma", r.vibration_rate_sigma_mrad_s}}},
                     {"components_mrad_s", {r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y()}},
@@ -185,6 +283,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   bool json = false, drop_before_eog = false;
   double significance = 0.01;
   int max_effects = 3;
+  double noise_mrad = 0.0;
   app.add_option("data", data_path, "optical-lever samples, lever-csv v1")->required();
   app.add_option("--rocket", rocket_flag, "rocket preset (gem7, gem8) or rocket TOML; default: the CSV's '# rocket:'");
   app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/1)");
@@ -198,6 +297,8 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   app.add_option("--significance", significance, "test level of each selection round (0 < level < 1)")
       ->capture_default_str();
   app.add_option("--max-effects", max_effects, "at most this many effects are added")->capture_default_str();
+  app.add_option("--noise-mrad", noise_mrad,
+                 "the lever's noise sigma when known [mrad]: the verdict then also tests the residual against it");
   app.add_flag("--drop-before-eog", drop_before_eog, "drop samples before t_eog instead of rejecting the file");
   try {
     app.parse(argc, argv);
@@ -222,8 +323,13 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
     print_error(err, fmt::format("--max-effects must be 0..{} (got {})", kNumEffects, max_effects));
     return kExitUsage;
   }
+  if (!(noise_mrad >= 0.0) || !std::isfinite(noise_mrad)) {
+    print_error(err, fmt::format("--noise-mrad must be >= 0 (got {})", noise_mrad));
+    return kExitUsage;
+  }
   options.significance = significance;
   options.max_effects = max_effects;
+  options.noise_mrad = noise_mrad;
   if (!effects_text.empty()) {
     std::stringstream ss(effects_text);
     std::string name;

@@ -35,6 +35,13 @@ const std::vector<EffectInfo>& effect_catalog() {
        {{"aero_k_N_m_per_rad_s2", "N m/(rad s^2)", 0.0, 10.0, false}}},
       {Effect::kEogTimeOffset, "eog_time_offset", "data clock offset from the true end-of-guidance",
        {{"eog_offset_ms", "ms", 0.0, 1e-3, false}}},
+      {Effect::kClockScale, "clock_scale", "the lever's time base runs fast or slow: true time = (1 + e) x file time",
+       {{"clock_scale", "1", 0.0, 1e-6, false}}},
+      {Effect::kChannelGain, "channel_gain", "pitch and yaw scale factors differ: pitch x (1 + g), yaw x (1 - g)",
+       {{"gain_difference", "1", 0.0, 1e-5, false}}},
+      {Effect::kAxisSkew, "axis_skew", "the lever's pitch and yaw axes are not perpendicular (90 deg - skew)",
+       {{"axis_skew_mrad", "mrad", 0.0, 1e-2, false}}},
+      {Effect::kOutliers, "outliers", "isolated bad samples (a data defect): named and left out of the fit", {}},
   };
   return catalog;
 }
@@ -113,6 +120,9 @@ ExtendedModel::NonlinearValues ExtendedModel::unpack(const Eigen::VectorXd& nl) 
     else if (name == "damping_factor") v.damping_factor = x;
     else if (name == "aero_k_N_m_per_rad_s2") v.aero_k = x;
     else if (name == "eog_offset_ms") v.eog_offset_ms = x;
+    else if (name == "clock_scale") v.clock_scale = x;
+    else if (name == "gain_difference") v.gain_diff = x;
+    else if (name == "axis_skew_mrad") v.axis_skew_rad = x * 1e-3;
   }
   return v;
 }
@@ -147,13 +157,15 @@ void ExtendedModel::design(const Eigen::VectorXd& nl, std::span<const double> pi
   // One evaluation on the union of both channels' instants, then scattered.
   std::vector<double> t(pitch_t_s.begin(), pitch_t_s.end());
   t.insert(t.end(), yaw_t_s.begin(), yaw_t_s.end());
-  for (double& x : t) x += v.eog_offset_ms * 1e-3;  // §8: time since the true EOG
+  // §9 then §8: the file's clock scaled to true time, then shifted to the true EOG.
+  for (double& x : t) x = (1.0 + v.clock_scale) * x + v.eog_offset_ms * 1e-3;
   Eigen::MatrixXd gp, gy;
   if (time_varying_) {
     design_time_varying(v, t, gp, gy);
   } else {
     design_closed_form(v, t, gp, gy);
   }
+  apply_instrument(v, gp, gy);
   const auto np = static_cast<Eigen::Index>(pitch_t_s.size());
   const auto ny = static_cast<Eigen::Index>(yaw_t_s.size());
   pitch.setZero(np, num_linear_);
@@ -179,6 +191,21 @@ void ExtendedModel::design(const Eigen::VectorXd& nl, std::span<const double> pi
     copy_state_col(state_col++);
     copy_state_col(state_col++);
   }
+}
+
+void ExtendedModel::apply_instrument(const NonlinearValues& v, Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const {
+  if (v.gain_diff == 0.0 && v.axis_skew_rad == 0.0) return;
+  // docs/diagnose.md §11: each channel reads the nose-angle vector along its own axis, the
+  // pitch axis turned by +skew/2 toward yaw and the yaw axis by +skew/2 toward pitch:
+  //   pitch_read = cos(skew/2) pitch + sin(skew/2) yaw
+  //   yaw_read = sin(skew/2) pitch + cos(skew/2) yaw
+  // §10: then each channel's amplifier:
+  //   pitch_meas = (1 + g) pitch_read
+  //   yaw_meas = (1 - g) yaw_read
+  const double c = std::cos(0.5 * v.axis_skew_rad), s = std::sin(0.5 * v.axis_skew_rad);
+  const Eigen::MatrixXd p = pitch;
+  pitch = (1.0 + v.gain_diff) * (c * p + s * yaw);
+  yaw = (1.0 - v.gain_diff) * (s * p + c * yaw);
 }
 
 void ExtendedModel::design_closed_form(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,

@@ -85,6 +85,8 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
     return t;
   };
   const std::vector<double> tp = ms(samples.pitch), ty = ms(samples.yaw);
+  // The final model may have left outliers out (docs/diagnose.md §12).
+  const std::vector<double> tp_final = ms(result.samples_used.pitch), ty_final = ms(result.samples_used.yaw);
 
 
   const std::filesystem::path tmp = path.parent_path() / fmt::format(".{}.tmp", path.filename().string());
@@ -136,7 +138,7 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
                         ch == 0 ? base.pitch_rms_mrad : base.yaw_rms_mrad, ch == 0 ? last.pitch_rms_mrad : last.yaw_rms_mrad)
                 .c_str());
       points(t, rb, 3, 4);
-      points(t, rf, 5, 17);
+      points(ch == 0 ? tp_final : ty_final, rf, 5, 17);
     }
     plend();
   }

@@ -19,6 +19,43 @@ bool HiddenEffects::any() const {
          eog_offset_ms != 0;
 }
 
+bool HiddenEffects::instrument() const {
+  return clock_scale != 0 || channel_gain != Eigen::Vector2d::Ones() || axis_skew_mrad != 0 ||
+         (outlier_count > 0 && outlier_mrad != 0);
+}
+
+namespace {
+
+// docs/diagnose.md §10-§11: the lever reads the nose-angle vector along axes skewed by
+// +-skew/2, then scales each channel by its own gain.
+NoseAngles read_by_lever(const HiddenEffects& h, const NoseAngles& nose) {
+  const double half = 0.5 * h.axis_skew_mrad * 1e-3;
+  const double pitch = std::cos(half) * nose.pitch_rad + std::sin(half) * nose.yaw_rad;
+  const double yaw = std::sin(half) * nose.pitch_rad + std::cos(half) * nose.yaw_rad;
+  return {h.channel_gain.x() * pitch, h.channel_gain.y() * yaw};
+}
+
+// §12: isolated bad samples, chosen by their own random stream so that the noise of a
+// record with outliers is the noise of the same record without them. Never two neighbours.
+void add_outliers(const HiddenEffects& h, std::uint64_t seed, LeverRecord& record) {
+  const std::size_t n = record.pitch.value_mrad.size();
+  if (h.outlier_count <= 0 || h.outlier_mrad == 0.0 || n < 3) return;
+  std::mt19937_64 rng(seed ^ 0x9e3779b97f4a7c15ULL);
+  std::uniform_int_distribution<std::size_t> where(1, n - 2);
+  std::bernoulli_distribution coin(0.5);
+  std::vector<char> used(n, 0);
+  for (int k = 0, tries = 0; k < h.outlier_count && tries < 1000; ++tries) {
+    const std::size_t i = where(rng);
+    if (used[i - 1] || used[i] || used[i + 1]) continue;
+    used[i] = 1;
+    Channel& ch = coin(rng) ? record.pitch : record.yaw;
+    ch.value_mrad[i] += coin(rng) ? h.outlier_mrad : -h.outlier_mrad;
+    ++k;
+  }
+}
+
+}  // namespace
+
 LeverRecord simulate_flight(const SimRequest& request) {
   if (!(request.dt_ms > 0.0) || !std::isfinite(request.dt_ms))
     throw ModelError(fmt::format("--dt-ms must be positive (got {})", request.dt_ms));
@@ -32,6 +69,14 @@ LeverRecord simulate_flight(const SimRequest& request) {
     throw ModelError(fmt::format("--damping-factor must be >= 0 (got {})", request.hidden.damping_factor));
   const double count = std::floor(request.t_end_ms / request.dt_ms + 1e-9) + 1.0;
   if (count > 1e7) throw ModelError(fmt::format("{:.0f} samples requested: at most 10 million", count));
+  if (!(request.hidden.clock_scale > -0.5 && request.hidden.clock_scale < 0.5))
+    throw ModelError(fmt::format("--clock-scale must be between -0.5 and 0.5 (got {})", request.hidden.clock_scale));
+  if (!request.hidden.channel_gain.allFinite() || !(request.hidden.channel_gain.minCoeff() > 0.0))
+    throw ModelError("--channel-gain: both gains must be positive");
+  if (!std::isfinite(request.hidden.axis_skew_mrad) || std::abs(request.hidden.axis_skew_mrad) >= 1000.0)
+    throw ModelError(fmt::format("--axis-skew-mrad must be below 1000 in size (got {})", request.hidden.axis_skew_mrad));
+  if (request.hidden.outlier_count < 0 || !std::isfinite(request.hidden.outlier_mrad))
+    throw ModelError("--outliers: the count must be >= 0 and the size finite");
 
   const HiddenEffects& hidden = request.hidden;
   // File times, and the model's time since the true EOG (§8 of docs/diagnose.md): samples
@@ -39,7 +84,7 @@ LeverRecord simulate_flight(const SimRequest& request) {
   std::vector<double> time_ms, t_s;
   for (int i = 0; i < static_cast<int>(count); ++i) {
     const double t_file_ms = i * request.dt_ms;
-    const double tau_ms = t_file_ms + hidden.eog_offset_ms;
+    const double tau_ms = (1.0 + hidden.clock_scale) * t_file_ms + hidden.eog_offset_ms;  // §9, §8
     if (tau_ms < 0.0) continue;
     time_ms.push_back(t_file_ms);
     t_s.push_back(tau_ms * 1e-3);
@@ -114,6 +159,7 @@ LeverRecord simulate_flight(const SimRequest& request) {
   std::mt19937_64 rng(request.seed);
   std::normal_distribution<double> gauss(0.0, 1.0);
   for (std::size_t i = 0; i < t_s.size(); ++i) {
+    nose[i] = read_by_lever(hidden, nose[i]);
     const double pitch_noise = request.noise_mrad * gauss(rng);
     const double yaw_noise = request.noise_mrad * gauss(rng);
     record.pitch.time_ms.push_back(time_ms[i]);
@@ -123,6 +169,7 @@ LeverRecord simulate_flight(const SimRequest& request) {
     record.yaw.value_mrad.push_back(nose[i].yaw_rad * 1e3 + yaw_noise + hidden.sensor_bias_mrad.y());
     record.yaw.line.push_back(0);
   }
+  add_outliers(hidden, request.seed, record);
   return record;
 }
 

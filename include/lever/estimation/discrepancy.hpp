@@ -21,6 +21,10 @@ struct DiagnoseOptions {
   std::vector<Effect> candidates;  ///< empty: the whole catalog
   double significance = 0.01;      ///< level of each step's test, shared by its candidates
   int max_effects = 3;
+  /// Family-wise level of the residual tests that decide the verdict (docs/diagnose.md §V):
+  /// each of the m tests is taken at verdict_significance / m (Bonferroni).
+  double verdict_significance = 0.01;
+  double noise_mrad = 0.0;         ///< the lever's noise when known (> 0): adds a chi-square test
 };
 
 /// A least-squares fit of an extended model (unweighted, in mrad).
@@ -76,6 +80,50 @@ struct ResidualDiagnostics {
 ResidualDiagnostics diagnose_residuals(const Rocket& rocket, const FitSamples& samples, const ExtendedFit& fit,
                                        double noise_mrad = 0.0);
 
+/// One residual test of the verdict (docs/diagnose.md §V).
+struct ResidualCheck {
+  std::string name;       ///< "whiteness", "runs", "trend", "lines", "outliers", "noise"
+  double p_value = 1.0;   ///< already corrected for its own multiplicity (channels, samples)
+  bool rejected = false;  ///< p_value < verdict_significance / number of checks
+};
+
+/// A sample far outside the residual scatter.
+struct OutlierSample {
+  std::string channel;
+  double time_ms = 0.0;
+  double residual_mrad = 0.0;
+  double size_sigma = 0.0;  ///< |residual| / robust sigma
+};
+
+/// A significant periodogram line of the final residual, both channels merged.
+struct LeftoverLine {
+  double frequency_hz = 0.0;
+  std::vector<std::string> channels;
+  double amplitude_mrad = 0.0;  ///< largest least-squares sinusoid amplitude over its channels
+  double false_alarm = 1.0;     ///< smallest over its channels, times the number of channels
+  bool model_frequency = false; ///< within the resolution of a model frequency (relation)
+  std::string relation;
+};
+
+struct LeftoverTrend {
+  std::string channel;
+  double slope_mrad_s = 0.0;
+  double p_value = 1.0;
+};
+
+enum class Verdict { kComplete, kExplained, kUnexplained };
+std::string verdict_name(Verdict verdict);  ///< "complete", "explained", "unexplained"
+
+/// What the final model leaves and where (empty when the verdict is not unexplained).
+struct Unexplained {
+  std::vector<std::string> failed_checks;
+  std::vector<LeftoverLine> lines;
+  std::vector<OutlierSample> outliers;
+  std::vector<LeftoverTrend> trends;
+  std::vector<ResidualDiagnostics::Window> windows;
+  std::vector<std::string> causes;  ///< plausible causes outside the catalog, in words
+};
+
 struct CandidateTest {
   Effect effect;
   double rss = 0.0;
@@ -104,9 +152,27 @@ struct DiagnoseResult {
   Eigen::Vector2d vibration_rate_mrad_s = Eigen::Vector2d::Zero();
   Eigen::Vector2d other_rate_mrad_s = Eigen::Vector2d::Zero();
   double vibration_rate_sigma_mrad_s = 0.0;
+  /// The evidence (docs/diagnose.md §V): the residual tests of the final model decide.
+  Verdict verdict = Verdict::kComplete;
+  std::vector<ResidualCheck> checks;
+  Unexplained unexplained;
+  /// Other effect sets of the same size that explain the data as well (§L: BIC within 2).
+  std::vector<std::vector<std::string>> alternatives;
+  std::vector<double> alternative_bic;
+  /// Samples named as outliers and left out of every fit after that step (§12).
+  std::vector<OutlierSample> outliers;
+  FitSamples samples_used;  ///< the samples the final model was fitted to
   const DiagnoseStep& final_step() const { return steps.back(); }
 };
 
 DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const DiagnoseOptions& options = {});
+
+/// The verdict's residual tests on a fit (docs/diagnose.md §V), for diagnose and for tests.
+std::vector<ResidualCheck> residual_checks(const FitSamples& samples, const ExtendedFit& fit,
+                                           const ResidualDiagnostics& diagnostics, const DiagnoseOptions& options);
+
+/// Isolated samples beyond the outlier limit of §12 (robust sigma, Bonferroni over samples).
+std::vector<OutlierSample> find_outliers(const FitSamples& samples, const ExtendedFit& fit, double level,
+                                         double noise_mrad = 0.0);
 
 }  // namespace lever

@@ -8,8 +8,8 @@
 //   nose = G(nonlinear) * linear,
 // where G holds influence functions: of the six base parameters and of the linear effects
 // (sensor bias, launcher rate, dynamic imbalance). The nonlinear parameters (spin
-// acceleration, stiffness and damping factors, aerodynamic coefficient, EOG time offset)
-// change G itself. Effects whose dynamics are time-varying (spin drift, aero moment) are
+// acceleration, stiffness and damping factors, aerodynamic coefficient, EOG time offset,
+// clock scale, channel gain difference, axis skew) change G itself. Effects whose dynamics are time-varying (spin drift, aero moment) are
 // integrated numerically (fixed-step RK4 on the linear time-varying Eq. (1)); all others use
 // the closed form.
 //
@@ -38,8 +38,13 @@ enum class Effect : int {
   kDynamicImbalance,
   kAeroMoment,
   kEogTimeOffset,
+  // The instrument (docs/diagnose.md §9-§12): the optical lever itself, not the rocket.
+  kClockScale,
+  kChannelGain,
+  kAxisSkew,
+  kOutliers,  ///< a data defect with no model parameters: handled by the workflow, not the model
 };
-inline constexpr int kNumEffects = 8;
+inline constexpr int kNumEffects = 12;
 
 struct EffectParam {
   std::string name;  ///< e.g. "bias_pitch_mrad"
@@ -106,7 +111,12 @@ class ExtendedModel {
     double damping_factor = 1.0;
     double aero_k = 0.0;
     double eog_offset_ms = 0.0;
+    double clock_scale = 0.0;     // e of true time = (1 + e) x file time
+    double gain_diff = 0.0;       // g: pitch x (1 + g), yaw x (1 - g)
+    double axis_skew_rad = 0.0;   // the lever axes are 90 deg - skew apart
   };
+  // §10-§11: the lever's channels as linear maps of the true nose angles (rows: union times).
+  void apply_instrument(const NonlinearValues& v, Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const;
   NonlinearValues unpack(const Eigen::VectorXd& nl) const;
   // Linear inputs of Eq. (1) for the model-state columns (base, launcher rate, imbalance),
   // for a rocket with the given joint; bias columns are added separately.

@@ -28,7 +28,14 @@ struct HiddenEffects {
   double imbalance_phase_rad = 0.0; ///< direction of that tilt in body-2 axes (0: about y2)
   double aero_k = 0.0;              ///< static aero moment K t^2 x angle of attack, N m/(rad s^2)
   double eog_offset_ms = 0.0;       ///< the true EOG happened this long before the file's t = 0
-  bool any() const;
+  // The instrument (docs/diagnose.md §9-§12): applied to the samples by every model.
+  double clock_scale = 0.0;         ///< e: true time = (1 + e) x file time
+  Eigen::Vector2d channel_gain = Eigen::Vector2d::Ones();  ///< pitch, yaw scale factors
+  double axis_skew_mrad = 0.0;      ///< the lever's axes are 90 deg - skew apart
+  int outlier_count = 0;            ///< isolated samples displaced by +-outlier_mrad
+  double outlier_mrad = 0.0;
+  bool any() const;                 ///< any physical (rocket) effect
+  bool instrument() const;          ///< any instrument effect
 };
 
 struct SimRequest {
