@@ -14,6 +14,7 @@
 
 #include <fmt/format.h>
 
+#include "lever/app/cli_diagnose.hpp"
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/sim/simulate.hpp"
 
@@ -404,26 +405,27 @@ std::vector<InstrumentCase> instrument_cases() {
   h.clock_scale = 0.02;
   add("gem8", "clock_scale", "clock_scale", 0.02, h, 2.5, true, 503, 0.03);
 
-  // g = (P - Y) / (P + Y); the common gain (P + Y) / 2 is not seen (docs §10).
+  // g = (P - Y) / (P + Y); the common gain (P + Y) / 2 is not seen (docs §10). Only the
+  // oscillating part of the motion shows g: a planar drift is mirrored onto itself.
   h = {};
-  h.channel_gain = {1.05, 0.95};
-  add("gem8", "channel_gain", "gain_difference", 0.05, h, 2.0, false, 511, 0.05);
+  h.channel_gain = {1.2, 0.8};
+  add("gem8", "channel_gain", "gain_difference", 0.2, h, 2.0, false, 511, 0.05);
   h = {};
-  h.channel_gain = {1.0, 1.08};
-  add("gem7", "channel_gain", "gain_difference", -0.08 / 2.08, h, 1.5, true, 512, 0.04);
+  h.channel_gain = {1.0, 1.4};
+  add("gem7", "channel_gain", "gain_difference", -0.4 / 2.4, h, 1.5, true, 512, 0.02);
   h = {};
-  h.channel_gain = {0.96, 1.02};
-  add("gem8", "channel_gain", "gain_difference", -0.06 / 1.98, h, 2.5, true, 513, 0.03);
+  h.channel_gain = {0.8, 1.1};
+  add("gem8", "channel_gain", "gain_difference", -0.3 / 1.9, h, 2.5, true, 513, 0.02);
 
   h = {};
-  h.axis_skew_mrad = 60.0;
-  add("gem8", "axis_skew", "axis_skew_mrad", 60.0, h, 2.0, false, 521, 0.05);
+  h.axis_skew_mrad = 300.0;
+  add("gem8", "axis_skew", "axis_skew_mrad", 300.0, h, 2.0, false, 521, 0.05);
   h = {};
-  h.axis_skew_mrad = -80.0;
-  add("gem7", "axis_skew", "axis_skew_mrad", -80.0, h, 1.5, true, 522, 0.04);
+  h.axis_skew_mrad = -300.0;
+  add("gem7", "axis_skew", "axis_skew_mrad", -300.0, h, 1.5, true, 522, 0.02);
   h = {};
-  h.axis_skew_mrad = 40.0;
-  add("gem8", "axis_skew", "axis_skew_mrad", 40.0, h, 2.5, true, 523, 0.02);
+  h.axis_skew_mrad = 200.0;
+  add("gem8", "axis_skew", "axis_skew_mrad", 200.0, h, 2.5, true, 523, 0.02);
 
   h = {};
   h.outlier_count = 3;
@@ -515,8 +517,12 @@ TEST_CASE("causes outside the catalog end unexplained, with the leftover describ
     CHECK_FALSE(r.unexplained.causes.empty());
     if (c.line) {
       REQUIRE_FALSE(r.unexplained.lines.empty());
-      CHECK(r.unexplained.lines.front().frequency_hz == Approx(c.extra.line_hz).margin(1.5 / 0.25));
-      CHECK_FALSE(r.unexplained.lines.front().model_frequency);
+      // The injected line is among those left, at its frequency within the resolution 1.5/T
+      // (whether it is called a model frequency depends on the rocket: GEM 7 spins at 7.5 Hz).
+      const bool seen = std::any_of(r.unexplained.lines.begin(), r.unexplained.lines.end(), [&](const auto& l) {
+        return std::abs(l.frequency_hz - c.extra.line_hz) < 1.5 / 0.25;
+      });
+      CHECK(seen);
     }
   }
   INFO("closed by a catalog effect with a passing residual: " << closed << " of " << cases.size());
@@ -584,4 +590,36 @@ TEST_CASE("a gain or a rotation common to both channels is absorbed exactly by t
   CHECK(std::hypot(r.theta(0), r.theta(1)) == Approx(1e3 * std::hypot(req.truth(0), req.truth(1))).epsilon(1e-6));
   CHECK(std::hypot(r.theta(2), r.theta(3)) == Approx(1e3 * std::hypot(req.truth(2), req.truth(3))).epsilon(1e-6));
   CHECK(std::hypot(r.theta(4), r.theta(5)) == Approx(1e3 * std::hypot(req.truth(4), req.truth(5))).epsilon(1e-6));
+}
+
+TEST_CASE("look-alikes: on a short GEM 7 record a clock error and a stiffness error are both named",
+          "[discrepancy]") {
+  // 80 ms of GEM 7 (spin 7.5 Hz): a 2% fast clock moves the spin phase by 0.012 cycle, unseen
+  // in the noise, and the bending phase by 0.2 cycle, which a stiffness (1 + e)^2 times the
+  // file's does as well (bending frequency ~ sqrt(k), docs/diagnose.md §L).
+  SimRequest req;
+  req.rocket = rocket_preset("gem7");
+  req.truth = paper_values();
+  req.t_end_ms = 80.0;
+  req.dt_ms = 1.0;
+  req.model = SimModel::kNonlinear;
+  req.noise_mrad = 0.05;
+  req.seed = 3;
+  req.hidden.clock_scale = 0.02;
+  const FitSamples samples = select_samples(simulate_flight(req));
+  const DiagnoseResult r = diagnose(req.rocket, samples);
+  std::vector<std::vector<std::string>> explanations = r.alternatives;
+  explanations.push_back(r.effects_found);
+  std::sort(explanations.begin(), explanations.end());
+  const std::vector<std::vector<std::string>> expected = {{"clock_scale"}, {"joint_stiffness"}};
+  CHECK(explanations == expected);
+  CHECK(r.verdict == Verdict::kExplained);
+  const std::string text = format_diagnosis(r, "short.csv", "gem7", 0.01);
+  CHECK(text.find("or equally") != std::string::npos);
+  CHECK(text.find("cannot tell them apart") != std::string::npos);
+  // The stiffness explanation is the clock's, translated by the physics of the shared signature.
+  const ExtendedModel stiff(req.rocket, {Effect::kJointStiffness});
+  const ExtendedFit f = fit_extended(stiff, samples, stiff.neutral_theta(Params::Zero()));
+  INFO("stiffness factor " << f.value("stiffness_factor") << " +- " << f.sigma_of("stiffness_factor"));
+  CHECK(f.value("stiffness_factor") == Approx(1.02 * 1.02).margin(0.01));
 }

@@ -440,7 +440,7 @@ std::vector<OutlierSample> find_outliers(const FitSamples& samples, const Extend
   const std::size_t n = samples.size();
   const std::vector<ScaledResidual> far = beyond(fit, sigma, outlier_limit_sigma(level, n));
   // A defect is a few isolated samples; a run of large residuals is a signal (§12).
-  const std::size_t at_most = std::max<std::size_t>(2, n / 50);
+  const std::size_t at_most = std::max<std::size_t>(5, n / 20);
   if (far.empty() || far.size() > at_most) return out;
   for (const ScaledResidual& s : far) {
     const std::vector<double>& r = std::string(s.channel) == "pitch" ? fit.pitch_residual_mrad : fit.yaw_residual_mrad;
@@ -599,8 +599,10 @@ FitSamples without(const FitSamples& samples, const std::vector<OutlierSample>& 
 std::optional<DiagnoseStep> outlier_step(const Rocket& rocket, const std::vector<Effect>& current,
                                          const ExtendedFit& now, DiagnoseResult& result,
                                          const DiagnoseOptions& options) {
-  std::vector<OutlierSample> found =
-      find_outliers(result.samples_used, now, options.significance, options.noise_mrad);
+  // `outliers` is one of the catalog's candidates: tested at the per-candidate level of a
+  // selection round (Bonferroni over the whole catalog, §S).
+  const double level = options.significance / static_cast<double>(kNumEffects);
+  std::vector<OutlierSample> found = find_outliers(result.samples_used, now, level, options.noise_mrad);
   if (found.empty()) return std::nullopt;
   const FitSamples cleaned = without(result.samples_used, found);
   const ExtendedModel model(rocket, current);
