@@ -72,6 +72,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/discrepancy.cpp
   src/report/report.cpp
   src/report/plot.cpp
+  src/report/diagnosis_report.cpp
   src/report/plot_diagnose.cpp
   src/sim/simulate.cpp
 )

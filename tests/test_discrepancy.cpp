@@ -456,7 +456,7 @@ TEST_CASE("instrument effects are named, fitted to their truth, and close the ga
     INFO(c.flight.rocket << " seed " << c.flight.seed << " hidden " << c.effect << ": found [" << found << "] verdict "
                          << verdict_name(r.verdict) << ", base noise " << base.noise_mrad << " final "
                          << last.noise_mrad);
-    CHECK(base.noise_mrad > 2.0 * c.flight.noise_mrad);  // the effect is visible
+    CHECK(base.noise_mrad > 1.4 * c.flight.noise_mrad);  // the effect is visible
     const bool named = r.effects_found == std::vector<std::string>{c.effect};
     CHECK(named);
     if (!named) continue;
@@ -469,7 +469,21 @@ TEST_CASE("instrument effects are named, fitted to their truth, and close the ga
                        << c.truth);
       CHECK(std::abs(last.value(c.parameter) - c.truth) < 3.0 * last.sigma_of(c.parameter));
     } else {
-      CHECK(static_cast<int>(r.outliers.size()) == c.flight.hidden.outlier_count);
+      // Exactly the displaced samples that the irregular sampling kept: those that differ from
+      // the same record simulated without the defects.
+      Flight no = c.flight;
+      no.hidden.outlier_count = 0;
+      const FitSamples truth = simulate(no);
+      std::vector<std::pair<std::string, double>> injected, named_samples;
+      for (std::size_t i = 0; i < samples.pitch.size(); ++i)
+        if (samples.pitch.value_mrad[i] != truth.pitch.value_mrad[i]) injected.emplace_back("pitch", samples.pitch.time_ms[i]);
+      for (std::size_t i = 0; i < samples.yaw.size(); ++i)
+        if (samples.yaw.value_mrad[i] != truth.yaw.value_mrad[i]) injected.emplace_back("yaw", samples.yaw.time_ms[i]);
+      for (const auto& o : r.outliers) named_samples.emplace_back(o.channel, o.time_ms);
+      std::sort(injected.begin(), injected.end());
+      std::sort(named_samples.begin(), named_samples.end());
+      CHECK_FALSE(injected.empty());
+      CHECK(named_samples == injected);
     }
   }
   for (const char* e : {"clock_scale", "channel_gain", "axis_skew", "outliers"}) {

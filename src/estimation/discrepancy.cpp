@@ -780,4 +780,18 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
 }
 
 
+DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, const DiagnoseOptions& options) {
+  try {
+    const TwoBodyModel check(rocket);
+  } catch (const ModelError& e) {
+    throw InputError(record.source, 0, 0, e.what());
+  }
+  const FitSamples samples = select_samples(record);
+  if (static_cast<int>(samples.size()) <= kNumParams)
+    throw InputError(record.source, 0, 0,
+                     fmt::format("{} samples cannot determine the {} parameters of the base model", samples.size(),
+                                 kNumParams));
+  return diagnose(rocket, samples, options);
+}
+
 }  // namespace lever

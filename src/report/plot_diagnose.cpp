@@ -9,7 +9,7 @@
 #include <fmt/format.h>
 #include <plplot.h>
 
-#include "lever/app/cli_diagnose.hpp"
+#include "lever/report/diagnosis_report.hpp"
 
 namespace lever {
 

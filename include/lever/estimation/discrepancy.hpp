@@ -167,6 +167,11 @@ struct DiagnoseResult {
 
 DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const DiagnoseOptions& options = {});
 
+/// The typed entry for front ends (CLI, batch, Python): the record's samples after its t_eog,
+/// diagnosed. Throws InputError (naming record.source) for a rocket the model cannot use or
+/// too few samples, FitError when a fit fails.
+DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, const DiagnoseOptions& options = {});
+
 /// The verdict's residual tests on a fit (docs/diagnose.md §V), for diagnose and for tests.
 std::vector<ResidualCheck> residual_checks(const FitSamples& samples, const ExtendedFit& fit,
                                            const ResidualDiagnostics& diagnostics, const DiagnoseOptions& options);

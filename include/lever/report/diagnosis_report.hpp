@@ -1,0 +1,27 @@
+#pragma once
+// The views of one diagnosis (docs/diagnose.md): text report, JSON and the before/after plot,
+// all made from the typed DiagnoseResult of estimation/discrepancy.hpp.
+
+#include <filesystem>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "lever/estimation/discrepancy.hpp"
+
+namespace lever {
+
+/// The readable report: residual diagnostics, the candidate tests, one row per step, the
+/// verdict (what is left and where when unexplained; look-alikes) and the mallaunch rate.
+std::string format_diagnosis(const DiagnoseResult& result, const std::string& data_path,
+                             const std::string& rocket_name, double significance);
+
+/// The same as JSON, schema "lever-fit-diagnose/1" (docs/diagnose.md, section JSON).
+nlohmann::ordered_json diagnosis_json(const DiagnoseResult& result, const std::string& data_path,
+                                      const std::string& rocket_name, double significance);
+
+/// Before/after figure: data, base and final model, residuals of both (PLplot, .png/.svg).
+void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocket, const FitSamples& samples,
+                          const DiagnoseResult& result);
+
+}  // namespace lever

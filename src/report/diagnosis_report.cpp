@@ -1,0 +1,272 @@
+// The views of a diagnosis (issue 10 item 4): the readable report and the JSON, both from one
+// typed DiagnoseResult. Statistics and physics: docs/diagnose.md.
+#include "lever/report/diagnosis_report.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+
+namespace lever {
+
+namespace {
+
+std::string step_name(const DiagnoseStep& step) {
+  return step.added ? "+ " + effect_info(*step.added).name : "base two-body model";
+}
+
+std::string effect_params(const DiagnoseStep& step, const DiagnoseResult& r) {
+  if (!step.added) return "-";
+  if (*step.added == Effect::kOutliers) return fmt::format("{} sample(s) left out", r.outliers.size());
+  std::string s;
+  const ExtendedFit& f = step.fit;
+  for (std::size_t i = 0; i < f.params.size(); ++i) {
+    if (f.params[i].effect != static_cast<int>(*step.added)) continue;
+    if (!s.empty()) s += ", ";
+    s += fmt::format("{} = {:.4g} +- {:.2g} {}", f.params[i].name, f.theta(static_cast<Eigen::Index>(i)),
+                     f.sigma(static_cast<Eigen::Index>(i)), f.params[i].unit);
+  }
+  return s;
+}
+
+std::string join(const std::vector<std::string>& names, const char* sep) {
+  std::string s;
+  for (const auto& n : names) {
+    if (!s.empty()) s += sep;
+    s += n;
+  }
+  return s;
+}
+
+// What the catalog's instrument effects cannot see (docs/diagnose.md §10, §11).
+void identifiability_notes(std::string& out, const DiagnoseResult& r) {
+  auto found = [&](const char* name) {
+    return std::find(r.effects_found.begin(), r.effects_found.end(), name) != r.effects_found.end();
+  };
+  if (found("channel_gain"))
+    out += "  note: only the difference of the channel gains is seen; a gain common to both scales every angle,\n"
+           "        rate and misalignment above (and the mallaunch rate) by that gain, unseen.\n";
+  if (found("axis_skew"))
+    out += "  note: only the skew of the lever axes is seen; a rotation common to both axes turns the nose\n"
+           "        angles, rates and misalignment above by that angle about the launch line, unseen.\n";
+}
+
+void verdict_block(std::string& out, const DiagnoseResult& r) {
+  const std::string names = join(r.effects_found, " + ");
+  std::string alts;
+  for (const auto& a : r.alternatives) alts += ", or equally " + join(a, " + ");
+  if (r.verdict == Verdict::kComplete) {
+    out += fmt::format("Verdict: complete: no missing effect; the residual passes every test (noise {:.4f} mrad).\n",
+                       r.final_step().fit.noise_mrad);
+  } else if (r.verdict == Verdict::kExplained) {
+    out += fmt::format("Verdict: explained by {}{}; the residual then passes every test (noise {:.4f} mrad).\n", names,
+                       alts, r.final_step().fit.noise_mrad);
+  } else {
+    out += fmt::format("Verdict: unexplained: {}; the final residual fails: {}.\n",
+                       names.empty() ? std::string("no catalog effect is significant") : "named " + names + alts,
+                       join(r.unexplained.failed_checks, ", "));
+  }
+  if (!r.alternatives.empty())
+    out += fmt::format("  look-alikes: {}{}: this record cannot tell them apart (BIC within 2, docs/diagnose.md §L).\n",
+                       names, alts);
+  if (!r.outliers.empty()) {
+    out += fmt::format("  outliers left out of the fit ({}):\n", r.outliers.size());
+    for (const auto& o : r.outliers)
+      out += fmt::format("    {:<5} {:8.2f} ms  residual {:+.3f} mrad  {:.1f} sigma\n", o.channel, o.time_ms,
+                         o.residual_mrad, o.size_sigma);
+  }
+  identifiability_notes(out, r);
+  if (r.verdict != Verdict::kUnexplained) return;
+  const Unexplained& u = r.unexplained;
+  out += "What is left, and where\n";
+  for (const auto& l : u.lines)
+    out += fmt::format("  line {:7.2f} Hz in {}: amplitude {:.3f} mrad, false-alarm {:.2g}, {}\n", l.frequency_hz,
+                       join(l.channels, " and "), l.amplitude_mrad, l.false_alarm,
+                       l.model_frequency ? "at a model frequency: " + l.relation : std::string("unrelated to every model frequency"));
+  for (const auto& o : u.outliers)
+    out += fmt::format("  outlier {:<5} {:8.2f} ms: residual {:+.3f} mrad, {:.1f} sigma\n", o.channel, o.time_ms,
+                       o.residual_mrad, o.size_sigma);
+  for (const auto& t : u.trends)
+    out += fmt::format("  trend in {}: {:+.4g} mrad/s (p = {:.2g})\n", t.channel, t.slope_mrad_s, t.p_value);
+  for (const auto& w : u.windows)
+    out += fmt::format("  window {:<5} {:7.2f} .. {:7.2f} ms beyond 3 sigma ({} samples, max |r| {:.3f} mrad)\n",
+                       w.channel, w.t_start_ms, w.t_end_ms, w.samples, w.max_abs_mrad);
+  out += "Plausible causes outside the catalog\n";
+  for (const auto& c : u.causes) out += "  - " + c + "\n";
+}
+
+void diagnostics_block(std::string& out, const char* title, const ResidualDiagnostics& d) {
+  out += fmt::format("{}\n", title);
+  out += fmt::format("  noise (residual sigma) {:.4f} mrad; ", d.noise_mrad);
+  if (d.windows.empty()) {
+    out += "no sample beyond 3 sigma\n";
+  } else {
+    out += fmt::format("{} window(s) beyond 3 sigma:\n", d.windows.size());
+    for (const auto& w : d.windows)
+      out += fmt::format("    {:<5} {:7.2f} .. {:7.2f} ms  {:3d} samples  max |r| {:.3f} mrad\n", w.channel,
+                         w.t_start_ms, w.t_end_ms, w.samples, w.max_abs_mrad);
+  }
+  out += fmt::format("  whiteness: Ljung-Box Q = {:.1f} on {:.0f} lags, p = {:.3g} ({}); runs test p = {:.3g}\n",
+                     d.ljung_box.statistic, d.ljung_box.dof, d.ljung_box.p_value,
+                     d.ljung_box.p_value < 0.01 ? "NOT white" : "white", d.runs.p_value);
+  out += fmt::format("  trend: pitch slope p = {:.3g}, yaw slope p = {:.3g}\n", d.trend_pitch.p_value,
+                     d.trend_yaw.p_value);
+  for (const auto& l : d.lines)
+    out += fmt::format("  line: {:<5} {:7.2f} Hz  power {:5.1f}  false-alarm {:.2g}  ~ {}\n", l.channel,
+                       l.frequency_hz, l.power, l.false_alarm, l.relation);
+}
+
+}  // namespace
+
+std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_path, const std::string& rocket_name,
+                             double significance) {
+  const ExtendedFit& base = r.steps.front().fit;
+  std::string out = fmt::format("lever-fit diagnose: {} (rocket {}, {} samples)\n\n", data_path, rocket_name, base.n);
+  diagnostics_block(out, "Where the base model and the data disagree", r.base_diagnostics);
+
+  out += fmt::format("\nForward selection (each round: F-test at {} / candidates, and a lower BIC)\n", significance);
+  auto candidates_table = [&](const std::vector<CandidateTest>& tests, const std::string& title) {
+    if (tests.empty()) return;
+    out += fmt::format("  {}\n", title);
+    out += fmt::format("    {:<18} {:>11} {:>9} {:>10} {:>10}  {}\n", "candidate", "RSS mrad^2", "F", "p", "BIC",
+                       "");
+    for (const auto& t : tests)
+      out += fmt::format("    {:<18} {:>11.4f} {:>9.2f} {:>10.3g} {:>10.1f}  {}\n", effect_info(t.effect).name, t.rss,
+                         t.f_statistic, t.p_value, t.bic, t.significant ? "significant" : "");
+  };
+  for (std::size_t i = 1, round = 1; i < r.steps.size(); ++i) {
+    if (*r.steps[i].added == Effect::kOutliers) continue;
+    candidates_table(r.steps[i].candidates, fmt::format("round {}: added {}", round++, effect_info(*r.steps[i].added).name));
+  }
+  int rounds = 0;
+  for (const auto& st : r.steps) rounds += st.added && *st.added != Effect::kOutliers ? 1 : 0;
+  candidates_table(r.rejected, fmt::format("round {}: nothing significant, search stops", rounds + 1));
+
+  out += "\nThe gap, step by step\n";
+  out += fmt::format("  {:<4} {:<26} {:>10} {:>10} {:>9} {:>9} {:>9}  {}\n", "step", "model", "pitch rms", "yaw rms",
+                     "max |r|", "white p", "BIC", "added parameters (1 sigma)");
+  for (std::size_t i = 0; i < r.steps.size(); ++i) {
+    const ExtendedFit& f = r.steps[i].fit;
+    out += fmt::format("  {:<4} {:<26} {:>10.4f} {:>10.4f} {:>9.4f} {:>9.3g} {:>9.1f}  {}\n", i, step_name(r.steps[i]),
+                       f.pitch_rms_mrad, f.yaw_rms_mrad, f.max_abs_residual_mrad, f.whiteness_p, f.bic,
+                       effect_params(r.steps[i], r));
+  }
+  out += "  (rms and max |r| in mrad)\n\n";
+  diagnostics_block(out, "Residuals under the final model", r.final_diagnostics);
+  out += "  verdict tests (each at the verdict level / their number):";
+  for (const auto& c : r.checks) out += fmt::format(" {} p = {:.3g}{}", c.name, c.p_value, c.rejected ? " REJECTED" : "");
+  out += "\n\n";
+  verdict_block(out, r);
+  const ExtendedFit& last = r.final_step().fit;
+  out += "\nEOG estimates under the final model\n";
+  for (int j = 0; j < kNumParams; ++j)
+    out += fmt::format("  {:<22} {:>10.4f} +- {:<8.3g} {}\n", last.params[static_cast<std::size_t>(j)].name,
+                       last.theta(j), last.sigma(j), last.params[static_cast<std::size_t>(j)].unit);
+  const double vib = r.vibration_rate_mrad_s.norm();
+  out += fmt::format("\nMallaunch under the final model (C = {:.4f})\n", r.c_factor);
+  out += fmt::format("  vibration-induced omega' = C (dTheta_n0, dPsi_n0) = ({:.2f}, {:.2f}) mrad/s, |omega'| = {:.2f} "
+                     "+- {:.2f} mrad/s\n",
+                     r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y(), vib, r.vibration_rate_sigma_mrad_s);
+  if (r.other_rate_mrad_s.squaredNorm() > 0) {
+    const Eigen::Vector2d total = r.vibration_rate_mrad_s + r.other_rate_mrad_s;
+    out += fmt::format("  other sources (launcher rate) ({:.2f}, {:.2f}) mrad/s; total |omega| = {:.2f} mrad/s\n",
+                       r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y(), total.norm());
+  }
+  out += fmt::format("  goal < 10 mrad/s: {}\n", vib < 10.0 ? "met" : "NOT met");
+  return out;
+}
+
+nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string& data_path,
+                                      const std::string& rocket_name, double significance) {
+  using json = nlohmann::ordered_json;
+  auto diag = [](const ResidualDiagnostics& d) {
+    json j;
+    j["noise_mrad"] = d.noise_mrad;
+    j["windows"] = json::array();
+    for (const auto& w : d.windows)
+      j["windows"].push_back({{"channel", w.channel}, {"t_start_ms", w.t_start_ms}, {"t_end_ms", w.t_end_ms},
+                              {"samples", w.samples}, {"max_abs_mrad", w.max_abs_mrad}});
+    j["ljung_box"] = {{"q", d.ljung_box.statistic}, {"lags", d.ljung_box.dof}, {"p", d.ljung_box.p_value}};
+    j["runs_test_p"] = d.runs.p_value;
+    j["trend_p"] = {{"pitch", d.trend_pitch.p_value}, {"yaw", d.trend_yaw.p_value}};
+    j["lines"] = json::array();
+    for (const auto& l : d.lines)
+      j["lines"].push_back({{"channel", l.channel}, {"frequency_hz", l.frequency_hz}, {"power", l.power},
+                            {"false_alarm", l.false_alarm}, {"relation", l.relation}});
+    return j;
+  };
+  json j;
+  j["schema"] = "lever-fit-diagnose/1";
+  j["input"] = data_path;
+  j["rocket"] = rocket_name;
+  j["significance"] = significance;
+  j["effects_found"] = r.effects_found;
+  j["base_diagnostics"] = diag(r.base_diagnostics);
+  j["steps"] = json::array();
+  for (const DiagnoseStep& s : r.steps) {
+    json step;
+    step["model"] = s.added ? effect_info(*s.added).name : "base";
+    step["f_statistic"] = s.f_statistic;
+    step["p_value"] = s.p_value;
+    json params = json::object();
+    for (std::size_t i = 0; i < s.fit.params.size(); ++i)
+      params[s.fit.params[i].name] = {{"value", s.fit.theta(static_cast<Eigen::Index>(i))},
+                                      {"sigma", s.fit.sigma(static_cast<Eigen::Index>(i))},
+                                      {"unit", s.fit.params[i].unit}};
+    step["parameters"] = params;
+    step["residuals"] = {{"pitch_rms_mrad", s.fit.pitch_rms_mrad},
+                         {"yaw_rms_mrad", s.fit.yaw_rms_mrad},
+                         {"max_abs_mrad", s.fit.max_abs_residual_mrad},
+                         {"whiteness_p", s.fit.whiteness_p}};
+    step["bic"] = s.fit.bic;
+    json cands = json::array();
+    for (const auto& c : s.candidates)
+      cands.push_back({{"effect", effect_info(c.effect).name}, {"rss", c.rss}, {"f", c.f_statistic},
+                       {"p", c.p_value}, {"bic", c.bic}, {"significant", c.significant}});
+    step["candidates"] = cands;
+    j["steps"].push_back(step);
+  }
+  j["final_diagnostics"] = diag(r.final_diagnostics);
+  j["verdict"] = verdict_name(r.verdict);
+  j["checks"] = json::array();
+  for (const auto& c : r.checks) j["checks"].push_back({{"test", c.name}, {"p", c.p_value}, {"rejected", c.rejected}});
+  auto outlier_json = [](const std::vector<OutlierSample>& v) {
+    json a = json::array();
+    for (const auto& o : v)
+      a.push_back({{"channel", o.channel}, {"time_ms", o.time_ms}, {"residual_mrad", o.residual_mrad},
+                   {"size_sigma", o.size_sigma}});
+    return a;
+  };
+  j["outliers"] = outlier_json(r.outliers);
+  j["alternatives"] = r.alternatives;
+  if (r.verdict == Verdict::kUnexplained) {
+    const Unexplained& u = r.unexplained;
+    json uj;
+    uj["failed_checks"] = u.failed_checks;
+    uj["lines"] = json::array();
+    for (const auto& l : u.lines)
+      uj["lines"].push_back({{"frequency_hz", l.frequency_hz}, {"channels", l.channels},
+                             {"amplitude_mrad", l.amplitude_mrad}, {"false_alarm", l.false_alarm},
+                             {"model_frequency", l.model_frequency}, {"relation", l.relation}});
+    uj["outliers"] = outlier_json(u.outliers);
+    uj["trends"] = json::array();
+    for (const auto& t : u.trends)
+      uj["trends"].push_back({{"channel", t.channel}, {"slope_mrad_s", t.slope_mrad_s}, {"p", t.p_value}});
+    uj["windows"] = json::array();
+    for (const auto& w : u.windows)
+      uj["windows"].push_back({{"channel", w.channel}, {"t_start_ms", w.t_start_ms}, {"t_end_ms", w.t_end_ms},
+                               {"samples", w.samples}, {"max_abs_mrad", w.max_abs_mrad}});
+    uj["causes"] = u.causes;
+    j["unexplained"] = uj;
+  } else {
+    j["unexplained"] = nullptr;
+  }
+  j["mallaunch"] = {{"c_factor", r.c_factor},
+                    {"rate_mrad_s", {{"value", r.vibration_rate_mrad_s.norm()}, {"sigma", r.vibration_rate_sigma_mrad_s}}},
+                    {"components_mrad_s", {r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y()}},
+                    {"other_rate_mrad_s", {r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y()}},
+                    {"goal_mrad_s", 10.0}};
+  return j;
+}
+
+}  // namespace lever
