@@ -70,9 +70,12 @@ set(LEVER_CORE_SOURCES
   src/estimation/graphical.cpp
   src/estimation/residual_tests.cpp
   src/estimation/discrepancy.cpp
+  src/estimation/mallaunch.cpp
+  src/report/flight.cpp
   src/report/report.cpp
   src/report/plot.cpp
   src/report/plot_diagnose.cpp
+  src/report/plot_session.cpp
   src/sim/simulate.cpp
 )
 # The front ends: batch driver and the command-line glue (the only users of CLI11 and TBB).
@@ -82,6 +85,7 @@ set(LEVER_APP_SOURCES
   src/app/cli_fit.cpp
   src/app/cli_batch.cpp
   src/app/cli_diagnose.cpp
+  src/app/exit_status.cpp
 )
 add_library(lever_core STATIC ${LEVER_CORE_SOURCES})
 target_include_directories(lever_core PUBLIC ${PROJECT_SOURCE_DIR}/include)

@@ -5,16 +5,16 @@
 
 #include <array>
 #include <cmath>
-#include <filesystem>
-#include <fstream>
 #include <ostream>
 #include <stdexcept>
-#include <system_error>
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
+#include "lever/io/atomic_file.hpp"
+#include "lever/report/flight.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
 #include "lever/io/lever_csv.hpp"
@@ -42,13 +42,7 @@ void print_error(std::ostream& err, std::string_view message) {
 
 namespace {
 
-/// A failure with its exit status; the message already names the file.
-struct CommandError {
-  int status;
-  std::string message;
-};
-
-[[noreturn]] void usage_error(const std::string& message) { throw CommandError{kExitUsage, message}; }
+[[noreturn]] void usage_error(const std::string& message) { throw UsageError(message); }
 
 Method parse_method(const std::string& text) {
   if (text == "least-squares" || text == "lsq") return Method::kLeastSquares;
@@ -59,30 +53,6 @@ Method parse_method(const std::string& text) {
 
 void check_positive(const std::optional<double>& v, const char* flag, const char* unit) {
   if (v && !(std::isfinite(*v) && *v > 0.0)) usage_error(fmt::format("{}: must be a positive number of {} (got {})", flag, unit, *v));
-}
-
-/// Write text to `path` through a temporary file renamed into place.
-void write_text_file(const std::string& path, const std::string& text, const char* flag) {
-  const std::filesystem::path target(path);
-  std::filesystem::path tmp = target;
-  tmp += ".part";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) usage_error(fmt::format("{}: {}: cannot open for writing", flag, path));
-    f << text;
-    f.flush();
-    if (!f) {
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
-      usage_error(fmt::format("{}: {}: write error", flag, path));
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, target, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    usage_error(fmt::format("{}: {}: cannot write ({})", flag, path, ec.message()));
-  }
 }
 
 std::string rocket_block(const TwoBodyModel& model) {
@@ -105,11 +75,10 @@ TwoBodyModel build_model(const Rocket& rocket, const std::string& source) {
   }
 }
 
-int run(const FitCommand& cmd, std::ostream& out) {
-  // 1. The invocation (status 2).
-  const Method method = parse_method(cmd.method);
-  FitOptions options;
-  GraphicalOptions goptions;
+/// The flags of one flight as FlightOptions; every bad flag is a UsageError naming it.
+FlightOptions flight_options(const FitCommand& cmd) {
+  FlightOptions o;
+  o.method = parse_method(cmd.method);
   for (const std::string& f : cmd.fix) {
     std::pair<int, double> fx;
     try {
@@ -117,14 +86,13 @@ int run(const FitCommand& cmd, std::ostream& out) {
     } catch (const std::invalid_argument& e) {
       usage_error(e.what());
     }
-    auto& slot = options.fixed[static_cast<std::size_t>(fx.first)];
+    auto& slot = o.fit.fixed[static_cast<std::size_t>(fx.first)];
     if (slot) usage_error(fmt::format("--fix: {} is given twice", param_names()[static_cast<std::size_t>(fx.first)]));
     slot = fx.second;
   }
-  goptions.fixed = options.fixed;
   if (!cmd.loss.empty()) {
     try {
-      options.loss = parse_loss(cmd.loss);
+      o.fit.loss = parse_loss(cmd.loss);
     } catch (const std::invalid_argument& e) {
       usage_error(e.what());
     }
@@ -132,83 +100,39 @@ int run(const FitCommand& cmd, std::ostream& out) {
   check_positive(cmd.t_max_ms, "--t-max-ms", "ms");
   check_positive(cmd.pitch_noise_mrad, "--pitch-noise-mrad", "mrad");
   check_positive(cmd.yaw_noise_mrad, "--yaw-noise-mrad", "mrad");
-  options.pitch_noise_mrad = cmd.pitch_noise_mrad;
-  options.yaw_noise_mrad = cmd.yaw_noise_mrad;
+  o.t_max_ms = cmd.t_max_ms;
+  o.fit.pitch_noise_mrad = cmd.pitch_noise_mrad;
+  o.fit.yaw_noise_mrad = cmd.yaw_noise_mrad;
+  o.read.drop_before_eog = cmd.drop_before_eog;
   if (!cmd.plot_path.empty() && !plot_format_supported(cmd.plot_path)) {
     usage_error(fmt::format("--plot: {}: unsupported format (use a .png or .svg file name)", cmd.plot_path));
   }
-  if (method == Method::kGraphical && options.loss.kind != LossKind::kSquared) {
+  if (o.method == Method::kGraphical && o.fit.loss.kind != LossKind::kSquared) {
     usage_error("--loss applies to the least-squares method only (not to --method graphical)");
   }
-  if (cmd.data_path.empty()) {
-    if (cmd.print_rocket && !cmd.rocket.empty()) {
-      const Rocket rocket = resolve_rocket(cmd.rocket);
-      out << rocket_block(build_model(rocket, cmd.rocket));
-      return kExitOk;
-    }
-    usage_error("no data file given (usage: lever-fit data.csv [options]; see --help)");
-  }
+  return o;
+}
 
-  // 2. The input files (status 3).
-  ReadOptions ropt;
-  ropt.drop_before_eog = cmd.drop_before_eog;
-  const LeverRecord record = read_lever_csv(cmd.data_path, ropt);
-  std::string rocket_source;
-  const Rocket rocket = rocket_for_record(cmd.rocket, record.rocket_ref, cmd.data_path, &rocket_source);
-  const TwoBodyModel model = build_model(rocket, rocket_source);
-  const FitSamples samples = select_samples(record, cmd.t_max_ms);
-  int n_free = 0;
-  for (const auto& f : options.fixed) n_free += f ? 0 : 1;
-  if (static_cast<int>(samples.size()) < n_free) {
-    // A bad input file rather than a failed fit: name what the data cannot determine.
-    std::string detail;
-    try {
-      (void)fit(model, samples, options);
-    } catch (const FitError& e) {
-      detail = e.what();
-    }
-    if (detail.empty()) detail = fmt::format("not identifiable: {} samples for {} free parameters", samples.size(), n_free);
-    if (cmd.t_max_ms) detail += fmt::format(" (samples within --t-max-ms {})", *cmd.t_max_ms);
-    throw InputError(cmd.data_path, 0, 0, detail);
-  }
-
-  // 3. The fit (status 4).
-  std::optional<FitResult> lsq;
-  std::optional<GraphicalResult> gr;
-  try {
-    if (method != Method::kGraphical) lsq = fit(model, samples, options);
-    if (method != Method::kLeastSquares) gr = graphical(model, samples, goptions);
-  } catch (const FitError& e) {
-    throw CommandError{kExitFit, fmt::format("{}: fit failed: {}", cmd.data_path, e.what())};
-  }
-
-  ReportContext ctx;
-  ctx.input_path = cmd.data_path;
-  ctx.flight = record.flight;
-  ctx.rocket_source = rocket_source;
-  ctx.t_eog_ms = record.t_eog_ms;
-  ctx.t_max_ms = cmd.t_max_ms;
-  ctx.dropped_before_eog = record.dropped_before_eog;
-  ctx.unknown_metadata = record.unknown_keys;
-  ctx.method = method;
-  ctx.loss = options.loss;
-  ctx.fixed = options.fixed;
-  ctx.pitch_noise_mrad = cmd.pitch_noise_mrad;
-  ctx.yaw_noise_mrad = cmd.yaw_noise_mrad;
-  const Report report = make_report(ctx, model, samples, std::move(lsq), std::move(gr));
-
-  std::string text;
+/// The stdout view the flags ask for: the JSON object or the table.
+std::string stdout_view(const FitCommand& cmd, const Report& report) {
   if (cmd.json) {
     nlohmann::ordered_json j = to_json(report);
-    if (cmd.print_rocket) j["rocket"]["description"] = describe(rocket);
-    text = j.dump(2) + "\n";
-  } else {
-    if (cmd.print_rocket) text = rocket_block(model);
-    text += format_table(report);
+    if (cmd.print_rocket) j["rocket"]["description"] = describe(report.model->rocket());
+    return j.dump(2) + "\n";
   }
+  std::string text = cmd.print_rocket ? rocket_block(*report.model) : std::string();
+  return text + format_table(report);
+}
 
-  // 4. Output files, then stdout.
-  if (!cmd.residuals_path.empty()) write_text_file(cmd.residuals_path, residuals_csv(report), "--residuals");
+/// The file views (--residuals, --plot), each written atomically; failures name the flag.
+void write_file_views(const FitCommand& cmd, const Report& report) {
+  if (!cmd.residuals_path.empty()) {
+    try {
+      write_file_atomically(cmd.residuals_path, residuals_csv(report));
+    } catch (const std::runtime_error& e) {
+      usage_error(fmt::format("--residuals: {}", e.what()));
+    }
+  }
   if (!cmd.plot_path.empty()) {
     try {
       write_plot(cmd.plot_path, report);
@@ -216,6 +140,23 @@ int run(const FitCommand& cmd, std::ostream& out) {
       usage_error(fmt::format("--plot: {}", e.what()));
     }
   }
+}
+
+int run(const FitCommand& cmd, std::ostream& out) {
+  // 1. The invocation (status 2).
+  const FlightOptions options = flight_options(cmd);
+  if (cmd.data_path.empty()) {
+    if (cmd.print_rocket && !cmd.rocket.empty()) {
+      out << rocket_block(build_model(resolve_rocket(cmd.rocket), cmd.rocket));
+      return kExitOk;
+    }
+    usage_error("no data file given (usage: lever-fit data.csv [options]; see --help)");
+  }
+  // 2. Input (status 3) and fit (status 4), then the views; stdout last, so that nothing is
+  // printed unless everything succeeded.
+  const Report report = fit_flight_file(cmd.data_path, cmd.rocket, options);
+  const std::string text = stdout_view(cmd, report);
+  write_file_views(cmd, report);
   out << text;
   out.flush();
   return kExitOk;
@@ -238,21 +179,8 @@ constexpr std::array<Subcommand, 3> kSubcommands = {{
 int run_fit(const FitCommand& command, std::ostream& out, std::ostream& err) {
   try {
     return run(command, out);
-  } catch (const CommandError& e) {
-    print_error(err, e.message);
-    return e.status;
-  } catch (const InputError& e) {
-    print_error(err, e.what());
-    return kExitInput;
-  } catch (const FitError& e) {
-    print_error(err, fmt::format("{}: fit failed: {}", command.data_path, e.what()));
-    return kExitFit;
-  } catch (const ModelError& e) {
-    print_error(err, e.what());
-    return kExitUsage;
-  } catch (const std::exception& e) {
-    print_error(err, fmt::format("{}: internal error: {}", command.data_path, e.what()));
-    return kExitFit;
+  } catch (...) {
+    return report_current_exception(err, command.data_path);
   }
 }
 
@@ -269,9 +197,8 @@ int run_subcommand(const Subcommand& sub, int argc, char** argv, std::ostream& o
   if (sub.run == nullptr) return not_yet_available(argc, argv, out, err);
   try {
     return sub.run(argc, argv, out, err);
-  } catch (const std::exception& e) {
-    print_error(err, fmt::format("{}: {}", sub.name, e.what()));
-    return kExitFit;
+  } catch (...) {
+    return report_current_exception(err, sub.name);
   }
 }
 
@@ -281,8 +208,8 @@ std::string fit_help_footer() {
     s += fmt::format("  {:<10} {}{}\n", sub.name, sub.summary, sub.run ? "" : " (not yet available)");
   }
   s += "\nExit status: 0 fitted; 2 bad invocation; 3 bad input file (CSV, rocket, or fewer samples than free\n"
-       "parameters); 4 fit failed or parameters not identifiable. Errors are one line on stderr, and nothing\n"
-       "is printed on stdout unless the fit succeeds.\n";
+       "parameters); 4 fit failed or parameters not identifiable; 1 internal error (a bug). Errors are one line\n"
+       "on stderr, and nothing is printed on stdout unless the fit succeeds.\n";
   return s;
 }
 

@@ -1,6 +1,11 @@
 // Derived quantities and built-in presets of the rocket module. File loading and
 // validation live in rocket_file.cpp.
 #include "lever/model/rocket.hpp"
+#include "lever/model/rocket_fingerprint.hpp"
+
+#include <bit>
+#include <cstdint>
+#include <string_view>
 
 #include <fmt/format.h>
 
@@ -25,6 +30,53 @@ DerivedQuantities derive(const Rocket& r) {
   q.k1 = q.d_m / q.d1_m;
   q.k2 = q.d_m / q.d2_m;
   return q;
+}
+
+namespace {
+
+/// FNV-1a, 64 bit: simple, stable across runs and platforms of one byte order.
+class Fnv1a {
+ public:
+  void add(std::string_view bytes) {
+    for (const char c : bytes) {
+      hash_ ^= static_cast<unsigned char>(c);
+      hash_ *= 0x100000001b3ULL;
+    }
+  }
+  void add(std::uint64_t word) {
+    for (int i = 0; i < 8; ++i) {
+      hash_ ^= (word >> (8 * i)) & 0xffU;
+      hash_ *= 0x100000001b3ULL;
+    }
+  }
+  // Bit pattern: 0.0 and -0.0 differ, which can only cause a needless recomputation.
+  void add(double value) { add(std::bit_cast<std::uint64_t>(value)); }
+  std::uint64_t value() const { return hash_; }
+
+ private:
+  std::uint64_t hash_ = 0xcbf29ce484222325ULL;
+};
+
+void add_body(Fnv1a& h, const RigidBody& body) {
+  // Structured bindings must name every member: adding a field to RigidBody makes this line
+  // fail to compile until the field is hashed too (a size static_assert would miss a field
+  // that fits into padding, and a separate field table could drift from the struct).
+  const auto& [mass, axial, transverse, r, l, radius] = body;
+  for (const double v : {mass, axial, transverse, r, l, radius}) h.add(v);
+}
+
+}  // namespace
+
+std::uint64_t rocket_fingerprint(const Rocket& rocket) {
+  // Same guard as add_body: a new Rocket member stops this from compiling.
+  const auto& [name, body1, body2, stiffness, damping, thrust, spin] = rocket;
+  Fnv1a h;
+  h.add(static_cast<std::uint64_t>(name.size()));  // length first: "ab"+"c" != "a"+"bc"
+  h.add(std::string_view(name));
+  add_body(h, body1);
+  add_body(h, body2);
+  for (const double v : {stiffness, damping, thrust, spin}) h.add(v);
+  return h.value();
 }
 
 namespace {

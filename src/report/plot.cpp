@@ -1,65 +1,30 @@
-// Test-report figure with PLplot (plot.hpp). PLplot keeps global state: one figure at a time,
-// drawn in a stream of its own; its warnings are swallowed (the tools print one-line errors).
+// Test-report figure with PLplot (plot.hpp), drawn in the one PLplot session (plot_session.hpp).
 #include "lever/report/plot.hpp"
 
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <fstream>
-#include <mutex>
 #include <stdexcept>
 #include <string>
-#include <system_error>
 #include <vector>
 
 #include <fmt/format.h>
 #include <plplot.h>
 
-#if defined(__SANITIZE_ADDRESS__)
-// LeakSanitizer: fontconfig, which cairo uses for the text, keeps process-lifetime caches that
-// it never frees. They are not leaks of this program; without this every sanitized run that
-// draws a figure would fail at exit.
-extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfig.so\n"; }
-#endif
-
 namespace lever {
 
 namespace {
-std::mutex g_plplot_mutex;  // PLplot is not thread-safe
-
-void swallow_abort(PLCHAR_VECTOR) {}
-
-std::string device_for(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  if (ext == ".png") return "pngcairo";
-  if (ext == ".svg") return "svgcairo";
-  return {};
-}
-
-bool device_available(const std::string& dev) {
-  PLCHAR_VECTOR* menu = nullptr;
-  PLCHAR_VECTOR* names = nullptr;
-  int n = 64;
-  std::vector<PLCHAR_VECTOR> m(static_cast<std::size_t>(n)), d(static_cast<std::size_t>(n));
-  menu = m.data();
-  names = d.data();
-  plgDevs(&menu, &names, &n);
-  for (int i = 0; i < n; ++i) {
-    if (names[i] != nullptr && dev == names[i]) return true;
-  }
-  return false;
-}
-
 // Palette (cmap0): index -> colour.
 enum Colour : PLINT { kBackground = 0, kInk = 1, kData = 2, kLsq = 3, kGraphical = 4, kGrid = 5, kBand = 6, kResid = 7 };
 
-void set_palette() {
-  PLINT r[] = {255, 40, 30, 200, 230, 215, 228, 30};
-  PLINT g[] = {255, 40, 30, 40, 140, 215, 233, 90};
-  PLINT b[] = {255, 40, 30, 40, 20, 215, 242, 190};
-  plscmap0(r, g, b, 8);
-}
+constexpr std::array<PlotColour, 8> kPalette = {{{255, 255, 255},
+                                                 {40, 40, 40},
+                                                 {30, 30, 30},
+                                                 {200, 40, 40},
+                                                 {230, 140, 20},
+                                                 {215, 215, 215},
+                                                 {228, 233, 242},
+                                                 {30, 90, 190}}};
 
 struct Range {
   double lo, hi;
@@ -160,22 +125,8 @@ void legend(bool with_graphical, bool with_lsq) {
 }
 }  // namespace
 
-bool plot_format_supported(const std::filesystem::path& path) { return !device_for(path).empty(); }
-
 void write_plot(const std::filesystem::path& path, const Report& report, const PlotOptions& options) {
-  const std::string dev = device_for(path);
-  if (dev.empty()) {
-    throw std::invalid_argument(
-        fmt::format("{}: unsupported plot format '{}' (use .png or .svg)", path.string(), path.extension().string()));
-  }
-  // Check that the destination is writable before PLplot (which exits on open errors) sees it.
-  std::filesystem::path tmp = path;
-  tmp += ".part";
-  {
-    std::ofstream probe(tmp, std::ios::binary | std::ios::trunc);
-    if (!probe) throw std::runtime_error(fmt::format("{}: cannot write the plot file", path.string()));
-  }
-
+  check_plot_name(path);
   // Curves on a fine grid over the record.
   const FitSamples& s = report.samples;
   const TwoBodyModel& model = *report.model;
@@ -230,7 +181,7 @@ void write_plot(const std::filesystem::path& path, const Report& report, const P
 
   std::string title = fmt::format("{} — {}", report.model->rocket().name, report.context.input_path);
   if (!report.context.flight.empty()) title += fmt::format(" (flight {})", report.context.flight);
-  const Mallaunch m = mallaunch(model, report.value(), report.covariance());
+  const Mallaunch& m = report.mallaunch();
   const Params& v = report.value();
   const Params& sg = report.sigma();
   const std::string subtitle1 = fmt::format(
@@ -242,25 +193,7 @@ void write_plot(const std::filesystem::path& path, const Report& report, const P
       "vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)| = {:.1f} ± {:.1f} mrad/s  (C = {:.4f})",
       v(4), sg(4), v(5), sg(5), m.magnitude_mrad_s, m.sigma_mrad_s, m.c_factor);
 
-  const std::lock_guard<std::mutex> lock(g_plplot_mutex);
-  if (!device_available(dev)) {
-    std::error_code ec;
-    std::filesystem::remove(tmp, ec);
-    throw std::runtime_error(fmt::format("{}: the PLplot driver '{}' is not installed", path.string(), dev));
-  }
-  PLINT previous = 0;
-  plgstrm(&previous);
-  PLINT stream = 0;
-  plmkstrm(&stream);
-  plsabort(swallow_abort);
-  plsdev(dev.c_str());
-  plsfnam(tmp.string().c_str());
-  plspage(0.0, 0.0, options.width_px, options.height_px, 0, 0);
-  plsetopt("drvopt", "text_clipping=1");
-  set_palette();
-  plscolbg(255, 255, 255);
-  plinit();
-  pladv(0);
+  PlotSession session(path, options.width_px, options.height_px, kPalette);
   plfont(1);
   constexpr double kText = 0.62;  // character scale of labels
   plschr(0.0, kText);
@@ -311,20 +244,7 @@ void write_plot(const std::filesystem::path& path, const Report& report, const P
     plschr(0.0, kText);
   }
   legend(report.graphical.has_value(), report.least_squares.has_value());
-  plend1();
-  if (previous != stream) plsstrm(previous);
-
-  std::error_code ec;
-  const auto size = std::filesystem::file_size(tmp, ec);
-  if (ec || size == 0) {
-    std::filesystem::remove(tmp, ec);
-    throw std::runtime_error(fmt::format("{}: the plot could not be written", path.string()));
-  }
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::filesystem::remove(tmp, ec);
-    throw std::runtime_error(fmt::format("{}: cannot write the plot file ({})", path.string(), ec.message()));
-  }
+  session.finish();
 }
 
 }  // namespace lever

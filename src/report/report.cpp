@@ -71,116 +71,33 @@ std::string_view to_string(Method method) {
   return "least-squares";
 }
 
-namespace {
-
-/// Everything the alpha influence functions depend on: the rocket (Eq. 5 geometry, Eq. 6),
-/// the matrices of Eq. (1) (which carry the thrust model) and the window.
-std::vector<double> rate_map_key(const TwoBodyModel& model, double span_s) {
-  const Rocket& r = model.rocket();
-  const LinearMatrices& m = model.matrices();
-  std::vector<double> key;
-  key.reserve(96);
-  for (const RigidBody* b : {&r.body1, &r.body2}) {
-    key.insert(key.end(), {b->mass_kg, b->axial_inertia_kg_m2, b->transverse_inertia_kg_m2, b->r_m, b->l_m, b->radius_m});
-  }
-  key.insert(key.end(), {r.stiffness_N_m_per_rad, r.damping_N_m_s_per_rad, r.thrust_N, r.spin_rate_rad_s, span_s});
-  key.insert(key.end(), m.I.data(), m.I.data() + m.I.size());
-  key.insert(key.end(), m.B.data(), m.B.data() + m.B.size());
-  key.insert(key.end(), m.T_alpha.data(), m.T_alpha.data() + m.T_alpha.size());
-  return key;
-}
-
-Eigen::Matrix2d compute_misalignment_rate_map(const TwoBodyModel& model, double span_s) {
-  // Least-squares line through the alpha influence functions on a fine grid: its slope is
-  // the drift of the mean axis (the spin-synchronous wobble and the bending average out).
-  const int n = 401;
-  std::vector<double> t(n);
-  for (int i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = span_s * i / (n - 1);
-  Eigen::MatrixXd hp(n, kNumParams), hy(n, kNumParams);
-  model.influence(t, hp, hy);
-  Eigen::MatrixXd B(n, 2);
-  for (int i = 0; i < n; ++i) {
-    B(i, 0) = 1.0;
-    B(i, 1) = t[static_cast<std::size_t>(i)];
-  }
-  const auto qr = B.colPivHouseholderQr();
-  Eigen::Matrix2d map;
-  for (int a = 0; a < 2; ++a) {
-    map(0, a) = qr.solve(hp.col(kAlphaY + a))(1);
-    map(1, a) = qr.solve(hy.col(kAlphaY + a))(1);
-  }
-  return map;
-}
-
-}  // namespace
-
-Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) {
-  span_s = std::max(span_s, 0.05);
-  // A pure function of the rocket that every report needs (401 instants of the influence
-  // functions: four times the cost of a 50-sample fit). A batch refits thousands of flights of
-  // one rocket, so each thread keeps the last map it made; the key compares every input
-  // exactly, so a different rocket or thrust model is never served a stale map.
-  thread_local std::vector<double> last_key;
-  thread_local Eigen::Matrix2d last_map;
-  std::vector<double> key = rate_map_key(model, span_s);
-  if (key != last_key) {
-    last_map = compute_misalignment_rate_map(model, span_s);
-    last_key = std::move(key);
-  }
-  return last_map;
-}
-
-Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov) {
-  Mallaunch m;
-  m.c_factor = model.c_factor();
-  m.c_factor_paper = model.c_factor_paper_formula();
-  const double C = m.c_factor;
-  m.rate_pitch_mrad_s = C * value(kThetaRateN0);
-  m.rate_yaw_mrad_s = C * value(kPsiRateN0);
-  m.sigma_pitch_mrad_s = C * std::sqrt(std::max(0.0, cov(kThetaRateN0, kThetaRateN0)));
-  m.sigma_yaw_mrad_s = C * std::sqrt(std::max(0.0, cov(kPsiRateN0, kPsiRateN0)));
-  m.magnitude_mrad_s = std::hypot(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s);
-  // First-order propagation: |omega'| = C |r|, gradient C r / |r| on (dTheta_n0, dPsi_n0).
-  const Eigen::Vector2d r(value(kThetaRateN0), value(kPsiRateN0));
-  const Eigen::Matrix2d Crr = cov.block<2, 2>(kThetaRateN0, kThetaRateN0);
-  if (r.norm() > 0.0) {
-    const Eigen::Vector2d g = C * r / r.norm();
-    m.sigma_mrad_s = std::sqrt(std::max(0.0, g.dot(Crr * g)));
-  } else {
-    m.sigma_mrad_s = C * std::sqrt(std::max(0.0, Crr.trace() / 2.0));
-  }
-  const Eigen::Matrix2d A = misalignment_rate_map(model);
-  const Eigen::Vector2d alpha(value(kAlphaY), value(kAlphaZ));
-  const Eigen::Vector2d drift = A * alpha;
-  m.misalignment_pitch_mrad_s = drift(0);
-  m.misalignment_yaw_mrad_s = drift(1);
-  m.misalignment_mrad_s = drift.norm();
-  const Eigen::Matrix2d Caa = cov.block<2, 2>(kAlphaY, kAlphaY);
-  const Eigen::Matrix2d Cd = A * Caa * A.transpose();
-  if (drift.norm() > 0.0) {
-    const Eigen::Vector2d g = drift / drift.norm();
-    m.misalignment_sigma_mrad_s = std::sqrt(std::max(0.0, g.dot(Cd * g)));
-  } else {
-    m.misalignment_sigma_mrad_s = std::sqrt(std::max(0.0, Cd.trace() / 2.0));
-  }
-  return m;
-}
-
 const Params& Report::value() const { return least_squares ? least_squares->value : graphical->value; }
 const Params& Report::sigma() const { return least_squares ? least_squares->sigma : graphical->sigma; }
 const Matrix6& Report::covariance() const {
   return least_squares ? least_squares->covariance : graphical->covariance;
 }
 
-Report make_report(const ReportContext& context, const TwoBodyModel& model, FitSamples samples,
+const Mallaunch& Report::mallaunch() const {
+  return least_squares_mallaunch ? *least_squares_mallaunch : *graphical_mallaunch;
+}
+
+Report make_report(const ReportContext& context, std::shared_ptr<const TwoBodyModel> model, FitSamples samples,
                    std::optional<FitResult> least_squares, std::optional<GraphicalResult> graphical) {
   if (!least_squares && !graphical) throw std::invalid_argument("make_report: no estimate");
+  if (!model) throw std::invalid_argument("make_report: no model");
   Report r;
   r.context = context;
-  r.model = &model;
+  r.model = std::move(model);
   r.samples = std::move(samples);
   r.least_squares = std::move(least_squares);
   r.graphical = std::move(graphical);
+  const Eigen::Matrix2d rate_map = misalignment_rate_map(*r.model);
+  if (r.least_squares) {
+    r.least_squares_mallaunch = lever::mallaunch(*r.model, r.least_squares->value, r.least_squares->covariance, rate_map);
+  }
+  if (r.graphical) {
+    r.graphical_mallaunch = lever::mallaunch(*r.model, r.graphical->value, r.graphical->covariance, rate_map);
+  }
   if (context.dropped_before_eog > 0) {
     r.warnings.push_back(fmt::format("{} sample(s) before t_eog were dropped (--drop-before-eog)",
                                      context.dropped_before_eog));
@@ -195,12 +112,18 @@ Report make_report(const ReportContext& context, const TwoBodyModel& model, FitS
   if (r.graphical) {
     for (const auto& w : r.graphical->warnings) r.warnings.push_back("graphical: " + w);
   }
-  const Mallaunch m = mallaunch(model, r.value(), r.covariance());
-  if (m.magnitude_mrad_s > m.goal_mrad_s) {
+  const Mallaunch& m = r.mallaunch();
+  if (m.exceeds_goal()) {
     r.warnings.push_back(fmt::format("vibration-induced mallaunch rate {:.1f} mrad/s exceeds the {:.0f} mrad/s goal",
                                      m.magnitude_mrad_s, m.goal_mrad_s));
   }
   return r;
+}
+
+Report make_report(const ReportContext& context, const TwoBodyModel& model, FitSamples samples,
+                   std::optional<FitResult> least_squares, std::optional<GraphicalResult> graphical) {
+  return make_report(context, std::make_shared<const TwoBodyModel>(model), std::move(samples),
+                     std::move(least_squares), std::move(graphical));
 }
 
 // ---------------------------------------------------------------------------------------
@@ -365,11 +288,10 @@ std::string format_table(const Report& report) {
                  q.k1, q.k2, q.I_T_kg_m2, q.I_A_kg_m2, rocket.spin_rate_rad_s,
                  rocket.spin_rate_rad_s / (2.0 * std::numbers::pi));
   if (report.least_squares) {
-    append_mallaunch(out, mallaunch(model, report.least_squares->value, report.least_squares->covariance),
-                     "least squares:");
+    append_mallaunch(out, *report.least_squares_mallaunch, "least squares:");
   }
   if (report.graphical) {
-    append_mallaunch(out, mallaunch(model, report.graphical->value, report.graphical->covariance), "graphical:");
+    append_mallaunch(out, *report.graphical_mallaunch, "graphical:");
   }
   if (!report.warnings.empty()) {
     out += "\nWarnings\n";
@@ -438,7 +360,7 @@ Matrix6 correlation_of(const Matrix6& cov) {
   return c;
 }
 
-json graphical_json(const TwoBodyModel& model, const FitSamples& s, const GraphicalResult& g) {
+json graphical_json(const TwoBodyModel& model, const FitSamples& s, const GraphicalResult& g, const Mallaunch& m) {
   std::vector<double> rp, ry;
   residuals_of(model, s, g.value, rp, ry);
   json readings = json::object();
@@ -451,7 +373,7 @@ json graphical_json(const TwoBodyModel& model, const FitSamples& s, const Graphi
               {"curve_rms_mrad", num(g.curve_rms_mrad)},
               {"noise_mrad", num(g.noise_mrad)},
               {"residuals", json{{"pitch_rms_mrad", num(rms(rp))}, {"yaw_rms_mrad", num(rms(ry))}}},
-              {"mallaunch", mallaunch_json(mallaunch(model, g.value, g.covariance))}};
+              {"mallaunch", mallaunch_json(m)}};
 }
 }  // namespace
 
@@ -489,7 +411,6 @@ json to_json(const Report& report) {
                      {"modes", modes}};
   j["method"] = std::string(to_string(c.method));
 
-  const Params& value = report.value();
   std::vector<double> rp, ry;
   if (report.least_squares) {
     const FitResult& f = *report.least_squares;
@@ -540,8 +461,10 @@ json to_json(const Report& report) {
                           {"pitch_noise_mrad", num(g.noise_mrad)},
                           {"yaw_noise_mrad", num(g.noise_mrad)}};
   }
-  j["mallaunch"] = mallaunch_json(mallaunch(model, value, report.covariance()));
-  if (report.graphical) j["graphical"] = graphical_json(model, report.samples, *report.graphical);
+  j["mallaunch"] = mallaunch_json(report.mallaunch());
+  if (report.graphical) {
+    j["graphical"] = graphical_json(model, report.samples, *report.graphical, *report.graphical_mallaunch);
+  }
   j["warnings"] = report.warnings;
   return j;
 }

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 
+#include "lever/report/plot_session.hpp"
 #include "lever/report/report.hpp"
 
 namespace lever {
@@ -14,13 +15,10 @@ struct PlotOptions {
   int height_px = 1000;
 };
 
-/// Write the figure; the format follows the extension: .png (pngcairo) or .svg (svgcairo).
-/// The file is written next to its final name and renamed when complete. Throws
+/// Write the figure; the format follows the extension, any case: .png (pngcairo) or .svg
+/// (svgcairo). Drawn in a PlotSession: written next to its final name, renamed when complete. Throws
 /// std::invalid_argument for an unsupported extension and std::runtime_error when the file
 /// cannot be written or the driver is missing.
 void write_plot(const std::filesystem::path& path, const Report& report, const PlotOptions& options = {});
-
-/// True when the extension is one write_plot understands (".png", ".svg").
-bool plot_format_supported(const std::filesystem::path& path);
 
 }  // namespace lever

@@ -2,6 +2,7 @@
 // The lever-fit report: terminal table, JSON ("lever-fit/1", docs/json-schema.md) and the
 // residual CSV. Everything is built in memory so that a tool prints nothing on failure.
 
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -10,36 +11,10 @@
 
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
+#include "lever/estimation/mallaunch.hpp"
 #include "lever/model/two_body.hpp"
 
 namespace lever {
-
-/// Vibration-induced mallaunch rate and the misalignment's contribution to the mean rate.
-struct Mallaunch {
-  double c_factor = 0.0;              ///< exact C of the model (TwoBodyModel::c_factor)
-  double c_factor_paper = 0.0;        ///< the paper's printed formula, for comparison
-  double rate_pitch_mrad_s = 0.0;     ///< omega'_20 = C dTheta_n0
-  double rate_yaw_mrad_s = 0.0;       ///< omega'_30 = C dPsi_n0
-  double sigma_pitch_mrad_s = 0.0;
-  double sigma_yaw_mrad_s = 0.0;
-  double magnitude_mrad_s = 0.0;      ///< |omega'|
-  double sigma_mrad_s = 0.0;          ///< propagated through the covariance (first order)
-  double goal_mrad_s = 10.0;          ///< the paper's stated goal for free-flight rockets
-  /// Mean transverse rate of the nose caused by the misalignment alone (drift of the mean
-  /// axis per the closed-form model), components and magnitude with its sigma.
-  double misalignment_pitch_mrad_s = 0.0;
-  double misalignment_yaw_mrad_s = 0.0;
-  double misalignment_mrad_s = 0.0;
-  double misalignment_sigma_mrad_s = 0.0;
-};
-
-/// omega' = C (dTheta_n0, dPsi_n0) with uncertainty from `covariance` (display units).
-Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& covariance);
-
-/// The misalignment's mean-rate map: d(mean nose rate)/d(alpha) as a 2x2 matrix
-/// [pitch; yaw] x [alpha_y, alpha_z] (mrad/s per mrad), from the slope of the influence
-/// functions' mean line over 0..span_s.
-Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s = 0.2);
 
 enum class Method { kLeastSquares, kGraphical, kBoth };
 std::string_view to_string(Method method);
@@ -59,21 +34,32 @@ struct ReportContext {
   std::optional<double> pitch_noise_mrad, yaw_noise_mrad;
 };
 
+/// The result of one flight: everything any view prints (table, JSON, residual CSV, plot,
+/// batch row). Owns its model, so it can be returned and kept (fit_flight, report/flight.hpp).
 struct Report {
   ReportContext context;
-  const TwoBodyModel* model = nullptr;
+  std::shared_ptr<const TwoBodyModel> model;
   FitSamples samples;
   std::optional<FitResult> least_squares;
   std::optional<GraphicalResult> graphical;
-  std::vector<std::string> warnings;  ///< all warnings (input, fit, graphical)
+  /// The mallaunch physics of each estimate, computed once by make_report.
+  std::optional<Mallaunch> least_squares_mallaunch;
+  std::optional<Mallaunch> graphical_mallaunch;
+  std::vector<std::string> warnings;  ///< all warnings (input, fit, graphical, goal)
 
   /// The primary estimate (least squares when present, else graphical).
   const Params& value() const;
   const Params& sigma() const;
   const Matrix6& covariance() const;
+  const Mallaunch& mallaunch() const;
 };
 
-/// Assemble a report: runs nothing, collects the warnings of the parts.
+/// Assemble a report: computes the mallaunch rate of each estimate and collects the
+/// warnings of the parts. At least one estimate must be given.
+Report make_report(const ReportContext& context, std::shared_ptr<const TwoBodyModel> model, FitSamples samples,
+                   std::optional<FitResult> least_squares, std::optional<GraphicalResult> graphical);
+
+/// Same with a copy of `model` (tests that keep one model for many reports).
 Report make_report(const ReportContext& context, const TwoBodyModel& model, FitSamples samples,
                    std::optional<FitResult> least_squares, std::optional<GraphicalResult> graphical);
 

@@ -1,0 +1,61 @@
+#pragma once
+// The typed API under every front end (the lever-fit command, batch, diagnose, Python): one
+// flight in, one Report out. The views (format_table, to_json, residuals_csv, write_plot,
+// batch's summary row) only print the Report; none of them computes physics.
+// Data path and layers: docs/architecture.md.
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "lever/estimation/fit.hpp"
+#include "lever/estimation/graphical.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/report/report.hpp"
+
+namespace lever {
+
+/// Everything a front end may set for one flight.
+struct FlightOptions {
+  /// Least-squares options. `fit.fixed` holds parameters for both methods (it replaces
+  /// `graphical.fixed`), so the two estimates of --method both answer the same question.
+  FitOptions fit;
+  GraphicalOptions graphical;
+  Method method = Method::kLeastSquares;
+  /// Fit window: samples with t - t_eog <= t_max_ms (whole record when empty).
+  std::optional<double> t_max_ms;
+  /// How the CSV is read (used by read_flight / fit_flight_file; a given record is taken as is).
+  ReadOptions read;
+};
+
+/// Fit one flight: select_samples -> the pre-fit sample check -> least squares and/or the
+/// graphical method -> the mallaunch physics (once) -> warnings. `rocket_source` names the
+/// rocket in messages and in the report (a preset name or a path as given).
+///
+/// Throws
+///  - ModelError for options that make no sense (t_max_ms or a channel noise not a positive
+///    number, a robust loss with the graphical method only);
+///  - InputError(rocket_source) when the rocket gives no two-body model, and
+///    InputError(record.source) when the record has fewer samples (in the window) than free
+///    parameters: a bad input file rather than a failed fit;
+///  - FitError "SOURCE: fit failed: WHY" when a fit fails or is not identifiable.
+Report fit_flight(const LeverRecord& record, const Rocket& rocket, std::string rocket_source,
+                  const FlightOptions& options);
+
+/// A record with its rocket, as the front ends read them.
+struct FlightInput {
+  LeverRecord record;
+  Rocket rocket;
+  std::string rocket_source;
+};
+
+/// Read the CSV (options.read) and resolve its rocket with rocket_for_record (model/rocket.hpp):
+/// `rocket` (a preset or a path, as a user gave it) when not empty, else the record's
+/// `# rocket:` line. Throws InputError naming the file.
+FlightInput read_flight(const std::filesystem::path& csv_path, const std::string& rocket, const ReadOptions& options);
+
+/// read_flight then fit_flight.
+Report fit_flight_file(const std::filesystem::path& csv_path, const std::string& rocket, const FlightOptions& options);
+
+}  // namespace lever

@@ -1,0 +1,122 @@
+// Mallaunch rate and misalignment rate map (mallaunch.hpp; docs/two-body-model.md section 7).
+#include "lever/estimation/mallaunch.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <mutex>
+#include <vector>
+
+#include <Eigen/Dense>
+
+#include "lever/model/rocket_fingerprint.hpp"
+
+namespace lever {
+
+namespace {
+
+Eigen::Matrix2d compute_misalignment_rate_map(const TwoBodyModel& model, double span_s) {
+  // Least-squares line through the alpha influence functions on a fine grid: its slope is
+  // the drift of the mean axis (the spin-synchronous wobble and the bending average out).
+  const int n = 401;
+  std::vector<double> t(n);
+  for (int i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = span_s * i / (n - 1);
+  Eigen::MatrixXd hp(n, kNumParams), hy(n, kNumParams);
+  model.influence(t, hp, hy);
+  Eigen::MatrixXd B(n, 2);
+  for (int i = 0; i < n; ++i) {
+    B(i, 0) = 1.0;
+    B(i, 1) = t[static_cast<std::size_t>(i)];
+  }
+  const auto qr = B.colPivHouseholderQr();
+  Eigen::Matrix2d map;
+  for (int a = 0; a < 2; ++a) {
+    map(0, a) = qr.solve(hp.col(kAlphaY + a))(1);
+    map(1, a) = qr.solve(hy.col(kAlphaY + a))(1);
+  }
+  return map;
+}
+
+/// A few recent maps. Everything the map depends on is in the key: the rocket (Eq. 5
+/// geometry, Eq. 6) by its fingerprint, the thrust model by the column T_alpha of Eq. (1)
+/// that carries it, and the window.
+class RateMapCache {
+ public:
+  Eigen::Matrix2d get(const TwoBodyModel& model, double span_s) {
+    const std::uint64_t fingerprint = rocket_fingerprint(model.rocket());
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      for (const Entry& e : entries_) {
+        if (e.fingerprint == fingerprint && e.span_s == span_s && e.thrust == model.matrices().T_alpha) {
+          return e.map;
+        }
+      }
+    }
+    // Computed outside the lock: two threads may both compute one map, never a wrong one.
+    const Eigen::Matrix2d map = compute_misalignment_rate_map(model, span_s);
+    const std::lock_guard<std::mutex> lock(mutex_);
+    entries_[next_] = Entry{fingerprint, model.matrices().T_alpha, span_s, map};
+    next_ = (next_ + 1) % entries_.size();
+    return map;
+  }
+
+ private:
+  struct Entry {
+    std::uint64_t fingerprint = 0;
+    Eigen::Matrix<double, 6, 2> thrust = Eigen::Matrix<double, 6, 2>::Zero();
+    double span_s = -1.0;  // never a valid span: empty slots never match
+    Eigen::Matrix2d map = Eigen::Matrix2d::Zero();
+  };
+  std::mutex mutex_;
+  std::array<Entry, 8> entries_{};
+  std::size_t next_ = 0;
+};
+
+/// sqrt of g' C g (first-order propagation through a covariance), or of the mean variance
+/// when the gradient direction is undefined (a zero vector).
+double propagated_sigma(const Eigen::Vector2d& v, const Eigen::Matrix2d& cov, double scale) {
+  if (v.norm() > 0.0) {
+    const Eigen::Vector2d g = scale * v / v.norm();
+    return std::sqrt(std::max(0.0, g.dot(cov * g)));
+  }
+  return scale * std::sqrt(std::max(0.0, cov.trace() / 2.0));
+}
+
+}  // namespace
+
+Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) {
+  static RateMapCache cache;
+  return cache.get(model, std::max(span_s, 0.05));
+}
+
+Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov, const Eigen::Matrix2d& A) {
+  Mallaunch m;
+  m.c_factor = model.c_factor();
+  m.c_factor_paper = model.c_factor_paper_formula();
+  const double C = m.c_factor;
+  m.rate_pitch_mrad_s = C * value(kThetaRateN0);
+  m.rate_yaw_mrad_s = C * value(kPsiRateN0);
+  m.sigma_pitch_mrad_s = C * std::sqrt(std::max(0.0, cov(kThetaRateN0, kThetaRateN0)));
+  m.sigma_yaw_mrad_s = C * std::sqrt(std::max(0.0, cov(kPsiRateN0, kPsiRateN0)));
+  m.magnitude_mrad_s = std::hypot(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s);
+  // First-order propagation: |omega'| = C |r|, gradient C r / |r| on (dTheta_n0, dPsi_n0).
+  const Eigen::Vector2d r(value(kThetaRateN0), value(kPsiRateN0));
+  m.sigma_mrad_s = propagated_sigma(r, cov.block<2, 2>(kThetaRateN0, kThetaRateN0), C);
+  // The misalignment's drift of the mean axis, A alpha, with covariance A C_alpha A'.
+  const Eigen::Vector2d alpha(value(kAlphaY), value(kAlphaZ));
+  const Eigen::Vector2d drift = A * alpha;
+  m.misalignment_pitch_mrad_s = drift(0);
+  m.misalignment_yaw_mrad_s = drift(1);
+  m.misalignment_mrad_s = drift.norm();
+  const Eigen::Matrix2d Caa = cov.block<2, 2>(kAlphaY, kAlphaY);
+  const Eigen::Matrix2d Cd = A * Caa * A.transpose();
+  m.misalignment_sigma_mrad_s = propagated_sigma(drift, Cd, 1.0);
+  return m;
+}
+
+Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov) {
+  return mallaunch(model, value, cov, misalignment_rate_map(model));
+}
+
+}  // namespace lever

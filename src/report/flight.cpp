@@ -1,0 +1,109 @@
+// One flight in, one Report out (flight.hpp).
+#include "lever/report/flight.hpp"
+
+#include <cmath>
+#include <memory>
+#include <utility>
+
+#include <fmt/format.h>
+
+#include "lever/errors.hpp"
+#include "lever/model/two_body.hpp"
+
+namespace lever {
+
+namespace {
+
+void check_positive(const std::optional<double>& value, const char* what, const char* unit) {
+  if (value && !(std::isfinite(*value) && *value > 0.0)) {
+    throw ModelError(fmt::format("{} must be a positive number of {} (got {})", what, unit, *value));
+  }
+}
+
+void check_options(const FlightOptions& options) {
+  check_positive(options.t_max_ms, "the fit window t_max_ms", "ms");
+  check_positive(options.fit.pitch_noise_mrad, "the pitch noise", "mrad");
+  check_positive(options.fit.yaw_noise_mrad, "the yaw noise", "mrad");
+  if (options.method == Method::kGraphical && options.fit.loss.kind != LossKind::kSquared) {
+    throw ModelError("a robust loss applies to the least-squares method only, not to the graphical method");
+  }
+}
+
+std::shared_ptr<const TwoBodyModel> build_model(const Rocket& rocket, const std::string& rocket_source) {
+  try {
+    return std::make_shared<const TwoBodyModel>(rocket);
+  } catch (const ModelError& e) {
+    throw InputError(rocket_source, 0, 0, e.what());
+  }
+}
+
+/// Fewer samples than free parameters is a bad input file, not a failed fit: name what the
+/// data cannot determine (the fit's own diagnosis when it has one).
+void check_sample_count(const TwoBodyModel& model, const FitSamples& samples, const LeverRecord& record,
+                        const FlightOptions& options) {
+  int n_free = 0;
+  for (const auto& f : options.fit.fixed) n_free += f ? 0 : 1;
+  if (static_cast<int>(samples.size()) >= n_free) return;
+  std::string detail;
+  try {
+    (void)fit(model, samples, options.fit);
+  } catch (const FitError& e) {
+    detail = e.what();
+  }
+  if (detail.empty()) detail = fmt::format("not identifiable: {} samples for {} free parameters", samples.size(), n_free);
+  if (options.t_max_ms) detail += fmt::format(" (samples with t - t_eog <= {} ms)", *options.t_max_ms);
+  throw InputError(record.source, 0, 0, detail);
+}
+
+ReportContext context_of(const LeverRecord& record, std::string rocket_source, const FlightOptions& options) {
+  ReportContext ctx;
+  ctx.input_path = record.source;
+  ctx.flight = record.flight;
+  ctx.rocket_source = std::move(rocket_source);
+  ctx.t_eog_ms = record.t_eog_ms;
+  ctx.t_max_ms = options.t_max_ms;
+  ctx.dropped_before_eog = record.dropped_before_eog;
+  ctx.unknown_metadata = record.unknown_keys;
+  ctx.method = options.method;
+  ctx.loss = options.fit.loss;
+  ctx.fixed = options.fit.fixed;
+  ctx.pitch_noise_mrad = options.fit.pitch_noise_mrad;
+  ctx.yaw_noise_mrad = options.fit.yaw_noise_mrad;
+  return ctx;
+}
+
+}  // namespace
+
+Report fit_flight(const LeverRecord& record, const Rocket& rocket, std::string rocket_source,
+                  const FlightOptions& options) {
+  check_options(options);
+  std::shared_ptr<const TwoBodyModel> model = build_model(rocket, rocket_source);
+  FitSamples samples = select_samples(record, options.t_max_ms);
+  check_sample_count(*model, samples, record, options);
+
+  GraphicalOptions graphical_options = options.graphical;
+  graphical_options.fixed = options.fit.fixed;
+  std::optional<FitResult> least_squares;
+  std::optional<GraphicalResult> graphical_result;
+  try {
+    if (options.method != Method::kGraphical) least_squares = fit(*model, samples, options.fit);
+    if (options.method != Method::kLeastSquares) graphical_result = graphical(*model, samples, graphical_options);
+  } catch (const FitError& e) {
+    throw FitError(fmt::format("{}: fit failed: {}", record.source, e.what()));
+  }
+  return make_report(context_of(record, std::move(rocket_source), options), std::move(model), std::move(samples),
+                     std::move(least_squares), std::move(graphical_result));
+}
+
+FlightInput read_flight(const std::filesystem::path& csv_path, const std::string& rocket, const ReadOptions& options) {
+  FlightInput in{read_lever_csv(csv_path, options), Rocket{}, std::string()};
+  in.rocket = rocket_for_record(rocket, in.record.rocket_ref, csv_path, &in.rocket_source);
+  return in;
+}
+
+Report fit_flight_file(const std::filesystem::path& csv_path, const std::string& rocket, const FlightOptions& options) {
+  FlightInput in = read_flight(csv_path, rocket, options.read);
+  return fit_flight(in.record, in.rocket, std::move(in.rocket_source), options);
+}
+
+}  // namespace lever
