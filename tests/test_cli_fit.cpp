@@ -257,9 +257,9 @@ TEST_CASE("lever-fit: table, --fix, --plot, --residuals, --print-rocket", "[cli]
   CHECK(fs::file_size(sb.dir() / "fit.png") > 20000);
   CHECK(slurp(sb.dir() / "fit.png").substr(1, 3) == "PNG");
   CHECK(slurp(sb.dir() / "res.csv").find("time_ms,pitch_residual_mrad,yaw_residual_mrad") != std::string::npos);
-  const Run svg = sb.run({data, "--plot", "fit.svg"});
+  const Run svg = sb.run({data, "--plot", "FIT.SVG"});  // the extension in any case
   REQUIRE(svg.status == 0);
-  CHECK(slurp(sb.dir() / "fit.svg").find("<svg") != std::string::npos);
+  CHECK(slurp(sb.dir() / "FIT.SVG").find("<svg") != std::string::npos);
 
   const Run pr = sb.run({"--print-rocket", "--rocket", "gem8"});
   REQUIRE(pr.status == 0);

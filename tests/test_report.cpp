@@ -103,8 +103,10 @@ TEST_CASE("the misalignment's mean rate matches the rotating-torque drift", "[re
 }
 
 TEST_CASE("the misalignment rate map is remembered per rocket, never served stale", "[report]") {
-  // Each thread remembers its last map (a batch refits many flights of one rocket). A map made
-  // in a fresh thread, where nothing is remembered, is the reference for each model.
+  // The process remembers the last few maps (a batch refits many flights of one rocket), keyed
+  // by rocket_fingerprint, thrust model and span. Each model's first map is the reference; the
+  // rounds below ask again in a mixed order (test_flight checks the maps against a second
+  // formulation).
   const TwoBodyModel gem7(rocket_preset("gem7"));
   const TwoBodyModel couple(gem8().rocket(), ThrustModel::kPureCouple);
   Rocket stiffer = gem8().rocket();
@@ -238,8 +240,32 @@ TEST_CASE("plot files: PNG and SVG", "[report][plot]") {
   std::ifstream s(svg);
   const std::string text((std::istreambuf_iterator<char>(s)), std::istreambuf_iterator<char>());
   CHECK(text.find("<svg") != std::string::npos);
-  CHECK_FALSE(std::filesystem::exists(dir / "fit.png.part"));
   CHECK_THROWS_AS(write_plot(dir / "fit.pdf", r), std::invalid_argument);
   CHECK_THROWS_AS(write_plot(dir / "no_such_dir" / "fit.png", r), std::runtime_error);
+  // Upper-case extensions are the same formats (one check for every --plot flag).
+  write_plot(dir / "FIT.PNG", r);
+  std::ifstream upper(dir / "FIT.PNG", std::ios::binary);
+  char usig[8] = {};
+  upper.read(usig, 8);
+  CHECK(std::string(usig + 1, 3) == "PNG");
+  // Only the finished figures are left: the session's temporary files are renamed or removed.
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    INFO(e.path().string());
+    CHECK(e.path().filename().string().front() != '.');
+    ++files;
+  }
+  CHECK(files == 3);
   std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("plot file names: .png and .svg in any case, nothing else", "[report][plot]") {
+  CHECK(plot_format("a/fit.png") == PlotFormat::kPng);
+  CHECK(plot_format("X.PNG") == PlotFormat::kPng);
+  CHECK(plot_format("x.Svg") == PlotFormat::kSvg);
+  CHECK_FALSE(plot_format("x.pdf"));
+  CHECK_FALSE(plot_format("png"));
+  CHECK_FALSE(plot_format("x.png.txt"));
+  CHECK_NOTHROW(check_plot_name("X.SVG"));
+  CHECK_THROWS_AS(check_plot_name("x.jpeg"), std::invalid_argument);
 }

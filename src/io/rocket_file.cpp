@@ -296,7 +296,7 @@ Rocket rocket_for_record(const std::string& rocket_flag, const std::string& rock
     return resolve_rocket(rocket_ref, csv_path.parent_path());
   }
   throw InputError(csv_path.string(), 0, 0,
-                   fmt::format("no rocket: the file has no '# rocket:' line and --rocket was not given "
+                   fmt::format("no rocket: the file has no '# rocket:' line and no rocket was given "
                                "(presets: {}; or a rocket TOML file)",
                                fmt::join(preset_names(), ", ")));
 }

@@ -148,14 +148,10 @@ void append_mallaunch(std::string& out, const Mallaunch& m, const char* label) {
 std::string window_text(const ReportContext& c) {
   return c.t_max_ms ? fmt::format("t - t_eog <= {} ms", *c.t_max_ms) : std::string("whole record");
 }
-}  // namespace
 
-std::string format_table(const Report& report) {
+void table_header(std::string& out, const Report& report) {
   const ReportContext& c = report.context;
-  const TwoBodyModel& model = *report.model;
-  const Rocket& rocket = model.rocket();
-  const DerivedQuantities q = derive(rocket);
-  std::string out;
+  const Rocket& rocket = report.model->rocket();
   auto it = std::back_inserter(out);
   const bool both = report.least_squares && report.graphical;
   const char* title = both ? "least squares and graphical method"
@@ -175,111 +171,127 @@ std::string format_table(const Report& report) {
                    c.loss.str(), noise_text(f.pitch), noise_text(f.yaw), f.n_samples, f.n_free, f.dof);
   }
   out += "\n";
+}
 
-  if (report.least_squares) {
+void table_estimates(std::string& out, const FitResult& f, bool both) {
+  auto it = std::back_inserter(out);
+  const bool t_dist = f.interval_factor > 1.96 + 1e-6;
+  fmt::format_to(it, "Estimates{}  (1-sigma: {}; 95% interval = estimate +- {:.3f} sigma{})\n",
+                 both ? " (least squares)" : "", f.sigma_basis(), f.interval_factor,
+                 t_dist ? fmt::format(", Student t with {} dof", f.dof) : std::string(", normal"));
+  fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", "symbol", "name", "unit",
+                 "estimate", "1-sigma", "95% interval", "white", "coloured");
+  for (int j = 0; j < kNumParams; ++j) {
+    const auto js = static_cast<std::size_t>(j);
+    if (f.fixed[js]) {
+      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}\n", kSymbols[js], param_names()[js],
+                     param_units()[js], fmt_value(f.value(j), j), "fixed", "");
+      continue;
+    }
+    const double h = f.interval_factor * f.sigma(j);
+    fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", kSymbols[js], param_names()[js],
+                   param_units()[js], fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j),
+                   fmt::format("[{}, {}]", fmt_value(f.value(j) - h, j), fmt_value(f.value(j) + h, j)),
+                   fmt_sigma(f.sigma_white(j), j), fmt_sigma(f.sigma_coloured(j), j));
+  }
+  fmt::format_to(it,
+                 "  whiteness: Ljung-Box Q = {:.2f} on {} lags, p = {:.3f} -> residuals {}; headline sigma = {}\n",
+                 f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.coloured_headline ? "NOT white" : "white",
+                 f.coloured_headline ? "coloured-corrected (Morelli-Klein), floored at white"
+                                     : "white (Ceres covariance)");
+  out += "\n";
+}
+
+void table_residuals(std::string& out, const FitResult& f) {
+  auto it = std::back_inserter(out);
+  out += "Residuals (data minus model)\n";
+  fmt::format_to(it, "  {:<7} {:>7} {:>11} {:>12} {:<10} {:>8} {:>10}\n", "channel", "samples", "RMS mrad",
+                 "noise mrad", "(source)", "LB Q", "acf lag 1");
+  for (const auto* ch : {&f.pitch, &f.yaw}) {
+    const char* name = ch == &f.pitch ? "pitch" : "yaw";
+    if (ch->n == 0) {
+      fmt::format_to(it, "  {:<7} {:>7}\n", name, 0);
+      continue;
+    }
+    fmt::format_to(it, "  {:<7} {:>7} {:>11.4f} {:>12.4f} {:<10} {:>8.2f} {:>10}\n", name, ch->n, ch->rms_mrad,
+                   ch->noise_mrad, fmt::format("({})", to_string(ch->noise_source)), ch->ljung_box_q,
+                   ch->acf.size() > 1 ? fmt::format("{:+.3f}", ch->acf[1]) : std::string("-"));
+  }
+  fmt::format_to(it, "  chi2 = {:.2f} for {} dof (variance factor {:.3f}); condition number of scaled J'J {:.3g}; "
+                 "{} solver iterations\n",
+                 f.chi2, f.dof, f.variance_factor, f.condition_number, f.iterations);
+  out += "\n";
+}
+
+void table_correlations(std::string& out, const FitResult& f) {
+  auto it = std::back_inserter(out);
+  out += "Correlations\n";
+  fmt::format_to(it, "  {:<10}", "");
+  for (int j = 0; j < kNumParams; ++j) fmt::format_to(it, " {:>9}", kSymbols[static_cast<std::size_t>(j)]);
+  out += "\n";
+  for (int a = 0; a < kNumParams; ++a) {
+    fmt::format_to(it, "  {:<10}", kSymbols[static_cast<std::size_t>(a)]);
+    for (int b = 0; b < kNumParams; ++b) {
+      if (b > a) {
+        out += "          ";
+      } else if (f.fixed[static_cast<std::size_t>(a)] || f.fixed[static_cast<std::size_t>(b)]) {
+        fmt::format_to(it, " {:>9}", "-");
+      } else {
+        fmt::format_to(it, " {:>9.3f}", f.correlation(a, b));
+      }
+    }
+    out += "\n";
+  }
+  out += "\n";
+}
+
+/// The graphical method's readings, then its comparison with least squares or its estimates.
+void table_graphical(std::string& out, const Report& report) {
+  const TwoBodyModel& model = *report.model;
+  auto it = std::back_inserter(out);
+  const bool both = report.least_squares && report.graphical;
+  const GraphicalResult& g = *report.graphical;
+  out += "Graphical method: readings off the fitted curves (mean a + b t + c t^2 per channel + bending + spin "
+         "wobble)\n";
+  for (const Reading& r : g.readings) {
+    fmt::format_to(it, "  {:<18} {:>10.4g} +- {:<9.3g} {}\n", r.name, r.value, r.sigma, r.unit);
+  }
+  fmt::format_to(it, "  curve fit: {} terms, RMS {:.4f} mrad, noise {:.4f} mrad; EOG values read from {}\n",
+                 g.n_curve_terms, g.curve_rms_mrad, g.noise_mrad,
+                 g.eog_reading == EogReading::kCurve ? "the fitted curve" : "a local straight line");
+  out += "\n";
+  if (both) {
     const FitResult& f = *report.least_squares;
-    const bool t_dist = f.interval_factor > 1.96 + 1e-6;
-    fmt::format_to(it, "Estimates{}  (1-sigma: {}; 95% interval = estimate +- {:.3f} sigma{})\n",
-                   both ? " (least squares)" : "", f.sigma_basis(), f.interval_factor,
-                   t_dist ? fmt::format(", Student t with {} dof", f.dof) : std::string(", normal"));
-    fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", "symbol", "name", "unit",
-                   "estimate", "1-sigma", "95% interval", "white", "coloured");
+    out += "Comparison (as in the seed paper, Figs. 8 and 9)\n";
+    fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10}\n", "symbol", "unit", "least squares +- 1s",
+                   "graphical +- 1s", "diff/s_g");
     for (int j = 0; j < kNumParams; ++j) {
       const auto js = static_cast<std::size_t>(j);
-      if (f.fixed[js]) {
-        fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}\n", kSymbols[js], param_names()[js],
-                       param_units()[js], fmt_value(f.value(j), j), "fixed", "");
-        continue;
-      }
-      const double h = f.interval_factor * f.sigma(j);
-      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", kSymbols[js], param_names()[js],
-                     param_units()[js], fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j),
-                     fmt::format("[{}, {}]", fmt_value(f.value(j) - h, j), fmt_value(f.value(j) + h, j)),
-                     fmt_sigma(f.sigma_white(j), j), fmt_sigma(f.sigma_coloured(j), j));
+      const double d = g.sigma(j) > 0.0 ? (g.value(j) - f.value(j)) / g.sigma(j) : 0.0;
+      fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10.2f}\n", kSymbols[js], param_units()[js],
+                     fmt::format("{} +- {}", fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j)),
+                     fmt::format("{} +- {}", fmt_value(g.value(j), j), fmt_sigma(g.sigma(j), j)), d);
     }
-    fmt::format_to(it,
-                   "  whiteness: Ljung-Box Q = {:.2f} on {} lags, p = {:.3f} -> residuals {}; headline sigma = {}\n",
-                   f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.coloured_headline ? "NOT white" : "white",
-                   f.coloured_headline ? "coloured-corrected (Morelli-Klein), floored at white"
-                                       : "white (Ceres covariance)");
-    out += "\n";
-
-    out += "Residuals (data minus model)\n";
-    fmt::format_to(it, "  {:<7} {:>7} {:>11} {:>12} {:<10} {:>8} {:>10}\n", "channel", "samples", "RMS mrad",
-                   "noise mrad", "(source)", "LB Q", "acf lag 1");
-    for (const auto* ch : {&f.pitch, &f.yaw}) {
-      const char* name = ch == &f.pitch ? "pitch" : "yaw";
-      if (ch->n == 0) {
-        fmt::format_to(it, "  {:<7} {:>7}\n", name, 0);
-        continue;
-      }
-      fmt::format_to(it, "  {:<7} {:>7} {:>11.4f} {:>12.4f} {:<10} {:>8.2f} {:>10}\n", name, ch->n, ch->rms_mrad,
-                     ch->noise_mrad, fmt::format("({})", to_string(ch->noise_source)), ch->ljung_box_q,
-                     ch->acf.size() > 1 ? fmt::format("{:+.3f}", ch->acf[1]) : std::string("-"));
+  } else {
+    fmt::format_to(it, "Estimates (graphical; 1-sigma from the readings' noise)\n");
+    fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", "symbol", "name", "unit", "estimate", "1-sigma");
+    for (int j = 0; j < kNumParams; ++j) {
+      const auto js = static_cast<std::size_t>(j);
+      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", kSymbols[js], param_names()[js], param_units()[js],
+                     fmt_value(g.value(j), j), g.fixed[js] ? std::string("fixed") : fmt_sigma(g.sigma(j), j));
     }
-    fmt::format_to(it, "  chi2 = {:.2f} for {} dof (variance factor {:.3f}); condition number of scaled J'J {:.3g}; "
-                   "{} solver iterations\n",
-                   f.chi2, f.dof, f.variance_factor, f.condition_number, f.iterations);
-    out += "\n";
-
-    out += "Correlations\n";
-    fmt::format_to(it, "  {:<10}", "");
-    for (int j = 0; j < kNumParams; ++j) fmt::format_to(it, " {:>9}", kSymbols[static_cast<std::size_t>(j)]);
-    out += "\n";
-    for (int a = 0; a < kNumParams; ++a) {
-      fmt::format_to(it, "  {:<10}", kSymbols[static_cast<std::size_t>(a)]);
-      for (int b = 0; b < kNumParams; ++b) {
-        if (b > a) {
-          out += "          ";
-        } else if (f.fixed[static_cast<std::size_t>(a)] || f.fixed[static_cast<std::size_t>(b)]) {
-          fmt::format_to(it, " {:>9}", "-");
-        } else {
-          fmt::format_to(it, " {:>9.3f}", f.correlation(a, b));
-        }
-      }
-      out += "\n";
-    }
-    out += "\n";
+    std::vector<double> rp, ry;
+    residuals_of(model, report.samples, g.value, rp, ry);
+    fmt::format_to(it, "  residual RMS of the two-body curve: pitch {:.4f} mrad, yaw {:.4f} mrad\n", rms(rp), rms(ry));
   }
+  out += "\n";
+}
 
-  if (report.graphical) {
-    const GraphicalResult& g = *report.graphical;
-    out += "Graphical method: readings off the fitted curves (mean a + b t + c t^2 per channel + bending + spin "
-           "wobble)\n";
-    for (const Reading& r : g.readings) {
-      fmt::format_to(it, "  {:<18} {:>10.4g} +- {:<9.3g} {}\n", r.name, r.value, r.sigma, r.unit);
-    }
-    fmt::format_to(it, "  curve fit: {} terms, RMS {:.4f} mrad, noise {:.4f} mrad; EOG values read from {}\n",
-                   g.n_curve_terms, g.curve_rms_mrad, g.noise_mrad,
-                   g.eog_reading == EogReading::kCurve ? "the fitted curve" : "a local straight line");
-    out += "\n";
-    if (both) {
-      const FitResult& f = *report.least_squares;
-      out += "Comparison (as in the seed paper, Figs. 8 and 9)\n";
-      fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10}\n", "symbol", "unit", "least squares +- 1s",
-                     "graphical +- 1s", "diff/s_g");
-      for (int j = 0; j < kNumParams; ++j) {
-        const auto js = static_cast<std::size_t>(j);
-        const double d = g.sigma(j) > 0.0 ? (g.value(j) - f.value(j)) / g.sigma(j) : 0.0;
-        fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10.2f}\n", kSymbols[js], param_units()[js],
-                       fmt::format("{} +- {}", fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j)),
-                       fmt::format("{} +- {}", fmt_value(g.value(j), j), fmt_sigma(g.sigma(j), j)), d);
-      }
-    } else {
-      fmt::format_to(it, "Estimates (graphical; 1-sigma from the readings' noise)\n");
-      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", "symbol", "name", "unit", "estimate", "1-sigma");
-      for (int j = 0; j < kNumParams; ++j) {
-        const auto js = static_cast<std::size_t>(j);
-        fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", kSymbols[js], param_names()[js], param_units()[js],
-                       fmt_value(g.value(j), j), g.fixed[js] ? std::string("fixed") : fmt_sigma(g.sigma(j), j));
-      }
-      std::vector<double> rp, ry;
-      residuals_of(model, report.samples, g.value, rp, ry);
-      fmt::format_to(it, "  residual RMS of the two-body curve: pitch {:.4f} mrad, yaw {:.4f} mrad\n", rms(rp), rms(ry));
-    }
-    out += "\n";
-  }
-
+void table_mallaunch(std::string& out, const Report& report) {
+  const TwoBodyModel& model = *report.model;
+  const Rocket& rocket = model.rocket();
+  const DerivedQuantities q = derive(rocket);
+  auto it = std::back_inserter(out);
   out += "Mallaunch rate due to vibration: omega' = C (dTheta_n0, dPsi_n0)\n";
   fmt::format_to(it, "  C = {:.4f} (precession share of the EOG state; the paper's printed formula gives {:.4f})\n",
                  model.c_factor(), model.c_factor_paper_formula());
@@ -293,9 +305,24 @@ std::string format_table(const Report& report) {
   if (report.graphical) {
     append_mallaunch(out, *report.graphical_mallaunch, "graphical:");
   }
+}
+
+}  // namespace
+
+std::string format_table(const Report& report) {
+  std::string out;
+  table_header(out, report);
+  if (report.least_squares) {
+    const bool both = report.graphical.has_value();
+    table_estimates(out, *report.least_squares, both);
+    table_residuals(out, *report.least_squares);
+    table_correlations(out, *report.least_squares);
+  }
+  if (report.graphical) table_graphical(out, report);
+  table_mallaunch(out, report);
   if (!report.warnings.empty()) {
     out += "\nWarnings\n";
-    for (const auto& w : report.warnings) fmt::format_to(it, "  - {}\n", w);
+    for (const auto& w : report.warnings) fmt::format_to(std::back_inserter(out), "  - {}\n", w);
   }
   return out;
 }
@@ -377,21 +404,25 @@ json graphical_json(const TwoBodyModel& model, const FitSamples& s, const Graphi
 }
 }  // namespace
 
-json to_json(const Report& report) {
+namespace {
+
+json input_json(const Report& report) {
+  const ReportContext& c = report.context;
+  return json{{"path", c.input_path},
+              {"flight", c.flight},
+              {"t_eog_ms", num(c.t_eog_ms)},
+              {"t_max_ms", c.t_max_ms ? num(*c.t_max_ms) : json(nullptr)},
+              {"pitch_samples", report.samples.pitch.size()},
+              {"yaw_samples", report.samples.yaw.size()},
+              {"dropped_before_eog", c.dropped_before_eog},
+              {"unknown_metadata", c.unknown_metadata}};
+}
+
+json rocket_json(const Report& report) {
   const ReportContext& c = report.context;
   const TwoBodyModel& model = *report.model;
   const Rocket& rocket = model.rocket();
   const DerivedQuantities q = derive(rocket);
-  json j;
-  j["schema"] = "lever-fit/1";
-  j["input"] = json{{"path", c.input_path},
-                    {"flight", c.flight},
-                    {"t_eog_ms", num(c.t_eog_ms)},
-                    {"t_max_ms", c.t_max_ms ? num(*c.t_max_ms) : json(nullptr)},
-                    {"pitch_samples", report.samples.pitch.size()},
-                    {"yaw_samples", report.samples.yaw.size()},
-                    {"dropped_before_eog", c.dropped_before_eog},
-                    {"unknown_metadata", c.unknown_metadata}};
   json modes = json::array();
   for (const Mode& m : model.modes()) {
     modes.push_back(json{{"kind", m.kind},
@@ -399,71 +430,89 @@ json to_json(const Report& report) {
                          {"inertial_frequency_hz", num(m.inertial_frequency_hz)},
                          {"damping_ratio", num(m.damping_ratio)}});
   }
-  j["rocket"] = json{{"name", rocket.name},
-                     {"source", c.rocket_source},
-                     {"k1", num(q.k1)},
-                     {"k2", num(q.k2)},
-                     {"I_T_kg_m2", num(q.I_T_kg_m2)},
-                     {"I_A_kg_m2", num(q.I_A_kg_m2)},
-                     {"l_C_m", num(q.l_C_m)},
-                     {"spin_rate_rad_s", num(rocket.spin_rate_rad_s)},
-                     {"thrust_N", num(rocket.thrust_N)},
-                     {"modes", modes}};
-  j["method"] = std::string(to_string(c.method));
+  return json{{"name", rocket.name},
+              {"source", c.rocket_source},
+              {"k1", num(q.k1)},
+              {"k2", num(q.k2)},
+              {"I_T_kg_m2", num(q.I_T_kg_m2)},
+              {"I_A_kg_m2", num(q.I_A_kg_m2)},
+              {"l_C_m", num(q.l_C_m)},
+              {"spin_rate_rad_s", num(rocket.spin_rate_rad_s)},
+              {"thrust_N", num(rocket.thrust_N)},
+              {"modes", modes}};
+}
 
+/// The primary estimate's keys when it is the least-squares fit.
+void put_least_squares(json& j, const FitResult& f, const ReportContext& c) {
+  j["estimates"] = estimates_json(f.value, f.sigma, f.fixed, f.interval_factor, &f.sigma_white, &f.sigma_coloured);
+  j["sigma_basis"] = std::string(f.sigma_basis());
+  j["interval_factor"] = num(f.interval_factor);
+  j["correlations"] = correlation_json(f.correlation);
+  j["covariance"] = matrix_json(f.covariance);
+  auto channel = [](const ChannelFit& ch) {
+    return json{{"samples", ch.n},
+                {"rms_mrad", num(ch.rms_mrad)},
+                {"noise_mrad", num(ch.noise_mrad)},
+                {"noise_source", std::string(to_string(ch.noise_source))},
+                {"ljung_box_q", num(ch.ljung_box_q)},
+                {"ljung_box_lags", ch.ljung_box_lags},
+                {"coloured_lags", ch.coloured_lags},
+                {"acf", ch.acf}};
+  };
+  j["residuals"] = json{{"pitch_rms_mrad", num(f.pitch.rms_mrad)},
+                        {"yaw_rms_mrad", num(f.yaw.rms_mrad)},
+                        {"pitch_noise_mrad", num(f.pitch.noise_mrad)},
+                        {"yaw_noise_mrad", num(f.yaw.noise_mrad)},
+                        {"chi2", num(f.chi2)},
+                        {"dof", f.dof},
+                        {"variance_factor", num(f.variance_factor)},
+                        {"ljung_box", json{{"q", num(f.ljung_box_q)},
+                                           {"dof", f.ljung_box_dof},
+                                           {"p_value", num(f.ljung_box_p)},
+                                           {"white", !f.coloured_headline}}},
+                        {"pitch", channel(f.pitch)},
+                        {"yaw", channel(f.yaw)}};
+  j["fit"] = json{{"loss", c.loss.str()},
+                  {"n_samples", f.n_samples},
+                  {"n_free", f.n_free},
+                  {"iterations", f.iterations},
+                  {"condition_number", num(f.condition_number)},
+                  {"covariance_algorithm", f.covariance_algorithm}};
+}
+
+/// The primary estimate's keys when only the graphical method ran.
+void put_graphical_primary(json& j, const Report& report) {
+  const TwoBodyModel& model = *report.model;
   std::vector<double> rp, ry;
+  const GraphicalResult& g = *report.graphical;
+  residuals_of(model, report.samples, g.value, rp, ry);
+  j["estimates"] = estimates_json(g.value, g.sigma, g.fixed, 1.959963984540054, nullptr, nullptr);
+  j["sigma_basis"] = "graphical";
+  j["interval_factor"] = 1.959963984540054;
+  j["correlations"] = correlation_json(correlation_of(g.covariance));
+  j["covariance"] = matrix_json(g.covariance);
+  j["residuals"] = json{{"pitch_rms_mrad", num(rms(rp))},
+                        {"yaw_rms_mrad", num(rms(ry))},
+                        {"pitch_noise_mrad", num(g.noise_mrad)},
+                        {"yaw_noise_mrad", num(g.noise_mrad)}};
+}
+
+}  // namespace
+
+json to_json(const Report& report) {
+  json j;
+  j["schema"] = "lever-fit/1";
+  j["input"] = input_json(report);
+  j["rocket"] = rocket_json(report);
+  j["method"] = std::string(to_string(report.context.method));
   if (report.least_squares) {
-    const FitResult& f = *report.least_squares;
-    j["estimates"] = estimates_json(f.value, f.sigma, f.fixed, f.interval_factor, &f.sigma_white, &f.sigma_coloured);
-    j["sigma_basis"] = std::string(f.sigma_basis());
-    j["interval_factor"] = num(f.interval_factor);
-    j["correlations"] = correlation_json(f.correlation);
-    j["covariance"] = matrix_json(f.covariance);
-    auto channel = [](const ChannelFit& ch) {
-      return json{{"samples", ch.n},
-                  {"rms_mrad", num(ch.rms_mrad)},
-                  {"noise_mrad", num(ch.noise_mrad)},
-                  {"noise_source", std::string(to_string(ch.noise_source))},
-                  {"ljung_box_q", num(ch.ljung_box_q)},
-                  {"ljung_box_lags", ch.ljung_box_lags},
-                  {"coloured_lags", ch.coloured_lags},
-                  {"acf", ch.acf}};
-    };
-    j["residuals"] = json{{"pitch_rms_mrad", num(f.pitch.rms_mrad)},
-                          {"yaw_rms_mrad", num(f.yaw.rms_mrad)},
-                          {"pitch_noise_mrad", num(f.pitch.noise_mrad)},
-                          {"yaw_noise_mrad", num(f.yaw.noise_mrad)},
-                          {"chi2", num(f.chi2)},
-                          {"dof", f.dof},
-                          {"variance_factor", num(f.variance_factor)},
-                          {"ljung_box", json{{"q", num(f.ljung_box_q)},
-                                             {"dof", f.ljung_box_dof},
-                                             {"p_value", num(f.ljung_box_p)},
-                                             {"white", !f.coloured_headline}}},
-                          {"pitch", channel(f.pitch)},
-                          {"yaw", channel(f.yaw)}};
-    j["fit"] = json{{"loss", c.loss.str()},
-                    {"n_samples", f.n_samples},
-                    {"n_free", f.n_free},
-                    {"iterations", f.iterations},
-                    {"condition_number", num(f.condition_number)},
-                    {"covariance_algorithm", f.covariance_algorithm}};
+    put_least_squares(j, *report.least_squares, report.context);
   } else {
-    const GraphicalResult& g = *report.graphical;
-    residuals_of(model, report.samples, g.value, rp, ry);
-    j["estimates"] = estimates_json(g.value, g.sigma, g.fixed, 1.959963984540054, nullptr, nullptr);
-    j["sigma_basis"] = "graphical";
-    j["interval_factor"] = 1.959963984540054;
-    j["correlations"] = correlation_json(correlation_of(g.covariance));
-    j["covariance"] = matrix_json(g.covariance);
-    j["residuals"] = json{{"pitch_rms_mrad", num(rms(rp))},
-                          {"yaw_rms_mrad", num(rms(ry))},
-                          {"pitch_noise_mrad", num(g.noise_mrad)},
-                          {"yaw_noise_mrad", num(g.noise_mrad)}};
+    put_graphical_primary(j, report);
   }
   j["mallaunch"] = mallaunch_json(report.mallaunch());
   if (report.graphical) {
-    j["graphical"] = graphical_json(model, report.samples, *report.graphical, *report.graphical_mallaunch);
+    j["graphical"] = graphical_json(*report.model, report.samples, *report.graphical, *report.graphical_mallaunch);
   }
   j["warnings"] = report.warnings;
   return j;
