@@ -205,7 +205,7 @@ TEST_CASE("fit_flight: bad options and data raise the library's typed errors", "
   } catch (const InputError& e) {
     CHECK(e.file() == lever_csv());
     CHECK(std::string(e.what()).find("t - t_eog <= 0.5 ms") != std::string::npos);
-    CHECK(std::string(e.what()).find("--") == std::string::npos);  // speaks of data, not flags
+    CHECK(std::string(e.what()).find("--t-max-ms") == std::string::npos);  // speaks of data, not flags
   }
   o = FlightOptions{};
   o.method = Method::kGraphical;

@@ -123,11 +123,13 @@ void legend(bool with_graphical, bool with_lsq) {
            0.5, 2.0, 0.0, tc.data(), text.data(), bcol.data(), bpat.data(), bsc.data(), blw.data(), lc.data(),
            ls.data(), lw.data(), sc.data(), ss.data(), sn.data(), sym.data());
 }
-}  // namespace
+/// Model curves of both estimates on a fine grid over the record, time in ms after EOG.
+struct Curves {
+  double t_end_ms = 0.0;
+  std::vector<double> t_ms, lsq_p, lsq_y, gr_p, gr_y;
+};
 
-void write_plot(const std::filesystem::path& path, const Report& report, const PlotOptions& options) {
-  check_plot_name(path);
-  // Curves on a fine grid over the record.
+Curves model_curves_of(const Report& report) {
   const FitSamples& s = report.samples;
   const TwoBodyModel& model = *report.model;
   double t_end_ms = 0.0;
@@ -145,19 +147,33 @@ void write_plot(const std::filesystem::path& path, const Report& report, const P
   if (report.least_squares) model_curves(model, report.least_squares->value, tc_s, lsq_p, lsq_y);
   if (report.graphical) model_curves(model, report.graphical->value, tc_s, gr_p, gr_y);
 
-  // Data and residuals (data minus the primary model) per channel, time in ms after EOG.
-  struct Panel {
-    const char* label;
-    std::vector<double> t, y, r;
-    const std::vector<double>* lsq;
-    const std::vector<double>* gr;
-    double sigma;
-  };
-  Panel panels[2] = {{"pitch #gH#dn#u (mrad)", {}, {}, {}, &lsq_p, &gr_p, 0.0},
-                     {"yaw #gQ#dn#u (mrad)", {}, {}, {}, &lsq_y, &gr_y, 0.0}};
+  Curves c;
+  c.t_end_ms = t_end_ms;
+  c.t_ms = std::move(tc_ms);
+  c.lsq_p = std::move(lsq_p);
+  c.lsq_y = std::move(lsq_y);
+  c.gr_p = std::move(gr_p);
+  c.gr_y = std::move(gr_y);
+  return c;
+}
+
+/// Data and residuals (data minus the primary model) of one channel, time in ms after EOG.
+struct Panel {
+  const char* label;
+  std::vector<double> t, y, r;
+  const std::vector<double>* lsq;
+  const std::vector<double>* gr;
+  double sigma;
+};
+
+std::array<Panel, 2> panels_of(const Report& report, const Curves& curves) {
+  const FitSamples& s = report.samples;
+  const TwoBodyModel& model = *report.model;
+  std::array<Panel, 2> panels = {{{"pitch #gH#dn#u (mrad)", {}, {}, {}, &curves.lsq_p, &curves.gr_p, 0.0},
+                                  {"yaw #gQ#dn#u (mrad)", {}, {}, {}, &curves.lsq_y, &curves.gr_y, 0.0}}};
   for (int c = 0; c < 2; ++c) {
     const ChannelSamples& ch = c == 0 ? s.pitch : s.yaw;
-    Panel& p = panels[c];
+    Panel& p = panels[static_cast<std::size_t>(c)];
     std::vector<double> model_at;
     std::vector<double> unused;
     if (ch.size() > 0) {
@@ -179,6 +195,11 @@ void write_plot(const std::filesystem::path& path, const Report& report, const P
     }
   }
 
+  return panels;
+}
+
+/// Title and the two lines of estimates above the panels.
+std::array<std::string, 3> titles_of(const Report& report) {
   std::string title = fmt::format("{} — {}", report.model->rocket().name, report.context.input_path);
   if (!report.context.flight.empty()) title += fmt::format(" (flight {})", report.context.flight);
   const Mallaunch& m = report.mallaunch();
@@ -193,55 +214,67 @@ void write_plot(const std::filesystem::path& path, const Report& report, const P
       "vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)| = {:.1f} ± {:.1f} mrad/s  (C = {:.4f})",
       v(4), sg(4), v(5), sg(5), m.magnitude_mrad_s, m.sigma_mrad_s, m.c_factor);
 
+  return {title, subtitle1, subtitle2};
+}
+
+/// The angle panel and the residual panel of one channel in columns x0..x1.
+void draw_channel(const Panel& p, int c, double x0, double x1, const Range& xr, const Curves& curves, double text_scale) {
+  // Angle panel.
+  std::vector<double> all = p.y;
+  all.insert(all.end(), p.lsq->begin(), p.lsq->end());
+  const Range yr = padded(all, *p.gr, 0.06, 0.5);
+  frame(x0, x1, 0.36, 0.80, xr, yr, false);
+  plmtex("l", 4.2, 0.5, 0.5, p.label);
+  plschr(0.0, 0.8);
+  plmtex("t", 0.7, 0.0, 0.0, c == 0 ? "Pitch" : "Yaw");
+  plschr(0.0, text_scale);
+  if (!p.gr->empty()) curve(curves.t_ms, *p.gr, kGraphical, 2.2, 2);
+  if (!p.lsq->empty()) curve(curves.t_ms, *p.lsq, kLsq, 2.2, 1);
+  points(p.t, p.y, kData, 1.2);
+  // Residual panel.
+  double rmax = 3.0 * p.sigma;
+  for (double r : p.r) rmax = std::max(rmax, std::abs(r));
+  const Range rr{-1.15 * rmax, 1.15 * rmax};
+  frame(x0, x1, 0.09, 0.31, xr, rr, true);
+  noise_band(xr, p.sigma);
+  plcol0(kInk);
+  plbox("bcst", 0.0, 0, "bcnstv", 0.0, 0);
+  points(p.t, p.r, kResid, 1.0);
+  plcol0(kInk);
+  plmtex("l", 4.2, 0.5, 0.5, "residual (mrad)");
+  plmtex("b", 2.8, 0.5, 0.5, "time after end-of-guidance (ms)");
+  plschr(0.0, 0.55);
+  plmtex("t", 0.6, 1.0, 1.0, fmt::format("data − model;  band ±1#gs = ±{:.3f} mrad", p.sigma).c_str());
+  plschr(0.0, text_scale);
+}
+
+}  // namespace
+
+void write_plot(const std::filesystem::path& path, const Report& report, const PlotOptions& options) {
+  check_plot_name(path);
+  const Curves curves = model_curves_of(report);
+  const std::array<Panel, 2> panels = panels_of(report, curves);
+  const std::array<std::string, 3> titles = titles_of(report);
+
   PlotSession session(path, options.width_px, options.height_px, kPalette);
   plfont(1);
   constexpr double kText = 0.62;  // character scale of labels
   plschr(0.0, kText);
-
   // Title block: title, two lines of estimates, legend row.
   plvpor(0.0, 1.0, 0.865, 1.0);
   plwind(0.0, 1.0, 0.0, 1.0);
   plcol0(kInk);
   plschr(0.0, 0.95);
-  plptex(0.5, 0.83, 1.0, 0.0, 0.5, title.c_str());
+  plptex(0.5, 0.83, 1.0, 0.0, 0.5, titles[0].c_str());
   plschr(0.0, 0.6);
-  plptex(0.5, 0.58, 1.0, 0.0, 0.5, subtitle1.c_str());
-  plptex(0.5, 0.41, 1.0, 0.0, 0.5, subtitle2.c_str());
+  plptex(0.5, 0.58, 1.0, 0.0, 0.5, titles[1].c_str());
+  plptex(0.5, 0.41, 1.0, 0.0, 0.5, titles[2].c_str());
   plschr(0.0, kText);
 
-  const Range xr{-0.02 * t_end_ms, t_end_ms * 1.02};
+  const Range xr{-0.02 * curves.t_end_ms, curves.t_end_ms * 1.02};
   const double col_x[2][2] = {{0.075, 0.485}, {0.575, 0.985}};
   for (int c = 0; c < 2; ++c) {
-    const Panel& p = panels[c];
-    const double x0 = col_x[c][0], x1 = col_x[c][1];
-    // Angle panel.
-    std::vector<double> all = p.y;
-    all.insert(all.end(), p.lsq->begin(), p.lsq->end());
-    const Range yr = padded(all, *p.gr, 0.06, 0.5);
-    frame(x0, x1, 0.36, 0.80, xr, yr, false);
-    plmtex("l", 4.2, 0.5, 0.5, p.label);
-    plschr(0.0, 0.8);
-    plmtex("t", 0.7, 0.0, 0.0, c == 0 ? "Pitch" : "Yaw");
-    plschr(0.0, kText);
-    if (!p.gr->empty()) curve(tc_ms, *p.gr, kGraphical, 2.2, 2);
-    if (!p.lsq->empty()) curve(tc_ms, *p.lsq, kLsq, 2.2, 1);
-    points(p.t, p.y, kData, 1.2);
-    // Residual panel.
-    double rmax = 3.0 * p.sigma;
-    for (double r : p.r) rmax = std::max(rmax, std::abs(r));
-    const Range rr{-1.15 * rmax, 1.15 * rmax};
-    frame(x0, x1, 0.09, 0.31, xr, rr, true);
-    noise_band(xr, p.sigma);
-    plcol0(kInk);
-    plbox("bcst", 0.0, 0, "bcnstv", 0.0, 0);
-    points(p.t, p.r, kResid, 1.0);
-    plcol0(kInk);
-    plmtex("l", 4.2, 0.5, 0.5, "residual (mrad)");
-    plmtex("b", 2.8, 0.5, 0.5, "time after end-of-guidance (ms)");
-    plschr(0.0, 0.55);
-    plmtex("t", 0.6, 1.0, 1.0,
-           fmt::format("data − model;  band ±1#gs = ±{:.3f} mrad", p.sigma).c_str());
-    plschr(0.0, kText);
+    draw_channel(panels[static_cast<std::size_t>(c)], c, col_x[c][0], col_x[c][1], xr, curves, kText);
   }
   legend(report.graphical.has_value(), report.least_squares.has_value());
   session.finish();
