@@ -78,6 +78,7 @@ set(LEVER_CORE_SOURCES
 # The front ends: batch driver and the command-line glue (the only users of CLI11 and TBB).
 set(LEVER_APP_SOURCES
   src/batch/batch.cpp
+  src/batch/completeness.cpp
   src/batch/progress.cpp
   src/app/cli_fit.cpp
   src/app/cli_batch.cpp

@@ -26,6 +26,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lever/batch/batch.hpp"
+#include "lever/errors.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/batch/progress.hpp"
@@ -213,7 +214,9 @@ std::vector<std::string> leftovers(const fs::path& dir) {
   std::vector<std::string> names;
   for (const auto& e : fs::directory_iterator(dir)) {
     const std::string n = e.path().filename().string();
-    if (n != "results.jsonl" && n != "summary.csv" && n != ".lever-batch.lock") names.push_back(n);
+    if (n != "results.jsonl" && n != "summary.csv" && n != ".lever-batch.lock" && n != "shard.json" && n != "done.json") {
+      names.push_back(n);
+    }
   }
   return names;
 }
@@ -502,12 +505,27 @@ TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes th
   for (std::string row; std::getline(csv, row);) ++rows;
   CHECK(rows == partial.size() + 1);
 
+  // A clean stop leaves no journal, yet the folder says it is unfinished: merge refuses it.
+  CHECK(fs::exists(out / "shard.json"));
+  CHECK_FALSE(fs::exists(out / "done.json"));
+  const fs::path merged = scratch_dir("batch-out-sigterm-merged");
+  lever::test::CommandResult m = run_tool("lever-fit", "merge '" + out.string() + "' -o '" + merged.string() + "'");
+  CHECK(m.exit_code == lever::kExitInput);
+  CHECK(m.err == "lever-fit: " + out.string() +
+                     ": shard 1/1 did not finish (no done.json: stopped, killed or still running); finish it with "
+                     "`lever-fit batch ... --shard 1/1 --resume`, or merge with --allow-partial\n");
+
   lever::BatchOptions o = options(a.dir, out, 2);
   o.resume = true;
   const lever::BatchStats s = run_in_process(o);
   CHECK(s.reused == partial.size());
   CHECK(s.fitted == kBig - partial.size());
   CHECK(same_files(ref, out));
+  // --resume finished it.
+  CHECK(fs::exists(out / "done.json"));
+  m = run_tool("lever-fit", "merge '" + out.string() + "' -o '" + merged.string() + "'");
+  CHECK(m.exit_code == 0);
+  CHECK(same_files(ref, merged));
 }
 
 TEST_CASE("batch: SIGKILL midway never leaves a half file; --resume uses the journal", "[batch]") {
@@ -564,20 +582,115 @@ TEST_CASE("batch: two shards merged equal the unsharded run", "[batch]") {
   CHECK(last_line(r.err).find("500 flights from 2 folders: 494 ok, 6 failed") != std::string::npos);
   CHECK(same_files(reference500(), merged));
 
-  // A shard merged with itself is harmless; a path with two different results is refused.
-  const fs::path again = scratch_dir("batch-out-merged-again");
-  const lever::test::CommandResult twice =
-      run_tool("lever-fit", "merge '" + s1.string() + "' '" + s1.string() + "' -o '" + again.string() + "'");
-  CHECK(twice.exit_code != 2);
-  CHECK(slurp(again / "results.jsonl") == slurp(s1 / "results.jsonl"));
-  const fs::path other = scratch_dir("batch-out-shard1-changed");
-  std::string text = slurp(s1 / "results.jsonl");
-  text = replace_first(text, "\"flight\":\"sim-", "\"flight\":\"changed-");
-  write_text(other / "results.jsonl", text);
-  const lever::test::CommandResult clash =
-      run_tool("lever-fit", "merge '" + s1.string() + "' '" + other.string() + "' -o '" + again.string() + "'");
-  CHECK(clash.exit_code == 2);
-  CHECK(clash.err.find("different results") != std::string::npos);
+  CHECK(fs::exists(merged / "done.json"));  // the merged folder is a finished 1/1 shard itself
+}
+
+namespace {
+
+/// `lever-fit merge ARGS -o OUT` must refuse with exactly one line naming `who` and saying `what`.
+void check_refused(const std::string& args, const std::string& who, const std::string& what) {
+  const fs::path out = scratch_dir("batch-out-refused");
+  const lever::test::CommandResult r = run_tool("lever-fit", "merge " + args + " -o '" + out.string() + "'");
+  INFO(r.err);
+  CHECK(r.exit_code == lever::kExitInput);
+  CHECK(r.err.rfind("lever-fit: " + who, 0) == 0);
+  CHECK(r.err.find(what) != std::string::npos);
+  CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+  CHECK_FALSE(fs::exists(out / "results.jsonl"));
+}
+
+std::string shell_quoted(const fs::path& p) {
+  std::string q = p.string();  // built in place: GCC 12's -Wrestrict misfires on "'" + s + "'"
+  q.insert(q.begin(), '\'');
+  q.push_back('\'');
+  return q;
+}
+
+}  // namespace
+
+TEST_CASE("merge refuses what would be silently partial; --allow-partial lists exactly the missing flights", "[batch]") {
+  const Archive& a = archive500();
+  const fs::path s1 = scratch_dir("merge-shard1"), s2 = scratch_dir("merge-shard2");
+  lever::BatchOptions o = options(a.dir, s1, 2);
+  o.shard = lever::parse_shard("1/2");
+  run_in_process(o);
+  o.outdir = s2;
+  o.shard = lever::parse_shard("2/2");
+  run_in_process(o);
+  // The flights of shard 2, from the archive itself (not from the code under test's records).
+  std::vector<std::string> second;
+  for (const auto& e : fs::recursive_directory_iterator(a.dir)) {
+    if (!e.is_regular_file()) continue;
+    const std::string rel = e.path().lexically_relative(a.dir).generic_string();
+    if (lever::shard_of(rel, 2) == 2) second.push_back(rel);
+  }
+  std::sort(second.begin(), second.end());
+  REQUIRE(second.size() > 200);
+
+  SECTION("a missing shard") { check_refused(shell_quoted(s1), "shard 2/2", "missing"); }
+  SECTION("a shard twice, even under another spelling of its folder") {
+    check_refused(shell_quoted(s1) + " " + shell_quoted(s2) + " " + shell_quoted(s1.string() + "/."), s1.string() + "/.", "given twice");
+  }
+  SECTION("a shard of another count") {
+    check_refused(shell_quoted(s1) + " " + shell_quoted(s2) + " " + shell_quoted(reference500()), reference500().string(), "another count");
+  }
+  SECTION("a shard of another archive") {
+    const fs::path other = scratch_dir("merge-other-archive");
+    fs::create_directories(other / "in");
+    fs::copy_file(a.good[0], other / "in" / "one.csv");
+    lever::BatchOptions p = options(other / "in", other / "out", 1);
+    p.shard = lever::parse_shard("2/2");
+    run_in_process(p);
+    check_refused(shell_quoted(s1) + " " + shell_quoted(other / "out"), (other / "out").string(), "another archive");
+  }
+  SECTION("a folder that is no batch output") { check_refused(shell_quoted(s1) + " " + shell_quoted(a.dir), a.dir.string(), "no shard.json"); }
+  SECTION("a flight in two folders") {
+    // One of shard 1's result lines, under another spelling of the archive, slipped into shard 2.
+    const fs::path s2b = scratch_dir("merge-shard2-overlap");
+    fs::copy(s2, s2b, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+    std::string line = slurp(s1 / "results.jsonl");
+    line = line.substr(0, line.find('\n') + 1);
+    const std::string rel = json::parse(line)["rel"];
+    std::ofstream(s2b / "results.jsonl", std::ios::app) << line;
+    check_refused(shell_quoted(s1) + " " + shell_quoted(s2b), (s2b / "results.jsonl").string(), rel);
+  }
+  SECTION("an unfinished shard, and --allow-partial") {
+    // Shard 2 stopped after some of its flights: its done.json is gone and results are missing.
+    const fs::path s2u = scratch_dir("merge-shard2-unfinished");
+    fs::copy(s2, s2u, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+    fs::remove(s2u / "done.json");
+    const std::string text = slurp(s2 / "results.jsonl");
+    std::size_t cut = 0;
+    for (int k = 0; k < 100; ++k) cut = text.find('\n', cut) + 1;
+    write_text(s2u / "results.jsonl", text.substr(0, cut));
+    check_refused(shell_quoted(s1) + " " + shell_quoted(s2u), s2u.string(), "shard 2/2 did not finish");
+
+    const fs::path partial = scratch_dir("merge-partial");
+    const lever::test::CommandResult r =
+        run_tool("lever-fit", "merge " + shell_quoted(s1) + " " + shell_quoted(s2u) + " -o " + shell_quoted(partial) + " --allow-partial");
+    CHECK(r.exit_code == lever::kExitSomeFailed);
+    std::vector<std::string> listed;
+    std::istringstream lines(r.err);
+    for (std::string l; std::getline(lines, l);) {
+      const std::string prefix = "lever-fit merge: missing ";
+      if (l.rfind(prefix, 0) == 0) listed.push_back(l.substr(prefix.size()));
+    }
+    // Exactly the flights of shard 2 after the first 100 of its sorted results.
+    std::vector<std::string> expected;
+    for (std::size_t k = 100; k < second.size(); ++k) expected.push_back(second[k] + " (shard 2/2)");
+    CHECK(listed == expected);
+    CHECK(read_jsonl(partial / "results.jsonl").size() == 500 - expected.size());
+    CHECK_FALSE(fs::exists(partial / "done.json"));  // a partial merge is not a finished folder
+    check_refused(shell_quoted(partial), partial.string(), "did not finish");
+  }
+  SECTION("--allow-partial with a shard missing lists all of its flights") {
+    const fs::path partial = scratch_dir("merge-partial-missing");
+    const lever::test::CommandResult r =
+        run_tool("lever-fit", "merge " + shell_quoted(s1) + " -o " + shell_quoted(partial) + " --allow-partial");
+    CHECK(r.exit_code == lever::kExitSomeFailed);
+    CHECK(std::count(r.err.begin(), r.err.end(), '\n') == static_cast<long>(second.size()) + 1);
+    CHECK(r.err.find("missing " + second.back() + " (shard 2/2)\n") != std::string::npos);
+  }
 }
 
 TEST_CASE("batch: manifest with rockets and labels, --diagnose, bad invocations", "[batch]") {

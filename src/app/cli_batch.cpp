@@ -108,17 +108,25 @@ int run_merge_command(int argc, char** argv, std::ostream& out, std::ostream& er
       "sorted by path: the same files one unsharded run writes.",
       "lever-fit merge"};
   app.footer(
-      "Exit status: 0 every merged flight ok; 5 at least one merged flight failed; 2 bad invocation, an\n"
-      "unreadable OUTDIR, or one path with different results in two OUTDIRs.");
+      "Exit status: 0 every merged flight ok; 5 at least one merged flight failed, or (--allow-partial) flights\n"
+      "are missing (each listed on standard error); 3 refused: an OUTDIR that is not a finished shard (no\n"
+      "shard.json, or no done.json: stopped, killed or still running), a shard index missing or given twice,\n"
+      "shards of another count, archive or options, one flight in two OUTDIRs; 2 bad invocation. Details:\n"
+      "docs/batch.md.");
+  MergeOptions o;
   std::vector<std::string> dirs;
   std::string outdir, plot;
-  app.add_option("OUTDIR", dirs, "output folders of `lever-fit batch` runs")->required();
+  app.add_option("OUTDIR", dirs, "output folders of `lever-fit batch` runs (the shards 1..N of one archive)")->required();
   app.add_option("-o,--output", outdir, "output folder (created)")->required();
+  app.add_flag("--allow-partial", o.allow_partial,
+               "merge unfinished or missing shards too; every missing flight is listed on standard error (exit 5)");
   app.add_option("--summary-plot", plot, "histogram of mallaunch rates to FILE.png or FILE.svg");
   if (const auto status = parse(app, argc, argv, out, err)) return *status;
   return guarded(err, [&] {
-    std::vector<std::filesystem::path> paths(dirs.begin(), dirs.end());
-    return run_merge(paths, outdir, plot, err).exit_status();
+    o.dirs.assign(dirs.begin(), dirs.end());
+    o.outdir = outdir;
+    o.summary_plot = plot;
+    return run_merge(o, err).exit_status();
   });
 }
 

@@ -55,6 +55,7 @@
 #include "lever/errors.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/batch/completeness.hpp"
 #include "lever/batch/progress.hpp"
 #include "lever/model/rocket.hpp"
 
@@ -137,6 +138,7 @@ class AtomicOutput {
     if (!committed_) ::unlink(tmp_.c_str());
   }
   void append(std::string_view s) {
+    hash_ = fnv1a64(s, hash_);
     buffer_ += s;
     if (buffer_.size() >= kBuffer) drain();
   }
@@ -151,6 +153,8 @@ class AtomicOutput {
     }
     committed_ = true;
   }
+  /// FNV-1a 64 of everything appended.
+  std::uint64_t hash() const { return hash_; }
 
  private:
   static constexpr std::size_t kBuffer = 1 << 20;
@@ -162,6 +166,7 @@ class AtomicOutput {
   int fd_ = -1;
   bool committed_ = false;
   std::string buffer_;
+  std::uint64_t hash_ = kFnvOffset;
 };
 
 /// An open file descriptor, closed on scope exit.
@@ -254,7 +259,7 @@ std::uint64_t scan_lines(int fd, const std::function<void(std::string_view, std:
 
 /// The keys of a result line that the batch needs, without building its report.
 struct LineKeys {
-  std::string path;
+  std::string path, rel;
   std::optional<std::uint64_t> hash, settings;
   bool ok = false;
 };
@@ -287,6 +292,7 @@ std::optional<LineKeys> line_keys(std::string_view line) {
   }
   LineKeys k;
   k.path = path->get<std::string>();
+  if (const auto rel = j.find("rel"); rel != j.end() && rel->is_string()) k.rel = rel->get<std::string>();
   k.ok = *status == "ok";
   if (const auto h = j.find("hash"); h != j.end()) k.hash = parse_hash(*h);
   if (const auto s = j.find("settings"); s != j.end()) k.settings = parse_hash(*s);
@@ -591,6 +597,7 @@ std::vector<std::string> split_csv(std::string_view line);
 
 struct RebuildTotals {
   std::size_t ok = 0, failed = 0;
+  std::uint64_t results_hash = 0;  ///< of results.jsonl's bytes (the done record's check)
   std::vector<double> rates;  ///< finite mallaunch rates of the ok flights
   double goal_mrad_s = 10.0;
 };
@@ -676,6 +683,7 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
                                                             }
                                                           }));
   });
+  totals.results_hash = results.hash();
   results.commit();
   summary.commit();
   fsync_dir(outdir);
@@ -818,7 +826,7 @@ int shard_of(std::string_view relative_path, int count) {
 int BatchStats::exit_status() const {
   if (signal != 0) return 128 + signal;
   if (stopped) return 128 + SIGTERM;
-  return failed > 0 ? kExitSomeFailed : kExitOk;
+  return failed > 0 || missing > 0 ? kExitSomeFailed : kExitOk;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -947,7 +955,9 @@ void walk_folder(const fs::path& root, const std::string& root_text, std::vector
     }
     if (it->is_directory(ec)) {
       // An output folder of a batch inside the archive is not input.
-      if (fs::exists(p / kResultsName, ec) || fs::exists(p / kJournalName, ec)) it.disable_recursion_pending();
+      if (fs::exists(p / kResultsName, ec) || fs::exists(p / kJournalName, ec) || fs::exists(p / kShardFileName, ec)) {
+        it.disable_recursion_pending();
+      }
       continue;
     }
     if (!it->is_regular_file(ec) || !iequals_ext(p, ".csv")) continue;
@@ -1082,6 +1092,13 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   if (flights.empty()) {
     throw std::invalid_argument(fmt::format("no flights: no *.csv file in {}", fmt::join(opt.inputs, ", ")));
   }
+  ShardRecord record;
+  record.shard = opt.shard;
+  record.diagnose = opt.diagnose;
+  record.rocket = opt.rocket;
+  record.archive.reserve(flights.size());
+  for (const BatchFlight& f : flights) record.archive.push_back(f.rel);
+  std::sort(record.archive.begin(), record.archive.end());
   if (opt.shard.count > 1) {
     std::erase_if(flights, [&](const BatchFlight& f) { return shard_of(f.rel, opt.shard.count) != opt.shard.index; });
   }
@@ -1089,6 +1106,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
 
   prepare_outdir(opt.outdir);
   const Fd lock = lock_outdir(opt.outdir);
+  begin_shard(opt.outdir, record);
   const fs::path journal_path = opt.outdir / kJournalName;
   const fs::path results_path = opt.outdir / kResultsName;
 
@@ -1352,6 +1370,8 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
         kProgramName, sig != 0 ? signal_name(sig) : "request", shard, stats.ok + stats.failed, n, stats.ok,
         stats.failed, stats.fitted, stats.reused, stats.seconds, results_path.string(), totals.ok + totals.failed);
   } else {
+    finish_shard(opt.outdir, DoneRecord{opt.shard, record.archive_id(), totals.ok + totals.failed, totals.ok,
+                                        totals.failed, totals.results_hash});
     maybe_plot(opt.summary_plot, totals,
                fmt::format("{} flights{} ({} failed)", totals.ok + totals.failed, shard, totals.failed));
     err << fmt::format("{} batch: {} flights{}: {} ok, {} failed; {} fitted, {} reused; {:.1f} s, {}; results in {}\n",
@@ -1365,74 +1385,175 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
 // ---------------------------------------------------------------------------------------------
 // Merge
 
-BatchStats run_merge(const std::vector<fs::path>& dirs, const fs::path& out, const fs::path& summary_plot,
-                     std::ostream& err) {
-  const auto t0 = std::chrono::steady_clock::now();
-  if (dirs.empty()) throw std::invalid_argument("no OUTDIR to merge");
-  if (out.empty()) throw std::invalid_argument("no output folder (-o OUT)");
-  check_plot_name(summary_plot);
-  std::vector<Fd> fds;
-  struct Entry {
-    std::string path;
-    Loc loc;
-  };
-  std::vector<Entry> entries;
-  for (std::size_t d = 0; d < dirs.size(); ++d) {
-    const fs::path file = dirs[d] / kResultsName;
-    Fd fd(::open(file.c_str(), O_RDONLY | O_CLOEXEC));
-    if (!fd) throw std::invalid_argument(fmt::format("{}: cannot open: {}", file.string(), errno_text()));
-    std::error_code ec;
-    if (fs::exists(dirs[d] / kJournalName, ec)) {
-      err << fmt::format("{}: warning: {} did not finish (it has a {}); finish it with `lever-fit batch ... --resume`\n",
-                         kProgramName, dirs[d].string(), kJournalName);
-    }
-    const int src = static_cast<int>(d);
-    std::size_t bad = 0;
-    (void)scan_lines(fd.get(), [&](std::string_view line, std::uint64_t off) {
-      auto keys = line_keys(line);
-      if (!keys) {
-        ++bad;
-        return;
-      }
-      entries.push_back({std::move(keys->path), Loc{src, off, static_cast<std::uint32_t>(line.size())}});
-    });
-    if (bad > 0) throw std::invalid_argument(fmt::format("{}: {} lines are not lever-fit batch results", file.string(), bad));
-    fds.push_back(std::move(fd));
+namespace {
+
+/// One result line of a shard folder, by the flight's identity (rel + content hash).
+struct MergeEntry {
+  std::string path, rel;
+  std::optional<std::uint64_t> hash;
+  std::size_t folder = 0;
+  Loc loc;
+};
+
+/// The result lines of a shard folder and whether they are its whole shard.
+struct FolderResults {
+  std::vector<MergeEntry> entries;
+  Fd fd;
+  bool finished = false;
+  std::string why_not;  ///< when not finished
+};
+
+FolderResults read_folder_results(const ShardFolder& f, std::size_t folder) {
+  const fs::path file = f.dir / kResultsName;
+  const ShardSpec& shard = f.record.shard;
+  FolderResults r;
+  r.fd = Fd(::open(file.c_str(), O_RDONLY | O_CLOEXEC));
+  if (!r.fd) {
+    if (f.done) throw InputError(file.string(), 0, 0, fmt::format("cannot open: {}", errno_text()));
+    r.why_not = fmt::format("no {} and no {}", kResultsName, kDoneFileName);
+    return r;
   }
-  std::stable_sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.path < b.path; });
-  std::vector<Loc> order;
-  order.reserve(entries.size());
-  for (std::size_t i = 0; i < entries.size(); ++i) {
-    if (i > 0 && entries[i].path == entries[i - 1].path) {
-      const Loc& a = entries[i - 1].loc;
-      const Loc& b = entries[i].loc;
-      if (read_at(fds[static_cast<std::size_t>(a.src)].get(), a) != read_at(fds[static_cast<std::size_t>(b.src)].get(), b)) {
-        throw std::invalid_argument(fmt::format("{}: in {} and {} with different results", entries[i].path,
-                                                dirs[static_cast<std::size_t>(a.src)].string(),
-                                                dirs[static_cast<std::size_t>(b.src)].string()));
-      }
+  std::uint64_t hash = kFnvOffset;
+  int line_no = 0;
+  const std::uint64_t complete = scan_lines(r.fd.get(), [&](std::string_view line, std::uint64_t off) {
+    ++line_no;
+    hash = fnv1a64("\n", fnv1a64(line, hash));
+    auto keys = line_keys(line);
+    if (!keys) throw InputError(file.string(), line_no, 0, "not a lever-fit batch result line");
+    if (shard_of(keys->rel, shard.count) != shard.index) {
+      throw InputError(file.string(), line_no, 0,
+                       fmt::format("{} belongs to shard {}/{}, not to this folder's {}/{}", keys->rel,
+                                   shard_of(keys->rel, shard.count), shard.count, shard.index, shard.count));
+    }
+    r.entries.push_back({std::move(keys->path), std::move(keys->rel), keys->hash, folder,
+                         Loc{static_cast<int>(folder), off, static_cast<std::uint32_t>(line.size())}});
+  });
+  struct stat st {};
+  const bool torn = ::fstat(r.fd.get(), &st) != 0 || static_cast<std::uint64_t>(st.st_size) != complete;
+  if (!f.done) {
+    r.why_not = fmt::format("no {}: stopped, killed or still running", kDoneFileName);
+  } else if (torn || f.done->shard.index != shard.index || f.done->shard.count != shard.count ||
+             f.done->archive_id != f.record.archive_id() || f.done->results_hash != hash ||
+             f.done->flights != r.entries.size()) {
+    r.why_not = fmt::format("its {} does not match its {} and {}", kDoneFileName, kShardFileName, kResultsName);
+  } else {
+    r.finished = true;
+  }
+  return r;
+}
+
+/// A flight in two folders means overlapping shards: refused, whatever the results say.
+void check_each_flight_once(std::vector<MergeEntry>& entries, const std::vector<ShardFolder>& folders) {
+  std::sort(entries.begin(), entries.end(), [](const MergeEntry& a, const MergeEntry& b) {
+    return std::tie(a.rel, a.hash, a.folder) < std::tie(b.rel, b.hash, b.folder);
+  });
+  for (std::size_t i = 1; i < entries.size(); ++i) {
+    const MergeEntry& a = entries[i - 1];
+    const MergeEntry& b = entries[i];
+    if (a.rel == b.rel && a.hash == b.hash && a.folder != b.folder) {
+      throw InputError(a.rel, 0, 0,
+                       fmt::format("the same flight ({}) is in {} and in {}", a.hash ? hash_string(*a.hash) : "unread",
+                                   folders[a.folder].dir.string(), folders[b.folder].dir.string()));
+    }
+  }
+  std::sort(entries.begin(), entries.end(), [](const MergeEntry& a, const MergeEntry& b) { return a.path < b.path; });
+  for (std::size_t i = 1; i < entries.size(); ++i) {
+    if (entries[i].path == entries[i - 1].path) {
+      throw InputError(entries[i].path, 0, 0,
+                       fmt::format("in {} and in {}", folders[entries[i - 1].folder].dir.string(),
+                                   folders[entries[i].folder].dir.string()));
+    }
+  }
+}
+
+/// The flights of the archive that no finished shard vouches for and no result line holds,
+/// sorted, each with its shard.
+std::vector<std::pair<std::string, int>> missing_flights(const ShardRecord& whole, const std::vector<MergeEntry>& entries,
+                                                         const std::vector<bool>& shard_complete) {
+  std::map<std::string, int> present;
+  for (const MergeEntry& e : entries) ++present[e.rel];
+  std::vector<std::pair<std::string, int>> missing;
+  for (const std::string& rel : whole.archive) {
+    const int shard = shard_of(rel, whole.shard.count);
+    if (shard_complete[static_cast<std::size_t>(shard)]) continue;
+    if (auto it = present.find(rel); it != present.end() && it->second > 0) {
+      --it->second;
       continue;
     }
-    order.push_back(entries[i].loc);
+    missing.emplace_back(rel, shard);
   }
-  entries.clear();
-  entries.shrink_to_fit();
+  return missing;
+}
 
-  prepare_outdir(out);
-  const Fd lock = lock_outdir(out);
+}  // namespace
+
+BatchStats run_merge(const MergeOptions& opt, std::ostream& err) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (opt.dirs.empty()) throw std::invalid_argument("no OUTDIR to merge");
+  if (opt.outdir.empty()) throw std::invalid_argument("no output folder (-o OUT)");
+  check_plot_name(opt.summary_plot);
+  std::vector<ShardFolder> folders;
+  for (const fs::path& dir : opt.dirs) folders.push_back(read_shard_folder(dir));
+  check_same_job(folders);
+  const int count = folders.front().record.shard.count;
+  std::vector<FolderResults> results;
+  std::vector<bool> shard_complete(static_cast<std::size_t>(count) + 1, false);
+  for (std::size_t d = 0; d < folders.size(); ++d) {
+    results.push_back(read_folder_results(folders[d], d));
+    const ShardSpec& s = folders[d].record.shard;
+    if (!results.back().finished && !opt.allow_partial) {
+      throw InputError(folders[d].dir.string(), 0, 0,
+                       fmt::format("shard {}/{} did not finish ({}); finish it with `lever-fit batch ... --shard {}/{} "
+                                   "--resume`, or merge with --allow-partial",
+                                   s.index, s.count, results.back().why_not, s.index, s.count));
+    }
+    shard_complete[static_cast<std::size_t>(s.index)] = results.back().finished;
+    if (!results.back().finished) {
+      err << fmt::format("{} merge: warning: {}: shard {}/{} did not finish ({}); merged as it is\n", kProgramName,
+                         folders[d].dir.string(), s.index, s.count, results.back().why_not);
+    }
+  }
+  if (const std::vector<int> absent = missing_shards(folders); !absent.empty() && !opt.allow_partial) {
+    throw InputError(fmt::format("shard {}/{}", absent.front(), count), 0, 0,
+                     fmt::format("missing: none of the {} folders given holds it ({} of {} shards missing); merge "
+                                 "with --allow-partial to go without",
+                                 folders.size(), absent.size(), count));
+  }
+  std::vector<MergeEntry> entries;
+  for (FolderResults& r : results) std::move(r.entries.begin(), r.entries.end(), std::back_inserter(entries));
+  check_each_flight_once(entries, folders);
+  const auto missing = missing_flights(folders.front().record, entries, shard_complete);
+  std::vector<Loc> order;
+  order.reserve(entries.size());
+  for (const MergeEntry& e : entries) order.push_back(e.loc);
+  entries = {};
+
+  prepare_outdir(opt.outdir);
+  const Fd lock = lock_outdir(opt.outdir);
+  ShardRecord whole = folders.front().record;
+  whole.shard = ShardSpec{1, 1};
+  begin_shard(opt.outdir, whole);
   std::vector<int> raw;
-  for (const Fd& fd : fds) raw.push_back(fd.get());
+  for (const FolderResults& r : results) raw.push_back(r.fd ? r.fd.get() : -1);
   tbb::task_arena arena(concurrency(0));
-  const RebuildTotals totals = rebuild(order, raw, out, arena);
-  maybe_plot(summary_plot, totals, fmt::format("{} flights ({} failed)", totals.ok + totals.failed, totals.failed));
+  const RebuildTotals totals = rebuild(order, raw, opt.outdir, arena);
+  if (missing.empty()) {
+    finish_shard(opt.outdir, DoneRecord{whole.shard, whole.archive_id(), order.size(), totals.ok, totals.failed,
+                                        totals.results_hash});
+  }
+  for (const auto& [rel, shard] : missing) err << fmt::format("{} merge: missing {} (shard {}/{})\n", kProgramName, rel, shard, count);
+  maybe_plot(opt.summary_plot, totals, fmt::format("{} flights ({} failed)", totals.ok + totals.failed, totals.failed));
 
   BatchStats stats;
   stats.total = order.size();
   stats.ok = totals.ok;
   stats.failed = totals.failed;
+  stats.missing = missing.size();
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  err << fmt::format("{} merge: {} flights from {} folders: {} ok, {} failed; results in {}\n", kProgramName,
-                     stats.total, dirs.size(), stats.ok, stats.failed, (out / kResultsName).string());
+  err << fmt::format("{} merge: {} flights from {} folders: {} ok, {} failed{}; results in {}\n", kProgramName,
+                     stats.total, folders.size(), stats.ok, stats.failed,
+                     missing.empty() ? std::string() : fmt::format("; {} flights missing (listed above)", missing.size()),
+                     (opt.outdir / kResultsName).string());
   err.flush();
   return stats;
 }

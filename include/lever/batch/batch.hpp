@@ -122,6 +122,7 @@ struct BatchStats {
   std::size_t fitted = 0;     ///< flights processed by this run (ok or failed)
   std::size_t reused = 0;     ///< results taken over by --resume (ok or failed)
   std::size_t not_done = 0;   ///< left out after a stop
+  std::size_t missing = 0;    ///< merge --allow-partial: flights of the archive without a result
   int signal = 0;             ///< the signal that stopped the run, 0 if none
   bool stopped = false;
   double seconds = 0.0;
@@ -135,10 +136,20 @@ struct BatchStats {
 /// std::runtime_error when OUTDIR cannot be written.
 BatchStats run_batch(const BatchOptions& options, std::ostream& err);
 
-/// Join the results of several OUTDIRs (shards) into `out` (results.jsonl, summary.csv,
-/// sorted by path). A path present twice must carry the same result.
-BatchStats run_merge(const std::vector<std::filesystem::path>& dirs, const std::filesystem::path& out,
-                     const std::filesystem::path& summary_plot, std::ostream& err);
+struct MergeOptions {
+  std::vector<std::filesystem::path> dirs;  ///< OUTDIRs of `lever-fit batch` runs (shards)
+  std::filesystem::path outdir;
+  std::filesystem::path summary_plot;
+  /// Merge unfinished and missing shards too, listing every missing flight on `err`.
+  bool allow_partial = false;
+};
+
+/// Join the results of the shards of one archive into OUTDIR (results.jsonl, summary.csv,
+/// sorted by path; shard.json 1/1 and, when nothing is missing, done.json). Refuses, with an
+/// InputError naming the folder or flight, a folder that is not a batch output, shards of
+/// different counts, archives or options, a shard index twice, a flight in two folders, and
+/// (unless allow_partial) an unfinished or missing shard (completeness.hpp).
+BatchStats run_merge(const MergeOptions& options, std::ostream& err);
 
 // --- Subcommands (table of cli_fit.cpp) ----------------------------------------------------
 
