@@ -608,7 +608,7 @@ std::string shell_quoted(const fs::path& p) {
 
 }  // namespace
 
-TEST_CASE("merge refuses what would be silently partial; --allow-partial lists exactly the missing flights", "[batch]") {
+TEST_CASE("merge: refuses what would be silently partial, and --allow-partial lists exactly the missing flights", "[batch]") {
   const Archive& a = archive500();
   const fs::path s1 = scratch_dir("merge-shard1"), s2 = scratch_dir("merge-shard2");
   lever::BatchOptions o = options(a.dir, s1, 2);
