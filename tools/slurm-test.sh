@@ -8,6 +8,7 @@
 # Installs slurm-wlm and munge when missing. Prints "N passed, N failed"; exits 1 on any failure.
 # LEVER_SLURM_KEEP=1 keeps the temporary folder (configuration, logs, archive) for inspection.
 set -uo pipefail
+export PATH="$PATH:/usr/sbin:/sbin"  # the daemons live there; a non-login root shell may lack it
 
 if (($# != 1)) || [[ "$1" == -h || "$1" == --help ]]; then
   sed -n '2,9p' "$0"
@@ -247,9 +248,14 @@ plain_signal_misses() {  # without --batch the signal goes to job steps, and the
   [[ "$(job_field "$1" JobState)" == RUNNING && ! -e "$2/done.json" ]]
 }
 one_line_naming() { cat "$1"; [[ "$(wc -l <"$1")" == 1 ]] && grep -qF "$2" "$1"; }
+is_job_id() { [[ "$1" =~ ^[0-9]+$ && "$2" =~ ^[0-9]+$ ]]; }
 lines_of() { if [[ -f "$1" ]]; then wc -l <"$1"; else echo 0; fi; }
-resumed_counts() {  # the rerun fitted only what was missing: "K fitted, M reused"
-  grep -F "; $2 fitted, $3 reused;" "$1"
+resumed_counts() {  # the rerun was shard I/N again and fitted only what was missing
+  grep -F "flights (shard $stopped_task/$shards): " "$1" | grep -F "; $2 fitted, $3 reused;"
+}
+missing_listed() {  # merge --allow-partial printed one line per flight the stopped shard lacked
+  cat "$1"
+  [[ "$(grep -c '^lever-fit merge: missing ' "$1")" == "$2" ]]
 }
 all_finished() {
   local k
@@ -269,7 +275,8 @@ others_complete() {  # every task but the stopped one ended by itself: exit 0, o
 
 main() {
   install_if_missing
-  tmp="$(mktemp -d "${TMPDIR:-/tmp}/lever-slurm-test.XXXXXX")" || exit 2
+  # In /tmp, not $TMPDIR: munged wants every folder above its socket searchable by all.
+  tmp="$(mktemp -d /tmp/lever-slurm-test.XXXXXX)" || exit 2
   chmod 755 "$tmp"
   mkdir -m 700 "$tmp/log"
   debug="$tmp/log/test.log"
@@ -299,6 +306,11 @@ main() {
   array_job="$(sbatch --parsable --array=1-"$shards" --cpus-per-task=1 "$recipe" --diagnose)"
   merge_job="$(sbatch --parsable --dependency=afterany:"$array_job" --wrap "$merge_cmd")"
   echo "array job $array_job, merge job $merge_job" >>"$debug"
+  check "array and dependent merge submitted" is_job_id "$array_job" "$merge_job"
+  if ((failed > 0)); then
+    echo "$passed passed, $failed failed"
+    exit 1
+  fi
   local task="${array_job}_$stopped_task" shard="refit/shard-$stopped_task"
   check "task $stopped_task is fitting (journal written)" wait_for_results "$shard" "$task"
   check "plain scancel --signal=TERM does not reach the exec'd lever-fit" plain_signal_misses "$task" "$shard"
@@ -315,6 +327,8 @@ main() {
   check "merge after the stop refuses: exit 3" exit_code_is "$merge_job" 3
   check "merge names the unfinished shard in one line" one_line_naming "slurm-$merge_job.out" "$shard"
   check "merge after the stop wrote no results" test ! -e refit/all/results.jsonl
+  lever-fit merge --allow-partial refit/shard-* -o partial >partial.log 2>&1
+  local partial_status=$?
 
   local rerun
   rerun="$(sbatch --parsable --array="$stopped_task" --cpus-per-task=1 "$recipe" --diagnose)"
@@ -327,6 +341,9 @@ main() {
     resumed_counts "refit-${rerun}_$stopped_task.log" $((owned - kept)) "$kept"
   check "shard $stopped_task stopped mid-run ($kept of $owned done)" test "$kept" -lt "$owned"
   check "every shard finished" all_finished
+  check "merge --allow-partial after the stop: exit 5" test "$partial_status" -eq 5
+  check "merge --allow-partial listed the $((owned - kept)) missing flights" \
+    missing_listed partial.log $((owned - kept))
   wait "$reference_pid"
   local reference_status=$?
   reference_pid=""
@@ -335,6 +352,7 @@ main() {
   check "merged results.jsonl equals the single-machine one" cmp refit/all/results.jsonl single/results.jsonl
   check "merged summary.csv equals the single-machine one" cmp refit/all/summary.csv single/summary.csv
   check "merged results hold all 40 files" test "$(lines_of refit/all/results.jsonl)" -eq 40
+  check "merged folder is marked complete (done.json)" test -f refit/all/done.json
 
   echo "$passed passed, $failed failed"
   ((failed == 0))
