@@ -100,3 +100,90 @@ TEST_CASE("spin-rate drift matches the nonlinear simulation with a spin torque",
   CHECK(err_drift < 0.005);
   CHECK(err_base > 20.0 * err_drift);
 }
+
+namespace {
+// Design matrices of a time-varying model by both integrators, at one set of nonlinear values.
+struct BothDesigns {
+  Eigen::MatrixXd fast_pitch, fast_yaw, ref_pitch, ref_yaw;
+};
+BothDesigns both_designs(const Rocket& rocket, const std::vector<Effect>& effects,
+                         const std::vector<std::pair<std::string, double>>& values, const std::vector<double>& tp,
+                         const std::vector<double>& ty) {
+  ExtendedModel model(rocket, effects);
+  REQUIRE(model.time_varying());
+  Eigen::VectorXd theta = model.neutral_theta(paper_gem8_lsq());
+  for (const auto& [name, value] : values) theta(model.index_of(name)) = value;
+  const Eigen::VectorXd nl = theta.tail(model.num_nonlinear());
+  BothDesigns d;
+  REQUIRE(model.integrator() == TimeVaryingIntegrator::kTaylor);
+  model.design(nl, tp, ty, d.fast_pitch, d.fast_yaw);
+  model.set_integrator(TimeVaryingIntegrator::kRk4Reference);
+  model.design(nl, tp, ty, d.ref_pitch, d.ref_yaw);
+  return d;
+}
+}  // namespace
+
+TEST_CASE("the Taylor path equals the RK4 reference on time-varying flights", "[effects][taylor]") {
+  // The RK4 reference is accurate to ~1e-7 of the response (0.05 ms steps); the two must agree
+  // to that, column by column, for spin drift and aero moment with every other effect on, on
+  // irregular instants on both sides of EOG (a clock offset moves samples before it).
+  const std::vector<Effect> all = {Effect::kSensorBias,  Effect::kSpinRateDrift,   Effect::kJointStiffness,
+                                   Effect::kJointDamping, Effect::kLauncherRate,    Effect::kDynamicImbalance,
+                                   Effect::kAeroMoment,   Effect::kEogTimeOffset};
+  std::vector<double> tp, ty;
+  for (int i = 0; i < 90; ++i) tp.push_back(0.0027 * i + 0.0004 * std::sin(3.0 * i));
+  for (int i = 0; i < 70; ++i) ty.push_back(0.0035 * i + 0.0007 * std::cos(2.0 * i));
+  struct Case {
+    const char* rocket;
+    std::vector<Effect> effects;
+    std::vector<std::pair<std::string, double>> values;
+  };
+  const std::vector<Case> cases = {
+      {"gem8", {Effect::kSpinRateDrift}, {{"spin_accel_rad_s2", 150.0}}},
+      {"gem8", {Effect::kSpinRateDrift}, {{"spin_accel_rad_s2", -300.0}}},
+      {"gem8", {Effect::kAeroMoment}, {{"aero_k_N_m_per_rad_s2", 4e4}}},
+      {"gem8", all,
+       {{"spin_accel_rad_s2", 220.0}, {"aero_k_N_m_per_rad_s2", -2.5e4}, {"stiffness_factor", 1.07},
+        {"damping_factor", 8.0}, {"eog_offset_ms", -4.0}}},
+      {"gem7", all,
+       {{"spin_accel_rad_s2", -80.0}, {"aero_k_N_m_per_rad_s2", 5e4}, {"stiffness_factor", 0.93},
+        {"damping_factor", 15.0}, {"eog_offset_ms", 3.0}}},
+  };
+  for (const Case& c : cases) {
+    const BothDesigns d = both_designs(rocket_preset(c.rocket), c.effects, c.values, tp, ty);
+    REQUIRE(d.fast_pitch.cols() == d.ref_pitch.cols());
+    for (Eigen::Index j = 0; j < d.ref_pitch.cols(); ++j) {
+      const double scale = std::max(d.ref_pitch.col(j).cwiseAbs().maxCoeff(), d.ref_yaw.col(j).cwiseAbs().maxCoeff());
+      const double diff = std::max((d.fast_pitch.col(j) - d.ref_pitch.col(j)).cwiseAbs().maxCoeff(),
+                                   (d.fast_yaw.col(j) - d.ref_yaw.col(j)).cwiseAbs().maxCoeff());
+      INFO(c.rocket << " with " << c.effects.size() << " effect(s), column " << j << ": |taylor - rk4| = " << diff
+                    << " of " << scale);
+      CHECK(scale > 0.0);
+      CHECK(diff < 1e-6 * scale);
+    }
+  }
+}
+
+TEST_CASE("the Taylor path is the closed form to rounding when nothing varies", "[effects][taylor]") {
+  // With no spin torque and no aero moment the time-varying system is Eq. (1) at constant
+  // spin, whose closed form is exact: the Taylor series must reproduce it far below the RK4
+  // reference's 1e-7, the proof that its truncation rule leaves only rounding.
+  const Rocket rocket = rocket_preset("gem8");
+  const std::vector<Effect> common = {Effect::kLauncherRate, Effect::kDynamicImbalance, Effect::kEogTimeOffset};
+  std::vector<Effect> varying = common;
+  varying.push_back(Effect::kSpinRateDrift);
+  const ExtendedModel closed(rocket, common), taylor(rocket, varying);
+  std::vector<double> t;
+  for (int i = 0; i < 120; ++i) t.push_back(0.0021 * i);
+  Eigen::VectorXd nl_closed(1), nl_taylor(2);
+  nl_closed << -2.5;        // eog_offset_ms: samples before EOG too
+  nl_taylor << 0.0, -2.5;   // spin_accel_rad_s2, eog_offset_ms (catalog order)
+  REQUIRE(taylor.params()[static_cast<std::size_t>(taylor.num_linear())].name == "spin_accel_rad_s2");
+  Eigen::MatrixXd cp, cy, tp, ty;
+  closed.design(nl_closed, t, t, cp, cy);
+  taylor.design(nl_taylor, t, t, tp, ty);
+  const double scale = std::max(cp.cwiseAbs().maxCoeff(), cy.cwiseAbs().maxCoeff());
+  const double diff = std::max((cp - tp).cwiseAbs().maxCoeff(), (cy - ty).cwiseAbs().maxCoeff());
+  INFO("|taylor - closed form| = " << diff << " of " << scale);
+  CHECK(diff < 1e-9 * scale);
+}

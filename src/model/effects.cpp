@@ -193,13 +193,26 @@ void ExtendedModel::design_closed_form(const NonlinearValues& v, std::span<const
   model.influence(inputs, t_s, pitch, yaw);
 }
 
-void ExtendedModel::design_time_varying(const NonlinearValues& v, std::span<const double> t_s,
-                                        Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const {
+// The linear time-varying system of the time-varying effects (docs/diagnose.md §2, §7 and §T),
+// shared by both integrators.
+struct ExtendedModel::TimeVaryingSystem {
+  Matrix6 A0, A1, A2, Ad;  // I^-1 B(Omega1) = A0 + Omega1 A1 + Omega1^2 A2, and the dOmega1/dt term
+  Matrix6 I_inv;
+  double spin0_rad_s = 0.0, spin_accel_rad_s2 = 0.0, aero_k = 0.0;
+  Eigen::MatrixXd Y0;       // 8 x n: x (6), Theta, Psi at EOG, one column per linear input
+  Eigen::MatrixXd F_const;  // 6 x n: I^-1 forcing at Omega1(0)
+  Eigen::MatrixXd F_spin2;  // 6 x n: I^-1 forcing per unit Omega1^2 (the imbalance columns), else 0
+  std::vector<bool> imbalance;  // columns whose forcing scales with Omega1^2
+};
+
+ExtendedModel::TimeVaryingSystem ExtendedModel::time_varying_system(const NonlinearValues& v) const {
   Rocket rocket = rocket_;
   rocket.stiffness_N_m_per_rad *= v.stiffness_factor;
   rocket.damping_N_m_s_per_rad *= v.damping_factor;
-  const double spin0 = rocket.spin_rate_rad_s;
-  const double spin_accel = v.spin_accel_rad_s2;
+  TimeVaryingSystem sys;
+  sys.spin0_rad_s = rocket.spin_rate_rad_s;
+  sys.spin_accel_rad_s2 = v.spin_accel_rad_s2;
+  sys.aero_k = v.aero_k;
 
   // B is a quadratic polynomial in Omega1 (docs/two-body-model.md §3), so three evaluations
   // give it exactly for any Omega1(t) = Omega1(0) + a t (§2 of docs/diagnose.md).
@@ -208,8 +221,10 @@ void ExtendedModel::design_time_varying(const NonlinearValues& v, std::span<cons
   r1.spin_rate_rad_s = 1.0;
   rm.spin_rate_rad_s = -1.0;
   const LinearMatrices m0 = linear_matrices(r0), m1 = linear_matrices(r1), mm = linear_matrices(rm);
-  const Matrix6 I_inv = m0.I.inverse();
-  const Matrix6 A0 = I_inv * m0.B, A1 = I_inv * (0.5 * (m1.B - mm.B)), A2 = I_inv * (0.5 * (m1.B + mm.B) - m0.B);
+  sys.I_inv = m0.I.inverse();
+  sys.A0 = sys.I_inv * m0.B;
+  sys.A1 = sys.I_inv * (0.5 * (m1.B - mm.B));
+  sys.A2 = sys.I_inv * (0.5 * (m1.B + mm.B) - m0.B);
   // d Omega1/dt terms of the bent rocket's momentum (§2): row A -i a c3 h, row B -i a c4 h.
   const DerivedQuantities q = derive(rocket);
   const double J2 = rocket.body2.transverse_inertia_kg_m2, Ax2 = rocket.body2.axial_inertia_kg_m2;
@@ -220,26 +235,49 @@ void ExtendedModel::design_time_varying(const NonlinearValues& v, std::span<cons
   Bd(1, 4) = -c3;
   Bd(2, 5) = c4;
   Bd(3, 4) = -c4;
-  const Matrix6 Ad = I_inv * Bd;
+  sys.Ad = sys.I_inv * Bd;
 
-  const std::vector<LinearInput> inputs = state_inputs(rocket, spin0);
+  const std::vector<LinearInput> inputs = state_inputs(rocket, sys.spin0_rad_s);
   const auto n = static_cast<Eigen::Index>(inputs.size());
-  // Y: 8 x n, rows x (6), Theta, Psi; one column per linear input.
-  Eigen::MatrixXd Y0(8, n), F_const(6, n);
-  Eigen::VectorXd imbalance_weight = Eigen::VectorXd::Zero(n);  // forcing scales with Omega1^2
+  sys.Y0.resize(8, n);
+  sys.F_const.resize(6, n);
+  sys.F_spin2 = Eigen::MatrixXd::Zero(6, n);
+  sys.imbalance.assign(static_cast<std::size_t>(n), false);
   for (Eigen::Index c = 0; c < n; ++c) {
     const LinearInput& in = inputs[static_cast<std::size_t>(c)];
-    Y0.block(0, c, 6, 1) = in.x0;
-    Y0(6, c) = in.euler0.real();
-    Y0(7, c) = in.euler0.imag();
-    F_const.col(c) = I_inv * in.forcing;
+    sys.Y0.block(0, c, 6, 1) = in.x0;
+    sys.Y0(6, c) = in.euler0.real();
+    sys.Y0(7, c) = in.euler0.imag();
+    sys.F_const.col(c) = sys.I_inv * in.forcing;
   }
   if (has_imbalance_) {
-    // The imbalance forcing was built at Omega1(0); rescale it by (Omega1(t)/Omega1(0))^2.
-    imbalance_weight(n - 2) = imbalance_weight(n - 1) = 1.0;
+    // The imbalance forcing (J2 - A2) Omega1^2 eps (§6) follows the spin as Omega1(t)^2.
+    const auto [fy, fz] = imbalance_forcing(rocket, 1.0);
+    sys.imbalance[static_cast<std::size_t>(n - 2)] = sys.imbalance[static_cast<std::size_t>(n - 1)] = true;
+    sys.F_spin2.col(n - 2) = sys.I_inv * fy;
+    sys.F_spin2.col(n - 1) = sys.I_inv * fz;
   }
-  const double K = v.aero_k;
-  const Eigen::Matrix<double, 6, 2> I_inv_rowA = I_inv.leftCols<2>();
+  return sys;
+}
+
+void ExtendedModel::design_time_varying(const NonlinearValues& v, std::span<const double> t_s,
+                                        Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const {
+  const TimeVaryingSystem sys = time_varying_system(v);
+  if (integrator_ == TimeVaryingIntegrator::kRk4Reference) {
+    integrate_rk4(sys, t_s, pitch, yaw);
+  } else {
+    integrate_taylor(sys, t_s, pitch, yaw);
+  }
+}
+
+// The reference: fixed-step RK4 in ground axes, as the workflow used before the Taylor
+// integrator (kept to prove the fast path equal, tests/test_effects.cpp).
+void ExtendedModel::integrate_rk4(const TimeVaryingSystem& sys, std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                                  Eigen::MatrixXd& yaw) {
+  const double spin0 = sys.spin0_rad_s, spin_accel = sys.spin_accel_rad_s2, K = sys.aero_k;
+  const Matrix6 &A0 = sys.A0, &A1 = sys.A1, &A2 = sys.A2, &Ad = sys.Ad;
+  const Eigen::Index n = sys.Y0.cols();
+  const Eigen::Matrix<double, 6, 2> I_inv_rowA = sys.I_inv.leftCols<2>();
 
   auto rhs = [&](double t, const Eigen::MatrixXd& Y, Eigen::MatrixXd& dY) {
     const double spin = spin0 + spin_accel * t;
@@ -250,8 +288,8 @@ void ExtendedModel::design_time_varying(const NonlinearValues& v, std::span<cons
     dY.topRows<6>().noalias() = A * Y.topRows<6>();
     for (Eigen::Index k = 0; k < n; ++k) {
       double scale = 1.0;
-      if (imbalance_weight(k) != 0.0) scale = (spin * spin) / (spin0 * spin0);
-      dY.block(0, k, 6, 1) += scale * F_const.col(k);
+      if (sys.imbalance[static_cast<std::size_t>(k)]) scale = (spin * spin) / (spin0 * spin0);
+      dY.block(0, k, 6, 1) += scale * sys.F_const.col(k);
     }
     if (K != 0.0) {
       // §7: aero moment on the rigid rocket, -K t^2 (Theta + i Psi) in ground axes, turned into
@@ -300,19 +338,233 @@ void ExtendedModel::design_time_varying(const NonlinearValues& v, std::span<cons
     }
   };
   // Forward from EOG for t >= 0; backward from EOG for samples before it (a clock offset).
-  Eigen::MatrixXd Y = Y0;
+  Eigen::MatrixXd Y = sys.Y0;
   double t = 0.0;
   for (std::size_t idx : order) {
     if (t_s[idx] < 0.0) continue;
     advance(Y, t, t_s[idx]);
     nose_of(t, Y, static_cast<Eigen::Index>(idx), pitch, yaw);
   }
-  Y = Y0;
+  Y = sys.Y0;
   t = 0.0;
   for (auto it = order.rbegin(); it != order.rend(); ++it) {
     if (t_s[*it] >= 0.0) continue;
     advance(Y, t, t_s[*it]);
     nose_of(t, Y, static_cast<Eigen::Index>(*it), pitch, yaw);
+  }
+}
+
+namespace {
+
+using Matrix8 = Eigen::Matrix<double, 8, 8>;
+// At most 16 input columns (10 today): fixed-capacity storage keeps the series off the heap.
+constexpr int kMaxColumns = 16;
+using Columns8 = Eigen::Matrix<double, 8, Eigen::Dynamic, 0, 8, kMaxColumns>;
+using Row = Eigen::Matrix<double, 1, Eigen::Dynamic, Eigen::RowMajor, 1, kMaxColumns>;
+
+// §T: the system in body-1 axes, Z = [x; e] with e = R(-Phi) (Theta, Psi), about t_c:
+//   dZ/dt (t_c + s) = (M0 + s M1 + s^2 M2) Z + F0 + s F1 + s^2 F2   (exact: Omega1 is linear in t)
+struct Expansion {
+  Matrix8 M0 = Matrix8::Zero(), M1 = Matrix8::Zero(), M2 = Matrix8::Zero();
+  Columns8 F0, F1, F2;
+  bool m1_zero = true, m2_zero = true;
+};
+
+void expand_about(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2, const Matrix6& Ad, const Matrix6& I_inv,
+                  double spin0, double a, double K, const Eigen::MatrixXd& F_const, const Eigen::MatrixXd& F_spin2,
+                  const std::vector<bool>& imbalance, double t_c, Expansion& e) {
+  const double W = spin0 + a * t_c;  // Omega1(t_c)
+  e.M0.topLeftCorner<6, 6>() = A0 + a * Ad + W * A1 + W * W * A2;
+  e.M1.topLeftCorner<6, 6>() = a * A1 + 2.0 * a * W * A2;
+  e.M2.topLeftCorner<6, 6>() = a * a * A2;
+  // §7: the aero moment -K t^2 e acts in the rigid-body rows through I^-1.
+  e.M0.block<6, 2>(0, 6) = -K * t_c * t_c * I_inv.leftCols<2>();
+  e.M1.block<6, 2>(0, 6) = -2.0 * K * t_c * I_inv.leftCols<2>();
+  e.M2.block<6, 2>(0, 6) = -K * I_inv.leftCols<2>();
+  // de/dt = -Omega1 J e + (x_0, x_1): Eq. (4) seen from the spinning axes.
+  e.M0(6, 0) = e.M0(7, 1) = 1.0;
+  e.M0(6, 7) = W;
+  e.M0(7, 6) = -W;
+  e.M1(6, 7) = a;
+  e.M1(7, 6) = -a;
+  e.m1_zero = (a == 0.0 && K == 0.0);
+  e.m2_zero = e.m1_zero;
+  const Eigen::Index n = F_const.cols();
+  e.F0 = Columns8::Zero(8, n);
+  e.F1 = Columns8::Zero(8, n);
+  e.F2 = Columns8::Zero(8, n);
+  for (Eigen::Index c = 0; c < n; ++c) {
+    if (imbalance[static_cast<std::size_t>(c)]) {
+      e.F0.block(0, c, 6, 1) = W * W * F_spin2.col(c);
+      e.F1.block(0, c, 6, 1) = 2.0 * a * W * F_spin2.col(c);
+      e.F2.block(0, c, 6, 1) = a * a * F_spin2.col(c);
+    } else {
+      e.F0.block(0, c, 6, 1) = F_const.col(c);
+    }
+  }
+}
+
+}  // namespace
+
+namespace {
+
+// §T: an axisymmetric rocket's system commutes with the quarter turn about its axis (multiplying
+// each complex pair by i), and the inputs come in (y, z) pairs whose second is the first turned
+// by a quarter; then the second's response is the first's turned too. Checked, not assumed.
+bool quarter_turn_pairs(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2, const Matrix6& Ad,
+                        const Matrix6& I_inv, const Eigen::MatrixXd& Y0, const Eigen::MatrixXd& F_const,
+                        const Eigen::MatrixXd& F_spin2) {
+  if (Y0.cols() % 2 != 0) return false;
+  Matrix8 q = Matrix8::Zero();
+  for (int p = 0; p < 4; ++p) {
+    q(2 * p, 2 * p + 1) = -1.0;
+    q(2 * p + 1, 2 * p) = 1.0;
+  }
+  const Matrix6 q6 = q.topLeftCorner<6, 6>();
+  const Eigen::Matrix2d q2 = q.bottomRightCorner<2, 2>();
+  auto near = [](const auto& a, const auto& b) { return (a - b).norm() <= 1e-12 * (a.norm() + b.norm()); };
+  for (const Matrix6* A : {&A0, &A1, &A2, &Ad})
+    if (!near(q6 * *A, *A * q6)) return false;
+  const Eigen::Matrix<double, 6, 2> aero = I_inv.leftCols<2>();
+  if (!near(q6 * aero, aero * q2)) return false;
+  for (Eigen::Index j = 0; j < Y0.cols(); j += 2) {
+    if (!near(Y0.col(j + 1), q * Y0.col(j))) return false;
+    if (!near(F_const.col(j + 1), q6 * F_const.col(j))) return false;
+    if (!near(F_spin2.col(j + 1), q6 * F_spin2.col(j))) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+void ExtendedModel::integrate_taylor(const TimeVaryingSystem& sys, std::span<const double> t_s,
+                                     Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) {
+  if (!quarter_turn_pairs(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.Y0, sys.F_const, sys.F_spin2)) {
+    integrate_taylor_columns(sys, t_s, pitch, yaw);
+    return;
+  }
+  TimeVaryingSystem half = sys;
+  const Eigen::Index pairs = sys.Y0.cols() / 2;
+  half.Y0.resize(8, pairs);
+  half.F_const.resize(6, pairs);
+  half.F_spin2.resize(6, pairs);
+  half.imbalance.resize(static_cast<std::size_t>(pairs));
+  for (Eigen::Index j = 0; j < pairs; ++j) {
+    half.Y0.col(j) = sys.Y0.col(2 * j);
+    half.F_const.col(j) = sys.F_const.col(2 * j);
+    half.F_spin2.col(j) = sys.F_spin2.col(2 * j);
+    half.imbalance[static_cast<std::size_t>(j)] = sys.imbalance[static_cast<std::size_t>(2 * j)];
+  }
+  Eigen::MatrixXd hp, hy;
+  integrate_taylor_columns(half, t_s, hp, hy);
+  pitch.resize(hp.rows(), 2 * pairs);
+  yaw.resize(hp.rows(), 2 * pairs);
+  for (Eigen::Index j = 0; j < pairs; ++j) {
+    // (P + i Q) of the turned input is i (P + i Q) of the first.
+    pitch.col(2 * j) = hp.col(j);
+    yaw.col(2 * j) = hy.col(j);
+    pitch.col(2 * j + 1) = -hy.col(j);
+    yaw.col(2 * j + 1) = hp.col(j);
+  }
+}
+
+// §T: Taylor series of the body-axes system, steps of a few ms, every sample read off the
+// series of its step (dense output); the series is summed until its terms fall below 1e-17 of
+// the largest, so the result is exact to rounding where RK4 at 0.05 ms was exact to ~1e-7.
+void ExtendedModel::integrate_taylor_columns(const TimeVaryingSystem& sys, std::span<const double> t_s,
+                                             Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) {
+  const Eigen::Index n = sys.Y0.cols();
+  if (n > kMaxColumns) throw ModelError("time-varying model: more linear inputs than the integrator holds");
+  const auto m = static_cast<Eigen::Index>(t_s.size());
+  pitch.resize(m, n);
+  yaw.resize(m, n);
+  std::vector<std::size_t> order(t_s.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return t_s[a] < t_s[b]; });
+  const double a = sys.spin_accel_rad_s2;
+
+  // e(0) = (Theta, Psi)(0) since Phi(0) = 0: the ground-axes start is the body-axes start.
+  Columns8 Z0 = sys.Y0;
+  Expansion ex;
+  std::vector<Columns8> c;  // Taylor coefficients of the current step
+  Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, kMaxColumns> out4(4, n);
+
+  auto series = [&](double t_c, const Columns8& Z, double h) {
+    expand_about(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.spin0_rad_s, a, sys.aero_k, sys.F_const, sys.F_spin2,
+                 sys.imbalance, t_c, ex);
+    if (c.empty()) c.resize(1);
+    c[0] = Z;
+    const double start = Z.cwiseAbs().maxCoeff();
+    double largest = start, hk = 1.0;
+    int quiet = 0;
+    for (std::size_t k = 0; k < kTaylorMaxOrder; ++k) {
+      Columns8 next;
+      next.noalias() = ex.M0.lazyProduct(c[k]);
+      if (!ex.m1_zero && k >= 1) next.noalias() += ex.M1.lazyProduct(c[k - 1]);
+      if (!ex.m2_zero && k >= 2) next.noalias() += ex.M2.lazyProduct(c[k - 2]);
+      if (k == 0) next += ex.F0;
+      if (k == 1) next += ex.F1;
+      if (k == 2) next += ex.F2;
+      next /= static_cast<double>(k + 1);
+      hk *= std::abs(h);
+      const double term = next.cwiseAbs().maxCoeff() * hk;
+      if (c.size() < k + 2) c.resize(k + 2);
+      c[k + 1] = std::move(next);
+      largest = std::max(largest, term);
+      // Terms that grow far above the start would cancel in the sum and lose digits: the step
+      // is too long for the rocket's fastest mode; the caller halves it.
+      if (start > 0.0 && largest > 1e3 * start) return std::size_t{0};
+      // Two small terms in a row after the forcing has entered (k >= 2): the rest is rounding.
+      quiet = (k >= 2 && term <= 1e-17 * largest) ? quiet + 1 : 0;
+      if (quiet == 2) return k + 2;
+    }
+    return std::size_t{0};
+  };
+  auto sum = [&](std::size_t terms, double s, Eigen::Index rows_from, Eigen::Index rows, auto& out) {
+    out = c[terms - 1].middleRows(rows_from, rows);
+    for (std::size_t k = terms - 1; k-- > 0;) out = out * s + c[k].middleRows(rows_from, rows);
+  };
+  auto nose_of = [&](double t, std::size_t terms, double t_c, Eigen::Index row) {
+    sum(terms, t - t_c, 4, 4, out4);  // x_4, x_5, e
+    const double phi = sys.spin0_rad_s * t + 0.5 * a * t * t;
+    const double cs = std::cos(phi), sn = std::sin(phi);
+    // Eq. (5) with (Theta, Psi) = R(Phi) e: (P, Q) = R(Phi) (e + (x_4, x_5)).
+    const Row ey = out4.row(2) + out4.row(0), ez = out4.row(3) + out4.row(1);
+    pitch.row(row) = cs * ey - sn * ez;
+    yaw.row(row) = sn * ey + cs * ez;
+  };
+  // Forward from EOG for t >= 0, backward for samples before it (a clock offset).
+  for (const double dir : {1.0, -1.0}) {
+    std::vector<std::size_t> idx;
+    for (std::size_t i : order)
+      if ((dir > 0) == (t_s[i] >= 0.0)) idx.push_back(i);
+    if (dir < 0) std::reverse(idx.begin(), idx.end());
+    if (idx.empty()) continue;
+    const double t_last = t_s[idx.back()];
+    Columns8 Z = Z0;
+    double t_c = 0.0;
+    std::size_t next_sample = 0;
+    double step_s = kTaylorStep_s;
+    while (next_sample < idx.size()) {
+      const double remaining = t_last - t_c;
+      const double h = std::abs(remaining) <= step_s ? remaining : dir * step_s;
+      const std::size_t terms = series(t_c, Z, h);
+      if (terms == 0) {
+        step_s *= 0.5;
+        if (step_s < 1e-7) throw ModelError("time-varying model: the Taylor series does not converge");
+        continue;
+      }
+      const double t_end = t_c + h;
+      while (next_sample < idx.size() && (dir > 0 ? t_s[idx[next_sample]] <= t_end : t_s[idx[next_sample]] >= t_end)) {
+        nose_of(t_s[idx[next_sample]], terms, t_c, static_cast<Eigen::Index>(idx[next_sample]));
+        ++next_sample;
+      }
+      if (next_sample == idx.size()) break;
+      Columns8 Z_end;
+      sum(terms, h, 0, 8, Z_end);
+      Z = Z_end;
+      t_c = t_end;
+    }
   }
 }
 

@@ -71,6 +71,12 @@ struct ExtendedParamInfo {
   double fd_step = 0.0;
 };
 
+/// How the time-varying effects' design matrices are computed (docs/diagnose.md §T): by a
+/// Taylor series in body-1 axes (exact to rounding; the default), or by the fixed-step RK4 in
+/// ground axes that the workflow used first (kept as the reference the fast path is tested
+/// against).
+enum class TimeVaryingIntegrator { kTaylor, kRk4Reference };
+
 class ExtendedModel {
  public:
   /// Effects are kept in catalog order whatever the order given; duplicates are dropped.
@@ -79,6 +85,8 @@ class ExtendedModel {
   const Rocket& rocket() const { return rocket_; }
   const std::vector<Effect>& effects() const { return effects_; }
   bool time_varying() const { return time_varying_; }
+  TimeVaryingIntegrator integrator() const { return integrator_; }
+  void set_integrator(TimeVaryingIntegrator integrator) { integrator_ = integrator; }
 
   int num_params() const { return static_cast<int>(params_.size()); }
   int num_linear() const { return num_linear_; }
@@ -115,6 +123,14 @@ class ExtendedModel {
                           Eigen::MatrixXd& yaw) const;
   void design_time_varying(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
                            Eigen::MatrixXd& yaw) const;
+  struct TimeVaryingSystem;
+  TimeVaryingSystem time_varying_system(const NonlinearValues& v) const;
+  static void integrate_rk4(const TimeVaryingSystem& sys, std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                            Eigen::MatrixXd& yaw);
+  static void integrate_taylor(const TimeVaryingSystem& sys, std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                               Eigen::MatrixXd& yaw);
+  static void integrate_taylor_columns(const TimeVaryingSystem& sys, std::span<const double> t_s,
+                                       Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw);
 
   Rocket rocket_;
   std::vector<Effect> effects_;
@@ -123,10 +139,15 @@ class ExtendedModel {
   int num_state_columns_ = 0;  // base 6 + launcher 2 + imbalance 2 (those active)
   bool has_bias_ = false, has_launcher_ = false, has_imbalance_ = false;
   bool time_varying_ = false;
+  TimeVaryingIntegrator integrator_ = TimeVaryingIntegrator::kTaylor;
 };
 
 /// Integration step of the time-varying path, s (RK4; 0.05 ms keeps its error near 1e-7
 /// of the response for the GEM rockets' 120 Hz body-frame bending).
 inline constexpr double kTimeVaryingStep_s = 0.05e-3;
+
+/// Step of the Taylor path, s, and the most terms its series may need (docs/diagnose.md §T).
+inline constexpr double kTaylorStep_s = 4e-3;
+inline constexpr std::size_t kTaylorMaxOrder = 120;
 
 }  // namespace lever
