@@ -72,17 +72,32 @@ stop_pid() {  # TERM, up to 5 s of grace, then KILL
   return 0
 }
 
+# Slurm's commands retry for a long time when slurmctld is gone; every call is bounded.
+bounded() { timeout 10 "$@"; }
+steps_left() { [[ -d "$tmp/spool" && -n "$(find "$tmp/spool" -maxdepth 1 -type s)" ]]; }
+stop_jobs() {  # before slurmd goes: a slurmstepd that loses its slurmd lingers for ever
+  [[ -n "$slurmctld_pid" ]] && kill -0 "$slurmctld_pid" 2>/dev/null || return 0
+  bounded scancel --user="$(id -un)" >/dev/null 2>&1
+  # Each running step has a socket in the spool folder until its slurmstepd has reported.
+  local deadline=$((SECONDS + 15))
+  while ((SECONDS < deadline)); do
+    [[ -z "$(bounded squeue -h 2>/dev/null)" ]] && ! steps_left && return 0
+    sleep 0.1
+  done
+  # Still there after 15 s: this slurmd's steps are the slurmstepd processes working in our
+  # folder; they block SIGTERM.
+  local proc
+  for proc in /proc/[0-9]*; do
+    [[ "$(tr '\0' ' ' <"$proc/cmdline" 2>/dev/null)" == slurmstepd:* &&
+      "$(readlink "$proc/cwd" 2>/dev/null)" == "$tmp"/* ]] && kill -KILL "${proc#/proc/}" 2>/dev/null
+  done
+  return 0
+}
+
 cleanup() {
   local status=$?
   trap - EXIT INT TERM
-  if [[ -n "$slurmctld_pid" ]] && kill -0 "$slurmctld_pid" 2>/dev/null; then
-    # Jobs first, so that no slurmstepd outlives its slurmd and writes into the folder.
-    scancel --user="$(id -un)" >/dev/null 2>&1
-    for _ in $(seq 100); do
-      [[ -z "$(squeue -h 2>/dev/null)" ]] && break
-      sleep 0.1
-    done
-  fi
+  stop_jobs
   stop_pid "$reference_pid"
   stop_pid "$slurmd_pid"
   stop_pid "$slurmctld_pid"
@@ -108,7 +123,7 @@ start_munge() {
   mkdir -m 755 "$tmp/socket"  # munged wants the socket's folders open to all for lookup
   dd if=/dev/urandom of="$tmp/munge/munge.key" bs=1024 count=1 status=none
   chmod 600 "$tmp/munge/munge.key"
-  munged --foreground --socket="$socket" --key-file="$tmp/munge/munge.key" \
+  setsid munged --foreground --socket="$socket" --key-file="$tmp/munge/munge.key" \
     --pid-file="$tmp/munge/munged.pid" --seed-file="$tmp/munge/munged.seed" \
     --log-file="$tmp/log/munged.log" >"$tmp/log/munged.out" 2>&1 &
   munged_pid=$!
@@ -168,12 +183,12 @@ EOF
 
 start_slurm() {
   write_slurm_conf
-  slurmctld -D -i -f "$SLURM_CONF" >"$tmp/log/slurmctld.out" 2>&1 &
+  setsid slurmctld -D -i -f "$SLURM_CONF" >"$tmp/log/slurmctld.out" 2>&1 &
   slurmctld_pid=$!
-  slurmd -D -N "$(hostname -s)" -f "$SLURM_CONF" >"$tmp/log/slurmd.out" 2>&1 &
+  setsid slurmd -D -N "$(hostname -s)" -f "$SLURM_CONF" >"$tmp/log/slurmd.out" 2>&1 &
   slurmd_pid=$!
   for _ in $(seq 300); do
-    [[ "$(sinfo -h -o %T 2>/dev/null)" == idle ]] && return 0
+    [[ "$(bounded sinfo -h -o %T 2>/dev/null)" == idle ]] && return 0
     sleep 0.1
   done
   return 1
@@ -199,7 +214,7 @@ make_archive() {  # 36 GEM 8 flights in two folders and 4 broken files
 
 # --- jobs -------------------------------------------------------------------------------------
 job_field() {  # job_field JOB KEY: the value of KEY= in scontrol show job
-  scontrol -o show job "$1" 2>/dev/null | tr ' ' '\n' | sed -n "s/^$2=//p" | head -n 1
+  bounded scontrol -o show job "$1" 2>/dev/null | tr ' ' '\n' | sed -n "s/^$2=//p" | head -n 1
 }
 is_over() {
   case "$(job_field "$1" JobState)" in
@@ -244,7 +259,7 @@ docs_give_merge() {
 }
 plain_signal_misses() {  # without --batch the signal goes to job steps, and there are none
   timeout 3 scancel --signal=TERM "$1"
-  sleep 1
+  sleep 0.5  # had it arrived, the --batch TERM below would be a second one: exit 0:15, not 143
   [[ "$(job_field "$1" JobState)" == RUNNING && ! -e "$2/done.json" ]]
 }
 one_line_naming() { cat "$1"; [[ "$(wc -l <"$1")" == 1 ]] && grep -qF "$2" "$1"; }
@@ -303,8 +318,8 @@ main() {
   lever-fit batch "$LEVER_ARCHIVE" -o single --jobs 1 --diagnose --progress none >"$tmp/log/single.log" 2>&1 &
   reference_pid=$!
 
-  array_job="$(sbatch --parsable --array=1-"$shards" --cpus-per-task=1 "$recipe" --diagnose)"
-  merge_job="$(sbatch --parsable --dependency=afterany:"$array_job" --wrap "$merge_cmd")"
+  array_job="$(bounded sbatch --parsable --array=1-"$shards" --cpus-per-task=1 "$recipe" --diagnose)"
+  merge_job="$(bounded sbatch --parsable --dependency=afterany:"$array_job" --wrap "$merge_cmd")"
   echo "array job $array_job, merge job $merge_job" >>"$debug"
   check "array and dependent merge submitted" is_job_id "$array_job" "$merge_job"
   if ((failed > 0)); then
@@ -331,9 +346,9 @@ main() {
   local partial_status=$?
 
   local rerun
-  rerun="$(sbatch --parsable --array="$stopped_task" --cpus-per-task=1 "$recipe" --diagnose)"
+  rerun="$(bounded sbatch --parsable --array="$stopped_task" --cpus-per-task=1 "$recipe" --diagnose)"
   local remerge
-  remerge="$(sbatch --parsable --dependency=afterany:"$rerun" --wrap "$merge_cmd")"
+  remerge="$(bounded sbatch --parsable --dependency=afterany:"$rerun" --wrap "$merge_cmd")"
   check "rerun of task $stopped_task and the re-merge ended" wait_over "${rerun}_$stopped_task" "$remerge"
   local owned
   owned="$(lines_of "$shard/results.jsonl")"
