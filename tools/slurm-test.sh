@@ -9,6 +9,7 @@
 # LEVER_SLURM_KEEP=1 keeps the temporary folder (configuration, logs, archive) for inspection.
 set -uo pipefail
 export PATH="$PATH:/usr/sbin:/sbin"  # the daemons live there; a non-login root shell may lack it
+export LC_ALL=C                      # a '.' in $EPOCHREALTIME
 
 if (($# != 1)) || [[ "$1" == -h || "$1" == --help ]]; then
   sed -n '2,9p' "$0"
@@ -23,7 +24,8 @@ recipe="$repo/tools/slurm-refit.sh"
 # The merge as documented; the test submits this very string.
 merge_cmd='lever-fit merge refit/shard-* -o refit/all'
 shards=4        # array tasks = shards; small, so that each shard holds several flights
-stopped_task=2  # the task stopped by SIGTERM: shard 2/4 holds 14 of the 40 files, 11 good ones
+stopped_task=2  # the task stopped by SIGTERM (shard 2/4 holds 14 of the first 40 files)
+stopped_window_s=8  # how long that task should run: the time there is to stop it mid-run
 wait_limit_s=150
 
 passed=0
@@ -212,6 +214,27 @@ make_archive() {  # 36 GEM 8 flights in two folders and 4 broken files
   printf '# rocket: gem8\ntime_ms,pitch_mrad,yaw_mrad\n' >"$a/2026-12/no-samples.csv"
 }
 
+# The archive is the 40 files repeated in folders copy-J/, as many times as make the stopped
+# shard (about a quarter of the archive) take stopped_window_s: diagnose's cost per flight
+# changes with the code and the machine's load; the time needed to stop a task does not.
+copies_for_window() {
+  mkdir "$tmp/calibration" && cp "$LEVER_ARCHIVE"/2026-11/flight-0[1-4].csv "$tmp/calibration/" || return 1
+  local t0="$EPOCHREALTIME"
+  lever-fit batch "$tmp/calibration" -o "$tmp/calibration-out" --jobs 1 --diagnose --progress none \
+    2>>"$debug" || return 1
+  awk -v t0="$t0" -v t1="$EPOCHREALTIME" -v w="$stopped_window_s" 'BEGIN {
+    per_flight_s = (t1 - t0) / 4
+    copies = int(w / (9 * per_flight_s)) + 1  # 9 of the 36 good flights per copy in a shard
+    printf "%d %.3f\n", (copies > 50 ? 50 : copies), per_flight_s }'
+}
+copy_archive() {  # copy_archive FOLDER K: copies 2..K of the two month folders
+  local j
+  (($2 >= 1)) || return 1
+  for ((j = 2; j <= $2; j++)); do
+    mkdir "$1/copy-$j" && cp -r "$1/2026-11" "$1/2026-12" "$1/copy-$j/" || return 1
+  done
+}
+
 # --- jobs -------------------------------------------------------------------------------------
 job_field() {  # job_field JOB KEY: the value of KEY= in scontrol show job
   bounded scontrol -o show job "$1" 2>/dev/null | tr ' ' '\n' | sed -n "s/^$2=//p" | head -n 1
@@ -312,7 +335,12 @@ main() {
     echo "$passed passed, $failed failed"
     exit 1
   fi
-  check "archive of 36 flights and 4 broken files generated" make_archive "$LEVER_ARCHIVE"
+  check "36 flights and 4 broken files generated" make_archive "$LEVER_ARCHIVE"
+  local copies per_flight_s
+  read -r copies per_flight_s < <(copies_for_window)
+  check "archive: those 40 files ${copies:-?} times (diagnose ${per_flight_s:-?} s per flight here)" \
+    copy_archive "$LEVER_ARCHIVE" "${copies:-0}"
+  local files=$((40 * ${copies:-0}))
 
   # The single-machine reference, in the background while Slurm works.
   lever-fit batch "$LEVER_ARCHIVE" -o single --jobs 1 --diagnose --progress none >"$tmp/log/single.log" 2>&1 &
@@ -362,11 +390,11 @@ main() {
   wait "$reference_pid"
   local reference_status=$?
   reference_pid=""
-  check "single-machine batch: exit 5 (4 broken files)" test "$reference_status" -eq 5
+  check "single-machine batch: exit 5 (broken files)" test "$reference_status" -eq 5
   check "re-merge: exit 5 like the single-machine batch" exit_code_is "$remerge" 5
   check "merged results.jsonl equals the single-machine one" cmp refit/all/results.jsonl single/results.jsonl
   check "merged summary.csv equals the single-machine one" cmp refit/all/summary.csv single/summary.csv
-  check "merged results hold all 40 files" test "$(lines_of refit/all/results.jsonl)" -eq 40
+  check "merged results hold all $files files" test "$(lines_of refit/all/results.jsonl)" -eq "$files"
   check "merged folder is marked complete (done.json)" test -f refit/all/done.json
 
   echo "$passed passed, $failed failed"

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The project's whole test run (README): Release build + ctest, then ASan/UBSan build +
-# ctest, then a time-boxed libFuzzer run of the CSV loader. Exits non-zero on any failure.
+# The project's whole test run (README): Release build + ctest, the Slurm recipe on a private
+# Slurm (tools/slurm-test.sh, as root), then ASan/UBSan build + ctest, then a time-boxed
+# libFuzzer run of the CSV loader. Exits non-zero on any failure.
 #   tools/test.sh            everything (LEVER_FUZZ_SECONDS=N sets the fuzz time, 0 skips it)
 #   tools/test.sh --quick    only the Release build and its ctest
 set -euo pipefail
@@ -42,6 +43,9 @@ ctest --test-dir build --output-on-failure -j2
 if $quick; then
   exit 0
 fi
+
+step "Slurm: the job-array recipe on a private single-node Slurm (tools/slurm-test.sh)"
+bash tools/slurm-test.sh build
 
 step "ASan + UBSan build (build-asan/)"
 cmake -S . -B build-asan -G Ninja -DLEVER_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo \
