@@ -56,6 +56,7 @@ endif()
 # may include the headers of the layers listed before it, never after.
 set(LEVER_CORE_SOURCES
   src/common/errors.cpp
+  src/common/error_status.cpp
   src/model/rocket.cpp
   src/model/two_body.cpp
   src/model/nonlinear_sim.cpp

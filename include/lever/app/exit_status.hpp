@@ -1,44 +1,26 @@
 #pragma once
-// The one map from errors to exit statuses and messages, at the application edge. Every
-// front end (run_fit, the subcommand dispatcher, batch, diagnose, lever-sim) ends its work in
-//     try { ... } catch (...) { return report_current_exception(err); }
-// so that one kind of failure gives one status and one message shape everywhere.
+// The application edge of the one error map (lever/error_status.hpp: classify_current_exception).
+// Every front end (run_fit, the subcommand dispatcher, batch, diagnose, lever-sim) ends its
+// work in
+//     try { ... } catch (...) { return report_current_exception(err, context); }
+// so that one kind of failure gives one status and one message shape everywhere:
 //
-//   UsageError (a bad flag or argument)     -> 2 kExitUsage
+//   UsageError (a bad flag or argument)      -> 2 kExitUsage
 //   ModelError (a request the model rejects) -> 2 kExitUsage
-//   InputError (a bad input file)           -> 3 kExitInput
-//   FitError   (failed / not identifiable)  -> 4 kExitFit
-//   anything else (a bug)                   -> 1 kExitInternal, "internal error: ..."
+//   InputError (a bad input file)            -> 3 kExitInput
+//   FitError   (failed / not identifiable)   -> 4 kExitFit
+//   anything else (a bug)                    -> 1 kExitInternal, "CONTEXT: internal error: ..."
 // (batch's 5, some flights failed, is a result, not an exception: batch.hpp.)
 
 #include <iosfwd>
-#include <stdexcept>
-#include <string>
 #include <string_view>
 
-#include "lever/errors.hpp"
+#include "lever/error_status.hpp"
 
 namespace lever {
 
-/// A bad invocation. The message names the flag (the library's errors never do).
-class UsageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-/// An unexpected exception: a bug, not bad input.
-inline constexpr int kExitInternal = 1;
-
-struct ErrorExit {
-  int status;
-  std::string message;  ///< without the "lever-fit: " prefix
-};
-
-/// The status and message of the exception being handled; call only inside a catch block.
-/// `context` (e.g. a subcommand's name) prefixes the message of an unexpected exception.
-ErrorExit classify_current_exception(std::string_view context = {});
-
 /// classify_current_exception, printed as one line by print_error; returns the status.
+/// Call only inside a catch block.
 int report_current_exception(std::ostream& err, std::string_view context = {});
 
 }  // namespace lever
