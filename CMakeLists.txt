@@ -152,12 +152,20 @@ if(LEVER_BUILD_BENCHMARKS)
 endif()
 
 if(LEVER_FUZZ)
+  set(LEVER_FUZZ_APP_TARGETS fuzz_manifest)
   file(GLOB LEVER_FUZZ_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/fuzz/*.cpp)
   foreach(fuzz_src ${LEVER_FUZZ_SOURCES})
     get_filename_component(fuzz_name ${fuzz_src} NAME_WE)
     add_executable(${fuzz_name} ${fuzz_src})
     target_compile_options(${fuzz_name} PRIVATE -fsanitize=fuzzer,address,undefined)
     target_link_options(${fuzz_name} PRIVATE -fsanitize=fuzzer,address,undefined)
-    target_link_libraries(${fuzz_name} PRIVATE lever lever_warnings)
+    # The parsers and the numbers are in the core; only the batch manifest needs the app
+    # layer, and leaving it out of the others saves CI the sanitized build of batch.cpp
+    # when no target needs it.
+    if(fuzz_name IN_LIST LEVER_FUZZ_APP_TARGETS)
+      target_link_libraries(${fuzz_name} PRIVATE lever lever_warnings)
+    else()
+      target_link_libraries(${fuzz_name} PRIVATE lever_core lever_warnings)
+    endif()
   endforeach()
 endif()

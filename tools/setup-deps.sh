@@ -7,6 +7,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git clang libclang-rt-14-dev
   libceres-dev libeigen3-dev libfmt-dev catch2 libcli11-dev libtomlplusplus-dev
   nlohmann-json3-dev libboost-dev libtbb-dev libplplot-dev plplot-driver-cairo libbenchmark-dev
+  valgrind python3-dev python3-pybind11 python3-numpy python3-pytest python3-matplotlib
 )
 
 is_installed() {
