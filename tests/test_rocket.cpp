@@ -139,6 +139,25 @@ TEST_CASE("integers are accepted where numbers are expected", "[rocket]") {
   CHECK(r.thrust_N == 46720.0);
 }
 
+TEST_CASE("a rocket file parsed again gives its own values, never a remembered rocket's", "[rocket]") {
+  // Parsed rockets are remembered by text and name (a batch reads one file per flight).
+  const Rocket a = lever::parse_rocket_toml(kGem8Toml, "same.toml");
+  CHECK(lever::parse_rocket_toml(kGem8Toml, "same.toml").thrust_N == a.thrust_N);
+  const Rocket b = lever::parse_rocket_toml(with_line("thrust_N", "thrust_N = 40000.5"), "same.toml");
+  CHECK(b.thrust_N == 40000.5);
+  CHECK(lever::parse_rocket_toml(kGem8Toml, "same.toml").thrust_N == 46720.0);
+  // A bad file stays bad when asked again, and names its own file.
+  const std::string bad = with_line("mass_kg", "mass_kg = -3", "[body1]");
+  for (int i = 0; i < 2; ++i) {
+    try {
+      (void)lever::parse_rocket_toml(bad, "bad.toml");
+      FAIL("accepted");
+    } catch (const InputError& e) {
+      CHECK(e.file() == "bad.toml");
+    }
+  }
+}
+
 TEST_CASE("unknown keys are ignored", "[rocket]") {
   CHECK_NOTHROW(lever::parse_rocket_toml(kGem8Toml + "colour = \"red\"\n[extra]\nx = 1\n", "x.toml"));
 }

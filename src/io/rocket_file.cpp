@@ -1,7 +1,9 @@
 // Rocket v1 TOML files (formats.md section 2): loading, validation and the
 // `--print-rocket` table. Derived quantities and presets live in rocket.cpp.
 #include <cmath>
+#include <array>
 #include <map>
+#include <mutex>
 #include <numbers>
 #include <optional>
 #include <sstream>
@@ -200,7 +202,57 @@ RigidBody read_body(TomlReader& reader, const std::string& name) {
 
 }  // namespace
 
+namespace {
+
+/// The last few rocket files parsed. A batch reads the same rocket file for every flight of
+/// an archive, and parsing it (toml++, 60 us) cost half as much as the fit. The result is a
+/// pure function of the text and the source name (which appears in messages), so an entry
+/// is reused only for exactly the same bytes and name; failures are never remembered.
+class ParsedRockets {
+ public:
+  std::optional<Rocket> find(std::string_view text, const std::string& source) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    for (const Entry& e : entries_) {
+      if (e.valid && e.source == source && e.text == text) return e.rocket;
+    }
+    return std::nullopt;
+  }
+  void remember(std::string_view text, const std::string& source, const Rocket& rocket) {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    entries_[next_] = Entry{true, std::string(text), source, rocket};
+    next_ = (next_ + 1) % entries_.size();
+  }
+
+ private:
+  struct Entry {
+    bool valid = false;
+    std::string text, source;
+    Rocket rocket;
+  };
+  std::mutex mutex_;
+  std::array<Entry, 4> entries_{};
+  std::size_t next_ = 0;
+};
+
+ParsedRockets& parsed_rockets() {
+  static ParsedRockets cache;
+  return cache;
+}
+
+Rocket parse_rocket_toml_uncached(std::string_view text, const std::string& source);
+
+}  // namespace
+
 Rocket parse_rocket_toml(std::string_view text, const std::string& source) {
+  if (std::optional<Rocket> known = parsed_rockets().find(text, source)) return *known;
+  Rocket r = parse_rocket_toml_uncached(text, source);
+  parsed_rockets().remember(text, source, r);
+  return r;
+}
+
+namespace {
+
+Rocket parse_rocket_toml_uncached(std::string_view text, const std::string& source) {
   const toml::table root = detail::parse_toml(text, source);
   // Unknown keys are ignored on purpose: files may carry notes or future fields.
   TomlReader reader(root, source);
@@ -221,6 +273,8 @@ Rocket parse_rocket_toml(std::string_view text, const std::string& source) {
   }
   return r;
 }
+
+}  // namespace
 
 Rocket load_rocket_file(const std::filesystem::path& path) {
   return parse_rocket_toml(detail::read_text_file(path), path.string());
