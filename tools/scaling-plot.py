@@ -65,10 +65,10 @@ def main():
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
     for (label, pts), marker in zip(rows.items(), "osd"):
         ax.loglog([p[0] for p in pts], [p[1] * 1e3 for p in pts], marker=marker, label=label)
-    n0 = fit_sizes[0]
-    ref = rows["fit"][0][1] * 1e3
-    ax.loglog([n0, fit_sizes[-1]], [ref, ref * fit_sizes[-1] / n0], "k:", lw=0.8, label="linear (slope 1)")
-    ax.loglog([n0, fit_sizes[-1]], [ref, ref * (fit_sizes[-1] / n0) ** 2], "k--", lw=0.8, label="quadratic (slope 2)")
+    # Slopes 1 and 2 through the largest fit, over two decades below it, to read the growth.
+    n1, y1 = rows["fit"][-1][0], rows["fit"][-1][1] * 1e3
+    ax.loglog([n1 / 100, n1], [y1 / 100, y1], "k:", lw=0.8, label="linear (slope 1)")
+    ax.loglog([n1 / 10, n1], [y1 / 100, y1], "k--", lw=0.8, label="quadratic (slope 2)")
     ax.set_xlabel("samples per channel")
     ax.set_ylabel("CPU per command, ms (user + sys, process start included)")
     ax.set_title("lever-fit scaling, GEM 8, 250 ms record")

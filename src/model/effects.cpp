@@ -500,8 +500,19 @@ void ExtendedModel::integrate_taylor_columns(const TimeVaryingSystem& sys, std::
     for (std::size_t k = 0; k < kTaylorMaxOrder; ++k) {
       Columns8 next;
       next.noalias() = ex.M0.lazyProduct(c[k]);
-      if (!ex.m1_zero && k >= 1) next.noalias() += ex.M1.lazyProduct(c[k - 1]);
-      if (!ex.m2_zero && k >= 2) next.noalias() += ex.M2.lazyProduct(c[k - 2]);
+      // M1 and M2 act only through their x rows and the e -> e block (expand_about): the
+      // products skip their zero blocks, a quarter of the series' arithmetic.
+      if (!ex.m1_zero && k >= 1) {
+        const Columns8& p = c[k - 1];
+        next.topRows<6>().noalias() += ex.M1.topLeftCorner<6, 6>().lazyProduct(p.topRows<6>());
+        next.topRows<6>().noalias() += ex.M1.topRightCorner<6, 2>().lazyProduct(p.bottomRows<2>());
+        next.bottomRows<2>().noalias() += ex.M1.bottomRightCorner<2, 2>().lazyProduct(p.bottomRows<2>());
+      }
+      if (!ex.m2_zero && k >= 2) {
+        const Columns8& p = c[k - 2];
+        next.topRows<6>().noalias() += ex.M2.topLeftCorner<6, 6>().lazyProduct(p.topRows<6>());
+        next.topRows<6>().noalias() += ex.M2.topRightCorner<6, 2>().lazyProduct(p.bottomRows<2>());
+      }
       if (k == 0) next += ex.F0;
       if (k == 1) next += ex.F1;
       if (k == 2) next += ex.F2;

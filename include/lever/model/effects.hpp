@@ -147,7 +147,7 @@ class ExtendedModel {
 inline constexpr double kTimeVaryingStep_s = 0.05e-3;
 
 /// Step of the Taylor path, s, and the most terms its series may need (docs/diagnose.md §T).
-inline constexpr double kTaylorStep_s = 4e-3;
+inline constexpr double kTaylorStep_s = 8e-3;
 inline constexpr std::size_t kTaylorMaxOrder = 120;
 
 }  // namespace lever
