@@ -70,6 +70,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/graphical.cpp
   src/estimation/residual_tests.cpp
   src/estimation/discrepancy.cpp
+  src/estimation/detection.cpp
   src/report/report.cpp
   src/report/plot.cpp
   src/report/plot_diagnose.cpp
@@ -82,6 +83,8 @@ set(LEVER_APP_SOURCES
   src/app/cli_fit.cpp
   src/app/cli_batch.cpp
   src/app/cli_diagnose.cpp
+  src/app/cli_plan.cpp
+  src/app/cli_plan_plot.cpp
 )
 add_library(lever_core STATIC ${LEVER_CORE_SOURCES})
 target_include_directories(lever_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
