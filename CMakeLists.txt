@@ -56,6 +56,7 @@ endif()
 # may include the headers of the layers listed before it, never after.
 set(LEVER_CORE_SOURCES
   src/common/errors.cpp
+  src/common/error_status.cpp
   src/model/rocket.cpp
   src/model/two_body.cpp
   src/model/nonlinear_sim.cpp
@@ -71,9 +72,12 @@ set(LEVER_CORE_SOURCES
   src/estimation/residual_tests.cpp
   src/estimation/discrepancy.cpp
   src/estimation/detection.cpp
+  src/estimation/mallaunch.cpp
+  src/report/flight.cpp
   src/report/report.cpp
   src/report/plot.cpp
   src/report/plot_diagnose.cpp
+  src/report/plot_session.cpp
   src/sim/simulate.cpp
 )
 # The front ends: batch driver and the command-line glue (the only users of CLI11 and TBB).
@@ -86,6 +90,7 @@ set(LEVER_APP_SOURCES
   src/app/cli_diagnose.cpp
   src/app/cli_plan.cpp
   src/app/cli_plan_plot.cpp
+  src/app/exit_status.cpp
 )
 add_library(lever_core STATIC ${LEVER_CORE_SOURCES})
 target_include_directories(lever_core PUBLIC ${PROJECT_SOURCE_DIR}/include)

@@ -21,7 +21,7 @@
 #include "lever/app/cli_plan.hpp"
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
-#include "lever/report/report.hpp"
+#include "lever/estimation/mallaunch.hpp"
 #include "support/paper_values.hpp"
 
 using namespace lever;

@@ -15,7 +15,7 @@
 #include "lever/app/cli_fit.hpp"
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
-#include "lever/report/report.hpp"
+#include "lever/estimation/mallaunch.hpp"
 
 namespace lever {
 

@@ -71,116 +71,33 @@ std::string_view to_string(Method method) {
   return "least-squares";
 }
 
-namespace {
-
-/// Everything the alpha influence functions depend on: the rocket (Eq. 5 geometry, Eq. 6),
-/// the matrices of Eq. (1) (which carry the thrust model) and the window.
-std::vector<double> rate_map_key(const TwoBodyModel& model, double span_s) {
-  const Rocket& r = model.rocket();
-  const LinearMatrices& m = model.matrices();
-  std::vector<double> key;
-  key.reserve(96);
-  for (const RigidBody* b : {&r.body1, &r.body2}) {
-    key.insert(key.end(), {b->mass_kg, b->axial_inertia_kg_m2, b->transverse_inertia_kg_m2, b->r_m, b->l_m, b->radius_m});
-  }
-  key.insert(key.end(), {r.stiffness_N_m_per_rad, r.damping_N_m_s_per_rad, r.thrust_N, r.spin_rate_rad_s, span_s});
-  key.insert(key.end(), m.I.data(), m.I.data() + m.I.size());
-  key.insert(key.end(), m.B.data(), m.B.data() + m.B.size());
-  key.insert(key.end(), m.T_alpha.data(), m.T_alpha.data() + m.T_alpha.size());
-  return key;
-}
-
-Eigen::Matrix2d compute_misalignment_rate_map(const TwoBodyModel& model, double span_s) {
-  // Least-squares line through the alpha influence functions on a fine grid: its slope is
-  // the drift of the mean axis (the spin-synchronous wobble and the bending average out).
-  const int n = 401;
-  std::vector<double> t(n);
-  for (int i = 0; i < n; ++i) t[static_cast<std::size_t>(i)] = span_s * i / (n - 1);
-  Eigen::MatrixXd hp(n, kNumParams), hy(n, kNumParams);
-  model.influence(t, hp, hy);
-  Eigen::MatrixXd B(n, 2);
-  for (int i = 0; i < n; ++i) {
-    B(i, 0) = 1.0;
-    B(i, 1) = t[static_cast<std::size_t>(i)];
-  }
-  const auto qr = B.colPivHouseholderQr();
-  Eigen::Matrix2d map;
-  for (int a = 0; a < 2; ++a) {
-    map(0, a) = qr.solve(hp.col(kAlphaY + a))(1);
-    map(1, a) = qr.solve(hy.col(kAlphaY + a))(1);
-  }
-  return map;
-}
-
-}  // namespace
-
-Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) {
-  span_s = std::max(span_s, 0.05);
-  // A pure function of the rocket that every report needs (401 instants of the influence
-  // functions: four times the cost of a 50-sample fit). A batch refits thousands of flights of
-  // one rocket, so each thread keeps the last map it made; the key compares every input
-  // exactly, so a different rocket or thrust model is never served a stale map.
-  thread_local std::vector<double> last_key;
-  thread_local Eigen::Matrix2d last_map;
-  std::vector<double> key = rate_map_key(model, span_s);
-  if (key != last_key) {
-    last_map = compute_misalignment_rate_map(model, span_s);
-    last_key = std::move(key);
-  }
-  return last_map;
-}
-
-Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov) {
-  Mallaunch m;
-  m.c_factor = model.c_factor();
-  m.c_factor_paper = model.c_factor_paper_formula();
-  const double C = m.c_factor;
-  m.rate_pitch_mrad_s = C * value(kThetaRateN0);
-  m.rate_yaw_mrad_s = C * value(kPsiRateN0);
-  m.sigma_pitch_mrad_s = C * std::sqrt(std::max(0.0, cov(kThetaRateN0, kThetaRateN0)));
-  m.sigma_yaw_mrad_s = C * std::sqrt(std::max(0.0, cov(kPsiRateN0, kPsiRateN0)));
-  m.magnitude_mrad_s = std::hypot(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s);
-  // First-order propagation: |omega'| = C |r|, gradient C r / |r| on (dTheta_n0, dPsi_n0).
-  const Eigen::Vector2d r(value(kThetaRateN0), value(kPsiRateN0));
-  const Eigen::Matrix2d Crr = cov.block<2, 2>(kThetaRateN0, kThetaRateN0);
-  if (r.norm() > 0.0) {
-    const Eigen::Vector2d g = C * r / r.norm();
-    m.sigma_mrad_s = std::sqrt(std::max(0.0, g.dot(Crr * g)));
-  } else {
-    m.sigma_mrad_s = C * std::sqrt(std::max(0.0, Crr.trace() / 2.0));
-  }
-  const Eigen::Matrix2d A = misalignment_rate_map(model);
-  const Eigen::Vector2d alpha(value(kAlphaY), value(kAlphaZ));
-  const Eigen::Vector2d drift = A * alpha;
-  m.misalignment_pitch_mrad_s = drift(0);
-  m.misalignment_yaw_mrad_s = drift(1);
-  m.misalignment_mrad_s = drift.norm();
-  const Eigen::Matrix2d Caa = cov.block<2, 2>(kAlphaY, kAlphaY);
-  const Eigen::Matrix2d Cd = A * Caa * A.transpose();
-  if (drift.norm() > 0.0) {
-    const Eigen::Vector2d g = drift / drift.norm();
-    m.misalignment_sigma_mrad_s = std::sqrt(std::max(0.0, g.dot(Cd * g)));
-  } else {
-    m.misalignment_sigma_mrad_s = std::sqrt(std::max(0.0, Cd.trace() / 2.0));
-  }
-  return m;
-}
-
 const Params& Report::value() const { return least_squares ? least_squares->value : graphical->value; }
 const Params& Report::sigma() const { return least_squares ? least_squares->sigma : graphical->sigma; }
 const Matrix6& Report::covariance() const {
   return least_squares ? least_squares->covariance : graphical->covariance;
 }
 
-Report make_report(const ReportContext& context, const TwoBodyModel& model, FitSamples samples,
+const Mallaunch& Report::mallaunch() const {
+  return least_squares_mallaunch ? *least_squares_mallaunch : *graphical_mallaunch;
+}
+
+Report make_report(const ReportContext& context, std::shared_ptr<const TwoBodyModel> model, FitSamples samples,
                    std::optional<FitResult> least_squares, std::optional<GraphicalResult> graphical) {
   if (!least_squares && !graphical) throw std::invalid_argument("make_report: no estimate");
+  if (!model) throw std::invalid_argument("make_report: no model");
   Report r;
   r.context = context;
-  r.model = &model;
+  r.model = std::move(model);
   r.samples = std::move(samples);
   r.least_squares = std::move(least_squares);
   r.graphical = std::move(graphical);
+  const Eigen::Matrix2d rate_map = misalignment_rate_map(*r.model);
+  if (r.least_squares) {
+    r.least_squares_mallaunch = lever::mallaunch(*r.model, r.least_squares->value, r.least_squares->covariance, rate_map);
+  }
+  if (r.graphical) {
+    r.graphical_mallaunch = lever::mallaunch(*r.model, r.graphical->value, r.graphical->covariance, rate_map);
+  }
   if (context.dropped_before_eog > 0) {
     r.warnings.push_back(fmt::format("{} sample(s) before t_eog were dropped (--drop-before-eog)",
                                      context.dropped_before_eog));
@@ -195,12 +112,18 @@ Report make_report(const ReportContext& context, const TwoBodyModel& model, FitS
   if (r.graphical) {
     for (const auto& w : r.graphical->warnings) r.warnings.push_back("graphical: " + w);
   }
-  const Mallaunch m = mallaunch(model, r.value(), r.covariance());
-  if (m.magnitude_mrad_s > m.goal_mrad_s) {
+  const Mallaunch& m = r.mallaunch();
+  if (m.exceeds_goal()) {
     r.warnings.push_back(fmt::format("vibration-induced mallaunch rate {:.1f} mrad/s exceeds the {:.0f} mrad/s goal",
                                      m.magnitude_mrad_s, m.goal_mrad_s));
   }
   return r;
+}
+
+Report make_report(const ReportContext& context, const TwoBodyModel& model, FitSamples samples,
+                   std::optional<FitResult> least_squares, std::optional<GraphicalResult> graphical) {
+  return make_report(context, std::make_shared<const TwoBodyModel>(model), std::move(samples),
+                     std::move(least_squares), std::move(graphical));
 }
 
 // ---------------------------------------------------------------------------------------
@@ -225,14 +148,10 @@ void append_mallaunch(std::string& out, const Mallaunch& m, const char* label) {
 std::string window_text(const ReportContext& c) {
   return c.t_max_ms ? fmt::format("t - t_eog <= {} ms", *c.t_max_ms) : std::string("whole record");
 }
-}  // namespace
 
-std::string format_table(const Report& report) {
+void table_header(std::string& out, const Report& report) {
   const ReportContext& c = report.context;
-  const TwoBodyModel& model = *report.model;
-  const Rocket& rocket = model.rocket();
-  const DerivedQuantities q = derive(rocket);
-  std::string out;
+  const Rocket& rocket = report.model->rocket();
   auto it = std::back_inserter(out);
   const bool both = report.least_squares && report.graphical;
   const char* title = both ? "least squares and graphical method"
@@ -252,111 +171,127 @@ std::string format_table(const Report& report) {
                    c.loss.str(), noise_text(f.pitch), noise_text(f.yaw), f.n_samples, f.n_free, f.dof);
   }
   out += "\n";
+}
 
-  if (report.least_squares) {
+void table_estimates(std::string& out, const FitResult& f, bool both) {
+  auto it = std::back_inserter(out);
+  const bool t_dist = f.interval_factor > 1.96 + 1e-6;
+  fmt::format_to(it, "Estimates{}  (1-sigma: {}; 95% interval = estimate +- {:.3f} sigma{})\n",
+                 both ? " (least squares)" : "", f.sigma_basis(), f.interval_factor,
+                 t_dist ? fmt::format(", Student t with {} dof", f.dof) : std::string(", normal"));
+  fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", "symbol", "name", "unit",
+                 "estimate", "1-sigma", "95% interval", "white", "coloured");
+  for (int j = 0; j < kNumParams; ++j) {
+    const auto js = static_cast<std::size_t>(j);
+    if (f.fixed[js]) {
+      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}\n", kSymbols[js], param_names()[js],
+                     param_units()[js], fmt_value(f.value(j), j), "fixed", "");
+      continue;
+    }
+    const double h = f.interval_factor * f.sigma(j);
+    fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", kSymbols[js], param_names()[js],
+                   param_units()[js], fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j),
+                   fmt::format("[{}, {}]", fmt_value(f.value(j) - h, j), fmt_value(f.value(j) + h, j)),
+                   fmt_sigma(f.sigma_white(j), j), fmt_sigma(f.sigma_coloured(j), j));
+  }
+  fmt::format_to(it,
+                 "  whiteness: Ljung-Box Q = {:.2f} on {} lags, p = {:.3f} -> residuals {}; headline sigma = {}\n",
+                 f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.coloured_headline ? "NOT white" : "white",
+                 f.coloured_headline ? "coloured-corrected (Morelli-Klein), floored at white"
+                                     : "white (Ceres covariance)");
+  out += "\n";
+}
+
+void table_residuals(std::string& out, const FitResult& f) {
+  auto it = std::back_inserter(out);
+  out += "Residuals (data minus model)\n";
+  fmt::format_to(it, "  {:<7} {:>7} {:>11} {:>12} {:<10} {:>8} {:>10}\n", "channel", "samples", "RMS mrad",
+                 "noise mrad", "(source)", "LB Q", "acf lag 1");
+  for (const auto* ch : {&f.pitch, &f.yaw}) {
+    const char* name = ch == &f.pitch ? "pitch" : "yaw";
+    if (ch->n == 0) {
+      fmt::format_to(it, "  {:<7} {:>7}\n", name, 0);
+      continue;
+    }
+    fmt::format_to(it, "  {:<7} {:>7} {:>11.4f} {:>12.4f} {:<10} {:>8.2f} {:>10}\n", name, ch->n, ch->rms_mrad,
+                   ch->noise_mrad, fmt::format("({})", to_string(ch->noise_source)), ch->ljung_box_q,
+                   ch->acf.size() > 1 ? fmt::format("{:+.3f}", ch->acf[1]) : std::string("-"));
+  }
+  fmt::format_to(it, "  chi2 = {:.2f} for {} dof (variance factor {:.3f}); condition number of scaled J'J {:.3g}; "
+                 "{} solver iterations\n",
+                 f.chi2, f.dof, f.variance_factor, f.condition_number, f.iterations);
+  out += "\n";
+}
+
+void table_correlations(std::string& out, const FitResult& f) {
+  auto it = std::back_inserter(out);
+  out += "Correlations\n";
+  fmt::format_to(it, "  {:<10}", "");
+  for (int j = 0; j < kNumParams; ++j) fmt::format_to(it, " {:>9}", kSymbols[static_cast<std::size_t>(j)]);
+  out += "\n";
+  for (int a = 0; a < kNumParams; ++a) {
+    fmt::format_to(it, "  {:<10}", kSymbols[static_cast<std::size_t>(a)]);
+    for (int b = 0; b < kNumParams; ++b) {
+      if (b > a) {
+        out += "          ";
+      } else if (f.fixed[static_cast<std::size_t>(a)] || f.fixed[static_cast<std::size_t>(b)]) {
+        fmt::format_to(it, " {:>9}", "-");
+      } else {
+        fmt::format_to(it, " {:>9.3f}", f.correlation(a, b));
+      }
+    }
+    out += "\n";
+  }
+  out += "\n";
+}
+
+/// The graphical method's readings, then its comparison with least squares or its estimates.
+void table_graphical(std::string& out, const Report& report) {
+  const TwoBodyModel& model = *report.model;
+  auto it = std::back_inserter(out);
+  const bool both = report.least_squares && report.graphical;
+  const GraphicalResult& g = *report.graphical;
+  out += "Graphical method: readings off the fitted curves (mean a + b t + c t^2 per channel + bending + spin "
+         "wobble)\n";
+  for (const Reading& r : g.readings) {
+    fmt::format_to(it, "  {:<18} {:>10.4g} +- {:<9.3g} {}\n", r.name, r.value, r.sigma, r.unit);
+  }
+  fmt::format_to(it, "  curve fit: {} terms, RMS {:.4f} mrad, noise {:.4f} mrad; EOG values read from {}\n",
+                 g.n_curve_terms, g.curve_rms_mrad, g.noise_mrad,
+                 g.eog_reading == EogReading::kCurve ? "the fitted curve" : "a local straight line");
+  out += "\n";
+  if (both) {
     const FitResult& f = *report.least_squares;
-    const bool t_dist = f.interval_factor > 1.96 + 1e-6;
-    fmt::format_to(it, "Estimates{}  (1-sigma: {}; 95% interval = estimate +- {:.3f} sigma{})\n",
-                   both ? " (least squares)" : "", f.sigma_basis(), f.interval_factor,
-                   t_dist ? fmt::format(", Student t with {} dof", f.dof) : std::string(", normal"));
-    fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", "symbol", "name", "unit",
-                   "estimate", "1-sigma", "95% interval", "white", "coloured");
+    out += "Comparison (as in the seed paper, Figs. 8 and 9)\n";
+    fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10}\n", "symbol", "unit", "least squares +- 1s",
+                   "graphical +- 1s", "diff/s_g");
     for (int j = 0; j < kNumParams; ++j) {
       const auto js = static_cast<std::size_t>(j);
-      if (f.fixed[js]) {
-        fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}\n", kSymbols[js], param_names()[js],
-                       param_units()[js], fmt_value(f.value(j), j), "fixed", "");
-        continue;
-      }
-      const double h = f.interval_factor * f.sigma(j);
-      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10} {:>23}   {:>10} {:>10}\n", kSymbols[js], param_names()[js],
-                     param_units()[js], fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j),
-                     fmt::format("[{}, {}]", fmt_value(f.value(j) - h, j), fmt_value(f.value(j) + h, j)),
-                     fmt_sigma(f.sigma_white(j), j), fmt_sigma(f.sigma_coloured(j), j));
+      const double d = g.sigma(j) > 0.0 ? (g.value(j) - f.value(j)) / g.sigma(j) : 0.0;
+      fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10.2f}\n", kSymbols[js], param_units()[js],
+                     fmt::format("{} +- {}", fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j)),
+                     fmt::format("{} +- {}", fmt_value(g.value(j), j), fmt_sigma(g.sigma(j), j)), d);
     }
-    fmt::format_to(it,
-                   "  whiteness: Ljung-Box Q = {:.2f} on {} lags, p = {:.3f} -> residuals {}; headline sigma = {}\n",
-                   f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.coloured_headline ? "NOT white" : "white",
-                   f.coloured_headline ? "coloured-corrected (Morelli-Klein), floored at white"
-                                       : "white (Ceres covariance)");
-    out += "\n";
-
-    out += "Residuals (data minus model)\n";
-    fmt::format_to(it, "  {:<7} {:>7} {:>11} {:>12} {:<10} {:>8} {:>10}\n", "channel", "samples", "RMS mrad",
-                   "noise mrad", "(source)", "LB Q", "acf lag 1");
-    for (const auto* ch : {&f.pitch, &f.yaw}) {
-      const char* name = ch == &f.pitch ? "pitch" : "yaw";
-      if (ch->n == 0) {
-        fmt::format_to(it, "  {:<7} {:>7}\n", name, 0);
-        continue;
-      }
-      fmt::format_to(it, "  {:<7} {:>7} {:>11.4f} {:>12.4f} {:<10} {:>8.2f} {:>10}\n", name, ch->n, ch->rms_mrad,
-                     ch->noise_mrad, fmt::format("({})", to_string(ch->noise_source)), ch->ljung_box_q,
-                     ch->acf.size() > 1 ? fmt::format("{:+.3f}", ch->acf[1]) : std::string("-"));
+  } else {
+    fmt::format_to(it, "Estimates (graphical; 1-sigma from the readings' noise)\n");
+    fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", "symbol", "name", "unit", "estimate", "1-sigma");
+    for (int j = 0; j < kNumParams; ++j) {
+      const auto js = static_cast<std::size_t>(j);
+      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", kSymbols[js], param_names()[js], param_units()[js],
+                     fmt_value(g.value(j), j), g.fixed[js] ? std::string("fixed") : fmt_sigma(g.sigma(j), j));
     }
-    fmt::format_to(it, "  chi2 = {:.2f} for {} dof (variance factor {:.3f}); condition number of scaled J'J {:.3g}; "
-                   "{} solver iterations\n",
-                   f.chi2, f.dof, f.variance_factor, f.condition_number, f.iterations);
-    out += "\n";
-
-    out += "Correlations\n";
-    fmt::format_to(it, "  {:<10}", "");
-    for (int j = 0; j < kNumParams; ++j) fmt::format_to(it, " {:>9}", kSymbols[static_cast<std::size_t>(j)]);
-    out += "\n";
-    for (int a = 0; a < kNumParams; ++a) {
-      fmt::format_to(it, "  {:<10}", kSymbols[static_cast<std::size_t>(a)]);
-      for (int b = 0; b < kNumParams; ++b) {
-        if (b > a) {
-          out += "          ";
-        } else if (f.fixed[static_cast<std::size_t>(a)] || f.fixed[static_cast<std::size_t>(b)]) {
-          fmt::format_to(it, " {:>9}", "-");
-        } else {
-          fmt::format_to(it, " {:>9.3f}", f.correlation(a, b));
-        }
-      }
-      out += "\n";
-    }
-    out += "\n";
+    std::vector<double> rp, ry;
+    residuals_of(model, report.samples, g.value, rp, ry);
+    fmt::format_to(it, "  residual RMS of the two-body curve: pitch {:.4f} mrad, yaw {:.4f} mrad\n", rms(rp), rms(ry));
   }
+  out += "\n";
+}
 
-  if (report.graphical) {
-    const GraphicalResult& g = *report.graphical;
-    out += "Graphical method: readings off the fitted curves (mean a + b t + c t^2 per channel + bending + spin "
-           "wobble)\n";
-    for (const Reading& r : g.readings) {
-      fmt::format_to(it, "  {:<18} {:>10.4g} +- {:<9.3g} {}\n", r.name, r.value, r.sigma, r.unit);
-    }
-    fmt::format_to(it, "  curve fit: {} terms, RMS {:.4f} mrad, noise {:.4f} mrad; EOG values read from {}\n",
-                   g.n_curve_terms, g.curve_rms_mrad, g.noise_mrad,
-                   g.eog_reading == EogReading::kCurve ? "the fitted curve" : "a local straight line");
-    out += "\n";
-    if (both) {
-      const FitResult& f = *report.least_squares;
-      out += "Comparison (as in the seed paper, Figs. 8 and 9)\n";
-      fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10}\n", "symbol", "unit", "least squares +- 1s",
-                     "graphical +- 1s", "diff/s_g");
-      for (int j = 0; j < kNumParams; ++j) {
-        const auto js = static_cast<std::size_t>(j);
-        const double d = g.sigma(j) > 0.0 ? (g.value(j) - f.value(j)) / g.sigma(j) : 0.0;
-        fmt::format_to(it, "  {:<10} {:<7} {:>22} {:>22} {:>10.2f}\n", kSymbols[js], param_units()[js],
-                       fmt::format("{} +- {}", fmt_value(f.value(j), j), fmt_sigma(f.sigma(j), j)),
-                       fmt::format("{} +- {}", fmt_value(g.value(j), j), fmt_sigma(g.sigma(j), j)), d);
-      }
-    } else {
-      fmt::format_to(it, "Estimates (graphical; 1-sigma from the readings' noise)\n");
-      fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", "symbol", "name", "unit", "estimate", "1-sigma");
-      for (int j = 0; j < kNumParams; ++j) {
-        const auto js = static_cast<std::size_t>(j);
-        fmt::format_to(it, "  {:<10} {:<14} {:<7} {:>10} {:>10}\n", kSymbols[js], param_names()[js], param_units()[js],
-                       fmt_value(g.value(j), j), g.fixed[js] ? std::string("fixed") : fmt_sigma(g.sigma(j), j));
-      }
-      std::vector<double> rp, ry;
-      residuals_of(model, report.samples, g.value, rp, ry);
-      fmt::format_to(it, "  residual RMS of the two-body curve: pitch {:.4f} mrad, yaw {:.4f} mrad\n", rms(rp), rms(ry));
-    }
-    out += "\n";
-  }
-
+void table_mallaunch(std::string& out, const Report& report) {
+  const TwoBodyModel& model = *report.model;
+  const Rocket& rocket = model.rocket();
+  const DerivedQuantities q = derive(rocket);
+  auto it = std::back_inserter(out);
   out += "Mallaunch rate due to vibration: omega' = C (dTheta_n0, dPsi_n0)\n";
   fmt::format_to(it, "  C = {:.4f} (precession share of the EOG state; the paper's printed formula gives {:.4f})\n",
                  model.c_factor(), model.c_factor_paper_formula());
@@ -365,15 +300,29 @@ std::string format_table(const Report& report) {
                  q.k1, q.k2, q.I_T_kg_m2, q.I_A_kg_m2, rocket.spin_rate_rad_s,
                  rocket.spin_rate_rad_s / (2.0 * std::numbers::pi));
   if (report.least_squares) {
-    append_mallaunch(out, mallaunch(model, report.least_squares->value, report.least_squares->covariance),
-                     "least squares:");
+    append_mallaunch(out, *report.least_squares_mallaunch, "least squares:");
   }
   if (report.graphical) {
-    append_mallaunch(out, mallaunch(model, report.graphical->value, report.graphical->covariance), "graphical:");
+    append_mallaunch(out, *report.graphical_mallaunch, "graphical:");
   }
+}
+
+}  // namespace
+
+std::string format_table(const Report& report) {
+  std::string out;
+  table_header(out, report);
+  if (report.least_squares) {
+    const bool both = report.graphical.has_value();
+    table_estimates(out, *report.least_squares, both);
+    table_residuals(out, *report.least_squares);
+    table_correlations(out, *report.least_squares);
+  }
+  if (report.graphical) table_graphical(out, report);
+  table_mallaunch(out, report);
   if (!report.warnings.empty()) {
     out += "\nWarnings\n";
-    for (const auto& w : report.warnings) fmt::format_to(it, "  - {}\n", w);
+    for (const auto& w : report.warnings) fmt::format_to(std::back_inserter(out), "  - {}\n", w);
   }
   return out;
 }
@@ -438,7 +387,7 @@ Matrix6 correlation_of(const Matrix6& cov) {
   return c;
 }
 
-json graphical_json(const TwoBodyModel& model, const FitSamples& s, const GraphicalResult& g) {
+json graphical_json(const TwoBodyModel& model, const FitSamples& s, const GraphicalResult& g, const Mallaunch& m) {
   std::vector<double> rp, ry;
   residuals_of(model, s, g.value, rp, ry);
   json readings = json::object();
@@ -451,25 +400,29 @@ json graphical_json(const TwoBodyModel& model, const FitSamples& s, const Graphi
               {"curve_rms_mrad", num(g.curve_rms_mrad)},
               {"noise_mrad", num(g.noise_mrad)},
               {"residuals", json{{"pitch_rms_mrad", num(rms(rp))}, {"yaw_rms_mrad", num(rms(ry))}}},
-              {"mallaunch", mallaunch_json(mallaunch(model, g.value, g.covariance))}};
+              {"mallaunch", mallaunch_json(m)}};
 }
 }  // namespace
 
-json to_json(const Report& report) {
+namespace {
+
+json input_json(const Report& report) {
+  const ReportContext& c = report.context;
+  return json{{"path", c.input_path},
+              {"flight", c.flight},
+              {"t_eog_ms", num(c.t_eog_ms)},
+              {"t_max_ms", c.t_max_ms ? num(*c.t_max_ms) : json(nullptr)},
+              {"pitch_samples", report.samples.pitch.size()},
+              {"yaw_samples", report.samples.yaw.size()},
+              {"dropped_before_eog", c.dropped_before_eog},
+              {"unknown_metadata", c.unknown_metadata}};
+}
+
+json rocket_json(const Report& report) {
   const ReportContext& c = report.context;
   const TwoBodyModel& model = *report.model;
   const Rocket& rocket = model.rocket();
   const DerivedQuantities q = derive(rocket);
-  json j;
-  j["schema"] = "lever-fit/1";
-  j["input"] = json{{"path", c.input_path},
-                    {"flight", c.flight},
-                    {"t_eog_ms", num(c.t_eog_ms)},
-                    {"t_max_ms", c.t_max_ms ? num(*c.t_max_ms) : json(nullptr)},
-                    {"pitch_samples", report.samples.pitch.size()},
-                    {"yaw_samples", report.samples.yaw.size()},
-                    {"dropped_before_eog", c.dropped_before_eog},
-                    {"unknown_metadata", c.unknown_metadata}};
   json modes = json::array();
   for (const Mode& m : model.modes()) {
     modes.push_back(json{{"kind", m.kind},
@@ -477,71 +430,90 @@ json to_json(const Report& report) {
                          {"inertial_frequency_hz", num(m.inertial_frequency_hz)},
                          {"damping_ratio", num(m.damping_ratio)}});
   }
-  j["rocket"] = json{{"name", rocket.name},
-                     {"source", c.rocket_source},
-                     {"k1", num(q.k1)},
-                     {"k2", num(q.k2)},
-                     {"I_T_kg_m2", num(q.I_T_kg_m2)},
-                     {"I_A_kg_m2", num(q.I_A_kg_m2)},
-                     {"l_C_m", num(q.l_C_m)},
-                     {"spin_rate_rad_s", num(rocket.spin_rate_rad_s)},
-                     {"thrust_N", num(rocket.thrust_N)},
-                     {"modes", modes}};
-  j["method"] = std::string(to_string(c.method));
+  return json{{"name", rocket.name},
+              {"source", c.rocket_source},
+              {"k1", num(q.k1)},
+              {"k2", num(q.k2)},
+              {"I_T_kg_m2", num(q.I_T_kg_m2)},
+              {"I_A_kg_m2", num(q.I_A_kg_m2)},
+              {"l_C_m", num(q.l_C_m)},
+              {"spin_rate_rad_s", num(rocket.spin_rate_rad_s)},
+              {"thrust_N", num(rocket.thrust_N)},
+              {"modes", modes}};
+}
 
-  const Params& value = report.value();
+/// The primary estimate's keys when it is the least-squares fit.
+void put_least_squares(json& j, const FitResult& f, const ReportContext& c) {
+  j["estimates"] = estimates_json(f.value, f.sigma, f.fixed, f.interval_factor, &f.sigma_white, &f.sigma_coloured);
+  j["sigma_basis"] = std::string(f.sigma_basis());
+  j["interval_factor"] = num(f.interval_factor);
+  j["correlations"] = correlation_json(f.correlation);
+  j["covariance"] = matrix_json(f.covariance);
+  auto channel = [](const ChannelFit& ch) {
+    return json{{"samples", ch.n},
+                {"rms_mrad", num(ch.rms_mrad)},
+                {"noise_mrad", num(ch.noise_mrad)},
+                {"noise_source", std::string(to_string(ch.noise_source))},
+                {"ljung_box_q", num(ch.ljung_box_q)},
+                {"ljung_box_lags", ch.ljung_box_lags},
+                {"coloured_lags", ch.coloured_lags},
+                {"acf", ch.acf}};
+  };
+  j["residuals"] = json{{"pitch_rms_mrad", num(f.pitch.rms_mrad)},
+                        {"yaw_rms_mrad", num(f.yaw.rms_mrad)},
+                        {"pitch_noise_mrad", num(f.pitch.noise_mrad)},
+                        {"yaw_noise_mrad", num(f.yaw.noise_mrad)},
+                        {"chi2", num(f.chi2)},
+                        {"dof", f.dof},
+                        {"variance_factor", num(f.variance_factor)},
+                        {"ljung_box", json{{"q", num(f.ljung_box_q)},
+                                           {"dof", f.ljung_box_dof},
+                                           {"p_value", num(f.ljung_box_p)},
+                                           {"white", !f.coloured_headline}}},
+                        {"pitch", channel(f.pitch)},
+                        {"yaw", channel(f.yaw)}};
+  j["fit"] = json{{"loss", c.loss.str()},
+                  {"n_samples", f.n_samples},
+                  {"n_free", f.n_free},
+                  {"iterations", f.iterations},
+                  {"condition_number", num(f.condition_number)},
+                  {"covariance_algorithm", f.covariance_algorithm}};
+}
+
+/// The primary estimate's keys when only the graphical method ran.
+void put_graphical_primary(json& j, const Report& report) {
+  const TwoBodyModel& model = *report.model;
   std::vector<double> rp, ry;
+  const GraphicalResult& g = *report.graphical;
+  residuals_of(model, report.samples, g.value, rp, ry);
+  j["estimates"] = estimates_json(g.value, g.sigma, g.fixed, 1.959963984540054, nullptr, nullptr);
+  j["sigma_basis"] = "graphical";
+  j["interval_factor"] = 1.959963984540054;
+  j["correlations"] = correlation_json(correlation_of(g.covariance));
+  j["covariance"] = matrix_json(g.covariance);
+  j["residuals"] = json{{"pitch_rms_mrad", num(rms(rp))},
+                        {"yaw_rms_mrad", num(rms(ry))},
+                        {"pitch_noise_mrad", num(g.noise_mrad)},
+                        {"yaw_noise_mrad", num(g.noise_mrad)}};
+}
+
+}  // namespace
+
+json to_json(const Report& report) {
+  json j;
+  j["schema"] = "lever-fit/1";
+  j["input"] = input_json(report);
+  j["rocket"] = rocket_json(report);
+  j["method"] = std::string(to_string(report.context.method));
   if (report.least_squares) {
-    const FitResult& f = *report.least_squares;
-    j["estimates"] = estimates_json(f.value, f.sigma, f.fixed, f.interval_factor, &f.sigma_white, &f.sigma_coloured);
-    j["sigma_basis"] = std::string(f.sigma_basis());
-    j["interval_factor"] = num(f.interval_factor);
-    j["correlations"] = correlation_json(f.correlation);
-    j["covariance"] = matrix_json(f.covariance);
-    auto channel = [](const ChannelFit& ch) {
-      return json{{"samples", ch.n},
-                  {"rms_mrad", num(ch.rms_mrad)},
-                  {"noise_mrad", num(ch.noise_mrad)},
-                  {"noise_source", std::string(to_string(ch.noise_source))},
-                  {"ljung_box_q", num(ch.ljung_box_q)},
-                  {"ljung_box_lags", ch.ljung_box_lags},
-                  {"coloured_lags", ch.coloured_lags},
-                  {"acf", ch.acf}};
-    };
-    j["residuals"] = json{{"pitch_rms_mrad", num(f.pitch.rms_mrad)},
-                          {"yaw_rms_mrad", num(f.yaw.rms_mrad)},
-                          {"pitch_noise_mrad", num(f.pitch.noise_mrad)},
-                          {"yaw_noise_mrad", num(f.yaw.noise_mrad)},
-                          {"chi2", num(f.chi2)},
-                          {"dof", f.dof},
-                          {"variance_factor", num(f.variance_factor)},
-                          {"ljung_box", json{{"q", num(f.ljung_box_q)},
-                                             {"dof", f.ljung_box_dof},
-                                             {"p_value", num(f.ljung_box_p)},
-                                             {"white", !f.coloured_headline}}},
-                          {"pitch", channel(f.pitch)},
-                          {"yaw", channel(f.yaw)}};
-    j["fit"] = json{{"loss", c.loss.str()},
-                    {"n_samples", f.n_samples},
-                    {"n_free", f.n_free},
-                    {"iterations", f.iterations},
-                    {"condition_number", num(f.condition_number)},
-                    {"covariance_algorithm", f.covariance_algorithm}};
+    put_least_squares(j, *report.least_squares, report.context);
   } else {
-    const GraphicalResult& g = *report.graphical;
-    residuals_of(model, report.samples, g.value, rp, ry);
-    j["estimates"] = estimates_json(g.value, g.sigma, g.fixed, 1.959963984540054, nullptr, nullptr);
-    j["sigma_basis"] = "graphical";
-    j["interval_factor"] = 1.959963984540054;
-    j["correlations"] = correlation_json(correlation_of(g.covariance));
-    j["covariance"] = matrix_json(g.covariance);
-    j["residuals"] = json{{"pitch_rms_mrad", num(rms(rp))},
-                          {"yaw_rms_mrad", num(rms(ry))},
-                          {"pitch_noise_mrad", num(g.noise_mrad)},
-                          {"yaw_noise_mrad", num(g.noise_mrad)}};
+    put_graphical_primary(j, report);
   }
-  j["mallaunch"] = mallaunch_json(mallaunch(model, value, report.covariance()));
-  if (report.graphical) j["graphical"] = graphical_json(model, report.samples, *report.graphical);
+  j["mallaunch"] = mallaunch_json(report.mallaunch());
+  if (report.graphical) {
+    j["graphical"] = graphical_json(*report.model, report.samples, *report.graphical, *report.graphical_mallaunch);
+  }
   j["warnings"] = report.warnings;
   return j;
 }
