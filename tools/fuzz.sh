@@ -16,8 +16,9 @@ fi
 # Targets with findings whose fix is pending in another helper's module (posted on the
 # project board, their inputs kept in tests/fuzz/corpus/<target>/): they are fuzzed and a
 # finding is printed, but it does not fail the run. Empty this list as the fixes land.
-#   fuzz_fit_numbers: headline (coloured) covariance not positive semi-definite on short
-#   single-channel records (corpus/fuzz_fit_numbers/pitch-only-short.bin), estimation/fit.cpp.
+#   fuzz_fit_numbers: the headline (coloured) covariance of estimation/fit.cpp can be not
+#   symmetric, violate Cauchy-Schwarz or be not positive semi-definite (tests/fuzz/findings/,
+#   corpus/fuzz_fit_numbers/pitch-only-short.bin and finding-*.bin).
 pending=(fuzz_fit_numbers)
 is_pending() { printf '%s\n' "${pending[@]}" | grep -qx "$1"; }
 
