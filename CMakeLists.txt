@@ -14,6 +14,8 @@ option(LEVER_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitize
 option(LEVER_BUILD_TESTS "Build the test suite" ON)
 option(LEVER_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(LEVER_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+# OFF until the module has been built and tested against the current main in CI (h/python).
+option(LEVER_BUILD_PYTHON "Build the leverfit Python module (pybind11) into build/python" OFF)
 
 # Every dependency comes from a Debian package (tools/setup-deps.sh installs them).
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -150,6 +152,40 @@ if(LEVER_BUILD_BENCHMARKS)
       LEVER_BINARY_DIR="${PROJECT_BINARY_DIR}")
   endforeach()
 endif()
+
+# The Python module `leverfit` (docs/python.md), built into <build>/python so that
+# PYTHONPATH=<build>/python imports it; not in the sanitizer and fuzz builds, whose runtimes
+# a plain Python interpreter does not load.
+if(LEVER_BUILD_PYTHON AND NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
+  # `python3` on PATH may be a pyenv shim without numpy; Debian's interpreter has
+  # python3-numpy, -pytest and -matplotlib (tools/setup-deps.sh).
+  if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 CONFIG REQUIRED)
+  # NO_EXTRAS: no LTO (slow with GCC, and the static libraries are not LTO objects).
+  pybind11_add_module(leverfit NO_EXTRAS src/python/leverfit_module.cpp src/python/record_from_arrays.cpp)
+  # diagnose's JSON and table views live in the app layer; the module links it, so it must
+  # be position independent like the core.
+  set_target_properties(lever_app PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_link_libraries(leverfit PRIVATE lever_app lever_core lever_warnings)
+  set_target_properties(leverfit PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)
+  set(LEVER_PYTHON_INSTALL_DIR "lib/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/dist-packages"
+      CACHE STRING "Where `cmake --install` puts the leverfit module, relative to the prefix")
+  install(TARGETS leverfit LIBRARY DESTINATION ${LEVER_PYTHON_INSTALL_DIR})
+  if(LEVER_BUILD_TESTS)
+    # pytest's exit status 5 (no test collected) is non-zero, so ctest counts it as a failure.
+    add_test(NAME python_leverfit
+             COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/tests/python)
+    set_tests_properties(python_leverfit PROPERTIES
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+      ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;LEVER_BINARY_DIR=${PROJECT_BINARY_DIR};MPLBACKEND=Agg")
+  endif()
+endif()
+# `cmake --install build [--prefix DIR]`: the command-line tools (and the module above).
+install(TARGETS lever-fit lever-sim RUNTIME DESTINATION bin)
 
 if(LEVER_FUZZ)
   set(LEVER_FUZZ_APP_TARGETS fuzz_manifest)

@@ -1,0 +1,446 @@
+// The `leverfit` Python module (issue 9 item 4): pybind11 bindings of the typed library API,
+// no logic of its own beyond turning Python arguments into the library's types and its
+// results into numpy arrays and dicts. Errors keep the CLI's one-line messages: InputError
+// (the CLI's exit 3), FitError (exit 4) and ModelError carry exactly the text `lever-fit`
+// prints after "lever-fit: ". Usage: docs/python.md.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "lever/app/cli_diagnose.hpp"
+#include "lever/errors.hpp"
+#include "lever/estimation/discrepancy.hpp"
+#include "lever/estimation/fit.hpp"
+#include "lever/estimation/graphical.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/model/two_body.hpp"
+#include "lever/report/report.hpp"
+#include "lever/sim/simulate.hpp"
+#include "record_from_arrays.hpp"
+
+namespace py = pybind11;
+
+namespace leverfit {
+namespace {
+
+using lever::FitError;
+using lever::InputError;
+using lever::ModelError;
+
+py::array_t<double> vector_array(const std::vector<double>& v) {
+  py::array_t<double> a(static_cast<py::ssize_t>(v.size()));
+  std::copy(v.begin(), v.end(), a.mutable_data());
+  return a;
+}
+
+py::array_t<double> params_array(const lever::Params& p) {
+  py::array_t<double> a(lever::kNumParams);
+  for (int j = 0; j < lever::kNumParams; ++j) a.mutable_data()[j] = p(j);
+  return a;
+}
+
+py::array_t<double> matrix_array(const Eigen::MatrixXd& m) {
+  py::array_t<double> a({m.rows(), m.cols()});
+  auto w = a.mutable_unchecked<2>();
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    for (Eigen::Index k = 0; k < m.cols(); ++k) w(i, k) = m(i, k);
+  }
+  return a;
+}
+
+/// A JSON value as Python objects, key order kept (dicts keep insertion order).
+py::object to_python(const nlohmann::ordered_json& j) {
+  switch (j.type()) {
+    case nlohmann::ordered_json::value_t::null: return py::none();
+    case nlohmann::ordered_json::value_t::boolean: return py::bool_(j.get<bool>());
+    case nlohmann::ordered_json::value_t::number_integer: return py::int_(j.get<std::int64_t>());
+    case nlohmann::ordered_json::value_t::number_unsigned: return py::int_(j.get<std::uint64_t>());
+    case nlohmann::ordered_json::value_t::number_float: return py::float_(j.get<double>());
+    case nlohmann::ordered_json::value_t::string: return py::str(j.get<std::string>());
+    case nlohmann::ordered_json::value_t::array: {
+      py::list l;
+      for (const auto& e : j) l.append(to_python(e));
+      return l;
+    }
+    case nlohmann::ordered_json::value_t::object: {
+      py::dict d;
+      for (const auto& [k, v] : j.items()) d[py::str(k)] = to_python(v);
+      return d;
+    }
+    default: return py::none();
+  }
+}
+
+/// The rocket argument: a Rocket, a preset name or TOML path (relative to `base_dir`), or
+/// none (the record's `# rocket:` line). `source` receives the name the report shows.
+lever::Rocket resolve(const py::object& rocket, const lever::LeverRecord& record, const std::filesystem::path& csv_path,
+                      std::string& source) {
+  if (py::isinstance<lever::Rocket>(rocket)) {
+    const lever::Rocket r = rocket.cast<lever::Rocket>();
+    source = r.name;
+    return r;
+  }
+  const std::string flag = rocket.is_none() ? std::string() : py::str(rocket).cast<std::string>();
+  return lever::rocket_for_record(flag, record.rocket_ref, csv_path, &source);
+}
+
+/// The data argument: a path (str or os.PathLike) to a lever-csv file, or a mapping of arrays
+/// (record_from_arrays.hpp). `path` receives the name used in messages and reports.
+lever::LeverRecord load(const py::object& data, bool drop_before_eog, std::string& path) {
+  if (py::isinstance<py::str>(data) || py::hasattr(data, "__fspath__")) {
+    path = py::str(py::module_::import("os").attr("fspath")(data)).cast<std::string>();
+    lever::ReadOptions o;
+    o.drop_before_eog = drop_before_eog;
+    return lever::read_lever_csv(path, o);
+  }
+  if (!py::isinstance<py::dict>(data) && !py::hasattr(data, "keys")) {
+    throw py::type_error("data must be a lever-csv path or a mapping of arrays (time_ms or time_s, pitch_mrad, yaw_mrad)");
+  }
+  path = kArraysSource;
+  ArrayColumns cols;
+  const py::dict d = py::dict(data);
+  for (const auto& [key, value] : d) {
+    const std::string k = py::str(key).cast<std::string>();
+    if (k == "t_eog_ms") {
+      cols.t_eog_ms = value.cast<double>();
+    } else if (k == "flight") {
+      cols.flight = py::str(value).cast<std::string>();
+    } else if (k == "rocket") {
+      cols.rocket_ref = py::str(value).cast<std::string>();
+    } else {
+      const auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(value);
+      if (!a || a.ndim() != 1) throw py::value_error(fmt::format("{}: column {} must be a 1-D array of numbers", kArraysSource, k));
+      cols.columns.emplace_back(k, std::vector<double>(a.data(), a.data() + a.size()));
+    }
+  }
+  return record_from_arrays(cols, drop_before_eog);
+}
+
+/// A fit as Python sees it; owns the model the report points to.
+struct Fit {
+  std::unique_ptr<lever::TwoBodyModel> model;
+  lever::Report report;
+  lever::Mallaunch mallaunch;
+  lever::Rocket rocket;
+};
+
+std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const std::string& method,
+                         const std::optional<std::map<std::string, double>>& fix, const std::optional<std::string>& loss,
+                         std::optional<double> t_max_ms, std::optional<double> pitch_noise_mrad,
+                         std::optional<double> yaw_noise_mrad, bool drop_before_eog) {
+  // The invocation (the CLI's usage errors: ValueError here).
+  lever::Method m;
+  if (method == "least-squares" || method == "lsq") {
+    m = lever::Method::kLeastSquares;
+  } else if (method == "graphical") {
+    m = lever::Method::kGraphical;
+  } else if (method == "both") {
+    m = lever::Method::kBoth;
+  } else {
+    throw py::value_error(fmt::format("method: unknown method '{}' (use least-squares, graphical or both)", method));
+  }
+  lever::FitOptions options;
+  if (fix) {
+    for (const auto& [name, value] : *fix) {
+      const int j = lever::param_index(name);
+      if (j < 0) throw py::value_error(fmt::format("fix: unknown parameter '{}'", name));
+      if (!std::isfinite(value)) throw py::value_error(fmt::format("fix: {} must be finite", name));
+      options.fixed[static_cast<std::size_t>(j)] = value;
+    }
+  }
+  if (loss) {
+    try {
+      options.loss = lever::parse_loss(*loss);
+    } catch (const std::invalid_argument& e) {
+      throw py::value_error(e.what());
+    }
+  }
+  for (const auto& [v, name] : {std::pair{t_max_ms, "t_max_ms"}, std::pair{pitch_noise_mrad, "pitch_noise_mrad"},
+                                std::pair{yaw_noise_mrad, "yaw_noise_mrad"}}) {
+    if (v && !(std::isfinite(*v) && *v > 0.0)) throw py::value_error(fmt::format("{} must be a positive number (got {})", name, *v));
+  }
+  options.pitch_noise_mrad = pitch_noise_mrad;
+  options.yaw_noise_mrad = yaw_noise_mrad;
+
+  // The input (InputError), then the fit (FitError), as lever-fit FILE does.
+  std::string path;
+  const lever::LeverRecord record = load(data, drop_before_eog, path);
+  auto out = std::make_shared<Fit>();
+  std::string rocket_source;
+  out->rocket = resolve(rocket, record, path, rocket_source);
+  try {
+    out->model = std::make_unique<lever::TwoBodyModel>(out->rocket);
+  } catch (const ModelError& e) {
+    throw InputError(rocket_source, 0, 0, e.what());
+  }
+  lever::FitSamples samples = lever::select_samples(record, t_max_ms);
+  int n_free = 0;
+  for (const auto& f : options.fixed) n_free += f ? 0 : 1;
+  std::optional<lever::FitResult> lsq;
+  std::optional<lever::GraphicalResult> gr;
+  try {
+    if (static_cast<int>(samples.size()) < n_free) (void)lever::fit(*out->model, samples, options);
+  } catch (const FitError& e) {
+    std::string detail = e.what();
+    if (t_max_ms) detail += fmt::format(" (samples within --t-max-ms {})", *t_max_ms);
+    throw InputError(path, 0, 0, detail);
+  }
+  try {
+    if (m != lever::Method::kGraphical) lsq = lever::fit(*out->model, samples, options);
+    if (m != lever::Method::kLeastSquares) {
+      lever::GraphicalOptions g;
+      g.fixed = options.fixed;
+      gr = lever::graphical(*out->model, samples, g);
+    }
+  } catch (const FitError& e) {
+    throw FitError(fmt::format("{}: fit failed: {}", path, e.what()));
+  }
+  lever::ReportContext ctx;
+  ctx.input_path = path;
+  ctx.flight = record.flight;
+  ctx.rocket_source = rocket_source;
+  ctx.t_eog_ms = record.t_eog_ms;
+  ctx.t_max_ms = t_max_ms;
+  ctx.dropped_before_eog = record.dropped_before_eog;
+  ctx.unknown_metadata = record.unknown_keys;
+  ctx.method = m;
+  ctx.loss = options.loss;
+  ctx.fixed = options.fixed;
+  ctx.pitch_noise_mrad = pitch_noise_mrad;
+  ctx.yaw_noise_mrad = yaw_noise_mrad;
+  out->report = lever::make_report(ctx, *out->model, std::move(samples), std::move(lsq), std::move(gr));
+  out->mallaunch = lever::mallaunch(*out->model, out->report.value(), out->report.covariance());
+  return out;
+}
+
+py::dict mallaunch_dict(const lever::Mallaunch& m) {
+  py::dict d;
+  d["c_factor"] = m.c_factor;
+  d["c_factor_paper"] = m.c_factor_paper;
+  d["rate_pitch_mrad_s"] = m.rate_pitch_mrad_s;
+  d["rate_yaw_mrad_s"] = m.rate_yaw_mrad_s;
+  d["sigma_pitch_mrad_s"] = m.sigma_pitch_mrad_s;
+  d["sigma_yaw_mrad_s"] = m.sigma_yaw_mrad_s;
+  d["magnitude_mrad_s"] = m.magnitude_mrad_s;
+  d["sigma_mrad_s"] = m.sigma_mrad_s;
+  d["goal_mrad_s"] = m.goal_mrad_s;
+  d["misalignment_pitch_mrad_s"] = m.misalignment_pitch_mrad_s;
+  d["misalignment_yaw_mrad_s"] = m.misalignment_yaw_mrad_s;
+  d["misalignment_mrad_s"] = m.misalignment_mrad_s;
+  d["misalignment_sigma_mrad_s"] = m.misalignment_sigma_mrad_s;
+  return d;
+}
+
+/// One channel's samples and (least squares) residuals, as arrays.
+py::dict channel_dict(const lever::ChannelSamples& s, const lever::ChannelFit* f) {
+  py::dict d;
+  d["time_ms"] = vector_array(s.time_ms);
+  d["t_s"] = vector_array(s.t_s);
+  d["value_mrad"] = vector_array(s.value_mrad);
+  if (f != nullptr) {
+    d["model_mrad"] = vector_array(f->model_mrad);
+    d["residual_mrad"] = vector_array(f->residual_mrad);
+    d["noise_mrad"] = f->noise_mrad;
+    d["rms_mrad"] = f->rms_mrad;
+  }
+  return d;
+}
+
+std::shared_ptr<lever::Rocket> rocket_preset(const std::string& name) { return std::make_shared<lever::Rocket>(lever::rocket_preset(name)); }
+std::shared_ptr<lever::Rocket> rocket_from_toml(const std::filesystem::path& path) {
+  return std::make_shared<lever::Rocket>(lever::load_rocket_file(path));
+}
+
+/// A simulated flight as the mapping of arrays fit() takes (NaN = no sample).
+py::dict simulate(const py::object& rocket, double pitch0_mrad, double yaw0_mrad, double pitch_rate0_mrad_s,
+                  double yaw_rate0_mrad_s, double alpha_y_mrad, double alpha_z_mrad, double t_end_ms, double dt_ms,
+                  const std::string& model, double noise_mrad, std::uint64_t seed, const std::string& flight) {
+  lever::SimRequest req;
+  if (py::isinstance<lever::Rocket>(rocket)) {
+    req.rocket = rocket.cast<lever::Rocket>();
+    req.rocket_ref = req.rocket.name;
+  } else {
+    req.rocket_ref = py::str(rocket).cast<std::string>();
+    req.rocket = lever::resolve_rocket(req.rocket_ref);
+  }
+  req.flight = flight;
+  lever::Params display;
+  display << pitch0_mrad, yaw0_mrad, pitch_rate0_mrad_s, yaw_rate0_mrad_s, alpha_y_mrad, alpha_z_mrad;
+  req.truth = lever::to_si(display);
+  req.t_end_ms = t_end_ms;
+  req.dt_ms = dt_ms;
+  if (model == "closed-form") {
+    req.model = lever::SimModel::kClosedForm;
+  } else if (model == "nonlinear") {
+    req.model = lever::SimModel::kNonlinear;
+  } else {
+    throw py::value_error(fmt::format("model: unknown model '{}' (use closed-form or nonlinear)", model));
+  }
+  req.noise_mrad = noise_mrad;
+  req.seed = seed;
+  const lever::LeverRecord r = lever::simulate_flight(req);
+  const ArrayColumns cols = arrays_from_record(r);
+  py::dict d;
+  for (const auto& [name, values] : cols.columns) d[py::str(name)] = vector_array(values);
+  d["t_eog_ms"] = r.t_eog_ms;
+  d["flight"] = r.flight;
+  d["rocket"] = r.rocket_ref;
+  return d;
+}
+
+/// The discrepancy workflow on a record (lever-fit diagnose FILE).
+struct Diagnosis {
+  lever::DiagnoseResult result;
+  std::string path;
+  std::string rocket_name;
+  double significance = 0.01;
+};
+
+std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& rocket,
+                                    const std::optional<std::vector<std::string>>& effects, double significance,
+                                    int max_effects, bool drop_before_eog) {
+  if (!(significance > 0.0 && significance < 1.0)) {
+    throw py::value_error(fmt::format("significance must be between 0 and 1 (got {})", significance));
+  }
+  if (max_effects < 0 || max_effects > lever::kNumEffects) {
+    throw py::value_error(fmt::format("max_effects must be 0..{} (got {})", lever::kNumEffects, max_effects));
+  }
+  lever::DiagnoseOptions options;
+  options.significance = significance;
+  options.max_effects = max_effects;
+  if (effects) {
+    for (const std::string& name : *effects) {
+      const auto e = lever::effect_from_name(name);
+      if (!e) throw py::value_error(fmt::format("effects: unknown effect '{}'", name));
+      options.candidates.push_back(*e);
+    }
+  }
+  auto out = std::make_shared<Diagnosis>();
+  const lever::LeverRecord record = load(data, drop_before_eog, out->path);
+  std::string source;
+  const lever::Rocket r = resolve(rocket, record, out->path, source);
+  try {
+    lever::TwoBodyModel check(r);
+  } catch (const ModelError& e) {
+    throw InputError(out->path, 0, 0, e.what());
+  }
+  const lever::FitSamples samples = lever::select_samples(record);
+  if (static_cast<int>(samples.size()) <= lever::kNumParams) {
+    throw InputError(out->path, 0, 0,
+                     fmt::format("{} samples cannot determine the {} parameters of the base model", samples.size(),
+                                 lever::kNumParams));
+  }
+  try {
+    out->result = lever::diagnose(r, samples, options);
+  } catch (const FitError& e) {
+    throw FitError(fmt::format("{}: fit failed: {}", out->path, e.what()));
+  }
+  out->rocket_name = r.name;
+  out->significance = significance;
+  return out;
+}
+
+}  // namespace
+}  // namespace leverfit
+
+PYBIND11_MODULE(leverfit, m) {
+  using namespace leverfit;
+  m.doc() = "lever-fit: two-body reduction of optical-lever data of spinning free-flight rockets (docs/python.md)";
+
+  // The library's errors with the CLI's messages; InputError is also a ValueError.
+  static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
+  static py::exception<FitError> fit_error(m, "FitError", PyExc_RuntimeError);
+  static py::exception<ModelError> model_error(m, "ModelError", PyExc_ValueError);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const InputError& e) {
+      input_error(e.what());
+    } catch (const FitError& e) {
+      fit_error(e.what());
+    } catch (const ModelError& e) {
+      model_error(e.what());
+    }
+  });
+
+  py::class_<lever::Rocket, std::shared_ptr<lever::Rocket>>(m, "Rocket", "Rocket v1 parameters (formats.md section 2)")
+      .def_static("preset", &rocket_preset, py::arg("name"), "a built-in preset: 'gem7' or 'gem8'")
+      .def_static("from_toml", &rocket_from_toml, py::arg("path"), "load and validate a rocket v1 TOML file")
+      .def_static("presets", &lever::preset_names)
+      .def_readonly("name", &lever::Rocket::name)
+      .def_readonly("stiffness_N_m_per_rad", &lever::Rocket::stiffness_N_m_per_rad)
+      .def_readonly("damping_N_m_s_per_rad", &lever::Rocket::damping_N_m_s_per_rad)
+      .def_readonly("thrust_N", &lever::Rocket::thrust_N)
+      .def_readonly("spin_rate_rad_s", &lever::Rocket::spin_rate_rad_s)
+      .def_property_readonly("c_factor", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); })
+      .def("describe", &lever::describe)
+      .def("__repr__", [](const lever::Rocket& r) { return fmt::format("<leverfit.Rocket '{}'>", r.name); });
+
+  py::class_<Fit, std::shared_ptr<Fit>>(m, "Fit", "the result of leverfit.fit(): one report, several views")
+      .def_property_readonly_static("names", [](py::object) { return lever::param_names(); })
+      .def_property_readonly_static("units", [](py::object) { return lever::param_units(); })
+      .def_property_readonly("estimates", [](const Fit& f) { return params_array(f.report.value()); })
+      .def_property_readonly("sigmas", [](const Fit& f) { return params_array(f.report.sigma()); })
+      .def_property_readonly("covariance", [](const Fit& f) { return matrix_array(f.report.covariance()); })
+      .def_property_readonly("fixed", [](const Fit& f) {
+        std::vector<bool> v;
+        for (const auto& x : f.report.context.fixed) v.push_back(x.has_value());
+        return v;
+      })
+      .def_property_readonly("pitch", [](const Fit& f) {
+        return channel_dict(f.report.samples.pitch, f.report.least_squares ? &f.report.least_squares->pitch : nullptr);
+      })
+      .def_property_readonly("yaw", [](const Fit& f) {
+        return channel_dict(f.report.samples.yaw, f.report.least_squares ? &f.report.least_squares->yaw : nullptr);
+      })
+      .def_property_readonly("mallaunch", [](const Fit& f) { return mallaunch_dict(f.mallaunch); })
+      .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; })
+      .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
+      .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
+           "the report as `lever-fit FILE --json` writes it (schema lever-fit/1), as Python objects")
+      .def("to_json", [](const Fit& f) { return lever::to_json(f.report).dump(2) + "\n"; },
+           "the text `lever-fit FILE --json` prints")
+      .def("table", [](const Fit& f) { return lever::format_table(f.report); }, "the text `lever-fit FILE` prints")
+      .def("residuals_csv", [](const Fit& f) { return lever::residuals_csv(f.report); })
+      .def("model_curves",
+           [](const Fit& f, const std::vector<double>& t_s) {
+             std::vector<double> p, y;
+             lever::model_curves(*f.model, f.report.value(), t_s, p, y);
+             return py::make_tuple(vector_array(p), vector_array(y));
+           },
+           py::arg("t_s"), "model pitch and yaw (mrad) of the estimate at times t_s after EOG");
+
+  py::class_<Diagnosis, std::shared_ptr<Diagnosis>>(m, "Diagnosis", "the result of leverfit.diagnose()")
+      .def_property_readonly("effects_found", [](const Diagnosis& d) { return d.result.effects_found; })
+      .def_property_readonly("c_factor", [](const Diagnosis& d) { return d.result.c_factor; })
+      .def_property_readonly("steps", [](const Diagnosis& d) { return d.result.steps.size(); })
+      .def("as_dict",
+           [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket_name, d.significance)); },
+           "the report as `lever-fit diagnose FILE --json` writes it")
+      .def("table", [](const Diagnosis& d) { return lever::format_diagnosis(d.result, d.path, d.rocket_name, d.significance); });
+
+  m.def("fit", &fit, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(), py::arg("method") = "least-squares",
+        py::arg("fix") = py::none(), py::arg("loss") = py::none(), py::arg("t_max_ms") = py::none(),
+        py::arg("pitch_noise_mrad") = py::none(), py::arg("yaw_noise_mrad") = py::none(),
+        py::arg("drop_before_eog") = false,
+        "Fit the two-body model to a lever-csv file or a mapping of arrays, as `lever-fit FILE` does.");
+  m.def("diagnose", &diagnose, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(),
+        py::arg("effects") = py::none(), py::arg("significance") = 0.01, py::arg("max_effects") = 3,
+        py::arg("drop_before_eog") = false, "The discrepancy workflow, as `lever-fit diagnose FILE` runs it.");
+  m.def("simulate", &simulate, py::arg("rocket"), py::kw_only(), py::arg("pitch0_mrad") = 0.0, py::arg("yaw0_mrad") = 0.0,
+        py::arg("pitch_rate0_mrad_s") = 0.0, py::arg("yaw_rate0_mrad_s") = 0.0, py::arg("alpha_y_mrad") = 0.0,
+        py::arg("alpha_z_mrad") = 0.0, py::arg("t_end_ms") = 250.0, py::arg("dt_ms") = 1.0,
+        py::arg("model") = "closed-form", py::arg("noise_mrad") = 0.0, py::arg("seed") = 1,
+        py::arg("flight") = "simulated", "A synthetic flight as lever-sim makes it, as arrays fit() takes.");
+}
