@@ -14,8 +14,7 @@ option(LEVER_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitize
 option(LEVER_BUILD_TESTS "Build the test suite" ON)
 option(LEVER_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(LEVER_FUZZ "Build libFuzzer targets (needs clang)" OFF)
-# OFF until the module has been built and tested against the current main in CI (h/python).
-option(LEVER_BUILD_PYTHON "Build the leverfit Python module (pybind11) into build/python" OFF)
+option(LEVER_BUILD_PYTHON "Build the leverfit Python module (pybind11) into build/python" ON)
 
 # Every dependency comes from a Debian package (tools/setup-deps.sh installs them).
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
