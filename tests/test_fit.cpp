@@ -310,10 +310,13 @@ TEST_CASE("an ill-conditioned record is flagged", "[fit][identifiability]") {
   for (double ti : t) vy.push_back(gem8().nose_angles(to_si(truth), ti / 1000.0).yaw_rad * 1000.0);
   FitOptions o;
   o.yaw_noise_mrad = 0.1;
+  // The sampling rule would refuse this record outright (one channel over 2.2 ms); switched
+  // off here so that the conditioning check itself is seen.
+  o.limits.require_bending_period = false;
   const FitResult f = fit(gem8(), make_samples({}, {}, t, vy), o);
   INFO("condition number " << f.condition_number);
   CHECK(f.condition_number > 1e8);
-  CHECK(f.condition_number < 1e14);
+  CHECK(f.condition_number < 1e12);
   bool warned = false;
   for (const auto& w : f.warnings) warned = warned || w.find("ill-conditioned") != std::string::npos;
   CHECK(warned);
@@ -322,6 +325,132 @@ TEST_CASE("an ill-conditioned record is flagged", "[fit][identifiability]") {
   for (int i = 0; i < 6; ++i) t2.push_back(0.01 * i);
   for (double ti : t2) v2.push_back(gem8().nose_angles(to_si(truth), ti / 1000.0).yaw_rad * 1000.0);
   CHECK_THROWS_AS(fit(gem8(), make_samples({}, {}, t2, v2), o), FitError);
+}
+
+TEST_CASE("a record shorter than one bending period is refused with a one-line reason", "[fit][identifiability]") {
+  // Issue 14's record: one channel, 7 samples over 6 ms. GEM 8's slowest bending whirl is
+  // 92.6 Hz seen from the ground (docs/fitting.md §5), a period of 10.8 ms.
+  std::vector<double> t, v;
+  for (int i = 0; i < 7; ++i) {
+    t.push_back(i);
+    v.push_back(i + 1.0);
+  }
+  const FitSamples s = make_samples(t, v, {}, {});
+  for (int run = 0; run < 3; ++run) {  // the same answer every time
+    try {
+      (void)fit(gem8(), s);
+      FAIL("no FitError");
+    } catch (const FitError& e) {
+      CHECK(std::string(e.what()) ==
+            "7 pitch samples over 6 ms cannot determine 6 parameters: the record is shorter than one bending "
+            "period (10.8 ms)");
+    }
+  }
+  // The same record with the noise given, or with both channels, is refused for the same reason.
+  FitOptions o;
+  o.pitch_noise_mrad = 0.1;
+  o.yaw_noise_mrad = 0.1;
+  CHECK_THROWS_WITH(fit(gem8(), s, o), Catch::Contains("shorter than one bending period"));
+  CHECK_THROWS_WITH(fit(gem8(), make_samples(t, v, t, v)),
+                    Catch::Contains("7 pitch and 7 yaw samples over 6 ms cannot determine 6 parameters"));
+}
+
+TEST_CASE("a single channel shorter than one spin period is refused", "[fit][identifiability]") {
+  // 21 yaw samples over 20 ms: two bending periods, but less than the 33.3 ms of one turn of
+  // the 30 Hz spin (GEM 8: 188.5 rad/s), which is what carries pitch information into yaw.
+  std::vector<double> t, v;
+  const Params truth = truth_lsq();
+  for (int i = 0; i <= 20; ++i) {
+    t.push_back(i);
+    v.push_back(gem8().nose_angles(to_si(truth), i / 1000.0).yaw_rad * 1000.0);
+  }
+  FitOptions o;
+  o.pitch_noise_mrad = 0.1;
+  o.yaw_noise_mrad = 0.1;
+  CHECK_THROWS_WITH(fit(gem8(), make_samples({}, {}, t, v), o),
+                    Catch::Contains("21 yaw samples over 20 ms cannot determine 6 parameters") &&
+                        Catch::Contains("spin period (33.3 ms)"));
+  // Both channels over the same 20 ms pass the sampling rule.
+  CHECK_NOTHROW(check_sampling(gem8(), make_samples(t, v, t, v), o));
+}
+
+TEST_CASE("a noise estimate needs at least three residual degrees of freedom", "[fit][identifiability]") {
+  const Synth synth;
+  std::mt19937 rng(11);
+  const FitSamples full = synth.make(truth_lsq(), rng, 0.1);
+  // 8 samples (4 pitch, 4 yaw spread over the record): 2 residual degrees of freedom.
+  FitSamples few;
+  for (int i = 0; i < 4; ++i) {
+    for (auto [from, to] : {std::pair{&full.pitch, &few.pitch}, std::pair{&full.yaw, &few.yaw}}) {
+      const auto k = static_cast<std::size_t>(i * 6);
+      to->t_s.push_back(from->t_s[k]);
+      to->time_ms.push_back(from->time_ms[k]);
+      to->value_mrad.push_back(from->value_mrad[k]);
+      to->line.push_back(0);
+    }
+  }
+  CHECK_THROWS_WITH(fit(gem8(), few), Catch::Contains("leave 2 residual degrees of freedom"));
+  FitOptions given;  // with both noises given nothing is estimated: the record is usable
+  given.pitch_noise_mrad = 0.1;
+  given.yaw_noise_mrad = 0.1;
+  CHECK_NOTHROW(fit(gem8(), few, given));
+}
+
+TEST_CASE("a pitch-only record with few residuals estimates its noise from its own residuals", "[fit][identifiability]") {
+  // Regression of issue 14: a channel too short for its own estimate took the other channel's
+  // noise, which was never given (an uninitialised read). 10 pitch samples over 200 ms leave
+  // 4 degrees of freedom in all but fewer than 4 for the channel's leverage-corrected share
+  // would pool; here the only channel's estimate must be sqrt(sum e^2 / (N - 6)).
+  const Synth synth;
+  std::mt19937 rng(5);
+  const FitSamples full = synth.make(truth_lsq(), rng, 0.1);
+  FitSamples s;
+  for (std::size_t k = 0; k < full.pitch.size(); k += 2) {
+    s.pitch.t_s.push_back(full.pitch.t_s[k]);
+    s.pitch.time_ms.push_back(full.pitch.time_ms[k]);
+    s.pitch.value_mrad.push_back(full.pitch.value_mrad[k]);
+    s.pitch.line.push_back(0);
+  }
+  REQUIRE(s.pitch.size() >= 9);
+  FitOptions o;
+  o.min_channel_dof = 1e9;  // force the pooled branch
+  const FitResult a = fit(gem8(), s, o);
+  const FitResult b = fit(gem8(), s, o);
+  double ss = 0.0;
+  // The first pass is unweighted; its residuals give the estimate. The refit with weight
+  // 1/sigma on one channel has the same minimiser, hence the same residuals.
+  for (double e : a.pitch.residual_mrad) ss += e * e;
+  const double expected = std::sqrt(ss / static_cast<double>(a.n_samples - 6));
+  CHECK(a.pitch.noise_source == NoiseSource::kPooled);
+  CHECK(a.pitch.noise_mrad == Approx(expected).epsilon(1e-9));
+  CHECK(a.pitch.noise_mrad == b.pitch.noise_mrad);
+  for (int j = 0; j < kNumParams; ++j) CHECK(a.value(j) == b.value(j));
+}
+
+TEST_CASE("a parameter whose 1-sigma exceeds any physical value is named", "[fit][identifiability]") {
+  // A rocket with a millionth of GEM 8's thrust: the misalignment still has a column, well
+  // conditioned after scaling, but its 1-sigma is ~1e6 times the 0.6 mrad of GEM 8.
+  Rocket r = rocket_preset("gem8");
+  r.thrust_N *= 1e-6;
+  const TwoBodyModel model(r);
+  const Synth synth;
+  std::mt19937 rng(3);
+  try {
+    (void)fit(model, synth.make(truth_lsq(), rng, 0.1));
+    FAIL("no FitError");
+  } catch (const FitError& e) {
+    const std::string msg = e.what();
+    INFO(msg);
+    CHECK(msg.find("do not determine alpha_y") != std::string::npos);
+    CHECK(msg.find("alpha_z") != std::string::npos);
+    CHECK(msg.find("1-sigma") != std::string::npos);
+    CHECK(msg.find("--fix") != std::string::npos);
+    CHECK(msg.find("theta_n0") == std::string::npos);
+  }
+  FitOptions o;
+  o.fixed[kAlphaY] = 0.0;
+  o.fixed[kAlphaZ] = 0.0;
+  CHECK_NOTHROW(fit(model, synth.make(truth_lsq(), rng, 0.1), o));
 }
 
 TEST_CASE("times are taken relative to t_eog and the window applies after EOG", "[fit]") {

@@ -58,6 +58,10 @@ int main(int argc, char** argv) {
       "yaw noise 1-sigma [mrad] for the weights; default: estimated from the residuals of a first fit");
   app.add_flag("--drop-before-eog", cmd.drop_before_eog,
                "drop samples before t_eog (not free flight) instead of rejecting the file");
+  app.add_option("--max-samples", cmd.max_samples,
+                 "refuse records with more samples per channel than N (default 200000), and files larger than "
+                 "160 bytes per such sample, before spending memory on them")
+      ->check(CLI::PositiveNumber);
   app.add_flag("--json", cmd.json, "print the report as JSON, schema lever-fit/1 (docs/json-schema.md)");
   app.add_option("--residuals", cmd.residuals_path,
                  "write residuals (data minus model) to FILE.csv: time_ms,pitch_residual_mrad,yaw_residual_mrad");

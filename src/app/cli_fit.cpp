@@ -152,6 +152,7 @@ int run(const FitCommand& cmd, std::ostream& out) {
   // 2. The input files (status 3).
   ReadOptions ropt;
   ropt.drop_before_eog = cmd.drop_before_eog;
+  ropt.max_samples_per_channel = cmd.max_samples;
   const LeverRecord record = read_lever_csv(cmd.data_path, ropt);
   std::string rocket_source;
   const Rocket rocket = rocket_for_record(cmd.rocket, record.rocket_ref, cmd.data_path, &rocket_source);

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <numbers>
 #include <numeric>
 #include <stdexcept>
 
@@ -27,9 +28,6 @@ namespace lever {
 namespace {
 constexpr double kMilli = 1000.0;  // rad -> mrad, rad/s -> mrad/s (same factor for all six)
 constexpr double kNormal95 = 1.959963984540054;
-// Singular values of the whitened, column-scaled Jacobian below this fraction of the largest
-// count as zero: condition number of J'J above 1e14, where double precision has ~2 digits left.
-constexpr double kRankTolerance = 1e-7;
 }  // namespace
 
 const std::array<std::string, kNumParams>& param_units() {
@@ -212,6 +210,66 @@ double t95(int dof) {
 }  // namespace stats
 
 namespace {
+/// "7 pitch samples", "22 pitch and 25 yaw samples".
+std::string describe_samples(const FitSamples& s) {
+  if (s.yaw.size() == 0) return fmt::format("{} pitch samples", s.pitch.size());
+  if (s.pitch.size() == 0) return fmt::format("{} yaw samples", s.yaw.size());
+  return fmt::format("{} pitch and {} yaw samples", s.pitch.size(), s.yaw.size());
+}
+
+/// Time from the first to the last sample of either channel, ms.
+double record_span_ms(const FitSamples& s) {
+  double first = std::numeric_limits<double>::infinity(), last = -first;
+  for (const ChannelSamples* c : {&s.pitch, &s.yaw}) {
+    if (c->size() == 0) continue;
+    first = std::min(first, c->time_ms.front());
+    last = std::max(last, c->time_ms.back());
+  }
+  return last > first ? last - first : 0.0;
+}
+
+/// Longest period of the bending modes seen from the ground, ms (0 when there is none).
+double bending_period_ms(const TwoBodyModel& model) {
+  double period_ms = 0.0;
+  for (const Mode& m : model.modes()) {
+    if (m.kind == "bending" && m.inertial_frequency_hz > 0.0) period_ms = std::max(period_ms, 1000.0 / m.inertial_frequency_hz);
+  }
+  return period_ms;
+}
+}  // namespace
+
+void check_sampling(const TwoBodyModel& model, const FitSamples& samples, const FitOptions& options) {
+  const int N = static_cast<int>(samples.size());
+  int nf = 0;
+  for (const auto& f : options.fixed) nf += f ? 0 : 1;
+  if (N == 0) throw FitError("not identifiable: there are no samples in the fit window");
+  if (N < nf) throw FitError(fmt::format("not identifiable: {} samples for {} free parameters", N, nf));
+  const IdentifiabilityLimits& lim = options.limits;
+  const double span_ms = record_span_ms(samples);
+  const std::string what = fmt::format("{} over {:.3g} ms cannot determine {} parameters", describe_samples(samples),
+                                       span_ms, nf);
+  if (lim.require_bending_period && nf == kNumParams) {
+    const double bending_ms = bending_period_ms(model);
+    if (span_ms < bending_ms) {
+      throw FitError(fmt::format("{}: the record is shorter than one bending period ({:.3g} ms)", what, bending_ms));
+    }
+    const double spin_ms = 2000.0 * std::numbers::pi / std::abs(model.rocket().spin_rate_rad_s);
+    if ((samples.pitch.size() == 0 || samples.yaw.size() == 0) && span_ms < spin_ms) {
+      throw FitError(fmt::format("{}: a single channel must span one spin period ({:.3g} ms) to separate the modes "
+                                 "(the spin turns the bending plane through the missing channel)",
+                                 what, spin_ms));
+    }
+  }
+  const bool estimated = (samples.pitch.size() > 0 && !options.pitch_noise_mrad) ||
+                         (samples.yaw.size() > 0 && !options.yaw_noise_mrad);
+  if (estimated && N - nf < lim.min_residual_dof) {
+    throw FitError(fmt::format("{} samples for {} free parameters leave {} residual degrees of freedom, fewer than "
+                               "the {} a noise estimate needs (give --pitch-noise-mrad and --yaw-noise-mrad)",
+                               N, nf, N - nf, lim.min_residual_dof));
+  }
+}
+
+namespace {
 
 /// One sample: r = (h . x - y) / sigma, dr/dx = h / sigma (h already divided by sigma).
 class SampleCost final : public ceres::SizedCostFunction<1, kNumParams> {
@@ -368,7 +426,10 @@ Eigen::MatrixXd free_jacobian(const Stacked& st, const Eigen::VectorXd& w, const
 
 /// Identifiability of the free parameters: condition number of J'J after column scaling;
 /// throws FitError naming the null-space parameters when rank-deficient.
-double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free, int N) {
+/// Singular values of the whitened, column-scaled Jacobian below 1/sqrt(max_condition) of the
+/// largest count as zero (the condition number of J'J is their squared ratio).
+double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free, int N, double max_condition) {
+  const double rank_tolerance = 1.0 / std::sqrt(max_condition);
   const auto nf = static_cast<int>(free.size());
   if (nf == 0) return 1.0;
   const auto& names = param_names();
@@ -388,7 +449,7 @@ double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free
   const double smax = sv(0);
   int rank = 0;
   for (Eigen::Index k = 0; k < sv.size(); ++k) {
-    if (sv(k) > kRankTolerance * smax) ++rank;
+    if (sv(k) > rank_tolerance * smax) ++rank;
   }
   if (rank < nf) {
     // Parameters with a sizeable share of the null space (V columns rank..nf-1).
@@ -398,7 +459,7 @@ double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free
       if (null.row(k).norm() > 0.1) involved.push_back(names[static_cast<std::size_t>(free[static_cast<std::size_t>(k)])]);
     }
     const std::string why = N < nf ? fmt::format("{} samples for {} free parameters", N, nf)
-                                   : fmt::format("rank {} of {}", rank, nf);
+                                   : fmt::format("condition number of the scaled J'J above {:.0e}", max_condition);
     throw FitError(fmt::format("not identifiable ({}): the data cannot separate {} (fix some with --fix NAME=VALUE "
                                "or add samples)",
                                why, fmt::join(involved, ", ")));
@@ -464,6 +525,23 @@ std::vector<double> autocorrelation(const std::vector<double>& u, int kmax, doub
   return r;
 }
 
+/// The last part of the identifiability rule: a headline 1-sigma beyond any physical value
+/// of its parameter means the record does not determine it; name each such parameter.
+void check_sigma_limits(const FitResult& res, const std::vector<int>& free, const IdentifiabilityLimits& lim) {
+  std::vector<std::string> undetermined;
+  for (int j : free) {
+    const bool rate = j == kThetaRateN0 || j == kPsiRateN0;
+    const double limit = rate ? lim.max_rate_sigma_mrad_s : lim.max_angle_sigma_mrad;
+    if (!(res.sigma(j) <= limit)) {
+      undetermined.push_back(fmt::format("{} (1-sigma {:.3g} {} > {:.3g})", param_names()[static_cast<std::size_t>(j)],
+                                         res.sigma(j), param_units()[static_cast<std::size_t>(j)], limit));
+    }
+  }
+  if (undetermined.empty()) return;
+  throw FitError(fmt::format("not identifiable: {} samples do not determine {} (fix with --fix NAME=VALUE)",
+                             res.n_samples, fmt::join(undetermined, ", ")));
+}
+
 }  // namespace
 
 FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOptions& options) {
@@ -504,23 +582,19 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
   if (N == 0) throw FitError("not identifiable: there are no samples in the fit window");
   if (N < nf) {
     // Rank can be at most N: name the null space from the (unweighted) Jacobian.
-    check_identifiable(free_jacobian(st, Eigen::VectorXd::Ones(N), free), free, N);
+    check_identifiable(free_jacobian(st, Eigen::VectorXd::Ones(N), free), free, N, options.limits.max_condition_number);
     throw FitError(fmt::format("not identifiable: {} samples for {} free parameters", N, nf));
   }
   const bool estimate_pitch = st.np > 0 && !options.pitch_noise_mrad;
   const bool estimate_yaw = st.ny > 0 && !options.yaw_noise_mrad;
   const bool any_estimated = estimate_pitch || estimate_yaw;
-  if (any_estimated && res.dof <= 0) {
-    throw FitError(fmt::format("{} samples for {} free parameters leave no residual to estimate the noise "
-                               "(give --pitch-noise-mrad and --yaw-noise-mrad)",
-                               N, nf));
-  }
+  check_sampling(model, samples, options);
   const bool robust = options.loss.kind != LossKind::kSquared;
 
   // Pass 1: given sigmas where given, unit weights elsewhere.
   double sp = options.pitch_noise_mrad.value_or(1.0);
   double sy = options.yaw_noise_mrad.value_or(1.0);
-  check_identifiable(free_jacobian(st, row_weights(st, sp, sy), free), free, N);
+  check_identifiable(free_jacobian(st, row_weights(st, sp, sy), free), free, N, options.limits.max_condition_number);
   // For the squared loss the first fit is the linear solution itself (no Ceres needed when the
   // noise is to be estimated: it only provides residuals); robust losses need the solver.
   PassResult pass;
@@ -568,8 +642,12 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
         } else {
           pooled = std::sqrt(e.squaredNorm() / res.dof);
         }
-      } else {
+      } else if (estimate_pitch ? options.yaw_noise_mrad.has_value() : options.pitch_noise_mrad.has_value()) {
         pooled = estimate_pitch ? *options.yaw_noise_mrad : *options.pitch_noise_mrad;
+      } else {
+        // The only channel with samples: its own estimate over all the degrees of freedom.
+        // (Reading the other channel's absent noise here was the uninitialised read of issue 14.)
+        pooled = estimate_pitch ? scale(0, st.np, res.dof) : scale(st.np, st.ny, res.dof);
       }
       if (estimate_pitch) {
         sp = pooled;
@@ -699,6 +777,7 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
     res.sigma_coloured(j) = std::sqrt(std::max(0.0, res.cov_coloured(j, j)));
     res.sigma(j) = std::sqrt(std::max(0.0, res.covariance(j, j)));
   }
+  check_sigma_limits(res, free, options.limits);
   res.correlation = Matrix6::Identity();
   for (int a = 0; a < kNumParams; ++a) {
     for (int b = 0; b < kNumParams; ++b) {

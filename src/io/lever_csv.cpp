@@ -9,6 +9,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <cstdint>
 #include <fstream>
 #include <map>
 #include <numbers>
@@ -280,11 +281,15 @@ class Parser {
                        "--drop-before-eog)",
                        exact(*time_ms), exact(record_.t_eog_ms)));
     }
-    if (pitch_mrad) add(record_.pitch, *time_ms, *pitch_mrad, line);
-    if (yaw_mrad) add(record_.yaw, *time_ms, *yaw_mrad, line);
+    if (pitch_mrad) add(record_.pitch, *time_ms, *pitch_mrad, line, "pitch");
+    if (yaw_mrad) add(record_.yaw, *time_ms, *yaw_mrad, line, "yaw");
   }
 
-  static void add(Channel& channel, double time_ms, double value_mrad, int line) {
+  void add(Channel& channel, double time_ms, double value_mrad, int line, const char* name) const {
+    if (channel.time_ms.size() >= options_.max_samples_per_channel) {
+      fail(line, 1, fmt::format("more than {} {} samples (the limit per channel; raise it with --max-samples N)",
+                                options_.max_samples_per_channel, name));
+    }
     channel.time_ms.push_back(time_ms);
     channel.value_mrad.push_back(value_mrad);
     channel.line.push_back(line);
@@ -372,7 +377,18 @@ bool six_decimals_keep_order(const std::map<double, Row>& rows, double t_eog_ms)
 
 }  // namespace
 
+namespace {
+[[noreturn]] void too_large(const std::string& name, std::uintmax_t bytes, const ReadOptions& options) {
+  throw InputError(name, 0, 0,
+                   fmt::format("file of {} bytes exceeds the limit of {} bytes ({} bytes per sample for at most {} "
+                               "samples per channel; raise it with --max-samples N)",
+                               bytes, options.max_file_bytes(), kMaxFileBytesPerSample,
+                               options.max_samples_per_channel));
+}
+}  // namespace
+
 LeverRecord parse_lever_csv(std::string_view text, const std::string& source, const ReadOptions& options) {
+  if (text.size() > options.max_file_bytes()) too_large(source, text.size(), options);
   return Parser(text, source, options).run();
 }
 
@@ -380,12 +396,23 @@ LeverRecord read_lever_csv(const std::filesystem::path& path, const ReadOptions&
   const std::string name = path.string();
   std::error_code ec;
   if (std::filesystem::is_directory(path, ec)) throw InputError(name, 0, 0, "cannot read file: is a directory");
+  // The size before the contents: a huge file is refused before memory is spent on it.
+  const std::uintmax_t bytes = std::filesystem::file_size(path, ec);
+  if (!ec && bytes > options.max_file_bytes()) too_large(name, bytes, options);
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(name, 0, 0, fmt::format("cannot read file: {}", std::strerror(errno)));
-  std::ostringstream text;
-  text << in.rdbuf();
+  std::string text;
+  if (!ec) {
+    text.resize(static_cast<std::size_t>(bytes));
+    in.read(text.data(), static_cast<std::streamsize>(text.size()));
+    text.resize(static_cast<std::size_t>(in.gcount()));
+  } else {  // not a regular file (a pipe): read what comes, within the limit
+    std::ostringstream all;
+    all << in.rdbuf();
+    text = all.str();
+  }
   if (in.bad()) throw InputError(name, 0, 0, "cannot read file: read error");
-  return parse_lever_csv(text.str(), name, options);
+  return parse_lever_csv(text, name, options);
 }
 
 void write_lever_csv(std::ostream& out, const LeverRecord& record) {

@@ -8,6 +8,7 @@
 // line on `err`, "lever-fit: <file>:<line>:<col>: <problem>", and nothing is written to `out`
 // unless the run succeeds (the report is built in memory and printed at the end).
 
+#include <cstddef>
 #include <iosfwd>
 #include <optional>
 #include <span>
@@ -28,6 +29,7 @@ struct FitCommand {
   std::optional<double> pitch_noise_mrad;  ///< --pitch-noise-mrad
   std::optional<double> yaw_noise_mrad;    ///< --yaw-noise-mrad
   bool drop_before_eog = false;          ///< --drop-before-eog
+  std::size_t max_samples = 200000;      ///< --max-samples: per channel (kDefaultMaxSamplesPerChannel)
   bool json = false;                     ///< --json
   std::string residuals_path;            ///< --residuals FILE.csv
   std::string plot_path;                 ///< --plot FILE.svg|FILE.png

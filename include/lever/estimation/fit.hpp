@@ -71,6 +71,28 @@ FitSamples select_samples(const LeverRecord& record, std::optional<double> t_max
 FitSamples make_samples(const std::vector<double>& pitch_time_ms, const std::vector<double>& pitch_mrad,
                         const std::vector<double>& yaw_time_ms, const std::vector<double>& yaw_mrad);
 
+/// Thresholds of the identifiability rule (docs/fitting.md §3, "When a record is refused").
+/// A record that breaks one is refused (FitError, exit 4) before any number is reported.
+struct IdentifiabilityLimits {
+  /// Residual degrees of freedom (samples minus free parameters) needed when a noise is
+  /// estimated: with fewer the estimated sigma is itself uncertain by more than 40%
+  /// (relative standard error sqrt(1/(2 dof))) and the 95% t factor exceeds 3.2.
+  int min_residual_dof = 3;
+  /// Scaled condition number of J'J above which the data cannot separate some parameters:
+  /// a relative error of 1e-16 in the data (rounding) moves them by 1e-4 of their size.
+  double max_condition_number = 1e12;
+  /// A headline 1-sigma above these means the data do not determine that parameter: no
+  /// physical value is that large (the linearised model holds for angles of a few tens of
+  /// mrad; a nose rate of 10 rad/s would turn the nose by 0.1 rad within one bending period).
+  double max_angle_sigma_mrad = 100.0;     ///< Theta_n0, Psi_n0, alpha_y, alpha_z
+  double max_rate_sigma_mrad_s = 10000.0;  ///< dTheta_n0, dPsi_n0
+  /// With every parameter free, the record must span at least one period of the slowest
+  /// bending mode seen from the ground (the bending carries the rates apart from the
+  /// misalignment's drift), and a single channel at least one spin period (only the spin
+  /// turns the bending plane through the channel that is missing).
+  bool require_bending_period = true;
+};
+
 struct FitOptions {
   /// Parameters held at a value (display units); the others are estimated.
   std::array<std::optional<double>, kNumParams> fixed{};
@@ -84,6 +106,7 @@ struct FitOptions {
   /// A channel whose noise is estimated needs at least this many residual degrees of
   /// freedom (samples minus its share of the parameters); otherwise the pooled estimate.
   double min_channel_dof = 4.0;
+  IdentifiabilityLimits limits{};
 };
 
 /// How a channel's noise sigma was obtained.
@@ -139,8 +162,17 @@ struct FitResult {
   std::string_view sigma_basis() const { return coloured_headline ? "coloured" : "white"; }
 };
 
-/// Fit the model to the samples. Throws FitError when the parameters are not identifiable
-/// (rank-deficient, naming the parameters in the null space) or the solver fails.
+/// The identifiability rule's checks on the sampling alone (no solve): no samples, fewer
+/// samples than free parameters, too few residual degrees of freedom for a noise estimate,
+/// a record shorter than one bending period, a single channel shorter than one spin period.
+/// Throws FitError with a one-line reason ("7 pitch samples over 6 ms cannot determine 6
+/// parameters: the record is shorter than one bending period (10.8 ms)"). fit() calls it
+/// first; front ends may call it to refuse a record early.
+void check_sampling(const TwoBodyModel& model, const FitSamples& samples, const FitOptions& options = {});
+
+/// Fit the model to the samples. Applies the whole identifiability rule (check_sampling, then
+/// the condition number and the sigma limits of options.limits) and throws FitError naming the
+/// undetermined parameters; FitError also when the solver fails.
 FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOptions& options = {});
 
 /// Influence matrix of the samples, rows pitch samples then yaw samples (N x 6), evaluated

@@ -2,8 +2,10 @@
 // Optical-lever samples, "lever-csv v1" (formats.md section 1): reading with strict
 // validation, and writing. Values are converted on load to milliseconds and milliradians.
 
+#include <cstddef>
 #include <filesystem>
 #include <iosfwd>
+#include <limits>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -31,18 +33,36 @@ struct LeverRecord {
   int dropped_before_eog = 0;  ///< samples dropped by ReadOptions::drop_before_eog
 };
 
+/// Default limit on the samples of one channel (docs/fitting.md, "Input size limits"): 200,000
+/// is 20 s at 10 kHz, ten times the longest record of the next campaign, and fits (report
+/// included) in about 100 MB (docs/performance.md).
+inline constexpr std::size_t kDefaultMaxSamplesPerChannel = 200000;
+/// File bytes allowed per permitted sample: a row with a time and two angles at full double
+/// precision is at most ~75 bytes; the rest is room for comments and metadata.
+inline constexpr std::size_t kMaxFileBytesPerSample = 160;
+
 struct ReadOptions {
   bool drop_before_eog = false;  ///< drop (and count) samples before t_eog instead of rejecting
+  /// Refuse a record with more samples than this in either channel (checked while parsing, and
+  /// the file size, kMaxFileBytesPerSample per sample, before anything is read).
+  std::size_t max_samples_per_channel = kDefaultMaxSamplesPerChannel;
+  std::size_t max_file_bytes() const {  // saturating: a huge limit must not wrap to a small one
+    const std::size_t most = std::numeric_limits<std::size_t>::max();
+    return max_samples_per_channel > most / kMaxFileBytesPerSample ? most
+                                                                   : max_samples_per_channel * kMaxFileBytesPerSample;
+  }
 };
 
 /// Parse lever-csv v1 text. Throws InputError(source, line, column, problem) on any
 /// malformed input: empty file, no header, unknown or unit-less column, two time
 /// columns, no angle column, non-numeric / NaN / inf cell, wrong cell count,
-/// non-increasing time, a sample before t_eog (unless dropped), no samples.
+/// non-increasing time, a sample before t_eog (unless dropped), no samples, more samples
+/// per channel than options.max_samples_per_channel or more bytes than max_file_bytes().
 LeverRecord parse_lever_csv(std::string_view text, const std::string& source,
                             const ReadOptions& options = {});
 
-/// Read a file (InputError when unreadable) and parse it.
+/// Read a file (InputError when unreadable or larger than options.max_file_bytes(), which is
+/// checked before any memory is spent on it) and parse it.
 LeverRecord read_lever_csv(const std::filesystem::path& path, const ReadOptions& options = {});
 
 /// Write lever-csv v1: metadata lines, header `time_ms,pitch_mrad,yaw_mrad`, rows on the
