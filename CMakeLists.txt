@@ -69,6 +69,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/fit.cpp
   src/estimation/graphical.cpp
   src/estimation/residual_tests.cpp
+  src/estimation/stats.cpp
   src/estimation/discrepancy.cpp
   src/report/report.cpp
   src/report/plot.cpp

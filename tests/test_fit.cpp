@@ -572,3 +572,46 @@ TEST_CASE("chi-square tail and Student t quantile", "[fit][stats]") {
   CHECK(stats::t95(41) == Approx(2.0195409704).epsilon(1e-8));
   CHECK(stats::t95(0) == Approx(1.959963985).epsilon(1e-8));
 }
+
+TEST_CASE("a 10,000-sample record: estimates within 3 sigma of the truth, sigmas at the Cramer-Rao bound", "[fit][scaling]") {
+  // 10,000 samples per channel over 250 ms (40 kHz), closed-form truth, noise 0.1 mrad given.
+  // The Cramer-Rao bound is computed here from a central finite-difference Jacobian of
+  // TwoBodyModel::nose_angles (one instant at a time), not from the influence matrix the fit
+  // uses: F = J'J / sigma^2, bound = sqrt(diag(F^-1)).
+  const int n = 10000;
+  const double sigma = 0.1;
+  const Params truth = truth_lsq();
+  std::vector<double> t_ms(n), vp(n), vy(n);
+  std::mt19937 rng(2024);
+  std::normal_distribution<double> noise(0.0, sigma);
+  Eigen::MatrixXd J(2 * n, kNumParams);
+  const Params step = Params::Constant(1e-3);
+  for (int i = 0; i < n; ++i) {
+    t_ms[static_cast<std::size_t>(i)] = 250.0 * i / (n - 1);
+    const double t_s = t_ms[static_cast<std::size_t>(i)] / 1000.0;
+    const NoseAngles a = gem8().nose_angles(to_si(truth), t_s);
+    vp[static_cast<std::size_t>(i)] = a.pitch_rad * 1000.0 + noise(rng);
+    vy[static_cast<std::size_t>(i)] = a.yaw_rad * 1000.0 + noise(rng);
+    for (int j = 0; j < kNumParams; ++j) {
+      Params up = truth, down = truth;
+      up(j) += step(j);
+      down(j) -= step(j);
+      const NoseAngles au = gem8().nose_angles(to_si(up), t_s), ad = gem8().nose_angles(to_si(down), t_s);
+      J(i, j) = (au.pitch_rad - ad.pitch_rad) * 1000.0 / (2.0 * step(j));
+      J(n + i, j) = (au.yaw_rad - ad.yaw_rad) * 1000.0 / (2.0 * step(j));
+    }
+  }
+  const Eigen::MatrixXd F = J.transpose() * J / (sigma * sigma);
+  const Eigen::VectorXd bound = F.inverse().diagonal().cwiseSqrt();
+  FitOptions o;
+  o.pitch_noise_mrad = sigma;
+  o.yaw_noise_mrad = sigma;
+  const FitResult f = fit(gem8(), make_samples(t_ms, vp, t_ms, vy), o);
+  REQUIRE(f.n_samples == 2 * n);
+  for (int j = 0; j < kNumParams; ++j) {
+    INFO(param_names()[static_cast<std::size_t>(j)] << ": " << f.value(j) << " +- " << f.sigma_white(j) << " truth "
+                                                     << truth(j) << " Cramer-Rao " << bound(j));
+    CHECK(std::abs(f.value(j) - truth(j)) < 3.0 * f.sigma_white(j));
+    CHECK(f.sigma_white(j) == Approx(bound(j)).epsilon(1e-4));
+  }
+}

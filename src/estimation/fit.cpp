@@ -15,19 +15,17 @@
 #include <stdexcept>
 
 #include <Eigen/Dense>
-#include <boost/math/distributions/students_t.hpp>
-#include <boost/math/special_functions/gamma.hpp>
 #include <ceres/ceres.h>
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
 #include "lever/errors.hpp"
+#include "lever/estimation/stats.hpp"
 
 namespace lever {
 
 namespace {
 constexpr double kMilli = 1000.0;  // rad -> mrad, rad/s -> mrad/s (same factor for all six)
-constexpr double kNormal95 = 1.959963984540054;
 }  // namespace
 
 const std::array<std::string, kNumParams>& param_units() {
@@ -195,19 +193,6 @@ void model_curves(const TwoBodyModel& model, const Params& value, const std::vec
   yaw_mrad.assign(y.data(), y.data() + n);
 }
 
-namespace stats {
-double chi2_sf(double q, int dof) {
-  if (dof <= 0) return 1.0;
-  if (!(q > 0.0)) return 1.0;
-  return boost::math::gamma_q(0.5 * dof, 0.5 * q);
-}
-
-double t95(int dof) {
-  if (dof <= 0) return kNormal95;
-  const boost::math::students_t dist(static_cast<double>(dof));
-  return boost::math::quantile(boost::math::complement(dist, 0.025));
-}
-}  // namespace stats
 
 namespace {
 /// "7 pitch samples", "22 pitch and 25 yaw samples".
@@ -271,24 +256,36 @@ void check_sampling(const TwoBodyModel& model, const FitSamples& samples, const 
 
 namespace {
 
-/// One sample: r = (h . x - y) / sigma, dr/dx = h / sigma (h already divided by sigma).
-class SampleCost final : public ceres::SizedCostFunction<1, kNumParams> {
+/// Consecutive whitened, column-scaled rows r_i = hw_i . z - yw_i with Jacobian hw_i, read in
+/// place from the solve's matrix (no copy per sample). A robust loss acts per residual block,
+/// so it gets one row per block; the squared loss gets chunks of rows, which is the same
+/// least-squares problem with a fraction of Ceres' per-block memory and time.
+class RowsCost final : public ceres::CostFunction {
  public:
-  SampleCost(const double* h_whitened, double y_whitened) : y_(y_whitened) {
-    std::copy(h_whitened, h_whitened + kNumParams, h_.begin());
+  RowsCost(const double* hw_rows, const double* yw, int rows) : hw_(hw_rows), yw_(yw) {
+    set_num_residuals(rows);
+    mutable_parameter_block_sizes()->push_back(kNumParams);
   }
   bool Evaluate(double const* const* x, double* residual, double** jacobian) const override {
-    double s = -y_;
-    for (int j = 0; j < kNumParams; ++j) s += h_[static_cast<std::size_t>(j)] * x[0][j];
-    residual[0] = s;
-    if (jacobian != nullptr && jacobian[0] != nullptr) std::copy(h_.begin(), h_.end(), jacobian[0]);
+    const int rows = num_residuals();
+    for (int i = 0; i < rows; ++i) {
+      const double* h = hw_ + static_cast<std::ptrdiff_t>(i) * kNumParams;
+      double s = -yw_[i];
+      for (int j = 0; j < kNumParams; ++j) s += h[j] * x[0][j];
+      residual[i] = s;
+    }
+    if (jacobian != nullptr && jacobian[0] != nullptr) {
+      std::copy(hw_, hw_ + static_cast<std::ptrdiff_t>(rows) * kNumParams, jacobian[0]);  // row-major, as Ceres wants
+    }
     return true;
   }
 
  private:
-  std::array<double, kNumParams> h_{};
-  double y_;
+  const double* hw_;
+  const double* yw_;
 };
+
+constexpr int kRowsPerBlock = 64;  // squared loss: rows per residual block
 
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, kNumParams, Eigen::RowMajor>;
 
@@ -344,13 +341,22 @@ PassResult solve(const Stacked& st, double sigma_pitch, double sigma_yaw, const 
   ceres::Problem problem(popt);
   const auto loss_p = make_loss(loss, sigma_pitch);
   const auto loss_y = make_loss(loss, sigma_yaw);
-  std::array<double, kNumParams> hw{};
+  // The whitened, scaled rows live here for the whole solve and covariance.
+  RowMatrix hw(st.N(), kNumParams);
+  Eigen::VectorXd yw(st.N());
   for (int i = 0; i < st.N(); ++i) {
-    const bool is_pitch = i < st.np;
-    const double s = is_pitch ? sigma_pitch : sigma_yaw;
-    for (int j = 0; j < kNumParams; ++j) hw[static_cast<std::size_t>(j)] = st.H(i, j) / (s * c[static_cast<std::size_t>(j)]);
-    problem.AddResidualBlock(new SampleCost(hw.data(), st.y(i) / s), is_pitch ? loss_p.get() : loss_y.get(),
-                             x.data());
+    const double s = i < st.np ? sigma_pitch : sigma_yaw;
+    for (int j = 0; j < kNumParams; ++j) hw(i, j) = st.H(i, j) / (s * c[static_cast<std::size_t>(j)]);
+    yw(i) = st.y(i) / s;
+  }
+  const bool per_sample = loss.kind != LossKind::kSquared;
+  for (int i = 0; i < st.N();) {
+    // A block never spans the two channels (their losses differ in scale).
+    const int channel_end = i < st.np ? st.np : st.N();
+    const int rows = per_sample ? 1 : std::min(kRowsPerBlock, channel_end - i);
+    problem.AddResidualBlock(new RowsCost(hw.row(i).data(), yw.data() + i, rows),
+                             i < st.np ? loss_p.get() : loss_y.get(), x.data());
+    i += rows;
   }
   std::vector<int> constant;
   for (int j = 0; j < kNumParams; ++j) {
@@ -508,22 +514,6 @@ double median_abs(std::vector<double> v) {
   return m;
 }
 
-/// Autocorrelation R(k) / R(0) of a sequence, lags 0..kmax.
-std::vector<double> autocorrelation(const std::vector<double>& u, int kmax, double* r0_out) {
-  const auto n = static_cast<int>(u.size());
-  std::vector<double> r(static_cast<std::size_t>(kmax + 1), 0.0);
-  for (int k = 0; k <= kmax; ++k) {
-    double s = 0.0;
-    for (int i = 0; i + k < n; ++i) s += u[static_cast<std::size_t>(i)] * u[static_cast<std::size_t>(i + k)];
-    r[static_cast<std::size_t>(k)] = s / n;
-  }
-  const double r0 = r[0];
-  if (r0_out) *r0_out = r0;
-  if (r0 > 0.0) {
-    for (double& x : r) x /= r0;
-  }
-  return r;
-}
 
 /// The last part of the identifiability rule: a headline 1-sigma beyond any physical value
 /// of its parameter means the record does not determine it; name each such parameter.
@@ -542,25 +532,10 @@ void check_sigma_limits(const FitResult& res, const std::vector<int>& free, cons
                              res.n_samples, fmt::join(undetermined, ", ")));
 }
 
-}  // namespace
-
-FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOptions& options) {
-  FitResult res;
-  Stacked st;
-  st.np = static_cast<int>(samples.pitch.size());
-  st.ny = static_cast<int>(samples.yaw.size());
-  const int N = st.N();
-  st.H.resize(N, kNumParams);
-  st.y.resize(N);
-  {
-    st.H = stacked_influence(model, samples);
-    for (int i = 0; i < st.np; ++i) st.y(i) = samples.pitch.value_mrad[static_cast<std::size_t>(i)];
-    for (int i = 0; i < st.ny; ++i) st.y(st.np + i) = samples.yaw.value_mrad[static_cast<std::size_t>(i)];
-  }
-
-  // Fixed and free parameters; the start point is the fixed values and zero elsewhere.
-  Params x0 = Params::Zero();
+/// Fixed and free parameters; the start point is the fixed values and zero elsewhere.
+std::vector<int> free_parameters(const FitOptions& options, FitResult& res, Params& x0) {
   std::vector<int> free;
+  x0 = Params::Zero();
   for (int j = 0; j < kNumParams; ++j) {
     const auto& f = options.fixed[static_cast<std::size_t>(j)];
     res.fixed[static_cast<std::size_t>(j)] = f.has_value();
@@ -571,119 +546,149 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
       free.push_back(j);
     }
   }
-  const int nf = static_cast<int>(free.size());
-  res.n_samples = N;
-  res.n_free = nf;
-  res.dof = N - nf;
   for (const auto& given : {options.pitch_noise_mrad, options.yaw_noise_mrad}) {
     if (given && !(*given > 0.0 && std::isfinite(*given))) throw FitError("a channel noise must be > 0 mrad");
   }
+  return free;
+}
 
-  if (N == 0) throw FitError("not identifiable: there are no samples in the fit window");
-  if (N < nf) {
-    // Rank can be at most N: name the null space from the (unweighted) Jacobian.
-    check_identifiable(free_jacobian(st, Eigen::VectorXd::Ones(N), free), free, N, options.limits.max_condition_number);
-    throw FitError(fmt::format("not identifiable: {} samples for {} free parameters", N, nf));
+/// What the fit passes between its stages: the stacked problem, the parameters and weights.
+struct FitState {
+  Stacked st;
+  Params x0 = Params::Zero();
+  std::vector<int> free;
+  bool estimate_pitch = false, estimate_yaw = false, robust = false;
+  double sp = 1.0, sy = 1.0;  // channel sigmas, mrad
+  bool any_estimated() const { return estimate_pitch || estimate_yaw; }
+};
+
+/// Per-channel noise from first-pass residuals e: sum of squares / dof, or for a robust loss
+/// the MAD, whose leverage correction sqrt(n / dof) keeps it consistent for small records.
+double channel_scale(const Eigen::VectorXd& e, int first, int n, double dof, bool robust) {
+  if (robust) {
+    std::vector<double> v(e.data() + first, e.data() + first + n);
+    return 1.482602218505602 * median_abs(v) * std::sqrt(n / std::max(dof, 1e-9));
   }
-  const bool estimate_pitch = st.np > 0 && !options.pitch_noise_mrad;
-  const bool estimate_yaw = st.ny > 0 && !options.yaw_noise_mrad;
-  const bool any_estimated = estimate_pitch || estimate_yaw;
-  check_sampling(model, samples, options);
-  const bool robust = options.loss.kind != LossKind::kSquared;
+  return std::sqrt(e.segment(first, n).squaredNorm() / dof);
+}
 
-  // Pass 1: given sigmas where given, unit weights elsewhere.
-  double sp = options.pitch_noise_mrad.value_or(1.0);
-  double sy = options.yaw_noise_mrad.value_or(1.0);
-  check_identifiable(free_jacobian(st, row_weights(st, sp, sy), free), free, N, options.limits.max_condition_number);
+/// The noise of the channels to be estimated, from the residuals of the first pass (§1).
+void estimate_noise(FitState& s, const PassResult& pass, const FitOptions& options, FitResult& res) {
+  const Stacked& st = s.st;
+  const int N = st.N();
+  const Eigen::VectorXd e = st.y - st.H * pass.x;  // data - model
+  const Eigen::VectorXd h = leverages(free_jacobian(st, row_weights(st, s.sp, s.sy), s.free));
+  const double dof_p = st.np - h.head(st.np).sum();
+  const double dof_y = st.ny - h.tail(st.ny).sum();
+  const bool ok_p = s.estimate_pitch && dof_p >= options.min_channel_dof;
+  const bool ok_y = s.estimate_yaw && dof_y >= options.min_channel_dof;
+  if (ok_p) {
+    s.sp = channel_scale(e, 0, st.np, dof_p, s.robust);
+    res.pitch.noise_source = NoiseSource::kEstimated;
+  }
+  if (ok_y) {
+    s.sy = channel_scale(e, st.np, st.ny, dof_y, s.robust);
+    res.yaw.noise_source = NoiseSource::kEstimated;
+  }
+  const bool pool_p = s.estimate_pitch && !ok_p, pool_y = s.estimate_yaw && !ok_y;
+  if (pool_p || pool_y) {
+    // Pool: one sigma over the channels to be estimated (all of them when both are).
+    double pooled = 0.0;
+    if (s.estimate_pitch && s.estimate_yaw) {
+      pooled = channel_scale(e, 0, N, res.dof, s.robust);
+    } else if (s.estimate_pitch ? options.yaw_noise_mrad.has_value() : options.pitch_noise_mrad.has_value()) {
+      pooled = s.estimate_pitch ? *options.yaw_noise_mrad : *options.pitch_noise_mrad;
+    } else {
+      // The only channel with samples: its own estimate over all the degrees of freedom.
+      // (Reading the other channel's absent noise here was the uninitialised read of issue 14.)
+      pooled = s.estimate_pitch ? channel_scale(e, 0, st.np, res.dof, s.robust)
+                                : channel_scale(e, st.np, st.ny, res.dof, s.robust);
+    }
+    if (s.estimate_pitch) {
+      s.sp = pooled;
+      res.pitch.noise_source = NoiseSource::kPooled;
+    }
+    if (s.estimate_yaw) {
+      s.sy = pooled;
+      res.yaw.noise_source = NoiseSource::kPooled;
+    }
+    res.warnings.push_back(
+        fmt::format("too few samples to estimate the {} noise on its own: pooled sigma {:.4g} mrad used",
+                    pool_p && pool_y ? "pitch and yaw" : (pool_p ? "pitch" : "yaw"), pooled));
+  }
+  if (!(s.sp > 0.0) || !(s.sy > 0.0)) {
+    throw FitError("the residuals are zero: the noise cannot be estimated (give --pitch-noise-mrad and "
+                   "--yaw-noise-mrad)");
+  }
+}
+
+/// Both passes (§1): the first with the given sigmas (unit weights elsewhere), the noise
+/// estimate, and the weighted refit with the covariance.
+PassResult solve_passes(FitState& s, const FitOptions& options, FitResult& res) {
+  const Stacked& st = s.st;
+  s.sp = options.pitch_noise_mrad.value_or(1.0);
+  s.sy = options.yaw_noise_mrad.value_or(1.0);
+  check_identifiable(free_jacobian(st, row_weights(st, s.sp, s.sy), s.free), s.free, st.N(),
+                     options.limits.max_condition_number);
   // For the squared loss the first fit is the linear solution itself (no Ceres needed when the
   // noise is to be estimated: it only provides residuals); robust losses need the solver.
   PassResult pass;
-  if (robust || !any_estimated) {
-    const Params start = robust ? x0 : linear_solution(st, row_weights(st, sp, sy), free, x0);
-    pass = solve(st, sp, sy, options.loss, start, res.fixed, options.max_iterations, !any_estimated);
+  if (s.robust || !s.any_estimated()) {
+    const Params start = s.robust ? s.x0 : linear_solution(st, row_weights(st, s.sp, s.sy), s.free, s.x0);
+    pass = solve(st, s.sp, s.sy, options.loss, start, res.fixed, options.max_iterations, !s.any_estimated());
     res.iterations += pass.iterations;
   } else {
-    pass.x = linear_solution(st, row_weights(st, sp, sy), free, x0);
+    pass.x = linear_solution(st, row_weights(st, s.sp, s.sy), s.free, s.x0);
   }
-
   res.pitch.noise_source = st.np > 0 ? NoiseSource::kGiven : NoiseSource::kNone;
   res.yaw.noise_source = st.ny > 0 ? NoiseSource::kGiven : NoiseSource::kNone;
-  if (any_estimated) {
-    const Eigen::VectorXd e = st.y - st.H * pass.x;  // data - model
-    const Eigen::VectorXd h = leverages(free_jacobian(st, row_weights(st, sp, sy), free));
-    const double dof_p = st.np - h.head(st.np).sum();
-    const double dof_y = st.ny - h.tail(st.ny).sum();
-    // Per-channel scale: sum of squares / dof, or for a robust loss the MAD, whose leverage
-    // correction sqrt(n / dof) keeps it consistent for small records.
-    auto scale = [&](int first, int n, double dof) {
-      if (robust) {
-        std::vector<double> v(e.data() + first, e.data() + first + n);
-        return 1.482602218505602 * median_abs(v) * std::sqrt(n / std::max(dof, 1e-9));
-      }
-      return std::sqrt(e.segment(first, n).squaredNorm() / dof);
-    };
-    const bool ok_p = estimate_pitch && dof_p >= options.min_channel_dof;
-    const bool ok_y = estimate_yaw && dof_y >= options.min_channel_dof;
-    if (ok_p) {
-      sp = scale(0, st.np, dof_p);
-      res.pitch.noise_source = NoiseSource::kEstimated;
-    }
-    if (ok_y) {
-      sy = scale(st.np, st.ny, dof_y);
-      res.yaw.noise_source = NoiseSource::kEstimated;
-    }
-    if ((estimate_pitch && !ok_p) || (estimate_yaw && !ok_y)) {
-      // Pool: one sigma over the channels to be estimated (all of them when both are).
-      double pooled = 0.0;
-      if (estimate_pitch && estimate_yaw) {
-        if (robust) {
-          std::vector<double> v(e.data(), e.data() + N);
-          pooled = 1.482602218505602 * median_abs(v) * std::sqrt(N / static_cast<double>(res.dof));
-        } else {
-          pooled = std::sqrt(e.squaredNorm() / res.dof);
-        }
-      } else if (estimate_pitch ? options.yaw_noise_mrad.has_value() : options.pitch_noise_mrad.has_value()) {
-        pooled = estimate_pitch ? *options.yaw_noise_mrad : *options.pitch_noise_mrad;
-      } else {
-        // The only channel with samples: its own estimate over all the degrees of freedom.
-        // (Reading the other channel's absent noise here was the uninitialised read of issue 14.)
-        pooled = estimate_pitch ? scale(0, st.np, res.dof) : scale(st.np, st.ny, res.dof);
-      }
-      if (estimate_pitch) {
-        sp = pooled;
-        res.pitch.noise_source = NoiseSource::kPooled;
-      }
-      if (estimate_yaw) {
-        sy = pooled;
-        res.yaw.noise_source = NoiseSource::kPooled;
-      }
-      res.warnings.push_back(fmt::format(
-          "too few samples to estimate the {} noise on its own: pooled sigma {:.4g} mrad used",
-          (estimate_pitch && !ok_p) && (estimate_yaw && !ok_y) ? "pitch and yaw"
-          : (estimate_pitch && !ok_p)                         ? "pitch"
-                                                              : "yaw",
-          pooled));
-    }
-    if (!(sp > 0.0) || !(sy > 0.0)) {
-      throw FitError("the residuals are zero: the noise cannot be estimated (give --pitch-noise-mrad and "
-                     "--yaw-noise-mrad)");
-    }
+  if (s.any_estimated()) {
+    estimate_noise(s, pass, options, res);
     // Pass 2: weights 1/sigma, starting from pass 1.
-    const Params start = robust ? pass.x : linear_solution(st, row_weights(st, sp, sy), free, x0);
-    pass = solve(st, sp, sy, options.loss, start, res.fixed, options.max_iterations, true);
+    const Params start = s.robust ? pass.x : linear_solution(st, row_weights(st, s.sp, s.sy), s.free, s.x0);
+    pass = solve(st, s.sp, s.sy, options.loss, start, res.fixed, options.max_iterations, true);
     res.iterations += pass.iterations;
   }
-  res.value = pass.x;
-  for (int j = 0; j < kNumParams; ++j) {
-    if (res.fixed[static_cast<std::size_t>(j)]) res.value(j) = x0(j);  // exactly the given value
-  }
-  res.covariance_algorithm = pass.cov_algorithm;
-  res.pitch.noise_mrad = st.np > 0 ? sp : 0.0;
-  res.yaw.noise_mrad = st.ny > 0 ? sy : 0.0;
+  return pass;
+}
 
-  // Residuals, chi2 and the per-channel statistics.
-  const Eigen::VectorXd w = row_weights(st, sp, sy);
-  const Eigen::MatrixXd J = free_jacobian(st, w, free);
+/// Whiteness statistic and coloured-residual lags of one channel, and its share of the
+/// sandwich's middle term sum_i sum_j J_i' R(|i-j|) J_j (§2), as J' (T J) with T the banded
+/// Toeplitz matrix of the kept lags: O(n K) or O(n log n), never n x n.
+void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Eigen::MatrixXd& J, int first, int n,
+                    Eigen::MatrixXd& middle) {
+  if (n == 0) return;
+  const std::span<const double> seq(u.data() + first, static_cast<std::size_t>(n));
+  const int kmax = std::min(n - 1, std::max(1, n / 4));
+  double r0 = 0.0;
+  ch.acf = stats::autocorrelation(seq, std::max(kmax, 0), &r0);
+  const stats::LjungBox lb = stats::ljung_box(ch.acf, static_cast<std::size_t>(n), stats::ljung_box_lags(seq.size()));
+  ch.ljung_box_lags = lb.lags;
+  ch.ljung_box_q = lb.q;
+  // Keep lags up to the last one outside the 95% band of a white sequence.
+  const double band = 1.959963984540054 / std::sqrt(static_cast<double>(n));
+  int K = 0;
+  for (int k = 1; k <= kmax && n >= 8; ++k) {
+    if (std::abs(ch.acf[static_cast<std::size_t>(k)]) > band) K = k;
+  }
+  ch.coloured_lags = K;
+  // R(k) of the whitened residuals with the channel's degrees-of-freedom correction, so
+  // that with K = 0 the correction reduces to the white covariance.
+  const double dof_factor = ch.dof > 0.5 ? n / ch.dof : 1.0;
+  std::vector<double> R(static_cast<std::size_t>(K + 1));
+  for (int k = 0; k <= K; ++k) R[static_cast<std::size_t>(k)] = r0 * dof_factor * ch.acf[static_cast<std::size_t>(k)];
+  const auto block = J.middleRows(first, n);
+  Eigen::MatrixXd TJ(n, J.cols());
+  for (Eigen::Index c = 0; c < J.cols(); ++c) TJ.col(c) = stats::toeplitz_times(R, block.col(c));
+  middle.noalias() += block.transpose() * TJ;
+}
+
+/// Residuals, chi2, per-channel statistics, white and coloured covariances (§2).
+void residual_statistics(const FitState& s, const PassResult& pass, const FitOptions& options, FitResult& res) {
+  const Stacked& st = s.st;
+  const int nf = static_cast<int>(s.free.size());
+  const Eigen::VectorXd w = row_weights(st, s.sp, s.sy);
+  const Eigen::MatrixXd J = free_jacobian(st, w, s.free);
   res.condition_number = scaled_condition(J);
   const Eigen::VectorXd model_v = st.H * res.value;
   const Eigen::VectorXd e = st.y - model_v;
@@ -702,58 +707,33 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
 
   // White covariance: Ceres' covariance of the whitened problem, rescaled by chi2/dof when
   // a noise was estimated (robust fits: the MAD scale already is the estimate).
-  res.variance_factor = (any_estimated && !robust && res.dof > 0) ? res.chi2 / res.dof : 1.0;
-  const Matrix6 bread = pass.cov;  // (J'WJ)^-1, display units, zero rows for fixed params
+  res.variance_factor = (s.any_estimated() && !s.robust && res.dof > 0) ? res.chi2 / res.dof : 1.0;
+  const Matrix6& bread = pass.cov;  // (J'WJ)^-1, display units, zero rows for fixed params
   res.cov_white = bread * res.variance_factor;
 
   // Whiteness (Ljung-Box, both channels summed) and the coloured-residual correction.
   Eigen::MatrixXd middle = Eigen::MatrixXd::Zero(nf, nf);
-  auto channel_colour = [&](ChannelFit& ch, int first, int n) {
-    if (n == 0) return;
-    std::vector<double> seq(u.data() + first, u.data() + first + n);
-    const int kmax = std::min(n - 1, std::max(1, n / 4));
-    double r0 = 0.0;
-    ch.acf = autocorrelation(seq, std::max(kmax, 0), &r0);
-    if (n >= 8) {
-      ch.ljung_box_lags = kmax;
-      double q = 0.0;
-      for (int k = 1; k <= kmax; ++k) q += ch.acf[static_cast<std::size_t>(k)] * ch.acf[static_cast<std::size_t>(k)] / (n - k);
-      ch.ljung_box_q = n * (n + 2.0) * q;
-    }
-    // Keep lags up to the last one outside the 95% band of a white sequence.
-    const double band = 1.959963984540054 / std::sqrt(static_cast<double>(n));
-    int K = 0;
-    for (int k = 1; k <= kmax && n >= 8; ++k) {
-      if (std::abs(ch.acf[static_cast<std::size_t>(k)]) > band) K = k;
-    }
-    ch.coloured_lags = K;
-    // R(k) of the whitened residuals with the channel's degrees-of-freedom correction, so
-    // that with K = 0 the correction reduces to the white covariance.
-    const double dof_factor = ch.dof > 0.5 ? n / ch.dof : 1.0;
-    for (int i = 0; i < n; ++i) {
-      for (int j = std::max(0, i - K); j <= std::min(n - 1, i + K); ++j) {
-        const double R = r0 * dof_factor * ch.acf[static_cast<std::size_t>(std::abs(i - j))];
-        middle.noalias() += R * J.row(first + i).transpose() * J.row(first + j);
-      }
-    }
-  };
-  channel_colour(res.pitch, 0, st.np);
-  channel_colour(res.yaw, st.np, st.ny);
+  channel_colour(res.pitch, u, J, 0, st.np, middle);
+  channel_colour(res.yaw, u, J, st.np, st.ny, middle);
   res.ljung_box_q = res.pitch.ljung_box_q + res.yaw.ljung_box_q;
   res.ljung_box_dof = res.pitch.ljung_box_lags + res.yaw.ljung_box_lags;
   res.ljung_box_p = stats::chi2_sf(res.ljung_box_q, res.ljung_box_dof);
-
   if (nf > 0) {
     Eigen::MatrixXd bread_free(nf, nf);
     for (int a = 0; a < nf; ++a) {
-      for (int b = 0; b < nf; ++b) bread_free(a, b) = bread(free[static_cast<std::size_t>(a)], free[static_cast<std::size_t>(b)]);
+      for (int b = 0; b < nf; ++b) bread_free(a, b) = bread(s.free[static_cast<std::size_t>(a)], s.free[static_cast<std::size_t>(b)]);
     }
     const Eigen::MatrixXd cf = bread_free * middle * bread_free;
     for (int a = 0; a < nf; ++a) {
-      for (int b = 0; b < nf; ++b) res.cov_coloured(free[static_cast<std::size_t>(a)], free[static_cast<std::size_t>(b)]) = cf(a, b);
+      for (int b = 0; b < nf; ++b) res.cov_coloured(s.free[static_cast<std::size_t>(a)], s.free[static_cast<std::size_t>(b)]) = cf(a, b);
     }
   }
   res.coloured_headline = res.ljung_box_dof > 0 && res.ljung_box_p < options.whiteness_level;
+}
+
+/// The headline covariance (white, or coloured floored at white when the whiteness test
+/// rejects), sigmas and correlations.
+void headline_covariance(const std::vector<int>& free, FitResult& res) {
   if (res.coloured_headline) {
     // Coloured covariance, each sigma floored at the white one (never optimistic); the
     // scaling D C D keeps the coloured correlations.
@@ -777,22 +757,11 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
     res.sigma_coloured(j) = std::sqrt(std::max(0.0, res.cov_coloured(j, j)));
     res.sigma(j) = std::sqrt(std::max(0.0, res.covariance(j, j)));
   }
-  check_sigma_limits(res, free, options.limits);
-  res.correlation = Matrix6::Identity();
-  for (int a = 0; a < kNumParams; ++a) {
-    for (int b = 0; b < kNumParams; ++b) {
-      if (a != b && res.sigma(a) > 0.0 && res.sigma(b) > 0.0) {
-        res.correlation(a, b) = res.covariance(a, b) / (res.sigma(a) * res.sigma(b));
-      } else if (a != b) {
-        res.correlation(a, b) = 0.0;
-      }
-    }
-  }
-  res.interval_factor = any_estimated ? stats::t95(res.dof) : kNormal95;
+}
 
-  // Warnings.
-  if (st.np == 0) res.warnings.push_back("no pitch samples: the fit uses yaw only");
-  if (st.ny == 0) res.warnings.push_back("no yaw samples: the fit uses pitch only");
+void add_warnings(const FitState& s, const FitOptions& options, FitResult& res) {
+  if (s.st.np == 0) res.warnings.push_back("no pitch samples: the fit uses yaw only");
+  if (s.st.ny == 0) res.warnings.push_back("no yaw samples: the fit uses pitch only");
   if (res.condition_number > options.ill_conditioning_limit) {
     std::vector<std::string> pairs;
     for (int a = 0; a < kNumParams; ++a) {
@@ -813,6 +782,52 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
         "are corrected for coloured residuals",
         res.ljung_box_q, res.ljung_box_dof, res.ljung_box_p, options.whiteness_level));
   }
+}
+
+}  // namespace
+
+FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOptions& options) {
+  FitResult res;
+  FitState s;
+  Stacked& st = s.st;
+  st.np = static_cast<int>(samples.pitch.size());
+  st.ny = static_cast<int>(samples.yaw.size());
+  const int N = st.N();
+  st.H = stacked_influence(model, samples);
+  st.y.resize(N);
+  for (int i = 0; i < st.np; ++i) st.y(i) = samples.pitch.value_mrad[static_cast<std::size_t>(i)];
+  for (int i = 0; i < st.ny; ++i) st.y(st.np + i) = samples.yaw.value_mrad[static_cast<std::size_t>(i)];
+  s.free = free_parameters(options, res, s.x0);
+  const int nf = static_cast<int>(s.free.size());
+  res.n_samples = N;
+  res.n_free = nf;
+  res.dof = N - nf;
+  if (N == 0) throw FitError("not identifiable: there are no samples in the fit window");
+  if (N < nf) {
+    // Rank can be at most N: name the null space from the (unweighted) Jacobian.
+    check_identifiable(free_jacobian(st, Eigen::VectorXd::Ones(N), s.free), s.free, N, options.limits.max_condition_number);
+    throw FitError(fmt::format("not identifiable: {} samples for {} free parameters", N, nf));
+  }
+  check_sampling(model, samples, options);
+  s.estimate_pitch = st.np > 0 && !options.pitch_noise_mrad;
+  s.estimate_yaw = st.ny > 0 && !options.yaw_noise_mrad;
+  s.robust = options.loss.kind != LossKind::kSquared;
+
+  const PassResult pass = solve_passes(s, options, res);
+  res.value = pass.x;
+  for (int j = 0; j < kNumParams; ++j) {
+    if (res.fixed[static_cast<std::size_t>(j)]) res.value(j) = s.x0(j);  // exactly the given value
+  }
+  res.covariance_algorithm = pass.cov_algorithm;
+  res.pitch.noise_mrad = st.np > 0 ? s.sp : 0.0;
+  res.yaw.noise_mrad = st.ny > 0 ? s.sy : 0.0;
+
+  residual_statistics(s, pass, options, res);
+  headline_covariance(s.free, res);
+  check_sigma_limits(res, s.free, options.limits);
+  res.correlation = stats::correlation(res.covariance);
+  res.interval_factor = s.any_estimated() ? stats::t95(res.dof) : stats::t95(0);
+  add_warnings(s, options, res);
   return res;
 }
 

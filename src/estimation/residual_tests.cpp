@@ -5,43 +5,28 @@
 #include <numbers>
 #include <numeric>
 
-#include <boost/math/distributions/chi_squared.hpp>
 #include <boost/math/distributions/fisher_f.hpp>
 #include <boost/math/distributions/normal.hpp>
 #include <boost/math/distributions/students_t.hpp>
 
+#include "lever/estimation/stats.hpp"
+
 namespace lever::residual_tests {
 
-double chi2_sf(double q, double dof) {
-  if (!(dof > 0.0)) return 1.0;
-  if (!(q > 0.0)) return 1.0;
-  return boost::math::cdf(boost::math::complement(boost::math::chi_squared(dof), q));
-}
+double chi2_sf(double q, double dof) { return stats::chi2_sf(q, dof); }
 
-int default_lags(std::size_t n) {
-  if (n < 6) return 0;
-  return static_cast<int>(std::clamp<std::size_t>(n / 5, 1, 10));
-}
+int default_lags(std::size_t n) { return stats::ljung_box_lags(n); }
 
 TestResult ljung_box(std::span<const double> x, int lags) {
+  // The fit's definition (stats.hpp), so that diagnose and lever-fit report the same
+  // whiteness statistic for the same residuals.
   TestResult r;
-  const auto n = static_cast<double>(x.size());
-  if (lags <= 0 || x.size() <= static_cast<std::size_t>(lags) + 1) return r;
-  const double mean = std::accumulate(x.begin(), x.end(), 0.0) / n;
-  double c0 = 0.0;
-  for (double v : x) c0 += (v - mean) * (v - mean);
-  if (c0 <= 0.0) return r;
-  double q = 0.0;
-  for (int k = 1; k <= lags; ++k) {
-    double ck = 0.0;
-    for (std::size_t i = static_cast<std::size_t>(k); i < x.size(); ++i)
-      ck += (x[i] - mean) * (x[i - static_cast<std::size_t>(k)] - mean);
-    const double rho = ck / c0;
-    q += rho * rho / (n - k);
-  }
-  r.statistic = n * (n + 2.0) * q;
-  r.dof = lags;
-  r.p_value = chi2_sf(r.statistic, lags);
+  if (lags <= 0 || x.size() <= static_cast<std::size_t>(lags)) return r;
+  const std::vector<double> rho = stats::autocorrelation(x, lags);
+  const stats::LjungBox lb = stats::ljung_box(rho, x.size(), lags);
+  r.statistic = lb.q;
+  r.dof = lb.lags;
+  r.p_value = lb.p;
   return r;
 }
 

@@ -3,6 +3,9 @@
 // DENSE_SVD or SPARSE_QR, or Eigen on the final Jacobian), which docs/fitting.md compares.
 #include <benchmark/benchmark.h>
 
+#include <cstdint>
+#include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -128,6 +131,51 @@ void BM_EigenCovariance(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_EigenCovariance)->Unit(benchmark::kMicrosecond);
+
+
+// --- Scaling (issue 12): a closed-form record of n samples per channel over 250 ms ----------
+
+lever::FitSamples closed_form_record(int n) {
+  lever::Params truth;
+  truth << 0.8722, 0.1947, -387.0, 128.5, 0.685, 3.214;
+  std::vector<double> t_ms(static_cast<std::size_t>(n)), t_s(t_ms.size());
+  for (int i = 0; i < n; ++i) {
+    t_ms[static_cast<std::size_t>(i)] = 250.0 * i / (n - 1);
+    t_s[static_cast<std::size_t>(i)] = t_ms[static_cast<std::size_t>(i)] / 1000.0;
+  }
+  std::vector<double> p, y;
+  lever::model_curves(gem8(), truth, t_s, p, y);
+  std::mt19937_64 rng(1);
+  std::normal_distribution<double> noise(0.0, 0.1);
+  for (double& v : p) v += noise(rng);
+  for (double& v : y) v += noise(rng);
+  return lever::make_samples(t_ms, p, t_ms, y);
+}
+
+void BM_FitSamplesPerChannel(benchmark::State& state) {
+  // The default fit (noise estimated) of a long record: the cost must grow like n.
+  const lever::FitSamples s = closed_form_record(static_cast<int>(state.range(0)));
+  for (auto _ : state) benchmark::DoNotOptimize(lever::fit(gem8(), s));
+  state.SetItemsProcessed(state.iterations() * state.range(0));
+}
+BENCHMARK(BM_FitSamplesPerChannel)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kMillisecond)->MeasureProcessCPUTime();
+
+void BM_ParseCsv(benchmark::State& state) {
+  // lever-csv parsing of a 100,000-row record as lever-sim writes it (6 decimals).
+  const lever::FitSamples s = closed_form_record(100000);
+  lever::LeverRecord r;
+  r.rocket_ref = "gem8";
+  r.pitch.time_ms = s.pitch.time_ms;
+  r.pitch.value_mrad = s.pitch.value_mrad;
+  r.yaw.time_ms = s.yaw.time_ms;
+  r.yaw.value_mrad = s.yaw.value_mrad;
+  std::ostringstream out;
+  lever::write_lever_csv(out, r);
+  const std::string text = out.str();
+  for (auto _ : state) benchmark::DoNotOptimize(lever::parse_lever_csv(text, "bench.csv"));
+  state.SetBytesProcessed(state.iterations() * static_cast<std::int64_t>(text.size()));
+}
+BENCHMARK(BM_ParseCsv)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

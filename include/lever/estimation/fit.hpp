@@ -16,6 +16,7 @@
 
 #include <Eigen/Core>
 
+#include "lever/estimation/stats.hpp"  // chi2_sf and t95 used to live here
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/two_body.hpp"
 
@@ -183,12 +184,5 @@ Eigen::MatrixXd stacked_influence(const TwoBodyModel& model, const FitSamples& s
 void model_curves(const TwoBodyModel& model, const Params& value, const std::vector<double>& t_s,
                   std::vector<double>& pitch_mrad, std::vector<double>& yaw_mrad);
 
-/// Statistical helpers (exposed for tests).
-namespace stats {
-/// Upper tail probability of a chi-square with `dof` degrees of freedom.
-double chi2_sf(double q, int dof);
-/// Two-sided 95% quantile of Student's t (normal for dof <= 0 meaning "known noise").
-double t95(int dof);
-}  // namespace stats
 
 }  // namespace lever

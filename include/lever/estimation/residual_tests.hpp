@@ -15,10 +15,11 @@ struct TestResult {
 };
 
 /// Ljung-Box portmanteau test on a sequence (taken in time order) with h lags:
-/// Q = n (n + 2) sum_k rho_k^2 / (n - k), chi-square with h dof under whiteness.
+/// Q = n (n + 2) sum_k rho_k^2 / (n - k), chi-square with h dof under whiteness; rho about
+/// zero, not the mean (stats::ljung_box, the fit's definition).
 TestResult ljung_box(std::span<const double> x, int lags);
 
-/// Default number of lags for n samples: min(10, n / 5), at least 1 (0 when n < 6).
+/// Default number of lags for n samples: the fit's n / 4 (0 below 8 samples; stats.hpp).
 int default_lags(std::size_t n);
 
 /// Two-sided runs test about zero (signs of the residuals), normal approximation.

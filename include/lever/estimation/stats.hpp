@@ -1,0 +1,54 @@
+#pragma once
+// The one statistics module (docs/fitting.md §2): chi-square tail, Student's t quantile, the
+// autocorrelation of a residual sequence, the Ljung-Box whiteness statistic and correlations
+// from a covariance. The fit (estimation/fit.cpp) and the diagnose residual tests
+// (estimation/residual_tests.cpp) both use these, so that both report the same whiteness
+// statistic for the same residuals.
+
+#include <cstddef>
+#include <span>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace lever::stats {
+
+/// Upper tail probability of a chi-square with `dof` degrees of freedom (1 for dof <= 0 or
+/// q <= 0): the regularised upper incomplete gamma function Q(dof/2, q/2).
+double chi2_sf(double q, double dof);
+
+/// Two-sided 95% quantile of Student's t (the normal 1.95996 for dof <= 0, "known noise").
+double t95(int dof);
+
+/// Autocorrelation R(k)/R(0), k = 0..kmax, of a sequence in time order, with the biased
+/// 1/n normalisation and no mean removed (residuals of a fit are judged about zero, not about
+/// their own mean). R(0) = sum u^2 / n goes to *r0 when given. Cost O(n kmax) for short
+/// records, O(n log n) by FFT for long ones (the same numbers to rounding).
+std::vector<double> autocorrelation(std::span<const double> u, int kmax, double* r0 = nullptr);
+
+/// Lags h of the Ljung-Box statistic for n samples: n / 4 (at least 1, at most n - 1), and 0
+/// (no test) for fewer than 8 samples.
+int ljung_box_lags(std::size_t n);
+
+struct LjungBox {
+  double q = 0.0;  ///< Q = n (n + 2) sum_{k=1..h} rho_k^2 / (n - k)
+  int lags = 0;    ///< h (0: too few samples, no test)
+  double p = 1.0;  ///< chi-square tail of Q with h degrees of freedom
+};
+
+/// Ljung-Box statistic from an autocorrelation (rho_0 = 1 first) of n samples, h lags.
+LjungBox ljung_box(std::span<const double> rho, std::size_t n, int lags);
+
+/// Ljung-Box statistic of a sequence with ljung_box_lags(n) lags.
+LjungBox ljung_box(std::span<const double> u);
+
+/// Correlation matrix of a covariance: C_ab / (s_a s_b), 1 on the diagonal, 0 where a sigma
+/// is zero (a fixed parameter).
+Eigen::MatrixXd correlation(const Eigen::MatrixXd& covariance);
+
+/// y = T x with T the symmetric Toeplitz matrix T_ij = r(|i - j|) for |i - j| < r.size() and 0
+/// beyond: the banded sums sum_j r(|i-j|) x_j of the coloured-residual covariance, O(n L)
+/// directly or O(n log n) by FFT.
+Eigen::VectorXd toeplitz_times(std::span<const double> r, const Eigen::Ref<const Eigen::VectorXd>& x);
+
+}  // namespace lever::stats

@@ -1,0 +1,150 @@
+// The one statistics module (stats.hpp; definitions in docs/fitting.md §2).
+#include "lever/estimation/stats.hpp"
+
+#include <algorithm>
+#include <complex>
+#include <cstddef>
+#include <vector>
+
+#include <boost/math/distributions/students_t.hpp>
+#include <boost/math/special_functions/gamma.hpp>
+#include <unsupported/Eigen/FFT>
+
+namespace lever::stats {
+
+namespace {
+constexpr double kNormal95 = 1.959963984540054;
+// Below this many multiply-adds the direct sums are cheaper than three FFTs (and keep the
+// short records' numbers bit for bit as they were before the FFT path existed).
+constexpr double kDirectWork = 1 << 20;
+
+std::size_t fft_size(std::size_t at_least) {
+  std::size_t m = 1;
+  while (m < at_least) m <<= 1;
+  return m;
+}
+}  // namespace
+
+double chi2_sf(double q, double dof) {
+  if (!(dof > 0.0)) return 1.0;
+  if (!(q > 0.0)) return 1.0;
+  return boost::math::gamma_q(0.5 * dof, 0.5 * q);
+}
+
+double t95(int dof) {
+  if (dof <= 0) return kNormal95;
+  const boost::math::students_t dist(static_cast<double>(dof));
+  return boost::math::quantile(boost::math::complement(dist, 0.025));
+}
+
+std::vector<double> autocorrelation(std::span<const double> u, int kmax, double* r0_out) {
+  const std::size_t n = u.size();
+  const auto lags = static_cast<std::size_t>(std::max(kmax, 0));
+  std::vector<double> r(lags + 1, 0.0);
+  if (n == 0) {
+    if (r0_out) *r0_out = 0.0;
+    return r;
+  }
+  if (static_cast<double>(n) * static_cast<double>(lags + 1) <= kDirectWork) {
+    for (std::size_t k = 0; k <= lags; ++k) {
+      double s = 0.0;
+      for (std::size_t i = 0; i + k < n; ++i) s += u[i] * u[i + k];
+      r[k] = s / static_cast<double>(n);
+    }
+  } else {
+    // Wiener-Khinchin on a zero-padded copy: padding to n + kmax keeps the circular
+    // correlation free of wrap-around for every lag that is kept.
+    const std::size_t m = fft_size(n + lags);
+    std::vector<double> padded(m, 0.0);
+    std::copy(u.begin(), u.end(), padded.begin());
+    Eigen::FFT<double> fft;
+    std::vector<std::complex<double>> spectrum;
+    fft.fwd(spectrum, padded);
+    for (auto& c : spectrum) c = std::norm(c);
+    std::vector<double> circular;
+    fft.inv(circular, spectrum);
+    for (std::size_t k = 0; k <= lags && k < n; ++k) r[k] = circular[k] / static_cast<double>(n);
+  }
+  const double r0 = r[0];
+  if (r0_out) *r0_out = r0;
+  if (r0 > 0.0) {
+    for (double& x : r) x /= r0;
+  }
+  return r;
+}
+
+int ljung_box_lags(std::size_t n) {
+  if (n < 8) return 0;
+  const auto n_int = static_cast<int>(std::min<std::size_t>(n, 1u << 30));
+  return std::min(n_int - 1, std::max(1, n_int / 4));
+}
+
+LjungBox ljung_box(std::span<const double> rho, std::size_t n, int lags) {
+  LjungBox out;
+  if (lags <= 0 || n < 2 || rho.size() <= static_cast<std::size_t>(lags)) return out;
+  const auto nd = static_cast<double>(n);
+  double q = 0.0;
+  for (int k = 1; k <= lags; ++k) q += rho[static_cast<std::size_t>(k)] * rho[static_cast<std::size_t>(k)] / (nd - k);
+  out.q = nd * (nd + 2.0) * q;
+  out.lags = lags;
+  out.p = chi2_sf(out.q, lags);
+  return out;
+}
+
+LjungBox ljung_box(std::span<const double> u) {
+  const int h = ljung_box_lags(u.size());
+  if (h == 0) return {};
+  const std::vector<double> rho = autocorrelation(u, h);
+  return ljung_box(rho, u.size(), h);
+}
+
+Eigen::MatrixXd correlation(const Eigen::MatrixXd& covariance) {
+  const Eigen::Index p = covariance.rows();
+  Eigen::MatrixXd c = Eigen::MatrixXd::Identity(p, p);
+  const Eigen::VectorXd sigma = covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
+  for (Eigen::Index a = 0; a < p; ++a) {
+    for (Eigen::Index b = 0; b < p; ++b) {
+      if (a == b) continue;
+      c(a, b) = sigma(a) > 0.0 && sigma(b) > 0.0 ? covariance(a, b) / (sigma(a) * sigma(b)) : 0.0;
+    }
+  }
+  return c;
+}
+
+Eigen::VectorXd toeplitz_times(std::span<const double> r, const Eigen::Ref<const Eigen::VectorXd>& x) {
+  const auto n = static_cast<std::size_t>(x.size());
+  Eigen::VectorXd y = Eigen::VectorXd::Zero(x.size());
+  if (n == 0 || r.empty()) return y;
+  const std::size_t L = std::min(r.size(), n);  // lags 0..L-1 (a lag >= n never meets a pair)
+  if (static_cast<double>(n) * static_cast<double>(2 * L - 1) <= kDirectWork) {
+    for (std::size_t i = 0; i < n; ++i) {
+      double s = r[0] * x(static_cast<Eigen::Index>(i));
+      for (std::size_t k = 1; k < L; ++k) {
+        if (i >= k) s += r[k] * x(static_cast<Eigen::Index>(i - k));
+        if (i + k < n) s += r[k] * x(static_cast<Eigen::Index>(i + k));
+      }
+      y(static_cast<Eigen::Index>(i)) = s;
+    }
+    return y;
+  }
+  // Linear convolution with the symmetric kernel r(L-1..1, 0, 1..L-1) by FFT, padded so that
+  // nothing wraps; y_i is the convolution at i + L - 1.
+  const std::size_t m = fft_size(n + 2 * L - 2);
+  std::vector<double> a(m, 0.0), b(m, 0.0);
+  for (std::size_t i = 0; i < n; ++i) a[i] = x(static_cast<Eigen::Index>(i));
+  for (std::size_t k = 0; k < L; ++k) {
+    b[L - 1 - k] = r[k];
+    b[L - 1 + k] = r[k];
+  }
+  Eigen::FFT<double> fft;
+  std::vector<std::complex<double>> fa, fb;
+  fft.fwd(fa, a);
+  fft.fwd(fb, b);
+  for (std::size_t k = 0; k < fa.size(); ++k) fa[k] *= fb[k];
+  std::vector<double> conv;
+  fft.inv(conv, fa);
+  for (std::size_t i = 0; i < n; ++i) y(static_cast<Eigen::Index>(i)) = conv[i + L - 1];
+  return y;
+}
+
+}  // namespace lever::stats

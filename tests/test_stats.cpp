@@ -1,0 +1,121 @@
+// Tests of the one statistics module (module stats): each function against an independent
+// source: tabulated quantiles, a direct O(n^2) evaluation of the same sums, and the definition.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <Eigen/Dense>
+
+#include "lever/estimation/fit.hpp"
+#include "lever/estimation/residual_tests.hpp"
+#include "lever/estimation/stats.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/model/two_body.hpp"
+
+using namespace lever;
+
+namespace {
+std::vector<double> gaussian(std::size_t n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::vector<double> v(n);
+  double drift = 0.0;
+  for (double& x : v) {
+    drift = 0.7 * drift + g(rng);  // AR(1): the lags carry something to compare
+    x = drift;
+  }
+  return v;
+}
+}  // namespace
+
+TEST_CASE("chi-square tail and Student t quantile match tables", "[stats]") {
+  // 95% points of chi-square (1 and 10 dof) and Student t (41 dof): standard tables.
+  CHECK(stats::chi2_sf(3.841458820694124, 1) == Approx(0.05).epsilon(1e-9));
+  CHECK(stats::chi2_sf(18.307038053275146, 10) == Approx(0.05).epsilon(1e-9));
+  CHECK(stats::chi2_sf(0.0, 3) == 1.0);
+  CHECK(stats::t95(41) == Approx(2.0195409704).epsilon(1e-8));
+  CHECK(stats::t95(0) == Approx(1.959963985).epsilon(1e-8));
+}
+
+TEST_CASE("the autocorrelation by FFT equals the direct lag sums on a long record", "[stats]") {
+  // 40,000 samples with 10,000 lags take the FFT path; the direct sums here are the definition.
+  const std::vector<double> u = gaussian(40000, 1);
+  const int kmax = 10000;
+  double r0 = 0.0;
+  const std::vector<double> rho = stats::autocorrelation(u, kmax, &r0);
+  double s0 = 0.0;
+  for (double x : u) s0 += x * x;
+  CHECK(r0 == Approx(s0 / 40000.0).epsilon(1e-12));
+  for (int k : {1, 2, 7, 100, 5000, 10000}) {
+    double s = 0.0;
+    for (std::size_t i = 0; i + static_cast<std::size_t>(k) < u.size(); ++i) s += u[i] * u[i + static_cast<std::size_t>(k)];
+    INFO("lag " << k);
+    CHECK(rho[static_cast<std::size_t>(k)] == Approx(s / s0).margin(1e-12));
+  }
+  CHECK(rho[1] == Approx(0.7).margin(0.02));  // the AR(1) coefficient
+}
+
+TEST_CASE("the banded Toeplitz product equals the dense matrix product", "[stats]") {
+  for (std::size_t n : {std::size_t{50}, std::size_t{6000}}) {  // direct and FFT paths
+    const std::vector<double> xs = gaussian(n, 2);
+    const Eigen::Map<const Eigen::VectorXd> x(xs.data(), static_cast<Eigen::Index>(n));
+    std::vector<double> r = {2.0, -0.5, 0.25, 0.125};
+    if (n > 100) r.resize(1500, 0.001);
+    const Eigen::VectorXd y = stats::toeplitz_times(r, x);
+    for (std::size_t i : {std::size_t{0}, std::size_t{1}, n / 2, n - 1}) {
+      double s = 0.0;
+      for (std::size_t j = 0; j < n; ++j) {
+        const std::size_t lag = i > j ? i - j : j - i;
+        if (lag < r.size()) s += r[lag] * x(static_cast<Eigen::Index>(j));
+      }
+      INFO("n " << n << " row " << i);
+      CHECK(y(static_cast<Eigen::Index>(i)) == Approx(s).margin(1e-10));
+    }
+  }
+}
+
+TEST_CASE("Ljung-Box follows its definition and is near its nominal size", "[stats]") {
+  const std::vector<double> u = gaussian(200, 3);
+  const stats::LjungBox lb = stats::ljung_box(u);
+  CHECK(lb.lags == 50);
+  double s0 = 0.0, q = 0.0;
+  for (double x : u) s0 += x * x;
+  for (int k = 1; k <= 50; ++k) {
+    double s = 0.0;
+    for (std::size_t i = 0; i + static_cast<std::size_t>(k) < u.size(); ++i) s += u[i] * u[i + static_cast<std::size_t>(k)];
+    q += (s / s0) * (s / s0) / (200.0 - k);
+  }
+  CHECK(lb.q == Approx(200.0 * 202.0 * q).epsilon(1e-12));
+  CHECK(lb.p < 1e-6);  // AR(1) with 0.7 is far from white
+  CHECK(stats::ljung_box(std::vector<double>(7, 1.0)).lags == 0);  // fewer than 8 samples: no test
+}
+
+TEST_CASE("correlation from a covariance", "[stats]") {
+  Eigen::MatrixXd c(3, 3);
+  c << 4.0, 1.0, 0.0, 1.0, 9.0, 0.0, 0.0, 0.0, 0.0;  // third parameter fixed
+  const Eigen::MatrixXd r = stats::correlation(c);
+  CHECK(r(0, 1) == Approx(1.0 / 6.0));
+  CHECK(r(1, 0) == Approx(1.0 / 6.0));
+  CHECK(r(2, 2) == 1.0);
+  CHECK(r(0, 2) == 0.0);
+}
+
+TEST_CASE("lever-fit and diagnose report the same whiteness statistic for the same residuals", "[stats][gem8]") {
+  const TwoBodyModel model(rocket_preset("gem8"));
+  const FitResult f =
+      fit(model, select_samples(read_lever_csv(std::string(LEVER_SOURCE_DIR) + "/datasets/gem8/lever.csv")));
+  // The residual test of the diagnose workflow on the fit's residuals (mrad; the whitening is
+  // one factor per channel, which the autocorrelation does not see).
+  const residual_tests::TestResult p =
+      residual_tests::ljung_box(f.pitch.residual_mrad, residual_tests::default_lags(f.pitch.residual_mrad.size()));
+  const residual_tests::TestResult y =
+      residual_tests::ljung_box(f.yaw.residual_mrad, residual_tests::default_lags(f.yaw.residual_mrad.size()));
+  CHECK(p.dof == f.pitch.ljung_box_lags);
+  CHECK(y.dof == f.yaw.ljung_box_lags);
+  CHECK(p.statistic == Approx(f.pitch.ljung_box_q).epsilon(1e-12));
+  CHECK(y.statistic == Approx(f.yaw.ljung_box_q).epsilon(1e-12));
+  CHECK(residual_tests::chi2_sf(p.statistic + y.statistic, p.dof + y.dof) == Approx(f.ljung_box_p).epsilon(1e-12));
+}
