@@ -369,6 +369,8 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
   if (pool.empty())
     for (const EffectInfo& info : effect_catalog()) pool.push_back(info.effect);
 
+  // The fit's identifiability rule (docs/fitting.md §3): what lever-fit refuses, diagnose refuses.
+  check_sampling(TwoBodyModel(rocket), samples);
   DiagnoseResult result;
   const ExtendedModel base_model(rocket, {});
   DiagnoseStep base;
