@@ -10,6 +10,8 @@
 #include <random>
 #include <string>
 
+#include <Eigen/Dense>
+
 #include "lever/errors.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/io/lever_csv.hpp"
