@@ -5,6 +5,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <numeric>
 #include <random>
@@ -315,6 +316,12 @@ TEST_CASE("an ill-conditioned record is flagged", "[fit][identifiability]") {
   // The sampling rule would refuse this record outright (one channel over 2.2 ms); switched
   // off here so that the conditioning check itself is seen.
   o.limits.require_bending_period = false;
+  // Its sigmas (theta_n0 ~5e5 mrad) are beyond any physical value: with the default limits it
+  // is refused, naming the undetermined parameters.
+  CHECK_THROWS_WITH(fit(gem8(), make_samples({}, {}, t, vy), o),
+                    Catch::Contains("do not determine theta_n0") && Catch::Contains("--fix"));
+  o.limits.max_angle_sigma_mrad = std::numeric_limits<double>::infinity();
+  o.limits.max_rate_sigma_mrad_s = std::numeric_limits<double>::infinity();
   const FitResult f = fit(gem8(), make_samples({}, {}, t, vy), o);
   INFO("condition number " << f.condition_number);
   CHECK(f.condition_number > 1e8);
