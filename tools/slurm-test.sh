@@ -9,6 +9,7 @@
 # LEVER_SLURM_KEEP=1 keeps the temporary folder (configuration, logs, archive) for inspection.
 set -uo pipefail
 export PATH="$PATH:/usr/sbin:/sbin"  # the daemons live there; a non-login root shell may lack it
+export LC_ALL=C                      # a '.' in $EPOCHREALTIME
 
 if (($# != 1)) || [[ "$1" == -h || "$1" == --help ]]; then
   sed -n '2,9p' "$0"
@@ -23,7 +24,8 @@ recipe="$repo/tools/slurm-refit.sh"
 # The merge as documented; the test submits this very string.
 merge_cmd='lever-fit merge refit/shard-* -o refit/all'
 shards=4        # array tasks = shards; small, so that each shard holds several flights
-stopped_task=2  # the task stopped by SIGTERM: shard 2/4 holds 14 of the 40 files, 11 good ones
+stopped_task=2  # the task stopped by SIGTERM (shard 2/4 holds 14 of the first 40 files)
+stopped_window_s=8  # how long that task should run: the time there is to stop it mid-run
 wait_limit_s=150
 
 passed=0
@@ -72,17 +74,32 @@ stop_pid() {  # TERM, up to 5 s of grace, then KILL
   return 0
 }
 
+# Slurm's commands retry for a long time when slurmctld is gone; every call is bounded.
+bounded() { timeout 10 "$@"; }
+steps_left() { [[ -d "$tmp/spool" && -n "$(find "$tmp/spool" -maxdepth 1 -type s)" ]]; }
+stop_jobs() {  # before slurmd goes: a slurmstepd that loses its slurmd lingers for ever
+  [[ -n "$slurmctld_pid" ]] && kill -0 "$slurmctld_pid" 2>/dev/null || return 0
+  bounded scancel --user="$(id -un)" >/dev/null 2>&1
+  # Each running step has a socket in the spool folder until its slurmstepd has reported.
+  local deadline=$((SECONDS + 15))
+  while ((SECONDS < deadline)); do
+    [[ -z "$(bounded squeue -h 2>/dev/null)" ]] && ! steps_left && return 0
+    sleep 0.1
+  done
+  # Still there after 15 s: this slurmd's steps are the slurmstepd processes working in our
+  # folder; they block SIGTERM.
+  local proc
+  for proc in /proc/[0-9]*; do
+    [[ "$(tr '\0' ' ' <"$proc/cmdline" 2>/dev/null)" == slurmstepd:* &&
+      "$(readlink "$proc/cwd" 2>/dev/null)" == "$tmp"/* ]] && kill -KILL "${proc#/proc/}" 2>/dev/null
+  done
+  return 0
+}
+
 cleanup() {
   local status=$?
   trap - EXIT INT TERM
-  if [[ -n "$slurmctld_pid" ]] && kill -0 "$slurmctld_pid" 2>/dev/null; then
-    # Jobs first, so that no slurmstepd outlives its slurmd and writes into the folder.
-    scancel --user="$(id -un)" >/dev/null 2>&1
-    for _ in $(seq 100); do
-      [[ -z "$(squeue -h 2>/dev/null)" ]] && break
-      sleep 0.1
-    done
-  fi
+  stop_jobs
   stop_pid "$reference_pid"
   stop_pid "$slurmd_pid"
   stop_pid "$slurmctld_pid"
@@ -108,7 +125,7 @@ start_munge() {
   mkdir -m 755 "$tmp/socket"  # munged wants the socket's folders open to all for lookup
   dd if=/dev/urandom of="$tmp/munge/munge.key" bs=1024 count=1 status=none
   chmod 600 "$tmp/munge/munge.key"
-  munged --foreground --socket="$socket" --key-file="$tmp/munge/munge.key" \
+  setsid munged --foreground --socket="$socket" --key-file="$tmp/munge/munge.key" \
     --pid-file="$tmp/munge/munged.pid" --seed-file="$tmp/munge/munged.seed" \
     --log-file="$tmp/log/munged.log" >"$tmp/log/munged.out" 2>&1 &
   munged_pid=$!
@@ -168,12 +185,12 @@ EOF
 
 start_slurm() {
   write_slurm_conf
-  slurmctld -D -i -f "$SLURM_CONF" >"$tmp/log/slurmctld.out" 2>&1 &
+  setsid slurmctld -D -i -f "$SLURM_CONF" >"$tmp/log/slurmctld.out" 2>&1 &
   slurmctld_pid=$!
-  slurmd -D -N "$(hostname -s)" -f "$SLURM_CONF" >"$tmp/log/slurmd.out" 2>&1 &
+  setsid slurmd -D -N "$(hostname -s)" -f "$SLURM_CONF" >"$tmp/log/slurmd.out" 2>&1 &
   slurmd_pid=$!
   for _ in $(seq 300); do
-    [[ "$(sinfo -h -o %T 2>/dev/null)" == idle ]] && return 0
+    [[ "$(bounded sinfo -h -o %T 2>/dev/null)" == idle ]] && return 0
     sleep 0.1
   done
   return 1
@@ -197,9 +214,30 @@ make_archive() {  # 36 GEM 8 flights in two folders and 4 broken files
   printf '# rocket: gem8\ntime_ms,pitch_mrad,yaw_mrad\n' >"$a/2026-12/no-samples.csv"
 }
 
+# The archive is the 40 files repeated in folders copy-J/, as many times as make the stopped
+# shard (about a quarter of the archive) take stopped_window_s: diagnose's cost per flight
+# changes with the code and the machine's load; the time needed to stop a task does not.
+copies_for_window() {
+  mkdir "$tmp/calibration" && cp "$LEVER_ARCHIVE"/2026-11/flight-0[1-4].csv "$tmp/calibration/" || return 1
+  local t0="$EPOCHREALTIME"
+  lever-fit batch "$tmp/calibration" -o "$tmp/calibration-out" --jobs 1 --diagnose --progress none \
+    2>>"$debug" || return 1
+  awk -v t0="$t0" -v t1="$EPOCHREALTIME" -v w="$stopped_window_s" 'BEGIN {
+    per_flight_s = (t1 - t0) / 4
+    copies = int(w / (9 * per_flight_s)) + 1  # 9 of the 36 good flights per copy in a shard
+    printf "%d %.3f\n", (copies > 50 ? 50 : copies), per_flight_s }'
+}
+copy_archive() {  # copy_archive FOLDER K: copies 2..K of the two month folders
+  local j
+  (($2 >= 1)) || return 1
+  for ((j = 2; j <= $2; j++)); do
+    mkdir "$1/copy-$j" && cp -r "$1/2026-11" "$1/2026-12" "$1/copy-$j/" || return 1
+  done
+}
+
 # --- jobs -------------------------------------------------------------------------------------
 job_field() {  # job_field JOB KEY: the value of KEY= in scontrol show job
-  scontrol -o show job "$1" 2>/dev/null | tr ' ' '\n' | sed -n "s/^$2=//p" | head -n 1
+  bounded scontrol -o show job "$1" 2>/dev/null | tr ' ' '\n' | sed -n "s/^$2=//p" | head -n 1
 }
 is_over() {
   case "$(job_field "$1" JobState)" in
@@ -244,7 +282,7 @@ docs_give_merge() {
 }
 plain_signal_misses() {  # without --batch the signal goes to job steps, and there are none
   timeout 3 scancel --signal=TERM "$1"
-  sleep 1
+  sleep 0.5  # had it arrived, the --batch TERM below would be a second one: exit 0:15, not 143
   [[ "$(job_field "$1" JobState)" == RUNNING && ! -e "$2/done.json" ]]
 }
 one_line_naming() { cat "$1"; [[ "$(wc -l <"$1")" == 1 ]] && grep -qF "$2" "$1"; }
@@ -297,14 +335,19 @@ main() {
     echo "$passed passed, $failed failed"
     exit 1
   fi
-  check "archive of 36 flights and 4 broken files generated" make_archive "$LEVER_ARCHIVE"
+  check "36 flights and 4 broken files generated" make_archive "$LEVER_ARCHIVE"
+  local copies per_flight_s
+  read -r copies per_flight_s < <(copies_for_window)
+  check "archive: those 40 files ${copies:-?} times (diagnose ${per_flight_s:-?} s per flight here)" \
+    copy_archive "$LEVER_ARCHIVE" "${copies:-0}"
+  local files=$((40 * ${copies:-0}))
 
   # The single-machine reference, in the background while Slurm works.
   lever-fit batch "$LEVER_ARCHIVE" -o single --jobs 1 --diagnose --progress none >"$tmp/log/single.log" 2>&1 &
   reference_pid=$!
 
-  array_job="$(sbatch --parsable --array=1-"$shards" --cpus-per-task=1 "$recipe" --diagnose)"
-  merge_job="$(sbatch --parsable --dependency=afterany:"$array_job" --wrap "$merge_cmd")"
+  array_job="$(bounded sbatch --parsable --array=1-"$shards" --cpus-per-task=1 "$recipe" --diagnose)"
+  merge_job="$(bounded sbatch --parsable --dependency=afterany:"$array_job" --wrap "$merge_cmd")"
   echo "array job $array_job, merge job $merge_job" >>"$debug"
   check "array and dependent merge submitted" is_job_id "$array_job" "$merge_job"
   if ((failed > 0)); then
@@ -331,9 +374,9 @@ main() {
   local partial_status=$?
 
   local rerun
-  rerun="$(sbatch --parsable --array="$stopped_task" --cpus-per-task=1 "$recipe" --diagnose)"
+  rerun="$(bounded sbatch --parsable --array="$stopped_task" --cpus-per-task=1 "$recipe" --diagnose)"
   local remerge
-  remerge="$(sbatch --parsable --dependency=afterany:"$rerun" --wrap "$merge_cmd")"
+  remerge="$(bounded sbatch --parsable --dependency=afterany:"$rerun" --wrap "$merge_cmd")"
   check "rerun of task $stopped_task and the re-merge ended" wait_over "${rerun}_$stopped_task" "$remerge"
   local owned
   owned="$(lines_of "$shard/results.jsonl")"
@@ -347,11 +390,11 @@ main() {
   wait "$reference_pid"
   local reference_status=$?
   reference_pid=""
-  check "single-machine batch: exit 5 (4 broken files)" test "$reference_status" -eq 5
+  check "single-machine batch: exit 5 (broken files)" test "$reference_status" -eq 5
   check "re-merge: exit 5 like the single-machine batch" exit_code_is "$remerge" 5
   check "merged results.jsonl equals the single-machine one" cmp refit/all/results.jsonl single/results.jsonl
   check "merged summary.csv equals the single-machine one" cmp refit/all/summary.csv single/summary.csv
-  check "merged results hold all 40 files" test "$(lines_of refit/all/results.jsonl)" -eq 40
+  check "merged results hold all $files files" test "$(lines_of refit/all/results.jsonl)" -eq "$files"
   check "merged folder is marked complete (done.json)" test -f refit/all/done.json
 
   echo "$passed passed, $failed failed"
