@@ -17,8 +17,8 @@ command -v valgrind >/dev/null || { echo "memcheck: valgrind not installed (tool
 
 # Degenerate records whose memcheck errors are known and owned by an open fix; they are run
 # and reported but do not fail the step. Empty this list as the fixes land.
-#   issue14-7-pitch-samples.csv: uninitialised value in lever::fit (issue 14 item 1).
-known_failures=(issue14-7-pitch-samples.csv)
+# (issue14-7-pitch-samples.csv was one: fixed by fitnum, memcheck clean, refused with exit 4.)
+known_failures=()
 
 scratch="$(mktemp -d)"
 trap 'rm -rf "$scratch"' EXIT
