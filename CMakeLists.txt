@@ -71,6 +71,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/fit.cpp
   src/estimation/graphical.cpp
   src/estimation/residual_tests.cpp
+  src/estimation/stats.cpp
   src/estimation/discrepancy.cpp
   src/estimation/detection.cpp
   src/estimation/mallaunch.cpp

@@ -722,6 +722,8 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
   const bool look_for_outliers = std::find(pool.begin(), pool.end(), Effect::kOutliers) != pool.end();
   pool.erase(std::remove(pool.begin(), pool.end(), Effect::kOutliers), pool.end());
 
+  // The fit's identifiability rule (docs/fitting.md §3): what lever-fit refuses, diagnose refuses.
+  check_sampling(TwoBodyModel(rocket), samples);
   DiagnoseResult result;
   result.samples_used = samples;
   const ExtendedModel base_model(rocket, {});
