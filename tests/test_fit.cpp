@@ -624,3 +624,30 @@ TEST_CASE("a 10,000-sample record: estimates within 3 sigma of the truth, sigmas
     CHECK(f.sigma_white(j) == Approx(bound(j)).epsilon(1e-4));
   }
 }
+
+TEST_CASE("every reported covariance is symmetric and positive semi-definite, coloured ones included", "[fit][coloured]") {
+  // Records the numeric fuzzer found (tests/fuzz/degenerate/finding-*.csv): with rectangular
+  // lag truncation their coloured covariance had a negative eigenvalue. A covariance is PSD
+  // by definition, whatever the estimator; the eigenvalues are taken of the correlation
+  // matrix so that mrad and mrad/s scales cannot hide a negative direction.
+  const TwoBodyModel model(rocket_preset("gem8"));
+  for (const char* name : {"finding-pitch-only-long-spacing.csv", "finding-pitch-only-12-samples.csv"}) {
+    CAPTURE(name);
+    const LeverRecord record = read_lever_csv(std::string(LEVER_SOURCE_DIR) + "/tests/fuzz/degenerate/" + name);
+    FitResult f;
+    try {
+      f = fit(model, select_samples(record));
+    } catch (const FitError&) {
+      continue;  // refused by the identifiability rule: no numbers, nothing to check
+    }
+    for (const Matrix6* c : {&f.covariance, &f.cov_coloured, &f.cov_white}) {
+      CHECK((*c - c->transpose()).norm() <= 1e-12 * c->norm());
+      Params d = Params::Zero();
+      for (int j = 0; j < kNumParams; ++j) d(j) = (*c)(j, j) > 0.0 ? 1.0 / std::sqrt((*c)(j, j)) : 0.0;
+      const Matrix6 corr = d.asDiagonal() * (*c) * d.asDiagonal();
+      const Eigen::SelfAdjointEigenSolver<Matrix6> eig(0.5 * (corr + corr.transpose()));
+      CHECK(eig.eigenvalues().minCoeff() >= -1e-10);
+    }
+    for (int j = 0; j < kNumParams; ++j) CHECK(f.sigma(j) == Approx(std::sqrt(f.covariance(j, j))).epsilon(1e-12));
+  }
+}

@@ -12,6 +12,8 @@
 
 #include "lever/app/cli_fit.hpp"
 #include "lever/errors.hpp"
+#include "lever/estimation/detection.hpp"
+#include "lever/report/plot_session.hpp"
 #include "lever/io/lever_csv.hpp"
 
 namespace lever {
@@ -84,8 +86,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
     }
   }
   if (!plot_path.empty()) {
-    const std::string ext = std::filesystem::path(plot_path).extension().string();
-    if (ext != ".png" && ext != ".svg") {
+    if (!plot_format_supported(plot_path)) {
       print_error(err, fmt::format("--plot: {}: unsupported format (use a .png or .svg file name)", plot_path));
       return kExitUsage;
     }
@@ -97,8 +98,9 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
     const LeverRecord record = read_lever_csv(data_path, ropt);
     const Rocket rocket = rocket_for_record(rocket_flag, record.rocket_ref, data_path);
     const DiagnoseResult result = diagnose_flight(record, rocket, options);
-    const std::string text = json ? diagnosis_json(result, data_path, rocket.name, significance).dump(2) + "\n"
-                                  : format_diagnosis(result, data_path, rocket.name, significance);
+    const std::vector<DetectionLimit> limits = detection_limits_after(rocket, result.samples_used, result, options);
+    const std::string text = json ? diagnosis_json(result, data_path, rocket.name, significance, limits).dump(2) + "\n"
+                                  : format_diagnosis(result, data_path, rocket.name, significance, limits);
     if (!plot_path.empty()) write_diagnosis_plot(plot_path, rocket, select_samples(record), result);
     out << text;
     out.flush();

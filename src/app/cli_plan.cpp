@@ -13,6 +13,7 @@
 #include <fmt/format.h>
 
 #include "lever/app/cli_fit.hpp"
+#include "lever/report/diagnosis_report.hpp"
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/estimation/mallaunch.hpp"
@@ -268,17 +269,6 @@ nlohmann::ordered_json number_or_null(double v) {
 }
 
 }  // namespace
-
-nlohmann::ordered_json detection_limits_json(const std::vector<DetectionLimit>& limits) {
-  nlohmann::ordered_json j = nlohmann::ordered_json::object();
-  for (const DetectionLimit& l : limits) {
-    nlohmann::ordered_json e = {{"parameter", l.parameter}, {"unit", l.unit}, {"value", number_or_null(l.value)},
-                                {"best_direction_value", number_or_null(l.best_direction_value)}};
-    if (!l.note.empty()) e["note"] = l.note;
-    j[l.effect_name] = e;
-  }
-  return j;
-}
 
 nlohmann::ordered_json plan_json(const PlanResult& plan) {
   using json = nlohmann::ordered_json;

@@ -652,11 +652,34 @@ PassResult solve_passes(FitState& s, const FitOptions& options, FitResult& res) 
   return pass;
 }
 
+/// B M B of the sandwich estimator, made exactly symmetric (the products round differently
+/// on either side of the diagonal).
+Eigen::MatrixXd sandwich(const Eigen::MatrixXd& bread, const Eigen::MatrixXd& middle) {
+  const Eigen::MatrixXd c = bread * middle * bread;
+  return 0.5 * (c + c.transpose());
+}
+
+/// No variance below zero and no eigenvalue of the correlation matrix below -1e-12 (the
+/// parameters' scales differ by 1e3, so the test is on the scale-free matrix).
+bool positive_semidefinite(const Eigen::MatrixXd& c) {
+  const Eigen::Index p = c.rows();
+  if (p == 0) return true;
+  Eigen::VectorXd d(p);
+  for (Eigen::Index a = 0; a < p; ++a) {
+    if (!(c(a, a) >= 0.0)) return false;
+    d(a) = c(a, a) > 0.0 ? 1.0 / std::sqrt(c(a, a)) : 0.0;
+  }
+  const Eigen::MatrixXd corr = d.asDiagonal() * c * d.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(corr, Eigen::EigenvaluesOnly);
+  return eig.eigenvalues().minCoeff() >= -1e-12;
+}
+
 /// Whiteness statistic and coloured-residual lags of one channel, and its share of the
 /// sandwich's middle term sum_i sum_j J_i' R(|i-j|) J_j (§2), as J' (T J) with T the banded
 /// Toeplitz matrix of the kept lags: O(n K) or O(n log n), never n x n.
+/// With `bartlett`, the kept lags are weighted 1 - k/(K+1) (see coloured_covariance).
 void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Eigen::MatrixXd& J, int first, int n,
-                    Eigen::MatrixXd& middle) {
+                    Eigen::MatrixXd& middle, bool bartlett) {
   if (n == 0) return;
   const std::span<const double> seq(u.data() + first, static_cast<std::size_t>(n));
   const int kmax = std::min(n - 1, std::max(1, n / 4));
@@ -676,7 +699,10 @@ void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Eigen::Matri
   // that with K = 0 the correction reduces to the white covariance.
   const double dof_factor = ch.dof > 0.5 ? n / ch.dof : 1.0;
   std::vector<double> R(static_cast<std::size_t>(K + 1));
-  for (int k = 0; k <= K; ++k) R[static_cast<std::size_t>(k)] = r0 * dof_factor * ch.acf[static_cast<std::size_t>(k)];
+  for (int k = 0; k <= K; ++k) {
+    const double weight = bartlett ? 1.0 - k / (K + 1.0) : 1.0;
+    R[static_cast<std::size_t>(k)] = weight * r0 * dof_factor * ch.acf[static_cast<std::size_t>(k)];
+  }
   const auto block = J.middleRows(first, n);
   Eigen::MatrixXd TJ(n, J.cols());
   for (Eigen::Index c = 0; c < J.cols(); ++c) TJ.col(c) = stats::toeplitz_times(R, block.col(c));
@@ -712,9 +738,14 @@ void residual_statistics(const FitState& s, const PassResult& pass, const FitOpt
   res.cov_white = bread * res.variance_factor;
 
   // Whiteness (Ljung-Box, both channels summed) and the coloured-residual correction.
-  Eigen::MatrixXd middle = Eigen::MatrixXd::Zero(nf, nf);
-  channel_colour(res.pitch, u, J, 0, st.np, middle);
-  channel_colour(res.yaw, u, J, st.np, st.ny, middle);
+  bool bartlett_weighted = false;
+  const auto coloured_middle = [&](bool bartlett) {
+    Eigen::MatrixXd middle = Eigen::MatrixXd::Zero(nf, nf);
+    channel_colour(res.pitch, u, J, 0, st.np, middle, bartlett);
+    channel_colour(res.yaw, u, J, st.np, st.ny, middle, bartlett);
+    return middle;
+  };
+  const Eigen::MatrixXd middle = coloured_middle(false);
   res.ljung_box_q = res.pitch.ljung_box_q + res.yaw.ljung_box_q;
   res.ljung_box_dof = res.pitch.ljung_box_lags + res.yaw.ljung_box_lags;
   res.ljung_box_p = stats::chi2_sf(res.ljung_box_q, res.ljung_box_dof);
@@ -723,12 +754,25 @@ void residual_statistics(const FitState& s, const PassResult& pass, const FitOpt
     for (int a = 0; a < nf; ++a) {
       for (int b = 0; b < nf; ++b) bread_free(a, b) = bread(s.free[static_cast<std::size_t>(a)], s.free[static_cast<std::size_t>(b)]);
     }
-    const Eigen::MatrixXd cf = bread_free * middle * bread_free;
+    Eigen::MatrixXd cf = sandwich(bread_free, middle);
+    if (!positive_semidefinite(cf)) {
+      // The rectangular truncation of the autocovariance (Morelli-Klein) is not positive
+      // semi-definite in general (the numeric fuzzer found such records); Bartlett weights
+      // make it so: the biased sample autocovariance and the triangle window are both PSD
+      // Toeplitz sequences, and so is their Schur product (Newey-West). docs/fitting.md §2.
+      cf = sandwich(bread_free, coloured_middle(true));
+      bartlett_weighted = true;
+    }
     for (int a = 0; a < nf; ++a) {
       for (int b = 0; b < nf; ++b) res.cov_coloured(s.free[static_cast<std::size_t>(a)], s.free[static_cast<std::size_t>(b)]) = cf(a, b);
     }
   }
   res.coloured_headline = res.ljung_box_dof > 0 && res.ljung_box_p < options.whiteness_level;
+  if (bartlett_weighted && res.coloured_headline) {
+    res.warnings.push_back(
+        "the coloured-residual covariance with the kept lags as estimated was not positive semi-definite: "
+        "its lags are Bartlett-weighted (1 - k/(K+1))");
+  }
 }
 
 /// The headline covariance (white, or coloured floored at white when the whiteness test
@@ -744,9 +788,13 @@ void headline_covariance(const std::vector<int>& free, FitResult& res) {
     }
     res.covariance = d.asDiagonal() * res.cov_coloured * d.asDiagonal();
     for (int j : free) {
-      if (d(j) == 0.0) {  // coloured variance not positive: fall back to the white one for j
-        res.covariance.row(j) = res.cov_white.row(j);
-        res.covariance.col(j) = res.cov_white.col(j);
+      if (d(j) == 0.0) {
+        // Coloured variance zero: the white variance for j, uncorrelated with the others
+        // (copying white cross terms into a coloured matrix could break positive
+        // semi-definiteness).
+        res.covariance.row(j).setZero();
+        res.covariance.col(j).setZero();
+        res.covariance(j, j) = res.cov_white(j, j);
       }
     }
   } else {

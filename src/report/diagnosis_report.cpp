@@ -116,10 +116,28 @@ void diagnostics_block(std::string& out, const char* title, const ResidualDiagno
                        l.frequency_hz, l.power, l.false_alarm, l.relation);
 }
 
+/// What the record could not have seen: each catalog effect not named, with the smallest
+/// size the selection would have named with the limits' power (docs/plan.md §2).
+void limits_block(std::string& out, const std::vector<DetectionLimit>& limits) {
+  if (limits.empty()) return;
+  out += "\nWhat this record could not have seen (90% power at the selection's level; docs/plan.md)\n";
+  for (const DetectionLimit& l : limits) {
+    if (std::isnan(l.value)) continue;  // no parameter to size (a data defect)
+    if (std::isinf(l.value)) {
+      out += fmt::format("  {:<18} not detectable at any size on this record{}{}\n", l.effect_name,
+                         l.note.empty() ? "" : ": ", l.note);
+      continue;
+    }
+    const std::string unit = l.unit == "1" ? "" : " " + l.unit;  // a factor has no unit to print
+    out += fmt::format("  {:<18} {} below {:.3g}{} would not have been seen\n", l.effect_name, l.parameter, l.value,
+                       unit);
+  }
+}
+
 }  // namespace
 
 std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_path, const std::string& rocket_name,
-                             double significance) {
+                             double significance, const std::vector<DetectionLimit>& limits) {
   const ExtendedFit& base = r.steps.front().fit;
   std::string out = fmt::format("lever-fit diagnose: {} (rocket {}, {} samples)\n\n", data_path, rocket_name, base.n);
   diagnostics_block(out, "Where the base model and the data disagree", r.base_diagnostics);
@@ -157,6 +175,7 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
   for (const auto& c : r.checks) out += fmt::format(" {} p = {:.3g}{}", c.name, c.p_value, c.rejected ? " REJECTED" : "");
   out += "\n\n";
   verdict_block(out, r);
+  limits_block(out, limits);
   const ExtendedFit& last = r.final_step().fit;
   out += "\nEOG estimates under the final model\n";
   for (int j = 0; j < kNumParams; ++j)
@@ -177,7 +196,8 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
 }
 
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string& data_path,
-                                      const std::string& rocket_name, double significance) {
+                                      const std::string& rocket_name, double significance,
+                                      const std::vector<DetectionLimit>& limits) {
   using json = nlohmann::ordered_json;
   auto diag = [](const ResidualDiagnostics& d) {
     json j;
@@ -239,6 +259,7 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
   };
   j["outliers"] = outlier_json(r.outliers);
   j["alternatives"] = r.alternatives;
+  if (!limits.empty()) j["detection_limits"] = detection_limits_json(limits);
   if (r.verdict == Verdict::kUnexplained) {
     const Unexplained& u = r.unexplained;
     json uj;
@@ -266,6 +287,20 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
                     {"components_mrad_s", {r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y()}},
                     {"other_rate_mrad_s", {r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y()}},
                     {"goal_mrad_s", 10.0}};
+  return j;
+}
+
+nlohmann::ordered_json detection_limits_json(const std::vector<DetectionLimit>& limits) {
+  const auto number_or_null = [](double v) {
+    return std::isfinite(v) ? nlohmann::ordered_json(v) : nlohmann::ordered_json(nullptr);
+  };
+  nlohmann::ordered_json j = nlohmann::ordered_json::object();
+  for (const DetectionLimit& l : limits) {
+    nlohmann::ordered_json e = {{"parameter", l.parameter}, {"unit", l.unit}, {"value", number_or_null(l.value)},
+                                {"best_direction_value", number_or_null(l.best_direction_value)}};
+    if (!l.note.empty()) e["note"] = l.note;
+    j[l.effect_name] = e;
+  }
   return j;
 }
 

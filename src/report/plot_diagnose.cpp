@@ -9,6 +9,8 @@
 #include <fmt/format.h>
 #include <plplot.h>
 
+#include "lever/report/plot_session.hpp"
+
 #include "lever/report/diagnosis_report.hpp"
 
 namespace lever {
@@ -66,9 +68,9 @@ void line(const std::vector<double>& t, const std::vector<double>& v, PLINT colo
 
 void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocket, const FitSamples& samples,
                           const DiagnoseResult& result) {
-  const std::string ext = path.extension().string();
-  const char* device = ext == ".png" ? "pngcairo" : (ext == ".svg" ? "svgcairo" : nullptr);
-  if (!device) throw std::invalid_argument(fmt::format("{}: unsupported plot format", path.string()));
+  const std::optional<PlotFormat> format = plot_format(path);  // the one name check (any case)
+  if (!format) throw std::invalid_argument(fmt::format("{}: unsupported plot format", path.string()));
+  const char* device = *format == PlotFormat::kPng ? "pngcairo" : "svgcairo";
   const ExtendedFit& base = result.steps.front().fit;
   const ExtendedFit& last = result.final_step().fit;
 

@@ -96,9 +96,7 @@ PlanResult make_plan(const PlanRequest& request);
 
 std::string format_plan(const PlanResult& plan);
 nlohmann::ordered_json plan_json(const PlanResult& plan);
-/// JSON `detection_limits`: {effect: {parameter, unit, value, best_direction_value[, note]}},
-/// value null when not finite (shared with diagnose's JSON).
-nlohmann::ordered_json detection_limits_json(const std::vector<DetectionLimit>& limits);
+
 /// The sweep curves (sigma(|omega'|) and the detection limit against each swept quantity,
 /// with the target line), PNG or SVG by extension.
 void write_plan_plot(const std::filesystem::path& path, const PlanResult& plan);

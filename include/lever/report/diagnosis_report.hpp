@@ -4,21 +4,31 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "lever/estimation/detection.hpp"
 #include "lever/estimation/discrepancy.hpp"
 
 namespace lever {
 
 /// The readable report: residual diagnostics, the candidate tests, one row per step, the
 /// verdict (what is left and where when unexplained; look-alikes) and the mallaunch rate.
+/// With `limits` (detection_limits_after), also what the record could not have seen.
 std::string format_diagnosis(const DiagnoseResult& result, const std::string& data_path,
-                             const std::string& rocket_name, double significance);
+                             const std::string& rocket_name, double significance,
+                             const std::vector<DetectionLimit>& limits = {});
 
 /// The same as JSON, schema "lever-fit-diagnose/1" (docs/diagnose.md, section JSON).
+/// With `limits`, a `detection_limits` object (detection_limits_json).
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& result, const std::string& data_path,
-                                      const std::string& rocket_name, double significance);
+                                      const std::string& rocket_name, double significance,
+                                      const std::vector<DetectionLimit>& limits = {});
+
+/// {effect: {parameter, unit, value, best_direction_value[, note]}}: the JSON of detection
+/// limits, shared by diagnose and plan (docs/json-schema.md). Non-finite values are null.
+nlohmann::ordered_json detection_limits_json(const std::vector<DetectionLimit>& limits);
 
 /// Before/after figure: data, base and final model, residuals of both (PLplot, .png/.svg).
 void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocket, const FitSamples& samples,
