@@ -231,7 +231,12 @@ int detections(const Rocket& rocket, const FitSamples& sampling, Effect effect, 
     for (double& v : y) v += gauss(rng);
     const FitSamples s = make_samples(sampling.pitch.time_ms, p, sampling.yaw.time_ms, y);
     const DiagnoseResult d = diagnose(rocket, s, opt);
-    hits += (!d.effects_found.empty() && d.effects_found.front() == effect_info(effect).name) ? 1 : 0;
+    // Named, or named as an equivalent explanation (a look-alike the record cannot tell apart,
+    // e.g. clock_scale for joint_stiffness: docs/diagnose.md §L).
+    const std::string name = effect_info(effect).name;
+    bool hit = !d.effects_found.empty() && d.effects_found.front() == name;
+    for (const auto& alt : d.alternatives) hit = hit || (!alt.empty() && alt.front() == name);
+    hits += hit ? 1 : 0;
     if (named) ++(*named)[d.effects_found.empty() ? "nothing" : d.effects_found.front()];
   }
   return hits;
