@@ -19,6 +19,7 @@
 
 #include "lever/app/cli_diagnose.hpp"
 #include "lever/errors.hpp"
+#include "lever/estimation/detection.hpp"
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
@@ -305,6 +306,7 @@ struct Diagnosis {
   std::string path;
   std::string rocket_name;
   double significance = 0.01;
+  std::vector<lever::DetectionLimit> limits;  ///< what the record could not have seen
 };
 
 std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& rocket,
@@ -348,6 +350,7 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
   }
   out->rocket_name = r.name;
   out->significance = significance;
+  out->limits = lever::detection_limits_after(r, out->result.samples_used, out->result, options);
   return out;
 }
 
@@ -426,9 +429,9 @@ PYBIND11_MODULE(leverfit, m) {
       .def_property_readonly("c_factor", [](const Diagnosis& d) { return d.result.c_factor; })
       .def_property_readonly("steps", [](const Diagnosis& d) { return d.result.steps.size(); })
       .def("as_dict",
-           [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket_name, d.significance)); },
+           [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket_name, d.significance, d.limits)); },
            "the report as `lever-fit diagnose FILE --json` writes it")
-      .def("table", [](const Diagnosis& d) { return lever::format_diagnosis(d.result, d.path, d.rocket_name, d.significance); });
+      .def("table", [](const Diagnosis& d) { return lever::format_diagnosis(d.result, d.path, d.rocket_name, d.significance, d.limits); });
 
   m.def("fit", &fit, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(), py::arg("method") = "least-squares",
         py::arg("fix") = py::none(), py::arg("loss") = py::none(), py::arg("t_max_ms") = py::none(),
