@@ -16,9 +16,12 @@ fi
 # Targets with findings whose fix is pending in another helper's module (posted on the
 # project board, their inputs kept in tests/fuzz/corpus/<target>/): they are fuzzed and a
 # finding is printed, but it does not fail the run. Empty this list as the fixes land.
-#   fuzz_fit_numbers: the headline (coloured) covariance of estimation/fit.cpp can be not
-#   symmetric, violate Cauchy-Schwarz or be not positive semi-definite (tests/fuzz/findings/,
-#   corpus/fuzz_fit_numbers/pitch-only-short.bin and finding-*.bin).
+#   fuzz_fit_numbers: its findings (the coloured covariance of estimation/fit.cpp not
+#   symmetric, violating Cauchy-Schwarz, not positive semi-definite: tests/fuzz/findings/,
+#   corpus/fuzz_fit_numbers/finding-*.bin) are fixed on main (symmetrised sandwich, Bartlett
+#   lags when the rectangular truncation is not PSD, the identifiability rule; checked by
+#   tests/test_fit.cpp), but no fuzz run has confirmed it yet: drop it from this list after
+#   one clean CI time box.
 pending=(fuzz_fit_numbers)
 is_pending() { printf '%s\n' "${pending[@]}" | grep -qx "$1"; }
 
