@@ -56,7 +56,9 @@ cmake -S . -B build-asan -G Ninja -DLEVER_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWith
   -DLEVER_BUILD_BENCHMARKS=OFF
 cmake --build build-asan
 rm -rf build-asan/test-scratch
+# tools/lsan.supp: PLplot's driver handles (libltdl) live until exit; nothing of ours is suppressed.
 ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+  LSAN_OPTIONS="suppressions=$PWD/tools/lsan.supp" \
   ctest --test-dir build-asan --output-on-failure -j2
 
 if ((fuzz_seconds == 0)); then
