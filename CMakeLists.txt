@@ -139,7 +139,8 @@ if(LEVER_BUILD_TESTS)
   if(LEVER_SANITIZE)
     # Long statistical matrices are tagged [slow] and run in the Release build only: under
     # the sanitizers they would take most of CI's time and test nothing new about memory.
-    catch_discover_tests(lever_tests TEST_SPEC "~[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    # "~[.]" keeps the hidden cases (run by hand) out too: an exclusion alone selects them.
+    catch_discover_tests(lever_tests TEST_SPEC "~[slow]~[.]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   else()
     catch_discover_tests(lever_tests WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   endif()
