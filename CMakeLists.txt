@@ -75,10 +75,12 @@ set(LEVER_CORE_SOURCES
   src/estimation/discrepancy.cpp
   src/estimation/detection.cpp
   src/estimation/mallaunch.cpp
+  src/estimation/plan.cpp
   src/report/flight.cpp
   src/report/report.cpp
   src/report/plot.cpp
   src/report/diagnosis_report.cpp
+  src/report/plan_report.cpp
   src/report/plot_diagnose.cpp
   src/report/plot_session.cpp
   src/sim/simulate.cpp
@@ -88,6 +90,7 @@ set(LEVER_APP_SOURCES
   src/batch/batch.cpp
   src/batch/completeness.cpp
   src/batch/progress.cpp
+  src/app/cli_args.cpp
   src/app/cli_fit.cpp
   src/app/cli_batch.cpp
   src/app/cli_diagnose.cpp

@@ -19,6 +19,8 @@
 
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/cli_plan.hpp"
+#include "lever/estimation/plan.hpp"
+#include "lever/report/plan_report.hpp"
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/estimation/mallaunch.hpp"
@@ -41,7 +43,7 @@ PlanRequest gem8_request() {
 PlanRequest shipped_request() {
   PlanRequest r = gem8_request();
   std::vector<double> tp, ty;
-  read_plan_times(kShipped, tp, ty);
+  plan_instants(read_lever_csv(kShipped), tp, ty);
   r.pitch_times_ms = tp;
   r.yaw_times_ms = ty;
   r.times_source = kShipped;

@@ -5,18 +5,40 @@
 #include <algorithm>
 #include <cmath>
 #include <ostream>
-#include <sstream>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include "lever/app/cli_args.hpp"
 #include "lever/app/cli_fit.hpp"
+#include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
 #include "lever/estimation/detection.hpp"
 #include "lever/report/plot_session.hpp"
 #include "lever/io/lever_csv.hpp"
 
 namespace lever {
+
+namespace {
+
+/// The flags of the workflow as DiagnoseOptions; UsageError names the flag.
+DiagnoseOptions diagnose_options(double significance, int max_effects, double noise_mrad,
+                                 const std::string& effects_text) {
+  if (!(significance > 0.0 && significance < 1.0))
+    throw UsageError(fmt::format("--significance must be between 0 and 1 (got {})", significance));
+  if (max_effects < 0 || max_effects > kNumEffects)
+    throw UsageError(fmt::format("--max-effects must be 0..{} (got {})", kNumEffects, max_effects));
+  if (!(noise_mrad >= 0.0) || !std::isfinite(noise_mrad))
+    throw UsageError(fmt::format("--noise-mrad must be >= 0 (got {})", noise_mrad));
+  DiagnoseOptions options;
+  options.significance = significance;
+  options.max_effects = max_effects;
+  options.noise_mrad = noise_mrad;
+  if (!effects_text.empty()) options.candidates = parse_effect_list(effects_text, "--effects");
+  return options;
+}
+
+}  // namespace
 
 int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream& err) {
   CLI::App app{"lever-fit diagnose: fit the base two-body model, locate where model and data disagree, name the\n"
@@ -31,12 +53,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   app.add_option("--rocket", rocket_flag, "rocket preset (gem7, gem8) or rocket TOML; default: the CSV's '# rocket:'");
   app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/1)");
   app.add_option("--plot", plot_path, "before/after figure: FILE.png or FILE.svg");
-  std::string catalog;
-  for (const EffectInfo& e : effect_catalog()) {
-    if (!catalog.empty()) catalog += ',';
-    catalog += e.name;
-  }
-  app.add_option("--effects", effects_text, "candidate effects, comma-separated (default all: " + catalog + ")");
+  app.add_option("--effects", effects_text, "candidate effects, comma-separated (default all: " + effect_names() + ")");
   app.add_option("--significance", significance, "test level of each selection round (0 < level < 1)")
       ->capture_default_str();
   app.add_option("--max-effects", max_effects, "at most this many effects are added")->capture_default_str();
@@ -57,42 +74,9 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
     return kExitUsage;
   }
 
-  DiagnoseOptions options;
-  if (!(significance > 0.0 && significance < 1.0)) {
-    print_error(err, fmt::format("--significance must be between 0 and 1 (got {})", significance));
-    return kExitUsage;
-  }
-  if (max_effects < 0 || max_effects > kNumEffects) {
-    print_error(err, fmt::format("--max-effects must be 0..{} (got {})", kNumEffects, max_effects));
-    return kExitUsage;
-  }
-  if (!(noise_mrad >= 0.0) || !std::isfinite(noise_mrad)) {
-    print_error(err, fmt::format("--noise-mrad must be >= 0 (got {})", noise_mrad));
-    return kExitUsage;
-  }
-  options.significance = significance;
-  options.max_effects = max_effects;
-  options.noise_mrad = noise_mrad;
-  if (!effects_text.empty()) {
-    std::stringstream ss(effects_text);
-    std::string name;
-    while (std::getline(ss, name, ',')) {
-      const auto e = effect_from_name(name);
-      if (!e) {
-        print_error(err, fmt::format("--effects: unknown effect '{}' (known: {})", name, catalog));
-        return kExitUsage;
-      }
-      options.candidates.push_back(*e);
-    }
-  }
-  if (!plot_path.empty()) {
-    if (!plot_format_supported(plot_path)) {
-      print_error(err, fmt::format("--plot: {}: unsupported format (use a .png or .svg file name)", plot_path));
-      return kExitUsage;
-    }
-  }
-
   try {
+    const DiagnoseOptions options = diagnose_options(significance, max_effects, noise_mrad, effects_text);
+    if (!plot_path.empty()) check_plot_flag(plot_path);
     ReadOptions ropt;
     ropt.drop_before_eog = drop_before_eog;
     const LeverRecord record = read_lever_csv(data_path, ropt);
@@ -101,19 +85,18 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
     const std::vector<DetectionLimit> limits = detection_limits_after(rocket, result.samples_used, result, options);
     const std::string text = json ? diagnosis_json(result, data_path, rocket.name, significance, limits).dump(2) + "\n"
                                   : format_diagnosis(result, data_path, rocket.name, significance, limits);
-    if (!plot_path.empty()) write_diagnosis_plot(plot_path, rocket, select_samples(record), result);
+    if (!plot_path.empty()) {
+      try {
+        write_diagnosis_plot(plot_path, rocket, select_samples(record), result);
+      } catch (const std::exception& e) {
+        throw UsageError(fmt::format("--plot: {}", e.what()));
+      }
+    }
     out << text;
     out.flush();
     return kExitOk;
-  } catch (const InputError& e) {
-    print_error(err, e.what());
-    return kExitInput;
-  } catch (const FitError& e) {
-    print_error(err, fmt::format("{}: fit failed: {}", data_path, e.what()));
-    return kExitFit;
-  } catch (const std::exception& e) {
-    print_error(err, fmt::format("{}: {}", data_path, e.what()));
-    return kExitFit;
+  } catch (...) {
+    return report_current_exception(err, data_path);
   }
 }
 

@@ -793,7 +793,12 @@ DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, 
     throw InputError(record.source, 0, 0,
                      fmt::format("{} samples cannot determine the {} parameters of the base model", samples.size(),
                                  kNumParams));
-  return diagnose(rocket, samples, options);
+  try {
+    return diagnose(rocket, samples, options);
+  } catch (const FitError& e) {
+    // The message every front end prints, as fit_flight words it (report/flight.hpp).
+    throw FitError(fmt::format("{}: fit failed: {}", record.source, e.what()));
+  }
 }
 
 }  // namespace lever

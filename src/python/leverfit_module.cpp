@@ -17,7 +17,6 @@
 
 #include <fmt/format.h>
 
-#include "lever/app/cli_diagnose.hpp"
 #include "lever/errors.hpp"
 #include "lever/estimation/detection.hpp"
 #include "lever/estimation/discrepancy.hpp"
@@ -26,6 +25,8 @@
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/two_body.hpp"
+#include "lever/report/diagnosis_report.hpp"
+#include "lever/report/flight.hpp"
 #include "lever/report/report.hpp"
 #include "lever/sim/simulate.hpp"
 #include "record_from_arrays.hpp"
@@ -128,11 +129,9 @@ lever::LeverRecord load(const py::object& data, bool drop_before_eog, std::strin
   return record_from_arrays(cols, drop_before_eog);
 }
 
-/// A fit as Python sees it; owns the model the report points to.
+/// A fit as Python sees it: the Report of fit_flight (which owns its model) and the rocket.
 struct Fit {
-  std::unique_ptr<lever::TwoBodyModel> model;
   lever::Report report;
-  lever::Mallaunch mallaunch;
   lever::Rocket rocket;
 };
 
@@ -141,28 +140,27 @@ std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const
                          std::optional<double> t_max_ms, std::optional<double> pitch_noise_mrad,
                          std::optional<double> yaw_noise_mrad, bool drop_before_eog) {
   // The invocation (the CLI's usage errors: ValueError here).
-  lever::Method m;
+  lever::FlightOptions options;
   if (method == "least-squares" || method == "lsq") {
-    m = lever::Method::kLeastSquares;
+    options.method = lever::Method::kLeastSquares;
   } else if (method == "graphical") {
-    m = lever::Method::kGraphical;
+    options.method = lever::Method::kGraphical;
   } else if (method == "both") {
-    m = lever::Method::kBoth;
+    options.method = lever::Method::kBoth;
   } else {
     throw py::value_error(fmt::format("method: unknown method '{}' (use least-squares, graphical or both)", method));
   }
-  lever::FitOptions options;
   if (fix) {
     for (const auto& [name, value] : *fix) {
       const int j = lever::param_index(name);
       if (j < 0) throw py::value_error(fmt::format("fix: unknown parameter '{}'", name));
       if (!std::isfinite(value)) throw py::value_error(fmt::format("fix: {} must be finite", name));
-      options.fixed[static_cast<std::size_t>(j)] = value;
+      options.fit.fixed[static_cast<std::size_t>(j)] = value;
     }
   }
   if (loss) {
     try {
-      options.loss = lever::parse_loss(*loss);
+      options.fit.loss = lever::parse_loss(*loss);
     } catch (const std::invalid_argument& e) {
       throw py::value_error(e.what());
     }
@@ -171,57 +169,17 @@ std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const
                                 std::pair{yaw_noise_mrad, "yaw_noise_mrad"}}) {
     if (v && !(std::isfinite(*v) && *v > 0.0)) throw py::value_error(fmt::format("{} must be a positive number (got {})", name, *v));
   }
-  options.pitch_noise_mrad = pitch_noise_mrad;
-  options.yaw_noise_mrad = yaw_noise_mrad;
+  options.fit.pitch_noise_mrad = pitch_noise_mrad;
+  options.fit.yaw_noise_mrad = yaw_noise_mrad;
+  options.t_max_ms = t_max_ms;
 
-  // The input (InputError), then the fit (FitError), as lever-fit FILE does.
+  // The input (InputError), then the typed core every front end calls (report/flight.hpp).
   std::string path;
   const lever::LeverRecord record = load(data, drop_before_eog, path);
   auto out = std::make_shared<Fit>();
   std::string rocket_source;
   out->rocket = resolve(rocket, record, path, rocket_source);
-  try {
-    out->model = std::make_unique<lever::TwoBodyModel>(out->rocket);
-  } catch (const ModelError& e) {
-    throw InputError(rocket_source, 0, 0, e.what());
-  }
-  lever::FitSamples samples = lever::select_samples(record, t_max_ms);
-  int n_free = 0;
-  for (const auto& f : options.fixed) n_free += f ? 0 : 1;
-  std::optional<lever::FitResult> lsq;
-  std::optional<lever::GraphicalResult> gr;
-  try {
-    if (static_cast<int>(samples.size()) < n_free) (void)lever::fit(*out->model, samples, options);
-  } catch (const FitError& e) {
-    std::string detail = e.what();
-    if (t_max_ms) detail += fmt::format(" (samples within --t-max-ms {})", *t_max_ms);
-    throw InputError(path, 0, 0, detail);
-  }
-  try {
-    if (m != lever::Method::kGraphical) lsq = lever::fit(*out->model, samples, options);
-    if (m != lever::Method::kLeastSquares) {
-      lever::GraphicalOptions g;
-      g.fixed = options.fixed;
-      gr = lever::graphical(*out->model, samples, g);
-    }
-  } catch (const FitError& e) {
-    throw FitError(fmt::format("{}: fit failed: {}", path, e.what()));
-  }
-  lever::ReportContext ctx;
-  ctx.input_path = path;
-  ctx.flight = record.flight;
-  ctx.rocket_source = rocket_source;
-  ctx.t_eog_ms = record.t_eog_ms;
-  ctx.t_max_ms = t_max_ms;
-  ctx.dropped_before_eog = record.dropped_before_eog;
-  ctx.unknown_metadata = record.unknown_keys;
-  ctx.method = m;
-  ctx.loss = options.loss;
-  ctx.fixed = options.fixed;
-  ctx.pitch_noise_mrad = pitch_noise_mrad;
-  ctx.yaw_noise_mrad = yaw_noise_mrad;
-  out->report = lever::make_report(ctx, *out->model, std::move(samples), std::move(lsq), std::move(gr));
-  out->mallaunch = lever::mallaunch(*out->model, out->report.value(), out->report.covariance());
+  out->report = lever::fit_flight(record, out->rocket, std::move(rocket_source), options);
   return out;
 }
 
@@ -311,12 +269,15 @@ struct Diagnosis {
 
 std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& rocket,
                                     const std::optional<std::vector<std::string>>& effects, double significance,
-                                    int max_effects, bool drop_before_eog) {
+                                    int max_effects, double noise_mrad, bool drop_before_eog) {
   if (!(significance > 0.0 && significance < 1.0)) {
     throw py::value_error(fmt::format("significance must be between 0 and 1 (got {})", significance));
   }
   if (max_effects < 0 || max_effects > lever::kNumEffects) {
     throw py::value_error(fmt::format("max_effects must be 0..{} (got {})", lever::kNumEffects, max_effects));
+  }
+  if (!(std::isfinite(noise_mrad) && noise_mrad >= 0.0)) {
+    throw py::value_error(fmt::format("noise_mrad must be >= 0 (got {})", noise_mrad));
   }
   lever::DiagnoseOptions options;
   options.significance = significance;
@@ -328,26 +289,12 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
       options.candidates.push_back(*e);
     }
   }
+  options.noise_mrad = noise_mrad;
   auto out = std::make_shared<Diagnosis>();
   const lever::LeverRecord record = load(data, drop_before_eog, out->path);
   std::string source;
   const lever::Rocket r = resolve(rocket, record, out->path, source);
-  try {
-    lever::TwoBodyModel check(r);
-  } catch (const ModelError& e) {
-    throw InputError(out->path, 0, 0, e.what());
-  }
-  const lever::FitSamples samples = lever::select_samples(record);
-  if (static_cast<int>(samples.size()) <= lever::kNumParams) {
-    throw InputError(out->path, 0, 0,
-                     fmt::format("{} samples cannot determine the {} parameters of the base model", samples.size(),
-                                 lever::kNumParams));
-  }
-  try {
-    out->result = lever::diagnose(r, samples, options);
-  } catch (const FitError& e) {
-    throw FitError(fmt::format("{}: fit failed: {}", out->path, e.what()));
-  }
+  out->result = lever::diagnose_flight(record, r, options);
   out->rocket_name = r.name;
   out->significance = significance;
   out->limits = lever::detection_limits_after(r, out->result.samples_used, out->result, options);
@@ -407,7 +354,7 @@ PYBIND11_MODULE(leverfit, m) {
       .def_property_readonly("yaw", [](const Fit& f) {
         return channel_dict(f.report.samples.yaw, f.report.least_squares ? &f.report.least_squares->yaw : nullptr);
       })
-      .def_property_readonly("mallaunch", [](const Fit& f) { return mallaunch_dict(f.mallaunch); })
+      .def_property_readonly("mallaunch", [](const Fit& f) { return mallaunch_dict(f.report.mallaunch()); })
       .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; })
       .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
@@ -419,7 +366,7 @@ PYBIND11_MODULE(leverfit, m) {
       .def("model_curves",
            [](const Fit& f, const std::vector<double>& t_s) {
              std::vector<double> p, y;
-             lever::model_curves(*f.model, f.report.value(), t_s, p, y);
+             lever::model_curves(*f.report.model, f.report.value(), t_s, p, y);
              return py::make_tuple(vector_array(p), vector_array(y));
            },
            py::arg("t_s"), "model pitch and yaw (mrad) of the estimate at times t_s after EOG");
@@ -440,7 +387,7 @@ PYBIND11_MODULE(leverfit, m) {
         "Fit the two-body model to a lever-csv file or a mapping of arrays, as `lever-fit FILE` does.");
   m.def("diagnose", &diagnose, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(),
         py::arg("effects") = py::none(), py::arg("significance") = 0.01, py::arg("max_effects") = 3,
-        py::arg("drop_before_eog") = false, "The discrepancy workflow, as `lever-fit diagnose FILE` runs it.");
+        py::arg("noise_mrad") = 0.0, py::arg("drop_before_eog") = false, "The discrepancy workflow, as `lever-fit diagnose FILE` runs it.");
   m.def("simulate", &simulate, py::arg("rocket"), py::kw_only(), py::arg("pitch0_mrad") = 0.0, py::arg("yaw0_mrad") = 0.0,
         py::arg("pitch_rate0_mrad_s") = 0.0, py::arg("yaw_rate0_mrad_s") = 0.0, py::arg("alpha_y_mrad") = 0.0,
         py::arg("alpha_z_mrad") = 0.0, py::arg("t_end_ms") = 250.0, py::arg("dt_ms") = 1.0,

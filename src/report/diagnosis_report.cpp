@@ -7,6 +7,8 @@
 
 #include <fmt/format.h>
 
+#include "lever/estimation/mallaunch.hpp"
+
 namespace lever {
 
 namespace {
@@ -191,7 +193,7 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
     out += fmt::format("  other sources (launcher rate) ({:.2f}, {:.2f}) mrad/s; total |omega| = {:.2f} mrad/s\n",
                        r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y(), total.norm());
   }
-  out += fmt::format("  goal < 10 mrad/s: {}\n", vib < 10.0 ? "met" : "NOT met");
+  out += fmt::format("  goal < {:g} mrad/s: {}\n", kMallaunchGoal_mrad_s, vib < kMallaunchGoal_mrad_s ? "met" : "NOT met");
   return out;
 }
 
@@ -286,7 +288,7 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
                     {"rate_mrad_s", {{"value", r.vibration_rate_mrad_s.norm()}, {"sigma", r.vibration_rate_sigma_mrad_s}}},
                     {"components_mrad_s", {r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y()}},
                     {"other_rate_mrad_s", {r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y()}},
-                    {"goal_mrad_s", 10.0}};
+                    {"goal_mrad_s", kMallaunchGoal_mrad_s}};
   return j;
 }
 

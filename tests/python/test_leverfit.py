@@ -136,3 +136,16 @@ def test_diagnose_as_dict_is_the_cli_json(root, cli):
     d = leverfit.diagnose(str(root / GEM8))
     assert_same_json(d.as_dict(), json.loads(out))
     assert isinstance(d.effects_found, list)
+
+
+def test_diagnose_with_the_noise_given_is_the_cli_json(root, cli):
+    # The known noise adds the chi-square check to the verdict (docs/diagnose.md §V): the same
+    # checks must come out of both front ends, which both call diagnose_flight.
+    status, out, err = cli("diagnose", root / GEM8, "--json", "--noise-mrad", "0.05")
+    assert status == 0, err
+    cli_json = json.loads(out)
+    d = leverfit.diagnose(str(root / GEM8), noise_mrad=0.05)
+    assert_same_json(d.as_dict(), cli_json)
+    assert d.as_dict() != leverfit.diagnose(str(root / GEM8)).as_dict()
+    with pytest.raises(ValueError):
+        leverfit.diagnose(str(root / GEM8), noise_mrad=-1.0)

@@ -1,108 +1,14 @@
 #pragma once
-// `lever-fit plan`: the predicted uncertainty and detection limits of a proposed optical-lever
-// setup before the flight (issue 13; method in docs/plan.md). The plan is one typed value
-// (PlanResult); the text table, the JSON ("lever-fit-plan/1", docs/json-schema.md) and the
-// sweep figure are views of it.
+// `lever-fit plan`: argument handling of the plan of a proposed optical-lever setup (issue 13;
+// method in docs/plan.md). The work is make_plan (estimation/plan.hpp), the views are
+// report/plan_report.
 
-#include <filesystem>
 #include <iosfwd>
-#include <optional>
-#include <string>
-#include <vector>
 
-#include <nlohmann/json.hpp>
-
-#include "lever/estimation/detection.hpp"
-#include "lever/estimation/fit.hpp"
-#include "lever/model/rocket.hpp"
+#include "lever/estimation/plan.hpp"
+#include "lever/report/plan_report.hpp"
 
 namespace lever {
-
-/// A swept quantity of --sweep NAME=LO:HI[:POINTS] (log-spaced).
-struct PlanSweep {
-  enum class Quantity { kRate, kTEnd };
-  Quantity quantity = Quantity::kRate;
-  double lo = 0.0, hi = 0.0;
-  int points = 12;
-};
-
-/// What is planned. Either a uniform sampling (rate_hz over 0..t_end_ms, both instants
-/// included) or given instants (per channel, ms after EOG, optionally cut at t_end_ms).
-struct PlanRequest {
-  Rocket rocket;
-  std::string rocket_name;
-  std::optional<double> rate_hz;
-  std::optional<double> t_end_ms;
-  std::optional<std::vector<double>> pitch_times_ms, yaw_times_ms;  ///< set together (--times-ms)
-  std::string times_source;                                         ///< the file they came from
-  bool pitch = true, yaw = true;
-  double noise_mrad = 0.1;
-  Params eog_display;  ///< assumed EOG state and misalignment, display units (mrad, mrad/s)
-  DetectionCriterion criterion;
-  Effect sweep_effect = Effect::kJointStiffness;  ///< the detection limit tabulated in sweeps
-  std::vector<PlanSweep> sweeps;
-  std::optional<double> target_sigma_mrad_s;
-};
-
-/// The default sampling when neither a rate nor instants are given.
-inline constexpr double kPlanDefaultRate_hz = 1000.0;
-inline constexpr double kPlanDefaultTEnd_ms = 250.0;
-
-/// The prediction for one sampling.
-struct PlanPoint {
-  double rate_hz = 0.0;      ///< 0 for given instants
-  double t_end_ms = 0.0;     ///< last instant used
-  int pitch_samples = 0, yaw_samples = 0;
-  Matrix6 covariance = Matrix6::Zero();  ///< Cramer-Rao, display units
-  Params sigma = Params::Zero();
-  Matrix6 correlation = Matrix6::Identity();
-  double mallaunch_mrad_s = 0.0;          ///< |omega'| at the assumed state
-  double mallaunch_sigma_mrad_s = 0.0;
-  double c_factor = 0.0;
-  std::vector<DetectionLimit> limits;     ///< every catalog effect
-};
-
-struct PlanSweepRow {
-  PlanSweep::Quantity quantity{};
-  double value = 0.0;  ///< Hz or ms
-  int samples = 0;
-  double mallaunch_sigma_mrad_s = 0.0;
-  double detection_limit = 0.0;  ///< of request.sweep_effect (inf: not detectable)
-};
-
-/// The cheapest value of a swept quantity (the others as planned) whose sigma(|omega'|)
-/// reaches the target; unset `value` when the range does not reach it.
-struct PlanTargetAnswer {
-  PlanSweep::Quantity quantity{};
-  std::optional<double> value;
-  int samples = 0;
-  double mallaunch_sigma_mrad_s = 0.0;
-};
-
-struct PlanResult {
-  PlanRequest request;
-  PlanPoint point;
-  std::vector<PlanSweepRow> sweep;
-  std::vector<PlanTargetAnswer> target;
-};
-
-/// The samples (values zero) of a planned sampling; throws std::invalid_argument naming the
-/// problem of a plan that makes no sense (t_end <= 0, a non-positive rate, no samples).
-FitSamples plan_samples(const PlanRequest& request, std::optional<double> rate_hz, std::optional<double> t_end_ms);
-
-/// Evaluate the plan. Throws std::invalid_argument for a plan that cannot be evaluated
-/// (fewer samples than parameters, unidentifiable parameters, bad sweep ranges).
-PlanResult make_plan(const PlanRequest& request);
-
-std::string format_plan(const PlanResult& plan);
-nlohmann::ordered_json plan_json(const PlanResult& plan);
-
-/// The sweep curves (sigma(|omega'|) and the detection limit against each swept quantity,
-/// with the target line), PNG or SVG by extension.
-void write_plan_plot(const std::filesystem::path& path, const PlanResult& plan);
-
-/// Instants of a lever-csv file, or of a one-column file of times in ms, relative to EOG.
-void read_plan_times(const std::string& path, std::vector<double>& pitch_ms, std::vector<double>& yaw_ms);
 
 /// The subcommand entry (argv[0] == "plan").
 int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err);

@@ -169,7 +169,7 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
 
 /// The typed entry for front ends (CLI, batch, Python): the record's samples after its t_eog,
 /// diagnosed. Throws InputError (naming record.source) for a rocket the model cannot use or
-/// too few samples, FitError when a fit fails.
+/// too few samples, FitError "SOURCE: fit failed: WHY" when a fit fails.
 DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, const DiagnoseOptions& options = {});
 
 /// The verdict's residual tests on a fit (docs/diagnose.md §V), for diagnose and for tests.

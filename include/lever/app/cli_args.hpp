@@ -1,0 +1,26 @@
+#pragma once
+// Argument texts shared by the subcommands (diagnose, plan): each parser throws UsageError
+// whose message starts with the flag, so every command words the same mistake the same way.
+
+#include <cstddef>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "lever/model/effects.hpp"
+
+namespace lever {
+
+/// "a,b,c" of catalog effect names (model/effects.hpp); an unknown name lists the known ones.
+std::vector<Effect> parse_effect_list(const std::string& text, std::string_view flag);
+
+/// Exactly `count` comma-separated finite numbers.
+std::vector<double> parse_number_list(const std::string& text, std::size_t count, std::string_view flag);
+
+/// The figure name of a --plot flag: a .png or .svg file, any case (report/plot_session.hpp).
+void check_plot_flag(const std::string& path, std::string_view flag = "--plot");
+
+/// The catalog's effect names, comma-separated (for --help and messages).
+std::string effect_names();
+
+}  // namespace lever

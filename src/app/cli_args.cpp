@@ -1,0 +1,62 @@
+// Argument texts shared by the subcommands (cli_args.hpp).
+#include "lever/app/cli_args.hpp"
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+#include "lever/error_status.hpp"
+#include "lever/report/plot_session.hpp"
+
+namespace lever {
+
+std::string effect_names() {
+  std::string names;
+  for (const EffectInfo& e : effect_catalog()) {
+    if (!names.empty()) names += ',';
+    names += e.name;
+  }
+  return names;
+}
+
+std::vector<Effect> parse_effect_list(const std::string& text, std::string_view flag) {
+  std::vector<Effect> effects;
+  std::stringstream ss(text);
+  std::string name;
+  while (std::getline(ss, name, ',')) {
+    const auto e = effect_from_name(name);
+    if (!e) throw UsageError(fmt::format("{}: unknown effect '{}' (known: {})", flag, name, effect_names()));
+    effects.push_back(*e);
+  }
+  return effects;
+}
+
+std::vector<double> parse_number_list(const std::string& text, std::size_t count, std::string_view flag) {
+  std::vector<double> v;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    double x = 0.0;
+    try {
+      x = std::stod(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size() || !std::isfinite(x))
+      throw UsageError(fmt::format("{}: '{}' is not a number", flag, item));
+    v.push_back(x);
+  }
+  if (v.size() != count)
+    throw UsageError(fmt::format("{}: expected {} comma-separated numbers (got '{}')", flag, count, text));
+  return v;
+}
+
+void check_plot_flag(const std::string& path, std::string_view flag) {
+  if (!plot_format_supported(path))
+    throw UsageError(fmt::format("{}: {}: unsupported format (use a .png or .svg file name)", flag, path));
+}
+
+}  // namespace lever
