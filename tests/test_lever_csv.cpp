@@ -165,8 +165,7 @@ TEST_CASE("every rejection names the problem with line and column", "[csv][rejec
                    "time 4.0 ms is not after previous 4.0 ms (times must be strictly increasing)");
     check_rejected("yaw_mrad,time_s\n1,0.002\n1,0.001\n", 3, 2, "not after previous");
     check_rejected("# t_eog_ms: 0\n" + header + "-2,1,\n", 3, 1,
-                   "sample at -2.0 ms is before t_eog 0.0 ms (not free flight; drop such samples with "
-                   "--drop-before-eog)");
+                   "sample at -2.0 ms is before t_eog 0.0 ms (not free flight; such samples must be dropped)");
   }
   SECTION("metadata and layout") {
     check_rejected("# t_eog_ms: soon\n" + header + "0,1,2\n", 1, 1, "t_eog_ms is not a number");

@@ -16,7 +16,7 @@ const char* kPaperFlags =
 bool one_line(const std::string& s) { return !s.empty() && s.find('\n') == s.size() - 1; }
 }  // namespace
 
-TEST_CASE("lever-sim refuses bad flags and bad rocket files with one line and status 2", "[lever_sim][cli]") {
+TEST_CASE("lever-sim refuses bad flags (status 2) and bad rocket files (status 3, as lever-fit) with one line", "[lever_sim][cli]") {
   const auto dir = lever::test::scratch_dir("lever-sim-bad");
   {
     std::ofstream f(dir / "negative.toml");
@@ -27,9 +27,19 @@ TEST_CASE("lever-sim refuses bad flags and bad rocket files with one line and st
   std::ofstream(dir / "negative.toml") << text;
   std::ofstream(dir / "garbage.toml") << "name = \"x\"\n[body1\nmass_kg = 1\n";
 
+  // The one error map (lever/error_status.hpp): a rocket that is not a preset or a valid file is
+  // a bad input file, as for lever-fit.
+  for (const std::string& args : {std::string("--rocket nosuchrocket"), "--rocket " + (dir / "negative.toml").string(),
+                                  "--rocket " + (dir / "garbage.toml").string()}) {
+    const auto r = run_tool("lever-sim", args);
+    INFO("args: " << args << "\nstderr: " << r.err);
+    CHECK(r.exit_code == 3);
+    CHECK(one_line(r.err));
+    CHECK(r.err.rfind("lever-sim: ", 0) == 0);
+    CHECK(r.out.empty());
+  }
   for (const std::string& args :
-       {std::string(""), std::string("--rocket nosuchrocket"), "--rocket " + (dir / "negative.toml").string(),
-        "--rocket " + (dir / "garbage.toml").string(), std::string("--rocket gem8 --dt-ms 0"),
+       {std::string(""), std::string("--rocket gem8 --dt-ms 0"),
         std::string("--rocket gem8 --dt-ms -1"), std::string("--rocket gem8 --t-end-ms -5"),
         std::string("--rocket gem8 --noise-mrad -0.1"), std::string("--rocket gem8 --pitch0-mrad abc"),
         std::string("--rocket gem8 --model modalish"), std::string("--rocket gem8 --unknown-flag 1")}) {

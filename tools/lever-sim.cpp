@@ -1,5 +1,5 @@
 // lever-sim: simulate a free flight after end-of-guidance and write lever-csv v1.
-// Argument parsing only; the work is lever::simulate_flight (src/simulate.cpp).
+// Argument parsing only; the work is lever::simulate_flight (src/sim/simulate.cpp).
 #include <cmath>
 #include <iostream>
 #include <sstream>
@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "lever/io/atomic_file.hpp"
+#include "lever/error_status.hpp"
 #include "lever/errors.hpp"
 #include "lever/sim/simulate.hpp"
 
@@ -104,7 +105,7 @@ int main(int argc, char** argv) {
     if (model_name == "modal") request.model = lever::SimModel::kModal;
     for (const CLI::Option* o : modal_flags) {
       if (o->count() > 0 && request.model != lever::SimModel::kModal)
-        throw lever::ModelError(fmt::format("{} needs --model modal", o->get_name()));
+        throw lever::UsageError(fmt::format("{} needs --model modal", o->get_name()));
     }
     request.guidance_ms = guidance_ms;
     request.mode1_amplitude_mm = mode1_mm;
@@ -114,7 +115,7 @@ int main(int argc, char** argv) {
     if (gains.size() == 2) hidden.channel_gain = {gains[0], gains[1]};
     if (outliers.size() == 2) {
       if (outliers[0] < 0 || outliers[0] != std::floor(outliers[0]) || outliers[0] > 1e6)
-        throw lever::ModelError(fmt::format("--outliers: the count must be a whole number >= 0 (got {})", outliers[0]));
+        throw lever::UsageError(fmt::format("--outliers: the count must be a whole number >= 0 (got {})", outliers[0]));
       hidden.outlier_count = static_cast<int>(outliers[0]);
       hidden.outlier_mrad = outliers[1];
     }
@@ -129,12 +130,11 @@ int main(int argc, char** argv) {
     } else {
       lever::write_file_atomically(output, text.str());
     }
-  } catch (const lever::InputError& e) {
-    std::cerr << "lever-sim: " << e.what() << '\n';
-    return lever::kExitUsage;
-  } catch (const std::exception& e) {
-    std::cerr << "lever-sim: " << e.what() << '\n';
-    return lever::kExitUsage;
+  } catch (...) {
+    // The one error map (lever/error_status.hpp): bad rocket files 3, bad requests 2.
+    const lever::ErrorExit e = lever::classify_current_exception();
+    std::cerr << "lever-sim: " << e.message << '\n';
+    return e.status;
   }
   return lever::kExitOk;
 }

@@ -85,7 +85,7 @@ FlightOptions flight_options(const FitCommand& cmd) {
     try {
       fx = parse_fix(f);
     } catch (const std::invalid_argument& e) {
-      usage_error(e.what());
+      usage_error(fmt::format("--fix: {}", e.what()));
     }
     auto& slot = o.fit.fixed[static_cast<std::size_t>(fx.first)];
     if (slot) usage_error(fmt::format("--fix: {} is given twice", param_names()[static_cast<std::size_t>(fx.first)]));
@@ -95,7 +95,7 @@ FlightOptions flight_options(const FitCommand& cmd) {
     try {
       o.fit.loss = parse_loss(cmd.loss);
     } catch (const std::invalid_argument& e) {
-      usage_error(e.what());
+      usage_error(fmt::format("--loss: {}", e.what()));
     }
   }
   check_positive(cmd.t_max_ms, "--t-max-ms", "ms");

@@ -81,14 +81,14 @@ LossSpec parse_loss(std::string_view text) {
     spec.kind = LossKind::kCauchy;
   } else {
     throw std::invalid_argument(
-        fmt::format("--loss: unknown loss '{}' (use huber:S, cauchy:S with S in mrad, or none)", text));
+        fmt::format("unknown loss '{}' (use huber:S, cauchy:S with S in mrad, or none)", text));
   }
   if (colon == std::string_view::npos) {
-    throw std::invalid_argument(fmt::format("--loss: '{}' needs a scale in mrad, e.g. {}:0.3", text, kind));
+    throw std::invalid_argument(fmt::format("loss '{}' needs a scale in mrad, e.g. {}:0.3", text, kind));
   }
-  spec.scale_mrad = parse_double(text.substr(colon + 1), "--loss scale");
+  spec.scale_mrad = parse_double(text.substr(colon + 1), "loss scale");
   if (!(spec.scale_mrad > 0.0)) {
-    throw std::invalid_argument(fmt::format("--loss: scale must be > 0 mrad (got '{}')", text.substr(colon + 1)));
+    throw std::invalid_argument(fmt::format("loss scale must be > 0 mrad (got '{}')", text.substr(colon + 1)));
   }
   return spec;
 }
@@ -96,16 +96,16 @@ LossSpec parse_loss(std::string_view text) {
 std::pair<int, double> parse_fix(std::string_view text) {
   const auto eq = text.find('=');
   if (eq == std::string_view::npos) {
-    throw std::invalid_argument(fmt::format("--fix: '{}' is not NAME=VALUE (names: {})", text,
+    throw std::invalid_argument(fmt::format("'{}' is not NAME=VALUE (names: {})", text,
                                             fmt::join(param_names(), ", ")));
   }
   const std::string_view name = text.substr(0, eq);
   const int j = param_index(name);
   if (j < 0) {
-    throw std::invalid_argument(fmt::format("--fix: unknown parameter '{}' (names: {})", name,
+    throw std::invalid_argument(fmt::format("unknown parameter '{}' (names: {})", name,
                                             fmt::join(param_names(), ", ")));
   }
-  const double value = parse_double(text.substr(eq + 1), fmt::format("--fix {}", name));
+  const double value = parse_double(text.substr(eq + 1), std::string(name));
   return {j, value};
 }
 
@@ -249,7 +249,7 @@ void check_sampling(const TwoBodyModel& model, const FitSamples& samples, const 
                          (samples.yaw.size() > 0 && !options.yaw_noise_mrad);
   if (estimated && N - nf < lim.min_residual_dof) {
     throw FitError(fmt::format("{} samples for {} free parameters leave {} residual degrees of freedom, fewer than "
-                               "the {} a noise estimate needs (give --pitch-noise-mrad and --yaw-noise-mrad)",
+                               "the {} a noise estimate needs (give the noise of each channel)",
                                N, nf, N - nf, lim.min_residual_dof));
   }
 }
@@ -446,7 +446,7 @@ double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free
     if (!(scale(k) > 0.0)) dead.push_back(names[static_cast<std::size_t>(free[static_cast<std::size_t>(k)])]);
   }
   if (!dead.empty()) {
-    throw FitError(fmt::format("not identifiable: the data carry no information on {} (fix with --fix NAME=VALUE)",
+    throw FitError(fmt::format("not identifiable: the data carry no information on {} (fix them to known values)",
                                fmt::join(dead, ", ")));
   }
   const Eigen::MatrixXd S = J * scale.cwiseInverse().asDiagonal();
@@ -466,7 +466,7 @@ double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free
     }
     const std::string why = N < nf ? fmt::format("{} samples for {} free parameters", N, nf)
                                    : fmt::format("condition number of the scaled J'J above {:.0e}", max_condition);
-    throw FitError(fmt::format("not identifiable ({}): the data cannot separate {} (fix some with --fix NAME=VALUE "
+    throw FitError(fmt::format("not identifiable ({}): the data cannot separate {} (fix some to known values "
                                "or add samples)",
                                why, fmt::join(involved, ", ")));
   }
@@ -528,7 +528,7 @@ void check_sigma_limits(const FitResult& res, const std::vector<int>& free, cons
     }
   }
   if (undetermined.empty()) return;
-  throw FitError(fmt::format("not identifiable: {} samples do not determine {} (fix with --fix NAME=VALUE)",
+  throw FitError(fmt::format("not identifiable: {} samples do not determine {} (fix them to known values)",
                              res.n_samples, fmt::join(undetermined, ", ")));
 }
 
@@ -540,7 +540,7 @@ std::vector<int> free_parameters(const FitOptions& options, FitResult& res, Para
     const auto& f = options.fixed[static_cast<std::size_t>(j)];
     res.fixed[static_cast<std::size_t>(j)] = f.has_value();
     if (f) {
-      if (!std::isfinite(*f)) throw FitError(fmt::format("--fix {}: value is not finite", param_names()[static_cast<std::size_t>(j)]));
+      if (!std::isfinite(*f)) throw FitError(fmt::format("the fixed value of {} is not finite", param_names()[static_cast<std::size_t>(j)]));
       x0(j) = *f;
     } else {
       free.push_back(j);
@@ -617,8 +617,7 @@ void estimate_noise(FitState& s, const PassResult& pass, const FitOptions& optio
                     pool_p && pool_y ? "pitch and yaw" : (pool_p ? "pitch" : "yaw"), pooled));
   }
   if (!(s.sp > 0.0) || !(s.sy > 0.0)) {
-    throw FitError("the residuals are zero: the noise cannot be estimated (give --pitch-noise-mrad and "
-                   "--yaw-noise-mrad)");
+    throw FitError("the residuals are zero: the noise cannot be estimated (give the noise of each channel)");
   }
 }
 

@@ -277,8 +277,8 @@ class Parser {
         return;
       }
       fail(line, time_column,
-           fmt::format("sample at {} ms is before t_eog {} ms (not free flight; drop such samples with "
-                       "--drop-before-eog)",
+           fmt::format("sample at {} ms is before t_eog {} ms (not free flight; such samples "
+                       "must be dropped)",
                        exact(*time_ms), exact(record_.t_eog_ms)));
     }
     if (pitch_mrad) add(record_.pitch, *time_ms, *pitch_mrad, line, "pitch");
@@ -287,7 +287,7 @@ class Parser {
 
   void add(Channel& channel, double time_ms, double value_mrad, int line, const char* name) const {
     if (channel.time_ms.size() >= options_.max_samples_per_channel) {
-      fail(line, 1, fmt::format("more than {} {} samples (the limit per channel; raise it with --max-samples N)",
+      fail(line, 1, fmt::format("more than {} {} samples (the limit per channel, which a larger sample limit raises)",
                                 options_.max_samples_per_channel, name));
     }
     channel.time_ms.push_back(time_ms);
@@ -381,7 +381,7 @@ namespace {
 [[noreturn]] void too_large(const std::string& name, std::uintmax_t bytes, const ReadOptions& options) {
   throw InputError(name, 0, 0,
                    fmt::format("file of {} bytes exceeds the limit of {} bytes ({} bytes per sample for at most {} "
-                               "samples per channel; raise it with --max-samples N)",
+                               "samples per channel; a larger sample limit raises it)",
                                bytes, options.max_file_bytes(), kMaxFileBytesPerSample,
                                options.max_samples_per_channel));
 }

@@ -206,9 +206,9 @@ Beam equivalent_beam(const Rocket& rocket, BeamStiffness stiffness) {
   const double x_q = b1.r_m + b1.l_m + b2.r_m + b2.l_m;
   if (end1 > start2)
     throw ModelError(fmt::format("{}: no equivalent beam: the uniform pieces of the two bodies would overlap "
-                                 "({:.4f} m > {:.4f} m); give the beam with --beam", rocket.name, end1, start2));
+                                 "({:.4f} m > {:.4f} m); give the beam (a beam v1 file) explicitly", rocket.name, end1, start2));
   if (aft > 0.0 || x_q > nose || x_q <= 0.0)
-    throw ModelError(fmt::format("{}: no equivalent beam: P or Q would lie off the beam; give the beam with --beam",
+    throw ModelError(fmt::format("{}: no equivalent beam: P or Q would lie off the beam; give the beam (a beam v1 file) explicitly",
                                  rocket.name));
   Beam beam;
   beam.name = rocket.name + " equivalent beam";
@@ -245,7 +245,7 @@ Beam equivalent_beam(const Rocket& rocket, BeamStiffness stiffness) {
     const double flo = mode1(std::exp(lo)).ratio - target, fhi = mode1(std::exp(hi)).ratio - target;
     if ((flo < 0.0) == (fhi < 0.0))
       throw ModelError(fmt::format("{}: no equivalent beam: no motor/forward stiffness ratio in [0.01, 100] gives the "
-                                   "two-body mode shape (a1/a2 = {:.4f}); give the beam with --beam",
+                                   "two-body mode shape (a1/a2 = {:.4f}); give the beam (a beam v1 file) explicitly",
                                    rocket.name, target));
     for (int it = 0; it < 100 && hi - lo > 1e-13; ++it) {
       const double mid = 0.5 * (lo + hi);

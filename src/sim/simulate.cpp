@@ -58,25 +58,25 @@ void add_outliers(const HiddenEffects& h, std::uint64_t seed, LeverRecord& recor
 
 LeverRecord simulate_flight(const SimRequest& request) {
   if (!(request.dt_ms > 0.0) || !std::isfinite(request.dt_ms))
-    throw ModelError(fmt::format("--dt-ms must be positive (got {})", request.dt_ms));
+    throw ModelError(fmt::format("the sample interval must be positive (got {} ms)", request.dt_ms));
   if (!(request.t_end_ms >= 0.0) || !std::isfinite(request.t_end_ms))
-    throw ModelError(fmt::format("--t-end-ms must be >= 0 (got {})", request.t_end_ms));
+    throw ModelError(fmt::format("the record must not end before EOG (end {} ms after EOG)", request.t_end_ms));
   if (!(request.noise_mrad >= 0.0) || !std::isfinite(request.noise_mrad))
-    throw ModelError(fmt::format("--noise-mrad must be >= 0 (got {})", request.noise_mrad));
+    throw ModelError(fmt::format("the noise sigma must be >= 0 (got {} mrad)", request.noise_mrad));
   if (!(request.hidden.stiffness_factor > 0.0) || !std::isfinite(request.hidden.stiffness_factor))
-    throw ModelError(fmt::format("--stiffness-factor must be positive (got {})", request.hidden.stiffness_factor));
+    throw ModelError(fmt::format("the hidden joint stiffness factor must be positive (got {})", request.hidden.stiffness_factor));
   if (!(request.hidden.damping_factor >= 0.0) || !std::isfinite(request.hidden.damping_factor))
-    throw ModelError(fmt::format("--damping-factor must be >= 0 (got {})", request.hidden.damping_factor));
+    throw ModelError(fmt::format("the hidden joint damping factor must be >= 0 (got {})", request.hidden.damping_factor));
   const double count = std::floor(request.t_end_ms / request.dt_ms + 1e-9) + 1.0;
   if (count > 1e7) throw ModelError(fmt::format("{:.0f} samples requested: at most 10 million", count));
   if (!(request.hidden.clock_scale > -0.5 && request.hidden.clock_scale < 0.5))
-    throw ModelError(fmt::format("--clock-scale must be between -0.5 and 0.5 (got {})", request.hidden.clock_scale));
+    throw ModelError(fmt::format("the hidden clock scale error must be between -0.5 and 0.5 (got {})", request.hidden.clock_scale));
   if (!request.hidden.channel_gain.allFinite() || !(request.hidden.channel_gain.minCoeff() > 0.0))
-    throw ModelError("--channel-gain: both gains must be positive");
+    throw ModelError("the hidden channel gains must both be positive");
   if (!std::isfinite(request.hidden.axis_skew_mrad) || std::abs(request.hidden.axis_skew_mrad) >= 1000.0)
-    throw ModelError(fmt::format("--axis-skew-mrad must be below 1000 in size (got {})", request.hidden.axis_skew_mrad));
+    throw ModelError(fmt::format("the hidden axis skew must be below 1000 mrad in size (got {} mrad)", request.hidden.axis_skew_mrad));
   if (request.hidden.outlier_count < 0 || !std::isfinite(request.hidden.outlier_mrad))
-    throw ModelError("--outliers: the count must be >= 0 and the size finite");
+    throw ModelError("the hidden outliers need a count >= 0 and a finite size");
 
   const HiddenEffects& hidden = request.hidden;
   // File times, and the model's time since the true EOG (§8 of docs/diagnose.md): samples
@@ -118,10 +118,10 @@ LeverRecord simulate_flight(const SimRequest& request) {
     for (std::size_t i = 0; i < t_s.size(); ++i)
       nose[i] = {pitch(static_cast<Eigen::Index>(i)) * 1e-3, yaw(static_cast<Eigen::Index>(i)) * 1e-3};
   } else if (request.model == SimModel::kModal) {
-    if (hidden.any()) throw ModelError("hidden effects are simulated by --model nonlinear or closed-form, not modal");
+    if (hidden.any()) throw ModelError("hidden effects are simulated by the nonlinear or the closed-form model, not the modal one");
     if (request.truth.head<4>().cwiseAbs().maxCoeff() != 0.0)
-      throw ModelError("--model modal computes the EOG nose angles and rates from the guidance phase: give "
-                       "--guidance-ms and --mode1-amplitude-mm instead of --pitch0/--yaw0/--pitch-rate0/--yaw-rate0");
+      throw ModelError("the modal model computes the EOG nose angles and rates from the guidance phase: give "
+                       "the guidance time and the mode-1 amplitude instead of EOG angles and rates");
     const Beam beam = request.beam_file.empty() ? equivalent_beam(request.rocket) : load_beam_file(request.beam_file);
     const ModalModel model(beam, request.rocket);
     ModalInputs in;
