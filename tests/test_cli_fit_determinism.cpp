@@ -68,7 +68,8 @@ TEST_CASE("lever-fit: a record over the sample limit is refused, and --max-sampl
   CHECK(r.out.empty());
   CHECK(lines(r.err) == 1);
   CHECK(r.err.find(":1003:1: more than 1000 pitch samples") != std::string::npos);
-  CHECK(r.err.find("--max-samples") != std::string::npos);
+  // The remedy is said in the data's terms (the library names no flag; --help names --max-samples).
+  CHECK(r.err.find("a larger sample limit raises") != std::string::npos);
   // A file larger than 160 bytes per permitted sample is refused before it is read.
   const lever::test::CommandResult big = lever::test::run_tool("lever-fit", file.string() + " --max-samples 100");
   CHECK(big.exit_code == 3);

@@ -319,7 +319,7 @@ TEST_CASE("an ill-conditioned record is flagged", "[fit][identifiability]") {
   // Its sigmas (theta_n0 ~5e5 mrad) are beyond any physical value: with the default limits it
   // is refused, naming the undetermined parameters.
   CHECK_THROWS_WITH(fit(gem8(), make_samples({}, {}, t, vy), o),
-                    Catch::Contains("do not determine theta_n0") && Catch::Contains("--fix"));
+                    Catch::Contains("do not determine theta_n0") && Catch::Contains("fix them to known values"));
   o.limits.max_angle_sigma_mrad = std::numeric_limits<double>::infinity();
   o.limits.max_rate_sigma_mrad_s = std::numeric_limits<double>::infinity();
   const FitResult f = fit(gem8(), make_samples({}, {}, t, vy), o);
@@ -453,7 +453,7 @@ TEST_CASE("a parameter whose 1-sigma exceeds any physical value is named", "[fit
     CHECK(msg.find("do not determine alpha_y") != std::string::npos);
     CHECK(msg.find("alpha_z") != std::string::npos);
     CHECK(msg.find("1-sigma") != std::string::npos);
-    CHECK(msg.find("--fix") != std::string::npos);
+    CHECK(msg.find("fix them to known values") != std::string::npos);  // the remedy, in no front end's words
     CHECK(msg.find("theta_n0") == std::string::npos);
   }
   FitOptions o;

@@ -117,7 +117,7 @@ TEST_CASE("unknown metadata keys are kept and reported", "[csv]") {
 TEST_CASE("samples before t_eog are rejected or dropped on request", "[csv]") {
   const std::string text = "# t_eog_ms: 0\ntime_ms,pitch_mrad,yaw_mrad\n-4,1,2\n-2,,3\n0,4,5\n";
   check_rejected(text, 3, 1, "before t_eog");
-  CHECK_THAT(rejection(text).problem(), Contains("-4.0 ms") && Contains("--drop-before-eog"));
+  CHECK_THAT(rejection(text).problem(), Contains("-4.0 ms") && Contains("must be dropped"));
   const LeverRecord r = parse(text, lever::ReadOptions{true});
   CHECK(r.dropped_before_eog == 3);
   CHECK(r.pitch.time_ms == std::vector<double>{0.0});

@@ -608,7 +608,8 @@ TEST_CASE("lever-sim --model modal writes the modal flight", "[modal][cli]") {
                                   std::string("--rocket gem7 --model modal --guidance-ms -1")}) {
     const auto bad = run_tool("lever-sim", args);
     INFO(args << ": " << bad.err);
-    CHECK(bad.exit_code == 2);
+    // A beam file that cannot be read is a bad input file (3, as in lever-fit); the rest are requests (2).
+    CHECK(bad.exit_code == (args.find("nonexistent") != std::string::npos ? 3 : 2));
     CHECK(bad.out.empty());
     CHECK(bad.err.rfind("lever-sim: ", 0) == 0);
   }

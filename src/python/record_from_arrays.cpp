@@ -100,8 +100,8 @@ lever::LeverRecord record_from_arrays(const ArrayColumns& in, bool drop_before_e
         r.dropped_before_eog += samples;
         continue;
       }
-      fail(row, time_col, fmt::format("sample at {} ms is before t_eog {} ms (not free flight; drop such samples with "
-                                      "drop_before_eog=True)", exact(t_ms), exact(r.t_eog_ms)));
+      fail(row, time_col, fmt::format("sample at {} ms is before t_eog {} ms (not free flight; such samples must be dropped)",
+                                      exact(t_ms), exact(r.t_eog_ms)));
     }
     for (const auto& [v, ch] : {std::pair{p, &r.pitch}, std::pair{y, &r.yaw}}) {
       if (!v) continue;

@@ -128,7 +128,7 @@ def test_bad_arrays_raise_the_loaders_problem(cli, tmp_path, name, cols, t_eog_m
     got = problem(str(info.value))
     assert str(info.value).startswith("<arrays>")
     # The file names the flag, the arrays the keyword; otherwise the same words.
-    assert got.replace("drop_before_eog=True", "--drop-before-eog") == problem(message)
+    assert got == problem(message)  # the library's words, the same in every front end
 
 
 @pytest.mark.parametrize("cols,words", [
