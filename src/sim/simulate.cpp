@@ -54,9 +54,9 @@ void add_outliers(const HiddenEffects& h, std::uint64_t seed, LeverRecord& recor
   }
 }
 
-}  // namespace
-
-LeverRecord simulate_flight(const SimRequest& request) {
+/// The request's numbers, checked before anything is computed (ModelError names the quantity).
+/// Returns the number of file instants.
+double checked_count(const SimRequest& request) {
   if (!(request.dt_ms > 0.0) || !std::isfinite(request.dt_ms))
     throw ModelError(fmt::format("the sample interval must be positive (got {} ms)", request.dt_ms));
   if (!(request.t_end_ms >= 0.0) || !std::isfinite(request.t_end_ms))
@@ -67,8 +67,6 @@ LeverRecord simulate_flight(const SimRequest& request) {
     throw ModelError(fmt::format("the hidden joint stiffness factor must be positive (got {})", request.hidden.stiffness_factor));
   if (!(request.hidden.damping_factor >= 0.0) || !std::isfinite(request.hidden.damping_factor))
     throw ModelError(fmt::format("the hidden joint damping factor must be >= 0 (got {})", request.hidden.damping_factor));
-  const double count = std::floor(request.t_end_ms / request.dt_ms + 1e-9) + 1.0;
-  if (count > 1e7) throw ModelError(fmt::format("{:.0f} samples requested: at most 10 million", count));
   if (!(request.hidden.clock_scale > -0.5 && request.hidden.clock_scale < 0.5))
     throw ModelError(fmt::format("the hidden clock scale error must be between -0.5 and 0.5 (got {})", request.hidden.clock_scale));
   if (!request.hidden.channel_gain.allFinite() || !(request.hidden.channel_gain.minCoeff() > 0.0))
@@ -78,70 +76,89 @@ LeverRecord simulate_flight(const SimRequest& request) {
   if (request.hidden.outlier_count < 0 || !std::isfinite(request.hidden.outlier_mrad))
     throw ModelError("the hidden outliers need a count >= 0 and a finite size");
 
+  const double count = std::floor(request.t_end_ms / request.dt_ms + 1e-9) + 1.0;
+  if (count > 1e7) throw ModelError(fmt::format("{:.0f} samples requested: at most 10 million", count));
+  return count;
+}
+
+/// The hidden effects on the extended linear model (docs/diagnose.md), the rocket already
+/// carrying the stiffness and damping factors, so only the other effects are added.
+std::vector<NoseAngles> closed_form_with_effects(const Rocket& rocket, const SimRequest& request,
+                                                 const std::vector<double>& t_s) {
   const HiddenEffects& hidden = request.hidden;
-  // File times, and the model's time since the true EOG (§8 of docs/diagnose.md): samples
-  // that would fall before the true EOG are not written.
-  std::vector<double> time_ms, t_s;
-  for (int i = 0; i < static_cast<int>(count); ++i) {
-    const double t_file_ms = i * request.dt_ms;
-    const double tau_ms = (1.0 + hidden.clock_scale) * t_file_ms + hidden.eog_offset_ms;  // §9, §8
-    if (tau_ms < 0.0) continue;
-    time_ms.push_back(t_file_ms);
-    t_s.push_back(tau_ms * 1e-3);
-  }
-  Rocket rocket = request.rocket;
-  rocket.stiffness_N_m_per_rad *= hidden.stiffness_factor;
-  rocket.damping_N_m_s_per_rad *= hidden.damping_factor;
-
   std::vector<NoseAngles> nose(t_s.size());
-  if (request.model == SimModel::kClosedForm && !hidden.any()) {
-    const TwoBodyModel model(rocket);
-    for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = model.nose_angles(request.truth, t_s[i]);
-  } else if (request.model == SimModel::kClosedForm) {
-    // The extended linear model with the rocket already changed, so only the other effects.
-    std::vector<Effect> effects = {Effect::kLauncherRate, Effect::kDynamicImbalance};
-    if (hidden.spin_accel_rad_s2 != 0.0) effects.push_back(Effect::kSpinRateDrift);
-    if (hidden.aero_k != 0.0) effects.push_back(Effect::kAeroMoment);
-    const ExtendedModel model(rocket, effects);
-    Eigen::VectorXd theta = model.neutral_theta(request.truth);
-    auto set = [&](const char* name, double v) {
-      if (const int i = model.index_of(name); i >= 0) theta(i) = v;
-    };
-    set("launcher_rate_y_mrad_s", hidden.launcher_rate_mrad_s.x());
-    set("launcher_rate_z_mrad_s", hidden.launcher_rate_mrad_s.y());
-    set("imbalance_y_mrad", 1e3 * hidden.imbalance_rad * std::cos(hidden.imbalance_phase_rad));
-    set("imbalance_z_mrad", 1e3 * hidden.imbalance_rad * std::sin(hidden.imbalance_phase_rad));
-    set("spin_accel_rad_s2", hidden.spin_accel_rad_s2);
-    set("aero_k_N_m_per_rad_s2", hidden.aero_k);
-    Eigen::VectorXd pitch, yaw;
-    model.predict(theta, t_s, t_s, pitch, yaw);
-    for (std::size_t i = 0; i < t_s.size(); ++i)
-      nose[i] = {pitch(static_cast<Eigen::Index>(i)) * 1e-3, yaw(static_cast<Eigen::Index>(i)) * 1e-3};
-  } else if (request.model == SimModel::kModal) {
-    if (hidden.any()) throw ModelError("hidden effects are simulated by the nonlinear or the closed-form model, not the modal one");
-    if (request.truth.head<4>().cwiseAbs().maxCoeff() != 0.0)
-      throw ModelError("the modal model computes the EOG nose angles and rates from the guidance phase: give "
-                       "the guidance time and the mode-1 amplitude instead of EOG angles and rates");
-    const Beam beam = request.beam_file.empty() ? equivalent_beam(request.rocket) : load_beam_file(request.beam_file);
-    const ModalModel model(beam, request.rocket);
-    ModalInputs in;
-    in.guidance_s = request.guidance_ms * 1e-3;
-    in.mode1_amplitude_m = request.mode1_amplitude_mm * 1e-3;
-    in.alpha_y_rad = request.truth(kAlphaY);
-    in.alpha_z_rad = request.truth(kAlphaZ);
-    const ModalRun run = model.simulate(in, t_s);
-    for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = {run.samples[i].pitch_rad, run.samples[i].yaw_rad};
-  } else {
-    NonlinearOptions options;
-    options.spin_torque_N_m = derive(rocket).I_A_kg_m2 * hidden.spin_accel_rad_s2;  // Eq. (2)
-    options.launcher_rate_rad_s = hidden.launcher_rate_mrad_s * 1e-3;
-    options.imbalance_rad = hidden.imbalance_rad *
-                            Eigen::Vector2d(std::cos(hidden.imbalance_phase_rad), std::sin(hidden.imbalance_phase_rad));
-    options.aero_k_N_m_per_rad_s2 = hidden.aero_k;
-    const auto samples = simulate_nonlinear(rocket, request.truth, t_s, options);
-    for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = {samples[i].pitch_rad, samples[i].yaw_rad};
-  }
+  // The extended linear model with the rocket already changed, so only the other effects.
+  std::vector<Effect> effects = {Effect::kLauncherRate, Effect::kDynamicImbalance};
+  if (hidden.spin_accel_rad_s2 != 0.0) effects.push_back(Effect::kSpinRateDrift);
+  if (hidden.aero_k != 0.0) effects.push_back(Effect::kAeroMoment);
+  const ExtendedModel model(rocket, effects);
+  Eigen::VectorXd theta = model.neutral_theta(request.truth);
+  auto set = [&](const char* name, double v) {
+    if (const int i = model.index_of(name); i >= 0) theta(i) = v;
+  };
+  set("launcher_rate_y_mrad_s", hidden.launcher_rate_mrad_s.x());
+  set("launcher_rate_z_mrad_s", hidden.launcher_rate_mrad_s.y());
+  set("imbalance_y_mrad", 1e3 * hidden.imbalance_rad * std::cos(hidden.imbalance_phase_rad));
+  set("imbalance_z_mrad", 1e3 * hidden.imbalance_rad * std::sin(hidden.imbalance_phase_rad));
+  set("spin_accel_rad_s2", hidden.spin_accel_rad_s2);
+  set("aero_k_N_m_per_rad_s2", hidden.aero_k);
+  Eigen::VectorXd pitch, yaw;
+  model.predict(theta, t_s, t_s, pitch, yaw);
+  for (std::size_t i = 0; i < t_s.size(); ++i)
+    nose[i] = {pitch(static_cast<Eigen::Index>(i)) * 1e-3, yaw(static_cast<Eigen::Index>(i)) * 1e-3};
+  return nose;
+}
 
+/// The slender-beam model from the launcher through EOG (docs/modal-model.md).
+std::vector<NoseAngles> modal_history(const SimRequest& request, const std::vector<double>& t_s) {
+  const HiddenEffects& hidden = request.hidden;
+  std::vector<NoseAngles> nose(t_s.size());
+  if (hidden.any()) throw ModelError("hidden effects are simulated by the nonlinear or the closed-form model, not the modal one");
+  if (request.truth.head<4>().cwiseAbs().maxCoeff() != 0.0)
+    throw ModelError("the modal model computes the EOG nose angles and rates from the guidance phase: give "
+                     "the guidance time and the mode-1 amplitude instead of EOG angles and rates");
+  const Beam beam = request.beam_file.empty() ? equivalent_beam(request.rocket) : load_beam_file(request.beam_file);
+  const ModalModel model(beam, request.rocket);
+  ModalInputs in;
+  in.guidance_s = request.guidance_ms * 1e-3;
+  in.mode1_amplitude_m = request.mode1_amplitude_mm * 1e-3;
+  in.alpha_y_rad = request.truth(kAlphaY);
+  in.alpha_z_rad = request.truth(kAlphaZ);
+  const ModalRun run = model.simulate(in, t_s);
+  for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = {run.samples[i].pitch_rad, run.samples[i].yaw_rad};
+  return nose;
+}
+
+/// Two rigid bodies, nonlinear (docs/nonlinear-sim.md), with the hidden physical effects.
+std::vector<NoseAngles> nonlinear_history(const Rocket& rocket, const SimRequest& request,
+                                          const std::vector<double>& t_s) {
+  const HiddenEffects& hidden = request.hidden;
+  std::vector<NoseAngles> nose(t_s.size());
+  NonlinearOptions options;
+  options.spin_torque_N_m = derive(rocket).I_A_kg_m2 * hidden.spin_accel_rad_s2;  // Eq. (2)
+  options.launcher_rate_rad_s = hidden.launcher_rate_mrad_s * 1e-3;
+  options.imbalance_rad = hidden.imbalance_rad *
+                          Eigen::Vector2d(std::cos(hidden.imbalance_phase_rad), std::sin(hidden.imbalance_phase_rad));
+  options.aero_k_N_m_per_rad_s2 = hidden.aero_k;
+  const auto samples = simulate_nonlinear(rocket, request.truth, t_s, options);
+  for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = {samples[i].pitch_rad, samples[i].yaw_rad};
+  return nose;
+}
+
+/// The true nose angles at the model times t_s, by the requested model.
+std::vector<NoseAngles> nose_history(const Rocket& rocket, const SimRequest& request, const std::vector<double>& t_s) {
+  if (request.model == SimModel::kModal) return modal_history(request, t_s);
+  if (request.model != SimModel::kClosedForm) return nonlinear_history(rocket, request, t_s);
+  if (request.hidden.any()) return closed_form_with_effects(rocket, request, t_s);
+  std::vector<NoseAngles> nose(t_s.size());
+  const TwoBodyModel model(rocket);
+  for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = model.nose_angles(request.truth, t_s[i]);
+  return nose;
+}
+
+/// What the lever writes: the nose angles read along its axes, its noise and bias, outliers.
+LeverRecord lever_record(const SimRequest& request, const std::vector<double>& time_ms, std::vector<NoseAngles> nose) {
+  const HiddenEffects& hidden = request.hidden;
   LeverRecord record;
   record.source = "lever-sim";
   record.flight = request.flight;
@@ -158,7 +175,7 @@ LeverRecord simulate_flight(const SimRequest& request) {
                                           model_name, request.noise_mrad, request.seed)}};
   std::mt19937_64 rng(request.seed);
   std::normal_distribution<double> gauss(0.0, 1.0);
-  for (std::size_t i = 0; i < t_s.size(); ++i) {
+  for (std::size_t i = 0; i < nose.size(); ++i) {
     nose[i] = read_by_lever(hidden, nose[i]);
     const double pitch_noise = request.noise_mrad * gauss(rng);
     const double yaw_noise = request.noise_mrad * gauss(rng);
@@ -171,6 +188,28 @@ LeverRecord simulate_flight(const SimRequest& request) {
   }
   add_outliers(hidden, request.seed, record);
   return record;
+}
+
+}  // namespace
+
+LeverRecord simulate_flight(const SimRequest& request) {
+  const double count = checked_count(request);
+  const HiddenEffects& hidden = request.hidden;
+  // File times, and the model's time since the true EOG (§8 of docs/diagnose.md): samples
+  // that would fall before the true EOG are not written.
+  std::vector<double> time_ms, t_s;
+  for (int i = 0; i < static_cast<int>(count); ++i) {
+    const double t_file_ms = i * request.dt_ms;
+    const double tau_ms = (1.0 + hidden.clock_scale) * t_file_ms + hidden.eog_offset_ms;  // §9, §8
+    if (tau_ms < 0.0) continue;
+    time_ms.push_back(t_file_ms);
+    t_s.push_back(tau_ms * 1e-3);
+  }
+  Rocket rocket = request.rocket;
+  rocket.stiffness_N_m_per_rad *= hidden.stiffness_factor;
+  rocket.damping_N_m_s_per_rad *= hidden.damping_factor;
+
+  return lever_record(request, time_ms, nose_history(rocket, request, t_s));
 }
 
 }  // namespace lever
