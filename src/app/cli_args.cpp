@@ -5,12 +5,32 @@
 #include <sstream>
 #include <stdexcept>
 
+#include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include "lever/app/cli_fit.hpp"
 #include "lever/error_status.hpp"
 #include "lever/report/plot_session.hpp"
 
 namespace lever {
+
+std::optional<int> parse_arguments(CLI::App& app, int argc, char** argv, std::ostream& out, std::ostream& err,
+                                   std::string_view command) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    out << app.help();
+    return kExitOk;
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) {
+      out << app.help();
+      return kExitOk;
+    }
+    print_error(err, fmt::format("{} (see {} --help)", e.what(), command));
+    return kExitUsage;
+  }
+  return std::nullopt;
+}
 
 std::string effect_names() {
   std::string names;

@@ -60,19 +60,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   app.add_option("--noise-mrad", noise_mrad,
                  "the lever's noise sigma when known [mrad]: the verdict then also tests the residual against it");
   app.add_flag("--drop-before-eog", drop_before_eog, "drop samples before t_eog instead of rejecting the file");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp&) {
-    out << app.help();
-    return kExitOk;
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) {
-      out << app.help();
-      return kExitOk;
-    }
-    print_error(err, std::string(e.what()) + " (see lever-fit diagnose --help)");
-    return kExitUsage;
-  }
+  if (const auto status = parse_arguments(app, argc, argv, out, err, "lever-fit diagnose")) return *status;
 
   try {
     const DiagnoseOptions options = diagnose_options(significance, max_effects, noise_mrad, effects_text);

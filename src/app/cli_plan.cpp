@@ -79,19 +79,7 @@ int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err
                                   "goal for sigma(|omega'|) [mrad/s]: the cheapest swept setting reaching it");
   app.add_option("--significance", significance, "diagnose's significance level (as its --significance)")
       ->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp&) {
-    out << app.help();
-    return kExitOk;
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) {
-      out << app.help();
-      return kExitOk;
-    }
-    print_error(err, std::string(e.what()) + " (see lever-fit plan --help)");
-    return kExitUsage;
-  }
+  if (const auto status = parse_arguments(app, argc, argv, out, err, "lever-fit plan")) return *status;
 
   try {
     PlanRequest r;

@@ -18,14 +18,7 @@
 
 namespace {
 
-/// The case being run, printed with a finding so that `lever-fit` can reproduce it.
-const fuzzcase::Case* g_case = nullptr;
-
-[[noreturn]] void finding(const std::string& what) {
-  std::fprintf(stderr, "fuzz_diagnose_numbers: %s\n", what.c_str());
-  if (g_case) std::fprintf(stderr, "--- the record (options: see numeric_case.hpp) ---\n%s", g_case->csv.c_str());
-  std::abort();
-}
+using fuzzcase::finding;
 
 void check_fit(const lever::ExtendedFit& f) {
   if (f.theta.size() != f.p || f.sigma.size() != f.p || f.covariance.rows() != f.p || f.covariance.cols() != f.p) {
@@ -34,12 +27,8 @@ void check_fit(const lever::ExtendedFit& f) {
   if (!std::isfinite(f.rss) || f.rss < 0.0 || !std::isfinite(f.bic)) finding("extended fit: rss or BIC not finite");
   for (int a = 0; a < f.p; ++a) {
     if (!std::isfinite(f.theta(a)) || !std::isfinite(f.sigma(a)) || f.sigma(a) < 0.0) finding("extended fit: estimate or sigma not finite");
-    for (int b = 0; b < f.p; ++b) {
-      const double bound = std::sqrt(std::abs(f.covariance(a, a) * f.covariance(b, b)));
-      if (!std::isfinite(f.covariance(a, b))) finding("extended fit: covariance not finite");
-      if (std::abs(f.covariance(a, b) - f.covariance(b, a)) > 1e-9 * bound) finding("extended fit: covariance not symmetric");
-    }
   }
+  fuzzcase::check_symmetric_bounded("extended fit", f.covariance);
 }
 
 /// Every number of the result, exactly ("{}" is the shortest round-trip form), in order.
@@ -58,32 +47,19 @@ std::string fingerprint(const lever::DiagnoseResult& r) {
   return s;
 }
 
+/// One run of the case: the diagnosis as the typed entry every front end calls gives it (as
+/// `lever-fit diagnose FILE`, the whole record: the case's fit window is not used).
 std::string run(const fuzzcase::Case& c) {
-  try {
-    const lever::Rocket rocket = lever::rocket_preset(c.rocket);
-    const lever::FitSamples samples = lever::select_samples(c.record, c.t_max_ms);
-    lever::DiagnoseOptions options;
-    options.max_effects = 1;  // one round of candidates: the short records' cases stay fast
-    const lever::DiagnoseResult result = lever::diagnose(rocket, samples, options);
-    for (const lever::DiagnoseStep& s : result.steps) check_fit(s.fit);
-    return fingerprint(result);
-  } catch (const lever::InputError& e) {
-    return std::string("InputError: ") + e.what();
-  } catch (const lever::FitError& e) {
-    return std::string("FitError: ") + e.what();
-  } catch (const lever::ModelError& e) {
-    return std::string("ModelError: ") + e.what();
-  }
+  lever::DiagnoseOptions options;
+  options.max_effects = 1;  // one round of candidates: the short records' cases stay fast
+  const lever::DiagnoseResult result = lever::diagnose_flight(c.record, lever::rocket_preset(c.rocket), options);
+  for (const lever::DiagnoseStep& s : result.steps) check_fit(s.fit);
+  return fingerprint(result);
 }
 
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  const std::optional<fuzzcase::Case> c = fuzzcase::make_case(data, size, 40);
-  if (!c) return 0;
-  g_case = &*c;
-  const std::string first = run(*c);
-  const std::string second = run(*c);
-  if (first != second) finding("two runs of the same case differ:\n--- first ---\n" + first + "\n--- second ---\n" + second);
-  return 0;
+  fuzzcase::g_target = "fuzz_diagnose_numbers";
+  return fuzzcase::run_twice(data, size, 40, run);
 }

@@ -26,6 +26,8 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <optional>
 #include <sstream>
@@ -184,6 +186,63 @@ inline std::optional<Case> make_case(const uint8_t* data, size_t size, int max_i
     return std::nullopt;  // the writer's own round trip is fuzz_lever_csv's business
   }
   return c;
+}
+
+// ---- The harness both numeric targets share ----
+
+/// The target's name and the case being run, printed with a finding so that `lever-fit`
+/// reproduces it from the record.
+inline const char* g_target = "fuzz";
+inline const Case* g_case = nullptr;
+
+[[noreturn]] inline void finding(const std::string& what) {
+  std::fprintf(stderr, "%s: %s\n", g_target, what.c_str());
+  if (g_case) std::fprintf(stderr, "--- the record (options: see numeric_case.hpp) ---\n%s", g_case->csv.c_str());
+  std::abort();
+}
+
+/// A covariance's claims: finite, symmetric, Cauchy-Schwarz (implied by positive
+/// semi-definiteness), no negative variance. `name` says which covariance failed.
+template <class Matrix>
+void check_symmetric_bounded(const std::string& name, const Matrix& cov) {
+  for (Eigen::Index a = 0; a < cov.rows(); ++a) {
+    if (cov(a, a) < 0.0) finding(name + ": negative variance");
+    for (Eigen::Index b = 0; b < cov.cols(); ++b) {
+      if (!std::isfinite(cov(a, b))) finding(name + ": covariance not finite");
+      const double bound = std::sqrt(std::abs(cov(a, a) * cov(b, b)));
+      if (std::abs(cov(a, b) - cov(b, a)) > 1e-9 * bound) finding(name + ": covariance not symmetric");
+      if (std::abs(cov(a, b)) > (1.0 + 1e-6) * bound) finding(name + ": |C_ab| > sqrt(C_aa C_bb)");
+    }
+  }
+}
+
+/// The run's text, or the refusal's type and message: a clean refusal is one of the
+/// library's typed errors; anything else escapes and is a finding of libFuzzer itself.
+template <class Run>
+std::string outcome(Run&& run) {
+  try {
+    return run();
+  } catch (const lever::InputError& e) {
+    return std::string("InputError: ") + e.what();
+  } catch (const lever::FitError& e) {
+    return std::string("FitError: ") + e.what();
+  } catch (const lever::ModelError& e) {
+    return std::string("ModelError: ") + e.what();
+  }
+}
+
+/// The fuzz entry of a numeric target: the case of the bytes, run twice; the two runs must
+/// give the same bytes.
+template <class Run>
+int run_twice(const uint8_t* data, size_t size, int max_instants, Run&& run) {
+  const std::optional<Case> c = make_case(data, size, max_instants);
+  if (!c) return 0;
+  g_case = &*c;
+  const std::string first = outcome([&] { return run(*c); });
+  const std::string second = outcome([&] { return run(*c); });
+  if (first != second) finding("two runs of the same case differ:\n--- first ---\n" + first + "\n--- second ---\n" + second);
+  g_case = nullptr;
+  return 0;
 }
 
 }  // namespace fuzzcase

@@ -3,13 +3,24 @@
 // whose message starts with the flag, so every command words the same mistake the same way.
 
 #include <cstddef>
+#include <iosfwd>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
 #include "lever/model/effects.hpp"
 
+namespace CLI {
+class App;
+}
+
 namespace lever {
+
+/// CLI11's parse of a subcommand: nullopt to go on, else the status to return (0 after --help
+/// on `out`; kExitUsage after the one-line error "... (see COMMAND --help)" on `err`).
+std::optional<int> parse_arguments(CLI::App& app, int argc, char** argv, std::ostream& out, std::ostream& err,
+                                   std::string_view command);
 
 /// "a,b,c" of catalog effect names (model/effects.hpp); an unknown name lists the known ones.
 std::vector<Effect> parse_effect_list(const std::string& text, std::string_view flag);
