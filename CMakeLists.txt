@@ -73,13 +73,22 @@ set(LEVER_CORE_SOURCES
   src/report/report.cpp
   src/report/plot.cpp
   src/report/plot_diagnose.cpp
+  src/report/plot_histogram.cpp
   src/sim/simulate.cpp
 )
-# The front ends: batch driver and the command-line glue (the only users of CLI11 and TBB).
-set(LEVER_APP_SOURCES
-  src/batch/batch.cpp
+# The batch layer (work list, one flight, journal and rebuild, runs, merge): the only user of TBB.
+set(LEVER_BATCH_SOURCES
+  src/batch/work_list.cpp
+  src/batch/summary.cpp
+  src/batch/flight.cpp
+  src/batch/store.cpp
   src/batch/completeness.cpp
   src/batch/progress.cpp
+  src/batch/run.cpp
+  src/batch/merge.cpp
+)
+# The front ends: the command-line glue (the only user of CLI11).
+set(LEVER_APP_SOURCES
   src/app/cli_fit.cpp
   src/app/cli_batch.cpp
   src/app/cli_diagnose.cpp
@@ -91,13 +100,18 @@ target_link_libraries(lever_core
   PRIVATE lever_warnings Ceres::ceres tomlplusplus::tomlplusplus Boost::headers PkgConfig::PLPLOT Threads::Threads)
 set_target_properties(lever_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
+add_library(lever_batch STATIC ${LEVER_BATCH_SOURCES})
+target_link_libraries(lever_batch
+  PUBLIC lever_core
+  PRIVATE lever_warnings TBB::tbb Threads::Threads)
+
 add_library(lever_app STATIC ${LEVER_APP_SOURCES})
 target_link_libraries(lever_app
-  PUBLIC lever_core
-  PRIVATE lever_warnings CLI11::CLI11 TBB::tbb PkgConfig::PLPLOT Threads::Threads Boost::headers)
+  PUBLIC lever_batch lever_core
+  PRIVATE lever_warnings CLI11::CLI11 PkgConfig::PLPLOT Threads::Threads Boost::headers)
 # Old name kept for the tests and benchmarks that link "everything".
 add_library(lever INTERFACE)
-target_link_libraries(lever INTERFACE lever_app lever_core)
+target_link_libraries(lever INTERFACE lever_app lever_batch lever_core)
 
 # One executable per user-facing job; each only parses arguments and calls the library.
 file(GLOB LEVER_TOOLS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/*.cpp)

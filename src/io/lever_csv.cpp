@@ -376,6 +376,18 @@ LeverRecord parse_lever_csv(std::string_view text, const std::string& source, co
   return Parser(text, source, options).run();
 }
 
+std::string peek_metadata(std::string_view text, std::string_view key) {
+  for (std::string_view line : split_lines(text)) {
+    line = trim(line);
+    if (line.empty()) continue;
+    if (line.front() != '#') break;
+    line = trim(line.substr(1));
+    const auto colon = line.find(':');
+    if (colon != std::string_view::npos && trim(line.substr(0, colon)) == key) return std::string(trim(line.substr(colon + 1)));
+  }
+  return {};
+}
+
 LeverRecord read_lever_csv(const std::filesystem::path& path, const ReadOptions& options) {
   const std::string name = path.string();
   std::error_code ec;

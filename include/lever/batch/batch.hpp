@@ -1,13 +1,15 @@
 #pragma once
 // Batch refits of archived flights: `lever-fit batch` and `lever-fit merge` (docs/batch.md).
 //
-// Every flight is fitted by run_fit, the very function behind `lever-fit FILE --json`, so a
-// good flight's "report" in results.jsonl is that command's JSON object. Results stream into
-// an append-only journal (OUTDIR/journal.jsonl, complete lines only, fsynced about once a
-// second); OUTDIR/results.jsonl and OUTDIR/summary.csv are rebuilt from it, sorted by path,
-// through temporary files renamed into place, at the end of a run and after SIGINT/SIGTERM.
-// A killed run therefore leaves the previous complete outputs plus the journal, and --resume
-// picks up every complete result from both.
+// Every flight is read once and fitted by fit_flight (report/flight.hpp), the typed API
+// behind `lever-fit FILE --json`, so a good flight's "report" in results.jsonl is that
+// command's JSON object (to_json of the same Report). Results stream into an append-only
+// journal (OUTDIR/journal.jsonl, complete lines only, fsynced about once a second);
+// OUTDIR/results.jsonl and OUTDIR/summary.csv are rebuilt from it, sorted by path, through
+// temporary files renamed into place, at the end of a run and after SIGINT/SIGTERM. A killed
+// run therefore leaves the previous complete outputs plus the journal, and --resume picks up
+// every complete result from both. OUTDIR/shard.json and OUTDIR/done.json say whether the
+// folder holds its whole shard (completeness.hpp).
 //
 // Exit statuses (besides errors.hpp's 2 bad invocation, 3 bad manifest): 0 every flight
 // fitted; kExitSomeFailed when at least one flight failed (each recorded with its error);
@@ -21,7 +23,7 @@
 #include <string_view>
 #include <vector>
 
-#include <nlohmann/json.hpp>
+#include "lever/batch/work_list.hpp"
 
 namespace lever {
 
@@ -30,67 +32,6 @@ inline constexpr int kExitSomeFailed = 5;
 
 /// Schema name of a results.jsonl line.
 inline constexpr std::string_view kBatchSchema = "lever-fit-batch/1";
-
-// --- Hashing -----------------------------------------------------------------------------
-
-inline constexpr std::uint64_t kFnvOffset = 14695981039346656037ull;
-inline constexpr std::uint64_t kFnvPrime = 1099511628211ull;
-
-/// FNV-1a, 64 bits, continuing from `h`.
-constexpr std::uint64_t fnv1a64(std::string_view bytes, std::uint64_t h = kFnvOffset) {
-  for (const char c : bytes) {
-    h ^= static_cast<std::uint8_t>(c);
-    h *= kFnvPrime;
-  }
-  return h;
-}
-
-/// "fnv1a64:" and 16 lower-case hex digits.
-std::string hash_string(std::uint64_t h);
-
-// --- Work list -----------------------------------------------------------------------------
-
-/// `--shard I/N`: the I-th of N shares, 1 <= I <= N.
-struct ShardSpec {
-  int index = 1;
-  int count = 1;
-};
-
-/// Parse "I/N" (1 <= I <= N). Throws std::invalid_argument with a one-line message.
-ShardSpec parse_shard(std::string_view text);
-
-/// The share (1..count) a relative path belongs to: splitmix64(FNV-1a 64 of the path's
-/// bytes, '/' separated) mod count, plus one. Depends on the path only.
-int shard_of(std::string_view relative_path, int count);
-
-/// One flight of the work list.
-struct BatchFlight {
-  std::string path;    ///< as opened (and as in the report): INPUT folder / relative path
-  std::string rel;     ///< relative to its INPUT folder or manifest: the shard key
-  std::string rocket;  ///< manifest rocket (preset, or path resolved against the manifest's folder)
-  std::string flight;  ///< manifest flight label (empty: none)
-};
-
-/// Expand INPUT arguments: a folder is searched recursively for *.csv files (a manifest
-/// found inside is a flight file like any other); a file whose first line that is not a
-/// comment is a header starting with `path` is a manifest `path,rocket[,flight]` (relative
-/// paths against the manifest's folder); any other file is one flight. The list is sorted by
-/// path, without duplicates. Throws std::invalid_argument (missing INPUT, conflicting
-/// rockets for one path) and InputError (malformed manifest).
-std::vector<BatchFlight> collect_flights(const std::vector<std::string>& inputs);
-
-// --- Results -------------------------------------------------------------------------------
-
-/// Columns of summary.csv (without newline).
-std::string summary_header();
-
-/// The summary.csv row of one results.jsonl object (without newline).
-std::string summary_row(const nlohmann::ordered_json& result);
-
-/// Histogram of vibration-induced mallaunch rates against the goal (PLplot; .png or .svg).
-/// Throws std::invalid_argument (format) or std::runtime_error (cannot write).
-void write_mallaunch_histogram(const std::filesystem::path& file, const std::vector<double>& rates_mrad_s,
-                               double goal_mrad_s, const std::string& title);
 
 // --- Runs ----------------------------------------------------------------------------------
 

@@ -15,14 +15,13 @@
 #include <string_view>
 #include <vector>
 
-#include "lever/batch/batch.hpp"
+#include "lever/batch/files.hpp"
+#include "lever/batch/work_list.hpp"
 
 namespace lever {
 
 inline constexpr std::string_view kShardSchema = "lever-fit-shard/1";
 inline constexpr std::string_view kDoneSchema = "lever-fit-shard-done/1";
-inline constexpr const char* kShardFileName = "shard.json";
-inline constexpr const char* kDoneFileName = "done.json";
 
 /// What a shard is a part of: written at the start of a run.
 struct ShardRecord {

@@ -42,6 +42,12 @@ struct ReadOptions {
 LeverRecord parse_lever_csv(std::string_view text, const std::string& source,
                             const ReadOptions& options = {});
 
+/// The value of metadata key `key` in the leading `# key: value` lines of lever-csv text, read
+/// leniently (blank lines skipped, the first other line ends the metadata, nothing rejected),
+/// "" when absent: what a file names even when it does not parse (batch's settings, its
+/// `rocket` column).
+std::string peek_metadata(std::string_view text, std::string_view key);
+
 /// Read a file (InputError when unreadable) and parse it.
 LeverRecord read_lever_csv(const std::filesystem::path& path, const ReadOptions& options = {});
 

@@ -1,0 +1,166 @@
+#pragma once
+// Internal to the batch layer: the files of an output folder at the byte level. Result
+// lines are located (file, offset, length) rather than held, read back with pread, and
+// streamed into the final files (docs/batch.md, "Never a torn file: the journal").
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include <tbb/task_arena.h>
+
+#include "lever/batch/work_list.hpp"
+
+namespace lever::detail {
+
+namespace fs = std::filesystem;
+
+std::string errno_text();
+
+/// The whole file, or nullopt when it cannot be read.
+std::optional<std::string> read_file(const std::string& path);
+
+/// Write all of `data` (EINTR retried); std::runtime_error naming `what` otherwise.
+void write_all(int fd, std::string_view data, const fs::path& what);
+
+/// Make a folder's entries (renames, removals) durable.
+void fsync_dir(const fs::path& dir);
+
+/// An open file descriptor, closed on scope exit.
+class Fd {
+ public:
+  Fd() = default;
+  explicit Fd(int fd) : fd_(fd) {}
+  Fd(Fd&& o) noexcept : fd_(std::exchange(o.fd_, -1)) {}
+  Fd& operator=(Fd&& o) noexcept {
+    if (this != &o) {
+      reset();
+      fd_ = std::exchange(o.fd_, -1);
+    }
+    return *this;
+  }
+  Fd(const Fd&) = delete;
+  Fd& operator=(const Fd&) = delete;
+  ~Fd() { reset(); }
+  int get() const { return fd_; }
+  explicit operator bool() const { return fd_ >= 0; }
+  void reset() {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = -1;
+  }
+
+ private:
+  int fd_ = -1;
+};
+
+/// A file written in pieces, visible under its name only once complete: temporary file in
+/// the same folder, fsync, rename. Removed again when not committed.
+class AtomicOutput {
+ public:
+  explicit AtomicOutput(fs::path target) : target_(std::move(target)) {
+    tmp_ = target_.parent_path() / fmt::format(".{}.tmp.{}", target_.filename().string(), ::getpid());
+    fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd_ < 0) throw std::runtime_error(fmt::format("{}: cannot create: {}", tmp_.string(), errno_text()));
+    buffer_.reserve(kBuffer + 65536);
+  }
+  AtomicOutput(const AtomicOutput&) = delete;
+  AtomicOutput& operator=(const AtomicOutput&) = delete;
+  ~AtomicOutput() {
+    if (fd_ >= 0) ::close(fd_);
+    if (!committed_) ::unlink(tmp_.c_str());
+  }
+  void append(std::string_view s) {
+    hash_ = fnv1a64(s, hash_);
+    buffer_ += s;
+    if (buffer_.size() >= kBuffer) drain();
+  }
+  void commit() {
+    drain();
+    if (::fsync(fd_) != 0) throw std::runtime_error(fmt::format("{}: cannot flush: {}", tmp_.string(), errno_text()));
+    const int fd = fd_;
+    fd_ = -1;
+    if (::close(fd) != 0) throw std::runtime_error(fmt::format("{}: cannot close: {}", tmp_.string(), errno_text()));
+    if (::rename(tmp_.c_str(), target_.c_str()) != 0) {
+      throw std::runtime_error(fmt::format("{}: cannot rename into place: {}", target_.string(), errno_text()));
+    }
+    committed_ = true;
+  }
+  /// FNV-1a 64 of everything appended.
+  std::uint64_t hash() const { return hash_; }
+
+ private:
+  static constexpr std::size_t kBuffer = 1 << 20;
+  void drain() {
+    write_all(fd_, buffer_, tmp_);
+    buffer_.clear();
+  }
+  fs::path target_, tmp_;
+  int fd_ = -1;
+  bool committed_ = false;
+  std::string buffer_;
+  std::uint64_t hash_ = kFnvOffset;
+};
+
+/// Where a complete result line is: file (index into the sources), offset, length (no '\n').
+/// In the journal a result line may be followed by its summary row, on a line of its own
+/// starting with '#' (row_len > 0): rebuilding then needs no parsing.
+struct Loc {
+  int src = -1;
+  std::uint64_t off = 0;
+  std::uint32_t len = 0;
+  std::uint32_t row_len = 0;  ///< the row is at off + len + 2 ("\n#")
+  bool valid() const { return src >= 0; }
+};
+
+/// The line at `loc` plus `extra` bytes after it.
+std::string read_at(int fd, const Loc& loc, std::size_t extra = 0);
+
+/// Call fn(line, offset) for every complete ('\n'-terminated) line of the file; returns the
+/// offset just past the last complete line (a torn tail after it is ignored).
+std::uint64_t scan_lines(int fd, const std::function<void(std::string_view, std::uint64_t)>& fn) {
+;
+
+/// The keys of a result line that the batch needs, without building its report.
+struct LineKeys {
+  std::string path, rel;
+  std::optional<std::uint64_t> hash, settings;
+  bool ok = false;
+};
+
+/// "fnv1a64:<16 hex>" -> the hash; nullopt for anything else.
+std::optional<std::uint64_t> parse_hash_text(std::string_view text);
+
+/// The top-level keys of a result line (its report is skipped, not built); nullopt when the
+/// line is not a lever-fit batch result.
+std::optional<LineKeys> line_keys(std::string_view line);
+
+/// What rebuilding the final files counted.
+struct RebuildTotals {
+  std::size_t ok = 0, failed = 0;
+  std::uint64_t results_hash = 0;  ///< of results.jsonl's bytes (the done record's check)
+  std::vector<double> rates;  ///< finite mallaunch rates of the ok flights
+  double goal_mrad_s = 10.0;
+};
+
+/// Write OUTDIR/results.jsonl and OUTDIR/summary.csv from the lines at `locs` (in order),
+/// reading them from `fds`. Streamed through a pipeline: read (in order) -> parse and make
+/// the summary row (parallel) -> write (in order).
+RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds, const fs::path& outdir,
+                      tbb::task_arena& arena);
+
+/// Exclusive use of OUTDIR for the run (flock, released when the process ends).
+Fd lock_outdir(const fs::path& outdir) {
+;
+
+/// Create OUTDIR (and its parents); std::runtime_error when that fails.
+void prepare_outdir(const fs::path& outdir);
+
+/// Worker threads for --jobs (0: all cores).
+int concurrency(int jobs);
+
+}  // namespace lever::detail

@@ -1,0 +1,48 @@
+#pragma once
+// summary.csv: one row per flight (docs/batch.md, "Outputs"). A row is printed from typed
+// fields; the fields come from a fresh Report (process_flight) or, for a result line stored
+// on disk by an earlier run, from that line's JSON. Both must give the same row (a test).
+
+#include <array>
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "lever/estimation/fit.hpp"
+
+namespace lever {
+
+struct Report;
+
+/// The cells of one summary.csv row; an empty optional is an empty cell.
+struct SummaryFields {
+  std::string path, flight, status, hash, rocket;  ///< hash "" when the file was unreadable
+  std::optional<std::size_t> pitch_samples, yaw_samples;
+  std::array<std::optional<double>, kNumParams> value{}, sigma{};  ///< display units
+  std::optional<double> mallaunch_rate_mrad_s, mallaunch_rate_sigma_mrad_s;
+  std::optional<bool> exceeds_goal;
+  std::optional<double> misalignment_rate_mrad_s;
+  std::optional<double> pitch_rms_mrad, yaw_rms_mrad, whiteness_p;
+  std::string sigma_basis;
+  std::optional<std::size_t> warnings;               ///< their number
+  std::optional<std::vector<std::string>> effects;   ///< nullopt: not diagnosed
+  std::string error;
+};
+
+/// Columns of summary.csv (without newline).
+std::string summary_header();
+
+/// The row (without newline): numbers in the shortest form that reads back exactly.
+std::string summary_row(const SummaryFields& fields);
+
+/// The report's cells (input counts, estimates, mallaunch, residuals, warnings), as its
+/// JSON (to_json) carries them: non-finite numbers are empty cells.
+void add_report_fields(SummaryFields& fields, const Report& report);
+
+/// The fields of a stored results.jsonl object (missing or null members: empty cells).
+SummaryFields summary_fields(const nlohmann::ordered_json& result);
+
+}  // namespace lever

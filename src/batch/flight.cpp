@@ -1,0 +1,192 @@
+// One flight of a batch (detail/flight.hpp): read once, fitted through the typed API
+// (report/flight.hpp), printed by the report's own JSON view and the typed summary row.
+#include "lever/batch/detail/flight.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "lever/batch/batch.hpp"
+#include "lever/batch/detail/store.hpp"
+#include "lever/batch/summary.hpp"
+#include "lever/errors.hpp"
+#include "lever/estimation/discrepancy.hpp"
+#include "lever/model/rocket_fingerprint.hpp"
+#include "lever/report/flight.hpp"
+#include "lever/report/report.hpp"
+
+namespace lever::detail {
+
+using ojson = nlohmann::ordered_json;
+
+namespace {
+
+constexpr auto kDumpReplace = ojson::error_handler_t::replace;
+
+ojson num(double v) { return std::isfinite(v) ? ojson(v) : ojson(nullptr); }
+
+/// A flight's error as `lever-fit FILE` reports it: status and one line (no program prefix).
+struct FlightError {
+  int status = kExitOk;
+  std::string message;
+};
+
+FlightError classify(const std::string& path) {
+  const ErrorExit e = classify_current_exception(path);
+  std::string line = e.message;
+  std::replace(line.begin(), line.end(), '\n', ' ');
+  return {e.status, std::move(line)};
+}
+
+/// The fields of a result line before its report, and the row's matching cells.
+ojson result_head(const BatchFlight& f, const std::string& label, const LoadedFlight& in, std::uint64_t settings,
+                  const FlightError& error, SummaryFields& row) {
+  const std::string hash = in.bytes ? hash_string(fnv1a64(*in.bytes)) : std::string();
+  const bool ok = error.status == kExitOk;
+  row.path = f.path;
+  row.flight = label;
+  row.status = ok ? "ok" : "error";
+  row.hash = hash;
+  row.rocket = in.rocket_ref;
+  row.error = ok ? std::string() : error.message;
+  ojson j;
+  j["schema"] = kBatchSchema;
+  j["path"] = f.path;
+  j["rel"] = f.rel;
+  j["flight"] = label;
+  j["hash"] = in.bytes ? ojson(hash) : ojson(nullptr);
+  j["settings"] = hash_string(settings);
+  j["rocket"] = in.rocket_ref;
+  j["status"] = row.status;
+  j["exit_status"] = error.status;
+  j["error"] = ok ? ojson(nullptr) : ojson(error.message);
+  return j;
+}
+
+/// `head` + report (compact JSON text, or "null") + diagnosis, and the row.
+FlightOutcome finish(const ojson& head, const std::string& report_text, const ojson& diag, const SummaryFields& row) {
+  FlightOutcome o;
+  o.ok = row.status == "ok";
+  if (!o.ok) o.error = row.error;
+  o.line = head.dump(-1, ' ', false, kDumpReplace);
+  o.line.pop_back();  // the closing brace
+  o.line += ",\"report\":";
+  o.line += report_text;
+  o.line += ",\"diagnose\":";
+  o.line += diag.dump(-1, ' ', false, kDumpReplace);
+  o.line += '}';
+  o.row = summary_row(row);
+  return o;
+}
+
+/// The discrepancy workflow's summary (docs/diagnose.md) for a fitted flight.
+ojson diagnose_json(const LeverRecord& record, const Rocket& rocket, SummaryFields& row) {
+  const DiagnoseResult d = diagnose(rocket, select_samples(record));
+  const ExtendedFit& base = d.steps.front().fit;
+  const ExtendedFit& last = d.final_step().fit;
+  row.effects = d.effects_found;
+  return ojson{{"effects_found", d.effects_found},
+               {"vibration_rate_mrad_s", num(d.vibration_rate_mrad_s.norm())},
+               {"vibration_rate_sigma_mrad_s", num(d.vibration_rate_sigma_mrad_s)},
+               {"other_rate_mrad_s", num(d.other_rate_mrad_s.norm())},
+               {"base_whiteness_p", num(base.whiteness_p)},
+               {"final_whiteness_p", num(last.whiteness_p)},
+               {"base_noise_mrad", num(base.noise_mrad)},
+               {"final_noise_mrad", num(last.noise_mrad)}};
+}
+
+}  // namespace
+
+LoadedFlight load_flight(const BatchFlight& f, const std::string& rocket_arg) {
+  LoadedFlight in;
+  in.bytes = read_file(f.path);
+  try {
+    // An unreadable file: the reader's own message (is a folder, no permission, ...).
+    in.record = in.bytes ? parse_lever_csv(*in.bytes, f.path) : read_lever_csv(f.path);
+  } catch (const InputError&) {
+    in.error = std::current_exception();
+    in.record.reset();
+  }
+  in.rocket_ref = rocket_arg;
+  if (in.rocket_ref.empty() && in.bytes) {
+    // A file that does not parse still names its rocket: its settings then match a rerun's.
+    in.rocket_ref = in.record ? in.record->rocket_ref : peek_metadata(*in.bytes, "rocket");
+    in.base = std::filesystem::path(f.path).parent_path();
+  }
+  return in;
+}
+
+const RocketCache::Entry& RocketCache::get(const std::string& rocket_arg, const std::string& record_ref,
+                                           const std::string& csv_path) {
+  // rocket_for_record resolves a CSV's relative `# rocket:` against the CSV's folder; a
+  // --rocket or manifest rocket does not depend on the CSV.
+  const std::string folder = rocket_arg.empty() ? std::filesystem::path(csv_path).parent_path().string() : "";
+  const std::string key = rocket_arg + '\n' + record_ref + '\n' + folder;
+  const std::lock_guard<std::mutex> lock(mutex_);
+  auto& slot = entries_[key];
+  if (slot) return *slot;
+  slot = std::make_unique<Entry>();
+  if (rocket_arg.empty() && record_ref.empty()) {
+    slot->fingerprint = fnv1a64("rocket:none");
+  }
+  try {
+    slot->rocket = rocket_for_record(rocket_arg, record_ref, csv_path, &slot->source);
+    slot->fingerprint = rocket_fingerprint(slot->rocket);
+  } catch (const InputError&) {
+    slot->error = std::current_exception();
+    if (slot->fingerprint == 0) slot->fingerprint = fnv1a64("rocket:unresolved:" + key);
+  }
+  return *slot;
+}
+
+std::uint64_t settings_hash(bool diagnose, const std::string& rocket_arg, const RocketCache::Entry& rocket) {
+  std::uint64_t h = fnv1a64(kBatchSchema);
+  h = fnv1a64(diagnose ? "|diagnose" : "|fit", h);
+  h = fnv1a64("|rocket:" + rocket_arg + "|", h);
+  return fnv1a64(hash_string(rocket.fingerprint), h);
+}
+
+FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const RocketCache::Entry& rocket,
+                             std::uint64_t settings, bool diagnose) {
+  SummaryFields row;
+  FlightError error;
+  std::string report_text = "null";
+  std::string label = f.flight;
+  ojson diag(nullptr);
+  try {
+    if (in.error) std::rethrow_exception(in.error);
+    if (rocket.error) std::rethrow_exception(rocket.error);
+    const Report report = fit_flight(*in.record, rocket.rocket, rocket.source, FlightOptions{});
+    report_text = to_json(report).dump(-1, ' ', false, kDumpReplace);
+    add_report_fields(row, report);
+    if (label.empty()) label = report.context.flight;
+  } catch (...) {
+    error = classify(f.path);
+  }
+  if (error.status == kExitOk && diagnose) {
+    // A report is kept when the fit succeeded, even if the diagnosis then fails.
+    try {
+      diag = diagnose_json(*in.record, rocket.rocket, row);
+    } catch (const std::exception& e) {
+      std::string what = e.what();
+      std::replace(what.begin(), what.end(), '\n', ' ');
+      error = {kExitFit, fmt::format("{}: diagnose failed: {}", f.path, what)};
+      row.effects.reset();
+    }
+  }
+  const ojson head = result_head(f, label, in, settings, error, row);
+  return finish(head, report_text, diag, row);
+}
+
+FlightOutcome internal_error_outcome(const BatchFlight& f, const LoadedFlight& in, std::uint64_t settings,
+                                     const std::string& what) {
+  SummaryFields row;
+  std::string line = what;
+  std::replace(line.begin(), line.end(), '\n', ' ');
+  const FlightError error{kExitInternal, fmt::format("{}: internal error: {}", f.path, line)};
+  return finish(result_head(f, f.flight, in, settings, error, row), "null", ojson(nullptr), row);
+}
+
+}  // namespace lever::detail

@@ -1,0 +1,501 @@
+// A batch run (batch.hpp; design and file formats in docs/batch.md), in its jobs:
+//   1. the work list: INPUTs expanded, sorted by path, cut to the shard (shard_work);
+//   2. with --resume, the complete lines of OUTDIR/results.jsonl and OUTDIR/journal.jsonl
+//      indexed by flight (open_result_files);
+//   3. the flights in parallel on a driver thread (TBB; FlightWork::run per flight), each
+//      finished line handed to the main thread (Handoff), which appends it to the journal
+//      and draws the progress (JournalWriter);
+//   4. the final files rebuilt in path order, the done record, the last line (finish_run).
+#include "lever/batch/batch.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <csignal>
+#include <exception>
+#include <iostream>
+#include <mutex>
+#include <ostream>
+#include <stdexcept>
+#include <thread>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include "lever/batch/completeness.hpp"
+#include "lever/batch/detail/flight.hpp"
+#include "lever/batch/detail/store.hpp"
+#include "lever/batch/files.hpp"
+#include "lever/batch/progress.hpp"
+#include "lever/report/plot_histogram.hpp"
+#include "lever/report/plot_session.hpp"
+
+namespace lever {
+
+using namespace detail;
+
+namespace {
+
+constexpr std::size_t kMaxPrintedErrors = 20;
+constexpr const char* kProgram = "lever-fit";
+
+// --- Signals ---------------------------------------------------------------------------------
+
+std::atomic<int> g_stop_signal{0};
+
+extern "C" void lever_batch_on_signal(int sig) { g_stop_signal.store(sig); }
+
+/// SIGINT and SIGTERM set the stop flag for the duration of a run; a second signal gets the
+/// default action (SA_RESETHAND), so a stuck run can still be killed.
+class SignalGuard {
+ public:
+  explicit SignalGuard(bool active) : active_(active) {
+    g_stop_signal.store(0);
+    if (!active_) return;
+    struct sigaction sa {};
+    sa.sa_handler = lever_batch_on_signal;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = SA_RESTART | SA_RESETHAND;
+    ::sigaction(SIGINT, &sa, &old_int_);
+    ::sigaction(SIGTERM, &sa, &old_term_);
+  }
+  SignalGuard(const SignalGuard&) = delete;
+  SignalGuard& operator=(const SignalGuard&) = delete;
+  ~SignalGuard() {
+    if (!active_) return;
+    ::sigaction(SIGINT, &old_int_, nullptr);
+    ::sigaction(SIGTERM, &old_term_, nullptr);
+  }
+
+ private:
+  bool active_;
+  struct sigaction old_int_ {};
+  struct sigaction old_term_ {};
+};
+
+const char* signal_name(int sig) {
+  switch (sig) {
+    case SIGINT: return "SIGINT";
+    case SIGTERM: return "SIGTERM";
+    default: return "a signal";
+  }
+}
+
+Progress::Style progress_style(ProgressMode mode, const std::ostream& err) {
+  switch (mode) {
+    case ProgressMode::kBar: return Progress::Style::kBar;
+    case ProgressMode::kLines: return Progress::Style::kLines;
+    case ProgressMode::kNone: return Progress::Style::kNone;
+    case ProgressMode::kAuto: break;
+  }
+  return (&err == &std::cerr || &err == &std::clog) && ::isatty(STDERR_FILENO) ? Progress::Style::kBar
+                                                                                : Progress::Style::kLines;
+}
+
+std::string rate_text(double n, double seconds) {
+  return seconds > 0.0 ? fmt::format("{:.0f} flights/s", n / seconds) : std::string("-");
+}
+
+// --- 1. The work list --------------------------------------------------------------------------
+
+void validate(const BatchOptions& opt) {
+  if (opt.outdir.empty()) throw std::invalid_argument("no output folder (-o OUTDIR)");
+  if (opt.inputs.empty()) throw std::invalid_argument("no INPUT (a folder of lever-csv files or a manifest CSV)");
+  if (opt.jobs < 0) throw std::invalid_argument(fmt::format("--jobs: must be >= 0 (got {})", opt.jobs));
+  if (opt.shard.count < 1 || opt.shard.index < 1 || opt.shard.index > opt.shard.count) {
+    throw std::invalid_argument(fmt::format("--shard: {}/{} is not I/N with 1 <= I <= N", opt.shard.index, opt.shard.count));
+  }
+  if (!opt.summary_plot.empty()) {
+    try {
+      check_plot_name(opt.summary_plot);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(fmt::format("--summary-plot: {}", e.what()));
+    }
+  }
+}
+
+struct ShardWork {
+  std::vector<BatchFlight> flights;  ///< this shard's, sorted by path
+  ShardRecord record;                ///< the whole archive, for shard.json
+};
+
+ShardWork shard_work(const BatchOptions& opt) {
+  ShardWork w;
+  w.flights = collect_flights(opt.inputs);
+  if (w.flights.empty()) {
+    throw std::invalid_argument(fmt::format("no flights: no *.csv file in {}", fmt::join(opt.inputs, ", ")));
+  }
+  w.record.shard = opt.shard;
+  w.record.diagnose = opt.diagnose;
+  w.record.rocket = opt.rocket;
+  w.record.archive.reserve(w.flights.size());
+  for (const BatchFlight& f : w.flights) w.record.archive.push_back(f.rel);
+  std::sort(w.record.archive.begin(), w.record.archive.end());
+  if (opt.shard.count > 1) {
+    std::erase_if(w.flights, [&](const BatchFlight& f) { return shard_of(f.rel, opt.shard.count) != opt.shard.index; });
+  }
+  return w;
+}
+
+// --- 2. Previous results and the journal -------------------------------------------------------
+
+/// A complete result line of an earlier run for a flight of the work list.
+struct Previous {
+  Loc loc;
+  std::uint64_t hash = 0, settings = 0;
+  bool has_hashes = false;
+  bool ok = false;
+};
+
+/// The open files of the run: results.jsonl (source 0, resume only) and the journal (source 1).
+struct ResultFiles {
+  Fd results;
+  Fd journal;
+  std::uint64_t journal_end = 0;
+  std::vector<Previous> prev;  ///< by flight index (resume only)
+};
+
+/// Index the complete result lines of one source; returns the end of its last complete line.
+std::uint64_t index_source(int fd, int src, const std::vector<BatchFlight>& flights, std::vector<Previous>& prev) {
+  const auto index_of = [&](const std::string& path) -> std::optional<std::size_t> {
+    const auto it = std::lower_bound(flights.begin(), flights.end(), path,
+                                     [](const BatchFlight& f, const std::string& p) { return f.path < p; });
+    if (it == flights.end() || it->path != path) return std::nullopt;
+    return static_cast<std::size_t>(it - flights.begin());
+  };
+  std::optional<std::size_t> last;  // the flight of the previous line, if it was a result
+  return scan_lines(fd, [&](std::string_view line, std::uint64_t off) {
+    if (!line.empty() && line.front() == '#') {
+      // A summary row right after its result line.
+      if (last && prev[*last].loc.src == src && prev[*last].loc.off + prev[*last].loc.len + 1 == off) {
+        prev[*last].loc.row_len = static_cast<std::uint32_t>(line.size() - 1);
+      }
+      last.reset();
+      return;
+    }
+    last.reset();
+    const auto keys = line_keys(line);
+    if (!keys) return;
+    const auto i = index_of(keys->path);
+    if (!i) return;
+    last = i;
+    Previous& p = prev[*i];
+    p.loc = Loc{src, off, static_cast<std::uint32_t>(line.size()), 0};
+    p.ok = keys->ok;
+    p.has_hashes = keys->hash && keys->settings;
+    p.hash = keys->hash.value_or(0);
+    p.settings = keys->settings.value_or(0);
+  });
+}
+
+ResultFiles open_result_files(const BatchOptions& opt, const std::vector<BatchFlight>& flights) {
+  const fs::path journal_path = opt.outdir / kJournalName;
+  const fs::path results_path = opt.outdir / kResultsName;
+  ResultFiles files;
+  const int truncate = opt.resume ? 0 : O_TRUNC;  // a run without --resume starts afresh
+  files.journal = Fd(::open(journal_path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC | truncate, 0644));
+  if (!files.journal) throw std::runtime_error(fmt::format("{}: cannot open: {}", journal_path.string(), errno_text()));
+  if (!opt.resume) return files;
+  files.prev.resize(flights.size());
+  files.results = Fd(::open(results_path.c_str(), O_RDONLY | O_CLOEXEC));
+  if (files.results) (void)index_source(files.results.get(), 0, flights, files.prev);
+  files.journal_end = index_source(files.journal.get(), 1, flights, files.prev);
+  // Cut a torn last line (a run killed while writing) so that new lines start clean.
+  if (::ftruncate(files.journal.get(), static_cast<off_t>(files.journal_end)) != 0) {
+    throw std::runtime_error(fmt::format("{}: cannot truncate: {}", journal_path.string(), errno_text()));
+  }
+  return files;
+}
+
+// --- 3. The flights in parallel ---------------------------------------------------------------
+
+/// A finished flight on its way from a worker to the journal.
+struct Finished {
+  std::size_t index;
+  std::string line;  ///< empty: the previous result is reused
+  std::string row;
+};
+
+/// Workers push, the main thread takes, about ten times a second or when all is done.
+class Handoff {
+ public:
+  void push(Finished f, std::string message = {}) {
+    const std::lock_guard<std::mutex> lk(mutex_);
+    pending_.push_back(std::move(f));
+    if (!message.empty()) messages_.push_back(std::move(message));
+  }
+  void close() {
+    {
+      const std::lock_guard<std::mutex> lk(mutex_);
+      closed_ = true;
+    }
+    wake_.notify_all();
+  }
+  /// Waits up to 100 ms; returns true once closed (everything pushed is then taken).
+  bool wait_and_take(std::vector<Finished>& lines, std::vector<std::string>& messages) {
+    std::unique_lock<std::mutex> lk(mutex_);
+    wake_.wait_for(lk, std::chrono::milliseconds(100), [&] { return closed_; });
+    lines.swap(pending_);
+    messages.swap(messages_);
+    return closed_;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::vector<Finished> pending_;
+  std::vector<std::string> messages_;
+  bool closed_ = false;
+};
+
+struct Counters {
+  std::atomic<std::size_t> done{0}, processed{0}, failed{0}, reused{0}, ok{0};
+};
+
+/// What every worker shares: the work list, the earlier results, the rocket cache.
+struct FlightWork {
+  const BatchOptions& opt;
+  const std::vector<BatchFlight>& flights;
+  const std::vector<Previous>& prev;
+  Handoff& handoff;
+  Counters& count;
+  RocketCache rockets;
+
+  /// One flight: read once, reuse an unchanged earlier result, else fit.
+  void run(std::size_t i) {
+    const BatchFlight& f = flights[i];
+    const std::string rocket_arg = !opt.rocket.empty() ? opt.rocket : f.rocket;
+    const LoadedFlight in = load_flight(f, rocket_arg);
+    const std::string csv_ref = in.record ? in.record->rocket_ref : in.rocket_ref;
+    const RocketCache::Entry& rocket = rockets.get(rocket_arg, rocket_arg.empty() ? csv_ref : std::string(), f.path);
+    const std::uint64_t settings = settings_hash(opt.diagnose, rocket_arg, rocket);
+    if (reusable(i, in, settings)) {
+      handoff.push({i, std::string(), std::string()});
+      ++count.reused;
+      (prev[i].ok ? count.ok : count.failed)++;
+      ++count.done;
+      return;
+    }
+    FlightOutcome o;
+    try {
+      o = process_flight(f, in, rocket, settings, opt.diagnose);
+    } catch (const std::exception& e) {
+      // Fault isolation: whatever happens to one flight is that flight's error.
+      o = internal_error_outcome(f, in, settings, e.what());
+    }
+    (o.ok ? count.ok : count.failed)++;
+    handoff.push({i, std::move(o.line), std::move(o.row)}, o.ok ? std::string() : std::move(o.error));
+    ++count.processed;
+    ++count.done;
+  }
+
+  bool reusable(std::size_t i, const LoadedFlight& in, std::uint64_t settings) const {
+    if (!opt.resume || !in.bytes) return false;  // an unreadable file is always tried again
+    const Previous& p = prev[i];
+    return p.loc.valid() && (p.ok || !opt.retry_failed) && p.has_hashes && p.hash == fnv1a64(*in.bytes) &&
+           p.settings == settings;
+  }
+};
+
+/// The driver thread: TBB over the flights, stopping early on a signal or request.
+std::thread start_driver(tbb::task_arena& arena, FlightWork& work, const std::function<bool()>& stop_requested,
+                         std::exception_ptr& failure) {
+  return std::thread([&arena, &work, stop_requested, &failure] {
+    try {
+      arena.execute([&] {
+        tbb::parallel_for(
+            tbb::blocked_range<std::size_t>(0, work.flights.size(), 1),
+            [&](const tbb::blocked_range<std::size_t>& r) {
+              for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                if (stop_requested()) return;
+                work.run(i);
+              }
+            },
+            tbb::simple_partitioner());
+      });
+    } catch (...) {
+      failure = std::current_exception();
+    }
+    work.handoff.close();
+  });
+}
+
+/// The main thread's side: lines appended to the journal in one write per round, fdatasync
+/// about once a second, errors printed (the first kMaxPrintedErrors), progress drawn.
+class JournalWriter {
+ public:
+  JournalWriter(const BatchOptions& opt, ResultFiles& files, std::size_t n, Progress& progress)
+      : opt_(opt), files_(files), progress_(progress), loc_(n), examined_(n, 0) {}
+
+  void write(std::vector<Finished>& lines, const std::vector<std::string>& messages, bool sync) {
+    buffer_.clear();
+    for (Finished& fin : lines) {
+      examined_[fin.index] = 1;
+      if (fin.line.empty()) {
+        loc_[fin.index] = files_.prev[fin.index].loc;
+        continue;
+      }
+      loc_[fin.index] = Loc{1, files_.journal_end + buffer_.size(), static_cast<std::uint32_t>(fin.line.size()),
+                            static_cast<std::uint32_t>(fin.row.size())};
+      buffer_ += fin.line;
+      buffer_ += "\n#";
+      buffer_ += fin.row;
+      buffer_ += '\n';
+    }
+    if (!buffer_.empty()) {
+      write_all(files_.journal.get(), buffer_, opt_.outdir / kJournalName);
+      files_.journal_end += buffer_.size();
+    }
+    const auto now = std::chrono::steady_clock::now();
+    if (sync || now - last_sync_ > std::chrono::seconds(1)) {
+      (void)::fdatasync(files_.journal.get());
+      last_sync_ = now;
+    }
+    for (const std::string& m : messages) print(m);
+  }
+
+  /// Where each flight's line is, in path order: this run's, reused ones, and (after a
+  /// stop, with --resume) the earlier result of a flight not reached.
+  std::vector<Loc> order(std::size_t& not_done) const {
+    std::vector<Loc> order;
+    order.reserve(loc_.size());
+    not_done = 0;
+    for (std::size_t i = 0; i < loc_.size(); ++i) {
+      if (examined_[i]) {
+        order.push_back(loc_[i]);
+        continue;
+      }
+      ++not_done;
+      if (opt_.resume && files_.prev[i].loc.valid()) order.push_back(files_.prev[i].loc);
+    }
+    return order;
+  }
+
+ private:
+  void print(const std::string& m) {
+    if (printed_ < kMaxPrintedErrors) {
+      progress_.message(fmt::format("{}: {}", kProgram, m));
+    } else if (printed_ == kMaxPrintedErrors) {
+      progress_.message(fmt::format("{}: more flights failed; their errors are in {}", kProgram,
+                                    (opt_.outdir / kSummaryName).string()));
+    }
+    ++printed_;
+  }
+
+  const BatchOptions& opt_;
+  ResultFiles& files_;
+  Progress& progress_;
+  std::vector<Loc> loc_;
+  std::vector<std::uint8_t> examined_;
+  std::string buffer_;
+  std::size_t printed_ = 0;
+  std::chrono::steady_clock::time_point last_sync_ = std::chrono::steady_clock::now();
+};
+
+/// Run the flights; returns when all are done or the run was stopped.
+void process_all(const BatchOptions& opt, FlightWork& work, JournalWriter& journal, Progress& progress,
+                 tbb::task_arena& arena) {
+  const auto stop_requested = [&opt] { return g_stop_signal.load() != 0 || (opt.stop != nullptr && opt.stop->load()); };
+  std::exception_ptr worker_failure, main_failure;
+  std::thread driver = start_driver(arena, work, stop_requested, worker_failure);
+  try {
+    std::vector<Finished> lines;
+    std::vector<std::string> messages;
+    for (bool last = false; !last;) {
+      last = work.handoff.wait_and_take(lines, messages);
+      journal.write(lines, messages, last);
+      lines.clear();
+      messages.clear();
+      progress.update(work.count.done.load(), work.count.processed.load(), work.count.failed.load());
+    }
+  } catch (...) {
+    main_failure = std::current_exception();
+    g_stop_signal.store(SIGTERM);  // stop the workers: the journal cannot be written
+  }
+  driver.join();
+  progress.finish();
+  if (main_failure) std::rethrow_exception(main_failure);
+  if (worker_failure) std::rethrow_exception(worker_failure);
+}
+
+// --- 4. The end ----------------------------------------------------------------------------------
+
+void print_last_line(const BatchOptions& opt, const BatchStats& s, std::size_t in_results, std::ostream& err) {
+  const std::string shard = opt.shard.count > 1 ? fmt::format(" (shard {}/{})", opt.shard.index, opt.shard.count) : "";
+  const std::string results = (opt.outdir / kResultsName).string();
+  if (s.stopped) {
+    err << fmt::format(
+        "{} batch: stopped by {}{}: {} of {} flights done ({} ok, {} failed; {} fitted, {} reused) in {:.1f} s; {} "
+        "has {} results; finish with --resume\n",
+        kProgram, s.signal != 0 ? signal_name(s.signal) : "request", shard, s.ok + s.failed, s.total, s.ok, s.failed,
+        s.fitted, s.reused, s.seconds, results, in_results);
+  } else {
+    err << fmt::format("{} batch: {} flights{}: {} ok, {} failed; {} fitted, {} reused; {:.1f} s, {}; results in {}\n",
+                       kProgram, s.total, shard, s.ok, s.failed, s.fitted, s.reused, s.seconds,
+                       rate_text(static_cast<double>(s.fitted), s.seconds), results);
+  }
+  err.flush();
+}
+
+}  // namespace
+
+int BatchStats::exit_status() const {
+  if (signal != 0) return 128 + signal;
+  if (stopped) return 128 + SIGTERM;
+  return failed > 0 || missing > 0 ? kExitSomeFailed : kExitOk;
+}
+
+BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
+  const auto t0 = std::chrono::steady_clock::now();
+  validate(opt);
+  const ShardWork shard = shard_work(opt);
+  const std::size_t n = shard.flights.size();
+  prepare_outdir(opt.outdir);
+  const Fd lock = lock_outdir(opt.outdir);
+  begin_shard(opt.outdir, shard.record);
+  ResultFiles files = open_result_files(opt, shard.flights);
+
+  tbb::task_arena arena(concurrency(opt.jobs));
+  const SignalGuard signals(opt.handle_signals);
+  Handoff handoff;
+  Counters count;
+  FlightWork work{opt, shard.flights, files.prev, handoff, count, {}};
+  Progress progress(err, progress_style(opt.progress, err), n, "lever-fit batch", opt.progress_interval_s);
+  JournalWriter journal(opt, files, n, progress);
+  process_all(opt, work, journal, progress, arena);
+
+  BatchStats stats;
+  stats.total = n;
+  stats.fitted = count.processed.load();
+  stats.reused = count.reused.load();
+  stats.failed = count.failed.load();
+  stats.ok = count.ok.load();
+  stats.signal = g_stop_signal.load();
+  stats.stopped = stats.signal != 0 || (opt.stop != nullptr && opt.stop->load());
+  const std::vector<Loc> order = journal.order(stats.not_done);
+  const RebuildTotals totals = rebuild(order, {files.results ? files.results.get() : -1, files.journal.get()}, opt.outdir, arena);
+  files = ResultFiles{};
+  ::unlink((opt.outdir / kJournalName).c_str());
+  fsync_dir(opt.outdir);
+  if (!stats.stopped) {
+    finish_shard(opt.outdir, DoneRecord{opt.shard, shard.record.archive_id(), totals.ok + totals.failed, totals.ok,
+                                        totals.failed, totals.results_hash});
+    if (!opt.summary_plot.empty()) {
+      const std::string part = opt.shard.count > 1 ? fmt::format(" (shard {}/{})", opt.shard.index, opt.shard.count) : "";
+      write_mallaunch_histogram(opt.summary_plot, totals.rates,
+                                fmt::format("{} flights{} ({} failed)", totals.ok + totals.failed, part, totals.failed));
+    }
+  }
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  print_last_line(opt, stats, totals.ok + totals.failed, err);
+  return stats;
+}
+
+}  // namespace lever
