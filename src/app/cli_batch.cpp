@@ -13,6 +13,7 @@
 
 #include "lever/batch/batch.hpp"
 #include "lever/app/cli_fit.hpp"
+#include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
 
 namespace lever {
@@ -22,8 +23,9 @@ namespace {
 constexpr const char* kExitText =
     "Exit status: 0 every flight fitted; 5 the run completed and at least one flight failed (each is\n"
     "recorded in results.jsonl and summary.csv with its one-line error); 2 bad invocation or the output\n"
-    "folder cannot be written; 3 bad manifest; 128+N stopped by signal N (130 SIGINT, 143 SIGTERM): the\n"
-    "outputs hold the flights done so far, finish with --resume. Details: docs/batch.md.";
+    "folder cannot be written; 3 bad manifest; 1 an output write failed midway (e.g. disk full) or an\n"
+    "internal error; 128+N stopped by signal N (130 SIGINT, 143 SIGTERM): the outputs hold the flights\n"
+    "done so far, finish with --resume. Details: docs/batch.md.";
 
 /// Parse with CLI11: nullopt to go on, else the exit status (help printed, or a usage error).
 std::optional<int> parse(CLI::App& app, int argc, char** argv, std::ostream& out, std::ostream& err) {
@@ -40,18 +42,12 @@ std::optional<int> parse(CLI::App& app, int argc, char** argv, std::ostream& out
   return std::nullopt;
 }
 
+/// The body's exit status, or the one error map's (app/exit_status.hpp) when it throws.
 int guarded(std::ostream& err, const std::function<int()>& body) {
   try {
     return body();
-  } catch (const InputError& e) {
-    print_error(err, e.what());
-    return kExitInput;
-  } catch (const std::invalid_argument& e) {
-    print_error(err, e.what());
-    return kExitUsage;
-  } catch (const std::exception& e) {
-    print_error(err, e.what());
-    return kExitUsage;
+  } catch (...) {
+    return report_current_exception(err);
   }
 }
 

@@ -162,13 +162,13 @@ std::vector<FolderResults> read_results(const std::vector<ShardFolder>& folders,
 }
 
 void check_merge_options(const MergeOptions& opt) {
-  if (opt.dirs.empty()) throw std::invalid_argument("no OUTDIR to merge");
-  if (opt.outdir.empty()) throw std::invalid_argument("no output folder (-o OUT)");
+  if (opt.dirs.empty()) throw UsageError("no OUTDIR to merge");
+  if (opt.outdir.empty()) throw UsageError("no output folder (-o OUT)");
   if (opt.summary_plot.empty()) return;
   try {
     check_plot_name(opt.summary_plot);
   } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(fmt::format("--summary-plot: {}", e.what()));
+    throw UsageError(fmt::format("--summary-plot: {}", e.what()));
   }
 }
 

@@ -33,6 +33,7 @@
 #include "lever/batch/detail/flight.hpp"
 #include "lever/batch/detail/store.hpp"
 #include "lever/batch/files.hpp"
+#include "lever/errors.hpp"
 #include "lever/batch/progress.hpp"
 #include "lever/report/plot_histogram.hpp"
 #include "lever/report/plot_session.hpp"
@@ -106,17 +107,17 @@ std::string rate_text(double n, double seconds) {
 // --- 1. The work list --------------------------------------------------------------------------
 
 void validate(const BatchOptions& opt) {
-  if (opt.outdir.empty()) throw std::invalid_argument("no output folder (-o OUTDIR)");
-  if (opt.inputs.empty()) throw std::invalid_argument("no INPUT (a folder of lever-csv files or a manifest CSV)");
-  if (opt.jobs < 0) throw std::invalid_argument(fmt::format("--jobs: must be >= 0 (got {})", opt.jobs));
+  if (opt.outdir.empty()) throw UsageError("no output folder (-o OUTDIR)");
+  if (opt.inputs.empty()) throw UsageError("no INPUT (a folder of lever-csv files or a manifest CSV)");
+  if (opt.jobs < 0) throw UsageError(fmt::format("--jobs: must be >= 0 (got {})", opt.jobs));
   if (opt.shard.count < 1 || opt.shard.index < 1 || opt.shard.index > opt.shard.count) {
-    throw std::invalid_argument(fmt::format("--shard: {}/{} is not I/N with 1 <= I <= N", opt.shard.index, opt.shard.count));
+    throw UsageError(fmt::format("--shard: {}/{} is not I/N with 1 <= I <= N", opt.shard.index, opt.shard.count));
   }
   if (!opt.summary_plot.empty()) {
     try {
       check_plot_name(opt.summary_plot);
     } catch (const std::invalid_argument& e) {
-      throw std::invalid_argument(fmt::format("--summary-plot: {}", e.what()));
+      throw UsageError(fmt::format("--summary-plot: {}", e.what()));
     }
   }
 }
@@ -130,7 +131,7 @@ ShardWork shard_work(const BatchOptions& opt) {
   ShardWork w;
   w.flights = collect_flights(opt.inputs);
   if (w.flights.empty()) {
-    throw std::invalid_argument(fmt::format("no flights: no *.csv file in {}", fmt::join(opt.inputs, ", ")));
+    throw UsageError(fmt::format("no flights: no *.csv file in {}", fmt::join(opt.inputs, ", ")));
   }
   w.record.shard = opt.shard;
   w.record.diagnose = opt.diagnose;
@@ -201,7 +202,7 @@ ResultFiles open_result_files(const BatchOptions& opt, const std::vector<BatchFl
   ResultFiles files;
   const int truncate = opt.resume ? 0 : O_TRUNC;  // a run without --resume starts afresh
   files.journal = Fd(::open(journal_path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC | truncate, 0644));
-  if (!files.journal) throw std::runtime_error(fmt::format("{}: cannot open: {}", journal_path.string(), errno_text()));
+  if (!files.journal) throw UsageError(fmt::format("{}: cannot open: {}", journal_path.string(), errno_text()));
   if (!opt.resume) return files;
   files.prev.resize(flights.size());
   files.results = Fd(::open(results_path.c_str(), O_RDONLY | O_CLOEXEC));

@@ -22,6 +22,7 @@
 
 #include "lever/batch/batch.hpp"
 #include "lever/batch/files.hpp"
+#include "lever/errors.hpp"
 #include "lever/batch/summary.hpp"
 
 namespace lever::detail {
@@ -252,9 +253,9 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
 Fd lock_outdir(const fs::path& outdir) {
   const fs::path p = outdir / kLockName;
   Fd fd(::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644));
-  if (!fd) throw std::runtime_error(fmt::format("{}: cannot create: {}", p.string(), errno_text()));
+  if (!fd) throw UsageError(fmt::format("{}: cannot create: {}", p.string(), errno_text()));
   if (::flock(fd.get(), LOCK_EX | LOCK_NB) != 0) {
-    throw std::invalid_argument(
+    throw UsageError(
         fmt::format("{}: another lever-fit batch or merge is writing to this folder", outdir.string()));
   }
   return fd;
@@ -264,7 +265,7 @@ void prepare_outdir(const fs::path& outdir) {
   std::error_code ec;
   fs::create_directories(outdir, ec);
   if (ec || !fs::is_directory(outdir)) {
-    throw std::runtime_error(fmt::format("{}: cannot create the output folder{}", outdir.string(),
+    throw UsageError(fmt::format("{}: cannot create the output folder{}", outdir.string(),
                                          ec ? ": " + ec.message() : std::string()));
   }
 }

@@ -112,9 +112,9 @@ void read_manifest(const fs::path& manifest, std::vector<BatchFlight>& out) {
 void walk_folder(const fs::path& root, const std::string& root_text, std::vector<BatchFlight>& out) {
   std::error_code ec;
   fs::recursive_directory_iterator it(root, fs::directory_options::skip_permission_denied, ec), end;
-  if (ec) throw std::invalid_argument(fmt::format("{}: cannot list the folder: {}", root_text, ec.message()));
+  if (ec) throw UsageError(fmt::format("{}: cannot list the folder: {}", root_text, ec.message()));
   for (; it != end; it.increment(ec)) {
-    if (ec) throw std::invalid_argument(fmt::format("{}: cannot list the folder: {}", root_text, ec.message()));
+    if (ec) throw UsageError(fmt::format("{}: cannot list the folder: {}", root_text, ec.message()));
     const fs::path& p = it->path();
     const std::string leaf = p.filename().string();
     if (!leaf.empty() && leaf.front() == '.') {  // hidden files and folders (.git, temporaries)
@@ -142,7 +142,7 @@ std::string hash_string(std::uint64_t h) { return fmt::format("fnv1a64:{:016x}",
 
 ShardSpec parse_shard(std::string_view text) {
   const auto bad = [&]() -> ShardSpec {
-    throw std::invalid_argument(fmt::format("--shard: '{}' is not I/N with 1 <= I <= N (e.g. 3/8)", text));
+    throw UsageError(fmt::format("--shard: '{}' is not I/N with 1 <= I <= N (e.g. 3/8)", text));
   };
   const auto slash = text.find('/');
   if (slash == std::string_view::npos) return bad();
@@ -226,7 +226,7 @@ std::vector<BatchFlight> collect_flights(const std::vector<std::string>& inputs)
     std::error_code ec;
     const fs::path p(input);
     const auto st = fs::status(p, ec);
-    if (ec || !fs::exists(st)) throw std::invalid_argument(fmt::format("{}: no such file or folder", input));
+    if (ec || !fs::exists(st)) throw UsageError(fmt::format("{}: no such file or folder", input));
     if (fs::is_directory(st)) {
       walk_folder(p, input, all);
     } else if (is_manifest(p)) {
@@ -245,7 +245,7 @@ std::vector<BatchFlight> collect_flights(const std::vector<std::string>& inputs)
     if (!unique.empty() && unique.back().path == f.path) {
       BatchFlight& u = unique.back();
       if (u.rocket != f.rocket) {
-        throw std::invalid_argument(
+        throw UsageError(
             fmt::format("{}: listed twice with different rockets ('{}' and '{}')", f.path, u.rocket, f.rocket));
       }
       if (u.flight.empty()) u.flight = f.flight;

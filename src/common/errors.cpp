@@ -1,5 +1,7 @@
 #include "lever/errors.hpp"
 
+#include <exception>
+
 #include <fmt/format.h>
 
 namespace lever {
@@ -17,5 +19,25 @@ InputError::InputError(std::string file, int line, int column, const std::string
       line_(line),
       column_(column),
       problem_(problem) {}
+
+ErrorExit classify_current_exception(std::string_view context) {
+  try {
+    throw;
+  } catch (const UsageError& e) {
+    return {kExitUsage, e.what()};
+  } catch (const ModelError& e) {
+    return {kExitUsage, e.what()};
+  } catch (const InputError& e) {
+    return {kExitInput, e.what()};
+  } catch (const FitError& e) {
+    return {kExitFit, e.what()};
+  } catch (const std::exception& e) {
+    return {kExitInternal, context.empty() ? fmt::format("internal error: {}", e.what())
+                                           : fmt::format("{}: internal error: {}", context, e.what())};
+  } catch (...) {
+    return {kExitInternal, context.empty() ? std::string("internal error: unknown exception")
+                                           : fmt::format("{}: internal error: unknown exception", context)};
+  }
+}
 
 }  // namespace lever
