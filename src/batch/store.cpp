@@ -71,7 +71,7 @@ void fsync_dir(const fs::path& dir) {
   }
 }
 
-std::string read_at(int fd, const Loc& loc, std::size_t extra = 0) {
+std::string read_at(int fd, const Loc& loc, std::size_t extra) {
   std::string s(loc.len + extra, '\0');
   std::size_t got = 0;
   while (got < s.size()) {

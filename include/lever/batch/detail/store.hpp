@@ -3,15 +3,20 @@
 // lines are located (file, offset, length) rather than held, read back with pread, and
 // streamed into the final files (docs/batch.md, "Never a torn file: the journal").
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <utility>
 #include <vector>
 
+#include <fmt/format.h>
 #include <tbb/task_arena.h>
 
 #include "lever/batch/work_list.hpp"
@@ -122,8 +127,7 @@ std::string read_at(int fd, const Loc& loc, std::size_t extra = 0);
 
 /// Call fn(line, offset) for every complete ('\n'-terminated) line of the file; returns the
 /// offset just past the last complete line (a torn tail after it is ignored).
-std::uint64_t scan_lines(int fd, const std::function<void(std::string_view, std::uint64_t)>& fn) {
-;
+std::uint64_t scan_lines(int fd, const std::function<void(std::string_view, std::uint64_t)>& fn);
 
 /// The keys of a result line that the batch needs, without building its report.
 struct LineKeys {
@@ -144,7 +148,6 @@ struct RebuildTotals {
   std::size_t ok = 0, failed = 0;
   std::uint64_t results_hash = 0;  ///< of results.jsonl's bytes (the done record's check)
   std::vector<double> rates;  ///< finite mallaunch rates of the ok flights
-  double goal_mrad_s = 10.0;
 };
 
 /// Write OUTDIR/results.jsonl and OUTDIR/summary.csv from the lines at `locs` (in order),
@@ -154,8 +157,7 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
                       tbb::task_arena& arena);
 
 /// Exclusive use of OUTDIR for the run (flock, released when the process ends).
-Fd lock_outdir(const fs::path& outdir) {
-;
+Fd lock_outdir(const fs::path& outdir);
 
 /// Create OUTDIR (and its parents); std::runtime_error when that fails.
 void prepare_outdir(const fs::path& outdir);
