@@ -27,7 +27,7 @@
 
 #include "lever/batch/batch.hpp"
 #include "lever/batch/summary.hpp"
-#include "lever/errors.hpp"
+#include "lever/error_status.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/batch/progress.hpp"
@@ -747,6 +747,18 @@ TEST_CASE("batch: manifest with rockets and labels, --diagnose, bad invocations"
   for (const json& l : lines) {
     REQUIRE(l["diagnose"].is_object());
     CHECK(l["diagnose"]["effects_found"].is_array());
+    const std::string verdict = l["diagnose"]["verdict"];
+    CHECK((verdict == "complete" || verdict == "explained" || verdict == "unexplained"));
+    CHECK(l["diagnose"]["diagnosis"]["schema"] == "lever-fit-diagnose/1");
+    CHECK(l["diagnose"]["diagnosis"]["verdict"] == verdict);
+    CHECK(l["diagnose"]["diagnosis"]["effects_found"] == l["diagnose"]["effects_found"]);
+  }
+  // The diagnosis is the very object `lever-fit diagnose FILE --json` prints.
+  for (const std::size_t k : {std::size_t{1}, std::size_t{2}}) {
+    const std::string path = lines[k]["path"];
+    const lever::test::CommandResult d = run_tool("lever-fit", "diagnose '" + path + "' --rocket gem8 --json");
+    REQUIRE(d.exit_code == 0);
+    CHECK(json::parse(d.out) == lines[k]["diagnose"]["diagnosis"]);
   }
   // The rocket is part of the settings by its fingerprint (every field of the Rocket): a
   // changed field refits the flights of that rocket only; a changed comment changes nothing.

@@ -4,7 +4,6 @@
 
 #include <stdexcept>
 #include <string>
-#include <string_view>
 
 namespace lever {
 
@@ -45,26 +44,5 @@ enum ExitCode : int {
   kExitInput = 3,
   kExitFit = 4,
 };
-
-// --- The one map from errors to exit statuses (used at the app edge, app/exit_status.hpp,
-// and by batch for each flight's error) --------------------------------------------------------
-
-/// A bad invocation. The message names the flag (the library's errors never do).
-class UsageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-/// An unexpected exception: a bug, not bad input.
-inline constexpr int kExitInternal = 1;
-
-struct ErrorExit {
-  int status;
-  std::string message;  ///< without the "lever-fit: " prefix
-};
-
-/// The status and message of the exception being handled; call only inside a catch block.
-/// `context` (e.g. a subcommand's name) prefixes the message of an unexpected exception.
-ErrorExit classify_current_exception(std::string_view context = {});
 
 }  // namespace lever

@@ -15,6 +15,7 @@
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
+#include "lever/estimation/mallaunch.hpp"
 
 namespace lever {
 
@@ -80,7 +81,9 @@ int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& er
                  "rocket for every flight: preset (gem7, gem8) or rocket v1 TOML file; default: the manifest's rocket "
                  "column, else each CSV's '# rocket:' line");
   app.add_option("--summary-plot", plot,
-                 "draw the distribution of mallaunch rates against the 10 mrad/s goal to FILE.png or FILE.svg");
+                 fmt::format("draw the distribution of mallaunch rates against the {:g} mrad/s goal to FILE.png or "
+                             "FILE.svg",
+                             kMallaunchGoal_mrad_s));
   app.add_option("--progress", progress, "auto (a bar on a terminal, else plain lines), bar, lines or none")
       ->check(CLI::IsMember({"auto", "bar", "lines", "none"}));
   app.add_option("--progress-interval", o.progress_interval_s, "seconds between plain progress lines (default 10)")

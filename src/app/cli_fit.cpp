@@ -1,6 +1,7 @@
 // The lever-fit command (cli_fit.hpp).
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/cli_diagnose.hpp"
+#include "lever/app/cli_plan.hpp"
 #include "lever/batch/batch.hpp"
 
 #include <array>
@@ -104,6 +105,7 @@ FlightOptions flight_options(const FitCommand& cmd) {
   o.fit.pitch_noise_mrad = cmd.pitch_noise_mrad;
   o.fit.yaw_noise_mrad = cmd.yaw_noise_mrad;
   o.read.drop_before_eog = cmd.drop_before_eog;
+  o.read.max_samples_per_channel = cmd.max_samples;
   if (!cmd.plot_path.empty() && !plot_format_supported(cmd.plot_path)) {
     usage_error(fmt::format("--plot: {}: unsupported format (use a .png or .svg file name)", cmd.plot_path));
   }
@@ -168,10 +170,11 @@ int not_yet_available(int, char** argv, std::ostream&, std::ostream& err) {
 }
 
 // The subcommand hook: fill in `run` when a subcommand is implemented.
-constexpr std::array<Subcommand, 3> kSubcommands = {{
+constexpr std::array<Subcommand, 4> kSubcommands = {{
     {"diagnose", "find where model and data disagree and name the missing effect", run_diagnose_command},
     {"batch", "fit many records and tabulate the results", run_batch_command},
     {"merge", "join the outputs of batch shards (lever-fit merge OUTDIR... -o OUT)", run_merge_command},
+    {"plan", "predicted uncertainty and detection limits of a proposed sampling", run_plan_command},
 }};
 
 }  // namespace

@@ -1,10 +1,7 @@
-// Errors to exit statuses (exit_status.hpp).
+// Errors to exit statuses at the application edge (exit_status.hpp).
 #include "lever/app/exit_status.hpp"
 
-#include <exception>
 #include <ostream>
-
-#include <fmt/format.h>
 
 #include "lever/app/cli_fit.hpp"
 

@@ -11,9 +11,11 @@
 #include "lever/batch/batch.hpp"
 #include "lever/batch/detail/store.hpp"
 #include "lever/batch/summary.hpp"
-#include "lever/errors.hpp"
+#include "lever/error_status.hpp"
+#include "lever/estimation/detection.hpp"
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/model/rocket_fingerprint.hpp"
+#include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
 #include "lever/report/report.hpp"
 
@@ -81,20 +83,26 @@ FlightOutcome finish(const ojson& head, const std::string& report_text, const oj
   return o;
 }
 
-/// The discrepancy workflow's summary (docs/diagnose.md) for a fitted flight.
-ojson diagnose_json(const LeverRecord& record, const Rocket& rocket, SummaryFields& row) {
-  const DiagnoseResult d = diagnose(rocket, select_samples(record));
+/// The discrepancy workflow (docs/diagnose.md) for a fitted flight: the summary fields batch
+/// has always written, the verdict, and under "diagnosis" the very object `lever-fit diagnose
+/// FILE --json` prints (detection limits included).
+ojson diagnose_json(const BatchFlight& f, const LeverRecord& record, const Rocket& rocket, SummaryFields& row) {
+  const DiagnoseOptions options;
+  const DiagnoseResult d = diagnose_flight(record, rocket, options);
+  const std::vector<DetectionLimit> limits = detection_limits_after(rocket, d.samples_used, d, options);
   const ExtendedFit& base = d.steps.front().fit;
   const ExtendedFit& last = d.final_step().fit;
   row.effects = d.effects_found;
   return ojson{{"effects_found", d.effects_found},
+               {"verdict", verdict_name(d.verdict)},
                {"vibration_rate_mrad_s", num(d.vibration_rate_mrad_s.norm())},
                {"vibration_rate_sigma_mrad_s", num(d.vibration_rate_sigma_mrad_s)},
                {"other_rate_mrad_s", num(d.other_rate_mrad_s.norm())},
                {"base_whiteness_p", num(base.whiteness_p)},
                {"final_whiteness_p", num(last.whiteness_p)},
                {"base_noise_mrad", num(base.noise_mrad)},
-               {"final_noise_mrad", num(last.noise_mrad)}};
+               {"final_noise_mrad", num(last.noise_mrad)},
+               {"diagnosis", diagnosis_json(d, f.path, rocket.name, options.significance, limits)}};
 }
 
 }  // namespace
@@ -168,7 +176,7 @@ FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const
   if (error.status == kExitOk && diagnose) {
     // A report is kept when the fit succeeded, even if the diagnosis then fails.
     try {
-      diag = diagnose_json(*in.record, rocket.rocket, row);
+      diag = diagnose_json(f, *in.record, rocket.rocket, row);
     } catch (const std::exception& e) {
       std::string what = e.what();
       std::replace(what.begin(), what.end(), '\n', ' ');

@@ -33,7 +33,7 @@
 #include "lever/batch/detail/flight.hpp"
 #include "lever/batch/detail/store.hpp"
 #include "lever/batch/files.hpp"
-#include "lever/errors.hpp"
+#include "lever/error_status.hpp"
 #include "lever/batch/progress.hpp"
 #include "lever/report/plot_histogram.hpp"
 #include "lever/report/plot_session.hpp"

@@ -22,7 +22,7 @@
 
 #include "lever/batch/batch.hpp"
 #include "lever/batch/files.hpp"
-#include "lever/errors.hpp"
+#include "lever/error_status.hpp"
 #include "lever/batch/summary.hpp"
 
 namespace lever::detail {

@@ -13,7 +13,7 @@
 #include <fmt/format.h>
 
 #include "lever/batch/files.hpp"
-#include "lever/errors.hpp"
+#include "lever/error_status.hpp"
 #include "lever/model/rocket.hpp"
 
 namespace lever {

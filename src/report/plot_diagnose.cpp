@@ -9,7 +9,9 @@
 #include <fmt/format.h>
 #include <plplot.h>
 
-#include "lever/app/cli_diagnose.hpp"
+#include "lever/report/plot_session.hpp"
+
+#include "lever/report/diagnosis_report.hpp"
 
 namespace lever {
 
@@ -66,9 +68,9 @@ void line(const std::vector<double>& t, const std::vector<double>& v, PLINT colo
 
 void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocket, const FitSamples& samples,
                           const DiagnoseResult& result) {
-  const std::string ext = path.extension().string();
-  const char* device = ext == ".png" ? "pngcairo" : (ext == ".svg" ? "svgcairo" : nullptr);
-  if (!device) throw std::invalid_argument(fmt::format("{}: unsupported plot format", path.string()));
+  const std::optional<PlotFormat> format = plot_format(path);  // the one name check (any case)
+  if (!format) throw std::invalid_argument(fmt::format("{}: unsupported plot format", path.string()));
+  const char* device = *format == PlotFormat::kPng ? "pngcairo" : "svgcairo";
   const ExtendedFit& base = result.steps.front().fit;
   const ExtendedFit& last = result.final_step().fit;
 
@@ -85,6 +87,8 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
     return t;
   };
   const std::vector<double> tp = ms(samples.pitch), ty = ms(samples.yaw);
+  // The final model may have left outliers out (docs/diagnose.md §12).
+  const std::vector<double> tp_final = ms(result.samples_used.pitch), ty_final = ms(result.samples_used.yaw);
 
 
   const std::filesystem::path tmp = path.parent_path() / fmt::format(".{}.tmp", path.filename().string());
@@ -136,7 +140,7 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
                         ch == 0 ? base.pitch_rms_mrad : base.yaw_rms_mrad, ch == 0 ? last.pitch_rms_mrad : last.yaw_rms_mrad)
                 .c_str());
       points(t, rb, 3, 4);
-      points(t, rf, 5, 17);
+      points(ch == 0 ? tp_final : ty_final, rf, 5, 17);
     }
     plend();
   }
