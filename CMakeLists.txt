@@ -15,6 +15,7 @@ option(LEVER_BUILD_TESTS "Build the test suite" ON)
 option(LEVER_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(LEVER_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 option(LEVER_BUILD_PYTHON "Build the leverfit Python module (pybind11) into build/python" ON)
+option(LEVER_STATIC_DEPS "Link Ceres' dependencies (glog, gflags, SuiteSparse, LAPACK, BLAS) from Debian's static archives: fewer shared libraries to load at every command start" ON)
 
 # Every dependency comes from a Debian package (tools/setup-deps.sh installs them).
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -28,6 +29,61 @@ find_package(TBB REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
+
+# Process start (docs/performance.md "Command start and report"): every shared library a tool
+# needs costs each command its mapping and relocations before main().
+#
+# PLplot is not linked: report/plot_session dlopen()s it on the first figure, so only a run
+# that draws loads PLplot and its freetype/png/qhull/ltdl chain. The soname to open is
+# PLplot's own, read from the library at configure time.
+find_library(LEVER_PLPLOT_LIBRARY NAMES plplot HINTS ${PLPLOT_LIBRARY_DIRS} REQUIRED)
+execute_process(COMMAND objdump -p ${LEVER_PLPLOT_LIBRARY} OUTPUT_VARIABLE _lever_plplot_dyn ERROR_QUIET)
+string(REGEX MATCH "SONAME +([^ \n]+)" _lever_plplot_soname "${_lever_plplot_dyn}")
+if(CMAKE_MATCH_1)
+  set(LEVER_PLPLOT_SONAME "${CMAKE_MATCH_1}")
+else()
+  get_filename_component(LEVER_PLPLOT_SONAME ${LEVER_PLPLOT_LIBRARY} NAME)
+endif()
+message(STATUS "PLplot is loaded on demand: ${LEVER_PLPLOT_SONAME}")
+# Compile-only use of PLplot (plplot.h for the types and the function signatures).
+add_library(lever_plplot_headers INTERFACE)
+target_include_directories(lever_plplot_headers INTERFACE ${PLPLOT_INCLUDE_DIRS})
+
+# Ceres: Debian ships libceres.a, whose link interface names the SHARED glog, gflags,
+# SuiteSparse, LAPACK and BLAS libraries (about 20 with their own dependencies). Their static
+# archives (all position independent, so the Python module can take them too) cut that to
+# libunwind and libmetis. Every target that needs Ceres links lever_ceres, never Ceres::ceres
+# next to it (two glog/gflags copies in one program abort on the duplicate flags).
+add_library(lever_ceres INTERFACE)
+get_target_property(_lever_ceres_includes Ceres::ceres INTERFACE_INCLUDE_DIRECTORIES)
+set(_lever_ceres_static "")
+if(LEVER_STATIC_DEPS)
+  get_target_property(_lever_ceres_lib Ceres::ceres IMPORTED_LOCATION_RELEASE)
+  foreach(_lib glog gflags spqr cholmod amd camd ccolamd colamd suitesparseconfig cxsparse lapack f77blas cblas atlas)
+    find_library(LEVER_STATIC_${_lib} NAMES lib${_lib}.a)
+    if(NOT LEVER_STATIC_${_lib})
+      message(STATUS "No static lib${_lib}.a: Ceres' shared dependencies are linked")
+      set(_lever_ceres_static "")
+      break()
+    endif()
+    list(APPEND _lever_ceres_static ${LEVER_STATIC_${_lib}})
+  endforeach()
+  # Fortran runtime of LAPACK/ATLAS and OpenMP from GCC's static archives too; glog's stack
+  # traces need libunwind and CHOLMOD METIS, which Debian ships shared only.
+  find_library(LEVER_UNWIND_LIBRARY NAMES libunwind.so.8 unwind)
+  find_library(LEVER_METIS_LIBRARY NAMES libmetis.so.5 metis)
+  if(NOT _lever_ceres_lib OR NOT LEVER_UNWIND_LIBRARY OR NOT LEVER_METIS_LIBRARY)
+    set(_lever_ceres_static "")
+  endif()
+endif()
+if(_lever_ceres_static)
+  target_include_directories(lever_ceres INTERFACE ${_lever_ceres_includes})
+  target_link_libraries(lever_ceres INTERFACE ${_lever_ceres_lib} ${_lever_ceres_static} ${LEVER_UNWIND_LIBRARY}
+    ${LEVER_METIS_LIBRARY} -l:libgfortran.a -l:libquadmath.a -l:libgomp.a Threads::Threads Eigen3::Eigen)
+  message(STATUS "Ceres with static glog/gflags/SuiteSparse/LAPACK/BLAS")
+else()
+  target_link_libraries(lever_ceres INTERFACE Ceres::ceres)
+endif()
 
 add_library(lever_warnings INTERFACE)
 target_compile_options(lever_warnings INTERFACE -Wall -Wextra -Wpedantic)
@@ -81,6 +137,7 @@ set(LEVER_CORE_SOURCES
   src/report/diagnosis_report.cpp
   src/report/plot_diagnose.cpp
   src/report/plot_session.cpp
+  src/report/plot_draw.cpp
   src/sim/simulate.cpp
 )
 # The front ends: batch driver and the command-line glue (the only users of CLI11 and TBB).
@@ -99,13 +156,16 @@ add_library(lever_core STATIC ${LEVER_CORE_SOURCES})
 target_include_directories(lever_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(lever_core
   PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
-  PRIVATE lever_warnings Ceres::ceres tomlplusplus::tomlplusplus Boost::headers PkgConfig::PLPLOT Threads::Threads)
+  PRIVATE lever_warnings lever_ceres Boost::headers lever_plplot_headers Threads::Threads ${CMAKE_DL_LIBS})
+# toml++ header-only (its default without TOML_HEADER_ONLY=0): no libtomlplusplus.so to load.
+target_include_directories(lever_core PRIVATE $<TARGET_PROPERTY:tomlplusplus::tomlplusplus,INTERFACE_INCLUDE_DIRECTORIES>)
+target_compile_definitions(lever_core PRIVATE LEVER_PLPLOT_SONAME="${LEVER_PLPLOT_SONAME}")
 set_target_properties(lever_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_library(lever_app STATIC ${LEVER_APP_SOURCES})
 target_link_libraries(lever_app
   PUBLIC lever_core
-  PRIVATE lever_warnings CLI11::CLI11 TBB::tbb PkgConfig::PLPLOT Threads::Threads Boost::headers)
+  PRIVATE lever_warnings CLI11::CLI11 TBB::tbb lever_plplot_headers Threads::Threads Boost::headers)
 # Old name kept for the tests and benchmarks that link "everything".
 add_library(lever INTERFACE)
 target_link_libraries(lever INTERFACE lever_app lever_core)
@@ -152,7 +212,7 @@ if(LEVER_BUILD_BENCHMARKS)
   foreach(bench_src ${LEVER_BENCH_SOURCES})
     get_filename_component(bench_name ${bench_src} NAME_WE)
     add_executable(${bench_name} ${bench_src})
-    target_link_libraries(${bench_name} PRIVATE lever lever_warnings benchmark::benchmark Ceres::ceres)
+    target_link_libraries(${bench_name} PRIVATE lever lever_warnings benchmark::benchmark lever_ceres)
     target_compile_definitions(${bench_name} PRIVATE LEVER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       LEVER_BINARY_DIR="${PROJECT_BINARY_DIR}")
   endforeach()

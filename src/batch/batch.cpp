@@ -19,6 +19,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cerrno>
 #include <charconv>
@@ -43,7 +44,6 @@
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
-#include <plplot.h>
 #include <tbb/blocked_range.h>
 #include <tbb/info.h>
 #include <tbb/parallel_for.h>
@@ -58,6 +58,10 @@
 #include "lever/batch/completeness.hpp"
 #include "lever/batch/progress.hpp"
 #include "lever/model/rocket.hpp"
+#include "lever/report/plot_session.hpp"
+// The histogram draws through report's PLplot table (PLplot is loaded on demand); batch's
+// split moves it to src/report/plot_histogram.cpp.
+#include "../report/plplot_api.hpp"
 
 namespace lever {
 
@@ -781,7 +785,7 @@ bool iequals_ext(const fs::path& p, std::string_view ext) {
   return e == ext;
 }
 
-void check_plot_name(const fs::path& plot) {
+void check_summary_plot_name(const fs::path& plot) {
   if (!plot.empty() && !iequals_ext(plot, ".png") && !iequals_ext(plot, ".svg")) {
     throw std::invalid_argument(
         fmt::format("--summary-plot: {}: unsupported format (use a .png or .svg file name)", plot.string()));
@@ -1085,7 +1089,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   if (opt.shard.count < 1 || opt.shard.index < 1 || opt.shard.index > opt.shard.count) {
     throw std::invalid_argument(fmt::format("--shard: {}/{} is not I/N with 1 <= I <= N", opt.shard.index, opt.shard.count));
   }
-  check_plot_name(opt.summary_plot);
+  check_summary_plot_name(opt.summary_plot);
 
   // 1. The work list.
   std::vector<BatchFlight> flights = collect_flights(opt.inputs);
@@ -1491,7 +1495,7 @@ BatchStats run_merge(const MergeOptions& opt, std::ostream& err) {
   const auto t0 = std::chrono::steady_clock::now();
   if (opt.dirs.empty()) throw std::invalid_argument("no OUTDIR to merge");
   if (opt.outdir.empty()) throw std::invalid_argument("no output folder (-o OUT)");
-  check_plot_name(opt.summary_plot);
+  check_summary_plot_name(opt.summary_plot);
   std::vector<ShardFolder> folders;
   for (const fs::path& dir : opt.dirs) folders.push_back(read_shard_folder(dir));
   check_same_job(folders);
@@ -1561,21 +1565,9 @@ BatchStats run_merge(const MergeOptions& opt, std::ostream& err) {
 // ---------------------------------------------------------------------------------------------
 // Histogram of mallaunch rates
 
-namespace {
-std::mutex g_histogram_mutex;  // PLplot keeps global state
-void swallow_plabort(PLCHAR_VECTOR) {}
-}  // namespace
-
 void write_mallaunch_histogram(const fs::path& file, const std::vector<double>& rates_in, double goal,
                                const std::string& title) {
-  check_plot_name(file);
-  const std::string dev = iequals_ext(file, ".png") ? "pngcairo" : "svgcairo";
-  fs::path tmp = file;
-  tmp += ".part";
-  {
-    std::ofstream probe(tmp, std::ios::binary | std::ios::trunc);
-    if (!probe) throw std::runtime_error(fmt::format("{}: cannot write the plot file", file.string()));
-  }
+  check_summary_plot_name(file);
   std::vector<double> rates = rates_in;
   std::sort(rates.begin(), rates.end());
   const std::size_t n = rates.size();
@@ -1609,79 +1601,53 @@ void write_mallaunch_histogram(const fs::path& file, const std::vector<double>& 
             : std::string("no fitted flights");
   const std::string legend = "bars: blue at or below the goal, red above it";
 
-  const std::lock_guard<std::mutex> lock(g_histogram_mutex);
-  PLINT previous = 0;
-  plgstrm(&previous);
-  PLINT stream = 0;
-  plmkstrm(&stream);
-  plsabort(swallow_plabort);
-  plsdev(dev.c_str());
-  plsfnam(tmp.string().c_str());
-  plspage(0.0, 0.0, 1400, 860, 0, 0);
-  plsetopt("drvopt", "text_clipping=1");
-  PLINT r[] = {255, 40, 45, 205, 215, 120};
-  PLINT g[] = {255, 40, 110, 60, 215, 120};
-  PLINT b[] = {255, 40, 180, 50, 215, 120};
-  plscmap0(r, g, b, 6);
-  plscolbg(255, 255, 255);
-  plinit();
-  pladv(0);
-  plfont(1);
-  plschr(0.0, 0.8);
-  plvpor(0.09, 0.97, 0.12, 0.84);
-  plwind(0.0, xmax, 0.0, ymax);
-  plcol0(4);
-  plwidth(0.6);
-  plbox("g", 0.0, 0, "g", 0.0, 0);
+  static constexpr std::array<PlotColour, 6> kPalette = {
+      {{255, 255, 255}, {40, 40, 40}, {45, 110, 180}, {205, 60, 50}, {215, 215, 215}, {120, 120, 120}}};
+  PlotSession session(file, 1400, 860, kPalette);
+  const PlplotApi& pl = session.pl();
+  pl.plfont(1);
+  pl.plschr(0.0, 0.8);
+  pl.plvpor(0.09, 0.97, 0.12, 0.84);
+  pl.plwind(0.0, xmax, 0.0, ymax);
+  pl.plcol0(4);
+  pl.plwidth(0.6);
+  pl.plbox("g", 0.0, 0, "g", 0.0, 0);
   for (int k = 0; k < bins; ++k) {
     const double c = counts[static_cast<std::size_t>(k)];
     if (c <= 0.0) continue;
     PLFLT x[4] = {k * width, (k + 1) * width, (k + 1) * width, k * width};
     PLFLT y[4] = {0.0, 0.0, c, c};
-    plcol0((k + 0.5) * width > goal ? 3 : 2);
-    plfill(4, x, y);
-    plcol0(1);
-    plwidth(0.5);
-    plline(4, x, y);
+    pl.plcol0((k + 0.5) * width > goal ? 3 : 2);
+    pl.plfill(4, x, y);
+    pl.plcol0(1);
+    pl.plwidth(0.5);
+    pl.plline(4, x, y);
   }
-  plcol0(1);
-  plwidth(1.0);
-  plbox("bcnst", 0.0, 0, "bcnstv", 0.0, 0);
+  pl.plcol0(1);
+  pl.plwidth(1.0);
+  pl.plbox("bcnst", 0.0, 0, "bcnstv", 0.0, 0);
   // The goal.
   PLFLT gx[2] = {goal, goal};
   PLFLT gy[2] = {0.0, ymax};
-  plcol0(3);
-  plwidth(2.5);
-  pllsty(2);
-  plline(2, gx, gy);
-  pllsty(1);
-  plwidth(1.0);
-  plschr(0.0, 0.7);
-  plptex(goal + 0.01 * xmax, 0.94 * ymax, 1.0, 0.0, 0.0, fmt::format("goal {:g} mrad/s", goal).c_str());
-  plcol0(1);
-  plschr(0.0, 0.8);
-  pllab("vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)|  (mrad/s)", "flights", "");
-  plschr(0.0, 1.0);
-  plmtex("t", 3.2, 0.5, 0.5, fmt::format("Mallaunch rates of a batch — {}", title).c_str());
-  plschr(0.0, 0.7);
-  plmtex("t", 1.4, 0.5, 0.5, stats_line.c_str());
-  plschr(0.0, 0.65);
-  plcol0(1);
-  plptex(0.99 * xmax, 0.94 * ymax, 1.0, 0.0, 1.0, legend.c_str());
-  plend1();
-  if (previous != stream) plsstrm(previous);
-
-  std::error_code ec;
-  const auto size = fs::file_size(tmp, ec);
-  if (ec || size == 0) {
-    fs::remove(tmp, ec);
-    throw std::runtime_error(fmt::format("{}: the plot could not be written", file.string()));
-  }
-  fs::rename(tmp, file, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw std::runtime_error(fmt::format("{}: cannot write the plot file ({})", file.string(), ec.message()));
-  }
+  pl.plcol0(3);
+  pl.plwidth(2.5);
+  pl.pllsty(2);
+  pl.plline(2, gx, gy);
+  pl.pllsty(1);
+  pl.plwidth(1.0);
+  pl.plschr(0.0, 0.7);
+  pl.plptex(goal + 0.01 * xmax, 0.94 * ymax, 1.0, 0.0, 0.0, fmt::format("goal {:g} mrad/s", goal).c_str());
+  pl.plcol0(1);
+  pl.plschr(0.0, 0.8);
+  pl.pllab("vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)|  (mrad/s)", "flights", "");
+  pl.plschr(0.0, 1.0);
+  pl.plmtex("t", 3.2, 0.5, 0.5, fmt::format("Mallaunch rates of a batch — {}", title).c_str());
+  pl.plschr(0.0, 0.7);
+  pl.plmtex("t", 1.4, 0.5, 0.5, stats_line.c_str());
+  pl.plschr(0.0, 0.65);
+  pl.plcol0(1);
+  pl.plptex(0.99 * xmax, 0.94 * ymax, 1.0, 0.0, 1.0, legend.c_str());
+  session.finish();
 }
 
 }  // namespace lever

@@ -9,7 +9,9 @@
 #include <vector>
 
 #include <fmt/format.h>
-#include <plplot.h>
+
+#include "plot_draw.hpp"
+#include "plplot_api.hpp"
 
 namespace lever {
 
@@ -26,9 +28,7 @@ constexpr std::array<PlotColour, 8> kPalette = {{{255, 255, 255},
                                                  {228, 233, 242},
                                                  {30, 90, 190}}};
 
-struct Range {
-  double lo, hi;
-};
+using plot::Range;
 
 Range padded(const std::vector<double>& a, const std::vector<double>& b, double frac, double min_span) {
   double lo = 1e300, hi = -1e300;
@@ -48,51 +48,44 @@ Range padded(const std::vector<double>& a, const std::vector<double>& b, double 
 }
 
 void frame(double x0, double x1, double y0, double y1, Range xr, Range yr, bool xlabels) {
-  plvpor(x0, x1, y0, y1);
-  plwind(xr.lo, xr.hi, yr.lo, yr.hi);
-  plcol0(kGrid);
-  plwidth(0.6);
-  pllsty(1);
-  plbox("g", 0.0, 0, "g", 0.0, 0);
-  plcol0(kInk);
-  plwidth(1.0);
-  plbox(xlabels ? "bcnst" : "bcst", 0.0, 0, "bcnstv", 0.0, 0);
+  const PlplotApi& pl = plplot();
+  pl.plwidth(0.6);
+  pl.pllsty(1);
+  plot::axes(pl, {x0, x1, y0, y1}, xr, yr, "g", "g", kGrid);
+  pl.plcol0(kInk);
+  pl.plwidth(1.0);
+  pl.plbox(xlabels ? "bcnst" : "bcst", 0.0, 0, "bcnstv", 0.0, 0);
 }
 
 void points(const std::vector<double>& x, const std::vector<double>& y, Colour c, double scale) {
-  if (x.empty()) return;
-  plcol0(c);
-  plssym(0.0, scale);
-  plpoin(static_cast<PLINT>(x.size()), x.data(), y.data(), 17);  // filled circle
+  const PlplotApi& pl = plplot();
+  pl.plssym(0.0, scale);
+  plot::series_points(pl, x, y, c, 17);  // filled circle
 }
 
 void curve(const std::vector<double>& x, const std::vector<double>& y, Colour c, double width, PLINT style) {
-  if (x.size() < 2) return;
-  plcol0(c);
-  plwidth(width);
-  pllsty(style);
-  plline(static_cast<PLINT>(x.size()), x.data(), y.data());
-  pllsty(1);
-  plwidth(1.0);
+  plot::series_line(plplot(), x, y, c, style, width);
 }
 
 /// Light band |y| <= s behind a residual panel, and the zero line.
 void noise_band(Range xr, double s) {
+  const PlplotApi& pl = plplot();
   if (s > 0.0) {
     PLFLT bx[4] = {xr.lo, xr.hi, xr.hi, xr.lo};
     PLFLT by[4] = {-s, -s, s, s};
-    plcol0(kBand);
-    plfill(4, bx, by);
+    pl.plcol0(kBand);
+    pl.plfill(4, bx, by);
   }
   PLFLT zx[2] = {xr.lo, xr.hi};
   PLFLT zy[2] = {0.0, 0.0};
-  plcol0(kInk);
-  plwidth(0.8);
-  plline(2, zx, zy);
-  plwidth(1.0);
+  pl.plcol0(kInk);
+  pl.plwidth(0.8);
+  pl.plline(2, zx, zy);
+  pl.plwidth(1.0);
 }
 
 void legend(bool with_graphical, bool with_lsq) {
+  const PlplotApi& pl = plplot();
   // Fixed-size arrays: at most three entries (data, least squares, graphical).
   std::array<PLINT, 3> opt{}, lc{}, ls{}, sc{}, sn{}, tc{}, bcol{}, bpat{};
   std::array<PLFLT, 3> lw{}, ss{}, bsc{}, blw{};
@@ -115,10 +108,10 @@ void legend(bool with_graphical, bool with_lsq) {
   if (with_lsq) add(PL_LEGEND_LINE, "two-body model, least squares", kLsq, 1, 2.5, 0, "");
   if (with_graphical) add(PL_LEGEND_LINE, "two-body model, graphical method", kGraphical, 2, 2.5, 0, "");
   PLFLT w = 0.0, h = 0.0;
-  plvpor(0.0, 1.0, 0.0, 1.0);
-  plwind(0.0, 1.0, 0.0, 1.0);
-  plwidth(1.0);
-  pllegend(&w, &h, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX | PL_LEGEND_ROW_MAJOR,
+  pl.plvpor(0.0, 1.0, 0.0, 1.0);
+  pl.plwind(0.0, 1.0, 0.0, 1.0);
+  pl.plwidth(1.0);
+  pl.pllegend(&w, &h, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX | PL_LEGEND_ROW_MAJOR,
            PL_POSITION_TOP | PL_POSITION_INSIDE, 0.0, 0.105, 0.04, kBackground, kGrid, 1, 1, n, n, opt.data(), 1.0,
            0.5, 2.0, 0.0, tc.data(), text.data(), bcol.data(), bpat.data(), bsc.data(), blw.data(), lc.data(),
            ls.data(), lw.data(), sc.data(), ss.data(), sn.data(), sym.data());
@@ -219,15 +212,16 @@ std::array<std::string, 3> titles_of(const Report& report) {
 
 /// The angle panel and the residual panel of one channel in columns x0..x1.
 void draw_channel(const Panel& p, int c, double x0, double x1, const Range& xr, const Curves& curves, double text_scale) {
+  const PlplotApi& pl = plplot();
   // Angle panel.
   std::vector<double> all = p.y;
   all.insert(all.end(), p.lsq->begin(), p.lsq->end());
   const Range yr = padded(all, *p.gr, 0.06, 0.5);
   frame(x0, x1, 0.36, 0.80, xr, yr, false);
-  plmtex("l", 4.2, 0.5, 0.5, p.label);
-  plschr(0.0, 0.8);
-  plmtex("t", 0.7, 0.0, 0.0, c == 0 ? "Pitch" : "Yaw");
-  plschr(0.0, text_scale);
+  pl.plmtex("l", 4.2, 0.5, 0.5, p.label);
+  pl.plschr(0.0, 0.8);
+  pl.plmtex("t", 0.7, 0.0, 0.0, c == 0 ? "Pitch" : "Yaw");
+  pl.plschr(0.0, text_scale);
   if (!p.gr->empty()) curve(curves.t_ms, *p.gr, kGraphical, 2.2, 2);
   if (!p.lsq->empty()) curve(curves.t_ms, *p.lsq, kLsq, 2.2, 1);
   points(p.t, p.y, kData, 1.2);
@@ -237,15 +231,15 @@ void draw_channel(const Panel& p, int c, double x0, double x1, const Range& xr, 
   const Range rr{-1.15 * rmax, 1.15 * rmax};
   frame(x0, x1, 0.09, 0.31, xr, rr, true);
   noise_band(xr, p.sigma);
-  plcol0(kInk);
-  plbox("bcst", 0.0, 0, "bcnstv", 0.0, 0);
+  pl.plcol0(kInk);
+  pl.plbox("bcst", 0.0, 0, "bcnstv", 0.0, 0);
   points(p.t, p.r, kResid, 1.0);
-  plcol0(kInk);
-  plmtex("l", 4.2, 0.5, 0.5, "residual (mrad)");
-  plmtex("b", 2.8, 0.5, 0.5, "time after end-of-guidance (ms)");
-  plschr(0.0, 0.55);
-  plmtex("t", 0.6, 1.0, 1.0, fmt::format("data − model;  band ±1#gs = ±{:.3f} mrad", p.sigma).c_str());
-  plschr(0.0, text_scale);
+  pl.plcol0(kInk);
+  pl.plmtex("l", 4.2, 0.5, 0.5, "residual (mrad)");
+  pl.plmtex("b", 2.8, 0.5, 0.5, "time after end-of-guidance (ms)");
+  pl.plschr(0.0, 0.55);
+  pl.plmtex("t", 0.6, 1.0, 1.0, fmt::format("data − model;  band ±1#gs = ±{:.3f} mrad", p.sigma).c_str());
+  pl.plschr(0.0, text_scale);
 }
 
 }  // namespace
@@ -257,19 +251,20 @@ void write_plot(const std::filesystem::path& path, const Report& report, const P
   const std::array<std::string, 3> titles = titles_of(report);
 
   PlotSession session(path, options.width_px, options.height_px, kPalette);
-  plfont(1);
+  const PlplotApi& pl = session.pl();
+  pl.plfont(1);
   constexpr double kText = 0.62;  // character scale of labels
-  plschr(0.0, kText);
+  pl.plschr(0.0, kText);
   // Title block: title, two lines of estimates, legend row.
-  plvpor(0.0, 1.0, 0.865, 1.0);
-  plwind(0.0, 1.0, 0.0, 1.0);
-  plcol0(kInk);
-  plschr(0.0, 0.95);
-  plptex(0.5, 0.83, 1.0, 0.0, 0.5, titles[0].c_str());
-  plschr(0.0, 0.6);
-  plptex(0.5, 0.58, 1.0, 0.0, 0.5, titles[1].c_str());
-  plptex(0.5, 0.41, 1.0, 0.0, 0.5, titles[2].c_str());
-  plschr(0.0, kText);
+  pl.plvpor(0.0, 1.0, 0.865, 1.0);
+  pl.plwind(0.0, 1.0, 0.0, 1.0);
+  pl.plcol0(kInk);
+  pl.plschr(0.0, 0.95);
+  pl.plptex(0.5, 0.83, 1.0, 0.0, 0.5, titles[0].c_str());
+  pl.plschr(0.0, 0.6);
+  pl.plptex(0.5, 0.58, 1.0, 0.0, 0.5, titles[1].c_str());
+  pl.plptex(0.5, 0.41, 1.0, 0.0, 0.5, titles[2].c_str());
+  pl.plschr(0.0, kText);
 
   const Range xr{-0.02 * curves.t_end_ms, curves.t_end_ms * 1.02};
   const double col_x[2][2] = {{0.075, 0.485}, {0.575, 0.985}};

@@ -15,6 +15,8 @@
 
 namespace lever {
 
+struct PlplotApi;  // src/report/plplot_api.hpp: PLplot is loaded on the first session
+
 enum class PlotFormat { kPng, kSvg };
 
 /// The format of a figure file by its extension, case-insensitively (X.png, X.PNG, X.Svg);
@@ -33,14 +35,16 @@ struct PlotColour {
   int r, g, b;
 };
 
-/// One figure. The constructor takes the lock and starts the page (after plinit and
-/// pladv(0) the caller draws with plain PLplot calls); finish() ends the stream and puts the
+/// One figure. The constructor loads PLplot (dlopen, once per process), takes the lock and
+/// starts the page (after plinit and pladv(0) the caller draws through pl(), the PLplot
+/// function table of src/report/plplot_api.hpp); finish() ends the stream and puts the
 /// file in place. A session destroyed without finish() (an exception while drawing) ends the
 /// stream and removes the temporary file, so a half-drawn figure is never left behind.
 class PlotSession {
  public:
   /// Throws std::invalid_argument for an unknown extension and std::runtime_error naming
-  /// the path when the folder is not writable or the cairo driver is missing.
+  /// the path when the folder is not writable, PLplot cannot be loaded or the cairo driver
+  /// is missing.
   PlotSession(const std::filesystem::path& path, int width_px, int height_px, std::span<const PlotColour> palette);
   ~PlotSession();
   PlotSession(const PlotSession&) = delete;
@@ -49,9 +53,13 @@ class PlotSession {
   /// Ends the figure and renames it into place; throws std::runtime_error naming the path.
   void finish();
 
+  /// The PLplot functions (loaded); valid for the whole process.
+  const PlplotApi& pl() const { return *pl_; }
+
  private:
   void end_stream() noexcept;
 
+  const PlplotApi* pl_ = nullptr;
   std::unique_lock<std::mutex> lock_;
   std::filesystem::path path_, tmp_;
   int previous_stream_ = 0;
