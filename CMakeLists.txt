@@ -68,7 +68,7 @@ if(LEVER_STATIC_DEPS)
     endif()
     list(APPEND _lever_ceres_static ${LEVER_STATIC_${_lib}})
   endforeach()
-  # Fortran runtime of LAPACK/ATLAS and OpenMP from GCC's static archives too; glog's stack
+  # Fortran runtime of LAPACK/ATLAS and OpenMP from GCC's static archives too (executables); glog's stack
   # traces need libunwind and CHOLMOD METIS, which Debian ships shared only.
   find_library(LEVER_UNWIND_LIBRARY NAMES libunwind.so.8 unwind)
   find_library(LEVER_METIS_LIBRARY NAMES libmetis.so.5 metis)
@@ -78,8 +78,13 @@ if(LEVER_STATIC_DEPS)
 endif()
 if(_lever_ceres_static)
   target_include_directories(lever_ceres INTERFACE ${_lever_ceres_includes})
+  # GCC's libgfortran.a/libgomp.a use the initial-exec TLS model: executables only; a shared
+  # object (the Python module) takes the shared runtimes.
+  set(_lever_exe "$<STREQUAL:$<TARGET_PROPERTY:TYPE>,EXECUTABLE>")
   target_link_libraries(lever_ceres INTERFACE ${_lever_ceres_lib} ${_lever_ceres_static} ${LEVER_UNWIND_LIBRARY}
-    ${LEVER_METIS_LIBRARY} -l:libgfortran.a -l:libquadmath.a -l:libgomp.a Threads::Threads Eigen3::Eigen)
+    ${LEVER_METIS_LIBRARY} "$<IF:${_lever_exe},-l:libgfortran.a,gfortran>"
+    "$<IF:${_lever_exe},-l:libquadmath.a,quadmath>" "$<IF:${_lever_exe},-l:libgomp.a,gomp>"
+    Threads::Threads Eigen3::Eigen)
   message(STATUS "Ceres with static glog/gflags/SuiteSparse/LAPACK/BLAS")
 else()
   target_link_libraries(lever_ceres INTERFACE Ceres::ceres)
