@@ -136,10 +136,12 @@ set(LEVER_CORE_SOURCES
   src/estimation/discrepancy.cpp
   src/estimation/detection.cpp
   src/estimation/mallaunch.cpp
+  src/estimation/plan.cpp
   src/report/flight.cpp
   src/report/report.cpp
   src/report/plot.cpp
   src/report/diagnosis_report.cpp
+  src/report/plan_report.cpp
   src/report/plot_diagnose.cpp
   src/report/plot_session.cpp
   src/report/plot_draw.cpp
@@ -150,6 +152,7 @@ set(LEVER_APP_SOURCES
   src/batch/batch.cpp
   src/batch/completeness.cpp
   src/batch/progress.cpp
+  src/app/cli_args.cpp
   src/app/cli_fit.cpp
   src/app/cli_batch.cpp
   src/app/cli_diagnose.cpp
