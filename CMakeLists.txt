@@ -51,9 +51,9 @@ target_include_directories(lever_plplot_headers INTERFACE ${PLPLOT_INCLUDE_DIRS}
 
 # Ceres: Debian ships libceres.a, whose link interface names the SHARED glog, gflags,
 # SuiteSparse, LAPACK and BLAS libraries (about 20 with their own dependencies). Their static
-# archives (all position independent, so the Python module can take them too) cut that to
-# libunwind and libmetis. Every target that needs Ceres links lever_ceres, never Ceres::ceres
-# next to it (two glog/gflags copies in one program abort on the duplicate flags).
+# archives cut that to libunwind and libmetis for the executables. Every target that needs
+# Ceres links lever_ceres, never Ceres::ceres next to it (two glog/gflags copies in one program
+# abort on the duplicate flags).
 add_library(lever_ceres INTERFACE)
 get_target_property(_lever_ceres_includes Ceres::ceres INTERFACE_INCLUDE_DIRECTORIES)
 set(_lever_ceres_static "")
@@ -68,7 +68,7 @@ if(LEVER_STATIC_DEPS)
     endif()
     list(APPEND _lever_ceres_static ${LEVER_STATIC_${_lib}})
   endforeach()
-  # Fortran runtime of LAPACK/ATLAS and OpenMP from GCC's static archives too (executables); glog's stack
+  # Fortran runtime of LAPACK/ATLAS and OpenMP from GCC's static archives too; glog's stack
   # traces need libunwind and CHOLMOD METIS, which Debian ships shared only.
   find_library(LEVER_UNWIND_LIBRARY NAMES libunwind.so.8 unwind)
   find_library(LEVER_METIS_LIBRARY NAMES libmetis.so.5 metis)
@@ -77,15 +77,17 @@ if(LEVER_STATIC_DEPS)
   endif()
 endif()
 if(_lever_ceres_static)
-  target_include_directories(lever_ceres INTERFACE ${_lever_ceres_includes})
-  # GCC's libgfortran.a/libgomp.a use the initial-exec TLS model: executables only; a shared
-  # object (the Python module) takes the shared runtimes.
+  # Debian's static archives are built for executables (libgflags.a, GCC's libgfortran.a and
+  # libgomp.a are not position independent): an executable takes them, a shared object (the
+  # Python module) keeps Ceres' shared dependencies.
   set(_lever_exe "$<STREQUAL:$<TARGET_PROPERTY:TYPE>,EXECUTABLE>")
-  target_link_libraries(lever_ceres INTERFACE ${_lever_ceres_lib} ${_lever_ceres_static} ${LEVER_UNWIND_LIBRARY}
-    ${LEVER_METIS_LIBRARY} "$<IF:${_lever_exe},-l:libgfortran.a,gfortran>"
-    "$<IF:${_lever_exe},-l:libquadmath.a,quadmath>" "$<IF:${_lever_exe},-l:libgomp.a,gomp>"
-    Threads::Threads Eigen3::Eigen)
-  message(STATUS "Ceres with static glog/gflags/SuiteSparse/LAPACK/BLAS")
+  foreach(_lib ${_lever_ceres_lib} ${_lever_ceres_static} ${LEVER_UNWIND_LIBRARY} ${LEVER_METIS_LIBRARY}
+          -l:libgfortran.a -l:libquadmath.a -l:libgomp.a)
+    target_link_libraries(lever_ceres INTERFACE "$<${_lever_exe}:${_lib}>")
+  endforeach()
+  target_link_libraries(lever_ceres INTERFACE "$<$<NOT:${_lever_exe}>:Ceres::ceres>" Threads::Threads Eigen3::Eigen)
+  target_include_directories(lever_ceres INTERFACE ${_lever_ceres_includes})
+  message(STATUS "Ceres with static glog/gflags/SuiteSparse/LAPACK/BLAS (executables)")
 else()
   target_link_libraries(lever_ceres INTERFACE Ceres::ceres)
 endif()
@@ -142,6 +144,7 @@ set(LEVER_CORE_SOURCES
   src/report/plot.cpp
   src/report/diagnosis_report.cpp
   src/report/plan_report.cpp
+  src/report/plot_plan.cpp
   src/report/plot_diagnose.cpp
   src/report/plot_session.cpp
   src/report/plot_draw.cpp
@@ -157,7 +160,6 @@ set(LEVER_APP_SOURCES
   src/app/cli_batch.cpp
   src/app/cli_diagnose.cpp
   src/app/cli_plan.cpp
-  src/app/cli_plan_plot.cpp
   src/app/exit_status.cpp
 )
 add_library(lever_core STATIC ${LEVER_CORE_SOURCES})

@@ -1,7 +1,6 @@
-// The sweep figure of `lever-fit plan` (cli_plan.hpp): per swept quantity, sigma(|omega'|)
-// with the target line on top and the chosen detection limit underneath, log-log.
-#include <fmt/format.h>
-
+// The sweep figure of `lever-fit plan` (plan_report.hpp), drawn in the one PlotSession: per
+// swept quantity, sigma(|omega'|) with the target line on top and the chosen detection limit
+// underneath, log-log.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -10,12 +9,12 @@
 #include <string>
 #include <vector>
 
-#include "lever/app/cli_plan.hpp"
+#include <fmt/format.h>
+
+#include "lever/report/plan_report.hpp"
 #include "lever/report/plot_session.hpp"
-// Until the plan types are in the library (lead), this file stays in src/app and borrows
-// report's private drawing helpers; it moves to src/report/plot_plan.cpp then.
-#include "../report/plot_draw.hpp"
-#include "../report/plplot_api.hpp"
+#include "plot_draw.hpp"
+#include "plplot_api.hpp"
 
 namespace lever {
 
