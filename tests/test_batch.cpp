@@ -26,7 +26,8 @@
 #include <nlohmann/json.hpp>
 
 #include "lever/batch/batch.hpp"
-#include "lever/errors.hpp"
+#include "lever/batch/summary.hpp"
+#include "lever/error_status.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/batch/progress.hpp"
@@ -283,7 +284,7 @@ TEST_CASE("batch: hashes, shards, manifest cells, progress text", "[batch]") {
   CHECK(lever::parse_shard("3/8").count == 8);
   for (const char* bad : {"0/3", "4/3", "1", "a/b", "1/0", "-1/2", "1/2x", "/2"}) {
     INFO(bad);
-    CHECK_THROWS_AS(lever::parse_shard(bad), std::invalid_argument);
+    CHECK_THROWS_AS(lever::parse_shard(bad), lever::UsageError);
   }
   // Stable (depends on the path only) and roughly even.
   std::vector<int> counts(4, 0);
@@ -300,7 +301,7 @@ TEST_CASE("batch: hashes, shards, manifest cells, progress text", "[batch]") {
   // Summary rows quote what needs quoting and leave absent numbers empty.
   const nlohmann::ordered_json r = {{"path", "a,b.csv"}, {"flight", "x\"y"}, {"status", "error"},
                                     {"hash", nullptr},   {"rocket", "gem8"},  {"error", "a.csv:3:1: bad \"cell\""}};
-  const std::string row = lever::summary_row(r);
+  const std::string row = lever::summary_row(lever::summary_fields(r));
   CHECK(row.rfind("\"a,b.csv\",\"x\"\"y\",error,,gem8,", 0) == 0);
   CHECK(row.find("\"a.csv:3:1: bad \"\"cell\"\"\"") != std::string::npos);
   const auto cells = [](const std::string& s) {
@@ -419,6 +420,25 @@ TEST_CASE("batch: 500 flights equal their single-flight --json results; broken o
     CHECK(cells[column("error")].empty());
   }
   CHECK(rows == 500);
+}
+
+TEST_CASE("batch: each summary row, made from the typed report, equals the row made from its stored JSON line", "[batch]") {
+  const fs::path& out = reference500();
+  std::ifstream results(out / "results.jsonl", std::ios::binary), summary(out / "summary.csv", std::ios::binary);
+  std::string line, row;
+  REQUIRE(std::getline(summary, row));  // the header
+  std::size_t n = 0, ok = 0;
+  while (std::getline(results, line)) {
+    REQUIRE(std::getline(summary, row));
+    const nlohmann::ordered_json j = nlohmann::ordered_json::parse(line);
+    INFO(j["path"]);
+    CHECK(lever::summary_row(lever::summary_fields(j)) == row);
+    ok += j["status"] == "ok" ? 1 : 0;
+    ++n;
+  }
+  CHECK(n == 500);
+  CHECK(ok == 494);
+  CHECK_FALSE(std::getline(summary, row));
 }
 
 TEST_CASE("batch: --jobs 1 and --jobs 2 (the executable) give byte-identical outputs; exit status 5", "[batch]") {
@@ -727,14 +747,34 @@ TEST_CASE("batch: manifest with rockets and labels, --diagnose, bad invocations"
   for (const json& l : lines) {
     REQUIRE(l["diagnose"].is_object());
     CHECK(l["diagnose"]["effects_found"].is_array());
+    const std::string verdict = l["diagnose"]["verdict"];
+    CHECK((verdict == "complete" || verdict == "explained" || verdict == "unexplained"));
+    CHECK(l["diagnose"]["diagnosis"]["schema"] == "lever-fit-diagnose/1");
+    CHECK(l["diagnose"]["diagnosis"]["verdict"] == verdict);
+    CHECK(l["diagnose"]["diagnosis"]["effects_found"] == l["diagnose"]["effects_found"]);
   }
-  // The rocket file is part of the settings: changing it refits that flight only.
+  // The diagnosis is the very object `lever-fit diagnose FILE --json` prints.
+  for (const std::size_t k : {std::size_t{1}, std::size_t{2}}) {
+    const std::string path = lines[k]["path"];
+    const lever::test::CommandResult d = run_tool("lever-fit", "diagnose '" + path + "' --rocket gem8 --json");
+    REQUIRE(d.exit_code == 0);
+    CHECK(json::parse(d.out) == lines[k]["diagnose"]["diagnosis"]);
+  }
+  // The rocket is part of the settings by its fingerprint (every field of the Rocket): a
+  // changed field refits the flights of that rocket only; a changed comment changes nothing.
   o.resume = true;
-  std::string toml = slurp(dir / "gem8-copy.toml");
+  const std::string toml = slurp(dir / "gem8-copy.toml");
   write_text(dir / "gem8-copy.toml", toml + "\n# touched\n");
+  const lever::BatchStats same = run_in_process(o);
+  CHECK(same.fitted == 0);
+  CHECK(same.reused == 3);
+  write_text(dir / "gem8-copy.toml", replace_first(toml, "mass_kg = 64.35", "mass_kg = 64.36"));
   const lever::BatchStats t = run_in_process(o);
   CHECK(t.fitted == 1);
   CHECK(t.reused == 2);
+  const std::vector<json> refitted = read_jsonl(out / "results.jsonl");
+  CHECK(refitted[0]["settings"] != lines[0]["settings"]);
+  CHECK(refitted[2]["settings"] == lines[2]["settings"]);
 
   // Bad manifests and invocations.
   write_text(dir / "bad.csv", "path,rocket,colour\nx.csv,gem8,red\n");
