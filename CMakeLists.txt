@@ -24,7 +24,6 @@ find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Boost 1.74 REQUIRED)
-find_package(TBB REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
@@ -86,7 +85,7 @@ set(LEVER_CORE_SOURCES
   src/report/plot_session.cpp
   src/sim/simulate.cpp
 )
-# The batch layer (work list, one flight, journal and rebuild, runs, merge): the only user of TBB.
+# The batch layer (work list, one flight, journal and rebuild, runs, merge; threads: std::thread).
 set(LEVER_BATCH_SOURCES
   src/batch/work_list.cpp
   src/batch/summary.cpp
@@ -94,6 +93,7 @@ set(LEVER_BATCH_SOURCES
   src/batch/store.cpp
   src/batch/completeness.cpp
   src/batch/progress.cpp
+  src/batch/parallel.cpp
   src/batch/run.cpp
   src/batch/merge.cpp
 )
@@ -117,7 +117,7 @@ set_target_properties(lever_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_library(lever_batch STATIC ${LEVER_BATCH_SOURCES})
 target_link_libraries(lever_batch
   PUBLIC lever_core
-  PRIVATE lever_warnings TBB::tbb Threads::Threads)
+  PRIVATE lever_warnings Threads::Threads)
 
 add_library(lever_app STATIC ${LEVER_APP_SOURCES})
 target_link_libraries(lever_app

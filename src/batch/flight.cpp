@@ -42,9 +42,29 @@ FlightError classify(const std::string& path) {
   return {e.status, std::move(line)};
 }
 
-/// The fields of a result line before its report, and the row's matching cells.
-ojson result_head(const BatchFlight& f, const std::string& label, const LoadedFlight& in, std::uint64_t settings,
-                  const FlightError& error, SummaryFields& row) {
+/// `s` as a JSON string, the bytes nlohmann's dump writes (printable ASCII is written as is;
+/// anything else, rare in paths and messages, through nlohmann itself).
+void append_json_string(std::string& out, std::string_view s) {
+  const bool plain = std::all_of(s.begin(), s.end(), [](char c) { return c >= 0x20 && c < 0x7f && c != '"' && c != '\\'; });
+  if (!plain) {
+    out += ojson(std::string(s)).dump(-1, ' ', false, kDumpReplace);
+    return;
+  }
+  out += '"';
+  out += s;
+  out += '"';
+}
+
+void append_key(std::string& out, std::string_view key) {
+  out += out.empty() ? "{\"" : ",\"";
+  out += key;
+  out += "\":";
+}
+
+/// The fields of a result line before its report (JSON text, the object left open), and the
+/// row's matching cells.
+std::string result_head(const BatchFlight& f, const std::string& label, const LoadedFlight& in, std::uint64_t settings,
+                        const FlightError& error, SummaryFields& row) {
   const std::string hash = in.bytes ? hash_string(fnv1a64(*in.bytes)) : std::string();
   const bool ok = error.status == kExitOk;
   row.path = f.path;
@@ -53,31 +73,54 @@ ojson result_head(const BatchFlight& f, const std::string& label, const LoadedFl
   row.hash = hash;
   row.rocket = in.rocket_ref;
   row.error = ok ? std::string() : error.message;
-  ojson j;
-  j["schema"] = kBatchSchema;
-  j["path"] = f.path;
-  j["rel"] = f.rel;
-  j["flight"] = label;
-  j["hash"] = in.bytes ? ojson(hash) : ojson(nullptr);
-  j["settings"] = hash_string(settings);
-  j["rocket"] = in.rocket_ref;
-  j["status"] = row.status;
-  j["exit_status"] = error.status;
-  j["error"] = ok ? ojson(nullptr) : ojson(error.message);
+  std::string j;
+  j.reserve(256 + f.path.size() + f.rel.size() + in.rocket_ref.size() + error.message.size());
+  append_key(j, "schema");
+  append_json_string(j, kBatchSchema);
+  append_key(j, "path");
+  append_json_string(j, f.path);
+  append_key(j, "rel");
+  append_json_string(j, f.rel);
+  append_key(j, "flight");
+  append_json_string(j, label);
+  append_key(j, "hash");
+  if (in.bytes) {
+    append_json_string(j, hash);
+  } else {
+    j += "null";
+  }
+  append_key(j, "settings");
+  append_json_string(j, hash_string(settings));
+  append_key(j, "rocket");
+  append_json_string(j, in.rocket_ref);
+  append_key(j, "status");
+  append_json_string(j, row.status);
+  append_key(j, "exit_status");
+  j += std::to_string(error.status);
+  append_key(j, "error");
+  if (ok) {
+    j += "null";
+  } else {
+    append_json_string(j, error.message);
+  }
   return j;
 }
 
 /// `head` + report (compact JSON text, or "null") + diagnosis, and the row.
-FlightOutcome finish(const ojson& head, const std::string& report_text, const ojson& diag, const SummaryFields& row) {
+FlightOutcome finish(std::string head, const std::string& report_text, const ojson& diag, const SummaryFields& row) {
   FlightOutcome o;
   o.ok = row.status == "ok";
   if (!o.ok) o.error = row.error;
-  o.line = head.dump(-1, ' ', false, kDumpReplace);
-  o.line.pop_back();  // the closing brace
+  o.line = std::move(head);
+  o.line.reserve(o.line.size() + report_text.size() + 32);
   o.line += ",\"report\":";
   o.line += report_text;
   o.line += ",\"diagnose\":";
-  o.line += diag.dump(-1, ' ', false, kDumpReplace);
+  if (diag.is_null()) {
+    o.line += "null";
+  } else {
+    o.line += diag.dump(-1, ' ', false, kDumpReplace);
+  }
   o.line += '}';
   o.row = summary_row(row);
   return o;
@@ -145,6 +188,12 @@ const RocketCache::Entry& RocketCache::get(const std::string& rocket_arg, const 
   } catch (const InputError&) {
     slot->error = std::current_exception();
     if (slot->fingerprint == 0) slot->fingerprint = fnv1a64("rocket:unresolved:" + key);
+    return *slot;
+  }
+  try {
+    slot->model = flight_model(slot->rocket, slot->source);
+  } catch (const InputError&) {
+    slot->model_error = std::current_exception();
   }
   return *slot;
 }
@@ -166,7 +215,8 @@ FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const
   try {
     if (in.error) std::rethrow_exception(in.error);
     if (rocket.error) std::rethrow_exception(rocket.error);
-    const Report report = fit_flight(*in.record, rocket.rocket, rocket.source, FlightOptions{});
+    if (rocket.model_error) std::rethrow_exception(rocket.model_error);  // as fit_flight would throw it
+    const Report report = fit_flight(*in.record, rocket.model, rocket.source, FlightOptions{});
     report_text = to_json(report).dump(-1, ' ', false, kDumpReplace);
     add_report_fields(row, report);
     if (label.empty()) label = report.context.flight;
@@ -184,8 +234,7 @@ FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const
       row.effects.reset();
     }
   }
-  const ojson head = result_head(f, label, in, settings, error, row);
-  return finish(head, report_text, diag, row);
+  return finish(result_head(f, label, in, settings, error, row), report_text, diag, row);
 }
 
 FlightOutcome internal_error_outcome(const BatchFlight& f, const LoadedFlight& in, std::uint64_t settings,

@@ -16,9 +16,9 @@
 #include <tuple>
 
 #include <fmt/format.h>
-#include <tbb/task_arena.h>
 
 #include "lever/batch/completeness.hpp"
+#include "lever/batch/detail/parallel.hpp"
 #include "lever/batch/detail/store.hpp"
 #include "lever/batch/files.hpp"
 #include "lever/error_status.hpp"
@@ -198,8 +198,7 @@ BatchStats run_merge(const MergeOptions& opt, std::ostream& err) {
   begin_shard(opt.outdir, whole);
   std::vector<int> fds;
   for (const FolderResults& r : results) fds.push_back(r.fd ? r.fd.get() : -1);
-  tbb::task_arena arena(concurrency(0));
-  const RebuildTotals totals = rebuild(order, fds, opt.outdir, arena);
+  const RebuildTotals totals = rebuild(order, fds, opt.outdir, concurrency(0));
   if (missing.empty()) {
     finish_shard(opt.outdir, DoneRecord{whole.shard, whole.archive_id(), order.size(), totals.ok, totals.failed,
                                         totals.results_hash});

@@ -2,7 +2,7 @@
 //   1. the work list: INPUTs expanded, sorted by path, cut to the shard (shard_work);
 //   2. with --resume, the complete lines of OUTDIR/results.jsonl and OUTDIR/journal.jsonl
 //      indexed by flight (open_result_files);
-//   3. the flights in parallel on a driver thread (TBB; FlightWork::run per flight), each
+//   3. the flights in parallel on a driver thread (parallel_indices; FlightWork::run per flight), each
 //      finished line handed to the main thread (Handoff), which appends it to the journal
 //      and draws the progress (JournalWriter);
 //   4. the final files rebuilt in path order, the done record, the last line (finish_run).
@@ -17,6 +17,7 @@
 #include <condition_variable>
 #include <csignal>
 #include <exception>
+#include <functional>
 #include <iostream>
 #include <mutex>
 #include <ostream>
@@ -25,12 +26,10 @@
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
 
 #include "lever/batch/completeness.hpp"
 #include "lever/batch/detail/flight.hpp"
+#include "lever/batch/detail/parallel.hpp"
 #include "lever/batch/detail/store.hpp"
 #include "lever/batch/files.hpp"
 #include "lever/error_status.hpp"
@@ -305,22 +304,13 @@ struct FlightWork {
   }
 };
 
-/// The driver thread: TBB over the flights, stopping early on a signal or request.
-std::thread start_driver(tbb::task_arena& arena, FlightWork& work, const std::function<bool()>& stop_requested,
+/// The driver thread: the flights on `jobs` threads (itself and jobs - 1 more), stopping
+/// early on a signal or request; closes the handoff when all have returned.
+std::thread start_driver(int jobs, FlightWork& work, const std::function<bool()>& stop_requested,
                          std::exception_ptr& failure) {
-  return std::thread([&arena, &work, stop_requested, &failure] {
+  return std::thread([jobs, &work, stop_requested, &failure] {
     try {
-      arena.execute([&] {
-        tbb::parallel_for(
-            tbb::blocked_range<std::size_t>(0, work.flights.size(), 1),
-            [&](const tbb::blocked_range<std::size_t>& r) {
-              for (std::size_t i = r.begin(); i != r.end(); ++i) {
-                if (stop_requested()) return;
-                work.run(i);
-              }
-            },
-            tbb::simple_partitioner());
-      });
+      parallel_indices(work.flights.size(), jobs, [&work](std::size_t i) { work.run(i); }, stop_requested);
     } catch (...) {
       failure = std::current_exception();
     }
@@ -401,11 +391,10 @@ class JournalWriter {
 };
 
 /// Run the flights; returns when all are done or the run was stopped.
-void process_all(const BatchOptions& opt, FlightWork& work, JournalWriter& journal, Progress& progress,
-                 tbb::task_arena& arena) {
+void process_all(const BatchOptions& opt, FlightWork& work, JournalWriter& journal, Progress& progress, int jobs) {
   const auto stop_requested = [&opt] { return g_stop_signal.load() != 0 || (opt.stop != nullptr && opt.stop->load()); };
   std::exception_ptr worker_failure, main_failure;
-  std::thread driver = start_driver(arena, work, stop_requested, worker_failure);
+  std::thread driver = start_driver(jobs, work, stop_requested, worker_failure);
   try {
     std::vector<Finished> lines;
     std::vector<std::string> messages;
@@ -463,14 +452,14 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   begin_shard(opt.outdir, shard.record);
   ResultFiles files = open_result_files(opt, shard.flights);
 
-  tbb::task_arena arena(concurrency(opt.jobs));
+  const int jobs = concurrency(opt.jobs);
   const SignalGuard signals(opt.handle_signals);
   Handoff handoff;
   Counters count;
   FlightWork work{opt, shard.flights, files.prev, handoff, count, {}};
   Progress progress(err, progress_style(opt.progress, err), n, "lever-fit batch", opt.progress_interval_s);
   JournalWriter journal(opt, files, n, progress);
-  process_all(opt, work, journal, progress, arena);
+  process_all(opt, work, journal, progress, jobs);
 
   BatchStats stats;
   stats.total = n;
@@ -481,7 +470,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   stats.signal = g_stop_signal.load();
   stats.stopped = stats.signal != 0 || (opt.stop != nullptr && opt.stop->load());
   const std::vector<Loc> order = journal.order(stats.not_done);
-  const RebuildTotals totals = rebuild(order, {files.results ? files.results.get() : -1, files.journal.get()}, opt.outdir, arena);
+  const RebuildTotals totals = rebuild(order, {files.results ? files.results.get() : -1, files.journal.get()}, opt.outdir, jobs);
   files = ResultFiles{};
   ::unlink((opt.outdir / kJournalName).c_str());
   fsync_dir(opt.outdir);

@@ -3,6 +3,7 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -11,16 +12,16 @@
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <system_error>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
-#include <tbb/info.h>
-#include <tbb/parallel_pipeline.h>
 
 #include "lever/batch/batch.hpp"
+#include "lever/batch/detail/parallel.hpp"
 #include "lever/batch/files.hpp"
 #include "lever/error_status.hpp"
 #include "lever/batch/summary.hpp"
@@ -34,21 +35,28 @@ std::string errno_text() { return std::strerror(errno); }
 std::optional<std::string> read_file(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return std::nullopt;
-  std::string data;
+  // A regular file is read straight into its string, in one read when it is not growing;
+  // anything else (size 0: a pipe, /proc) in pieces until the end.
   struct stat st {};
-  if (::fstat(fd, &st) == 0 && st.st_size > 0) data.reserve(static_cast<std::size_t>(st.st_size));
-  char buf[65536];
+  const std::size_t size = ::fstat(fd, &st) == 0 && st.st_size > 0 ? static_cast<std::size_t>(st.st_size) : 0;
+  std::string data(size > 0 ? size : 4096, '\0');
+  std::size_t got = 0;
   for (;;) {
-    const ssize_t n = ::read(fd, buf, sizeof buf);
+    if (got == data.size()) {
+      if (size > 0 && got == size) break;  // all of it, as fstat saw it
+      data.resize(2 * data.size());
+    }
+    const ssize_t n = ::read(fd, data.data() + got, data.size() - got);
     if (n < 0) {
       if (errno == EINTR) continue;
       ::close(fd);
       return std::nullopt;
     }
     if (n == 0) break;
-    data.append(buf, static_cast<std::size_t>(n));
+    got += static_cast<std::size_t>(n);
   }
   ::close(fd);
+  data.resize(got);
   return data;
 }
 
@@ -69,18 +77,6 @@ void fsync_dir(const fs::path& dir) {
     (void)::fsync(fd);
     ::close(fd);
   }
-}
-
-std::string read_at(int fd, const Loc& loc, std::size_t extra) {
-  std::string s(loc.len + extra, '\0');
-  std::size_t got = 0;
-  while (got < s.size()) {
-    const ssize_t n = ::pread(fd, s.data() + got, s.size() - got, static_cast<off_t>(loc.off + got));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) throw std::runtime_error(fmt::format("cannot read back a result line: {}", n < 0 ? errno_text() : "file shrank"));
-    got += static_cast<std::size_t>(n);
-  }
-  return s;
 }
 
 std::uint64_t scan_lines(int fd, const std::function<void(std::string_view, std::uint64_t)>& fn) {
@@ -159,90 +155,160 @@ std::optional<LineKeys> line_keys(std::string_view line) {
 
 namespace {
 
-/// One line on its way into the final files.
-struct RebuildItem {
-  std::string line, row;
-  bool ok = false;
-  double rate = std::nan("");
+/// A source file mapped read-only (nothing mapped for an absent or empty file).
+class Mapping {
+ public:
+  explicit Mapping(int fd) {
+    struct stat st {};
+    if (fd < 0 || ::fstat(fd, &st) != 0 || st.st_size <= 0) return;
+    void* p = ::mmap(nullptr, static_cast<std::size_t>(st.st_size), PROT_READ, MAP_PRIVATE, fd, 0);
+    if (p == MAP_FAILED) throw std::runtime_error(fmt::format("cannot map results: {}", errno_text()));
+    data_ = static_cast<const char*>(p);
+    size_ = static_cast<std::size_t>(st.st_size);
+    (void)::madvise(p, size_, MADV_SEQUENTIAL);
+  }
+  Mapping(const Mapping&) = delete;
+  Mapping& operator=(const Mapping&) = delete;
+  Mapping(Mapping&& o) noexcept
+      : data_(std::exchange(o.data_, nullptr)), size_(std::exchange(o.size_, 0)), released_(o.released_) {}
+  ~Mapping() {
+    if (data_ != nullptr) ::munmap(const_cast<char*>(data_), size_);
+  }
+  /// Let the pages before `off` go (they stay in the page cache): what is rebuilt no longer
+  /// counts in the resident set, which then stays that of a window, not of the whole file.
+  void release_before(std::uint64_t off) {
+    static const std::uint64_t page = static_cast<std::uint64_t>(::sysconf(_SC_PAGESIZE));
+    const std::uint64_t end = std::min<std::uint64_t>(off, size_) / page * page;
+    if (data_ == nullptr || end <= released_) return;
+    (void)::madvise(const_cast<char*>(data_) + released_, end - released_, MADV_DONTNEED);
+    released_ = end;
+  }
+  /// `len` bytes at `off`; std::runtime_error when the file is shorter.
+  std::string_view at(std::uint64_t off, std::size_t len) const {
+    if (off > size_ || len > size_ - off) throw std::runtime_error("cannot read back a result line: file shrank");
+    return {data_ + off, len};
+  }
+
+ private:
+  const char* data_ = nullptr;
+  std::size_t size_ = 0;
+  std::uint64_t released_ = 0;
 };
 
-/// The line at `loc`, with its summary row when the journal stored one after it.
-std::shared_ptr<RebuildItem> read_item(const Loc& loc, const std::vector<int>& fds) {
-  auto item = std::make_shared<RebuildItem>();
-  const int fd = fds[static_cast<std::size_t>(loc.src)];
-  if (loc.row_len > 0) {
-    std::string both = read_at(fd, loc, 2 + loc.row_len);
-    item->row = both.substr(loc.len + 2);
-    both.resize(loc.len);
-    item->line = std::move(both);
-  } else {
-    item->line = read_at(fd, loc);
+/// Cell `k` of a summary row as written (quotes kept): only for cells that are never quoted.
+std::string_view raw_cell(std::string_view row, std::size_t k) {
+  std::size_t i = 0;
+  for (std::size_t cell = 0; i <= row.size(); ++cell) {
+    std::size_t end = i;
+    if (end < row.size() && row[end] == '"') {
+      for (++end; end < row.size(); ++end) {
+        if (row[end] != '"') continue;
+        if (end + 1 < row.size() && row[end + 1] == '"') {
+          ++end;
+          continue;
+        }
+        ++end;
+        break;
+      }
+    }
+    end = std::min(row.find(',', end), row.size());
+    if (cell == k) return row.substr(i, end - i);
+    i = end + 1;
   }
-  return item;
+  return {};
 }
 
-/// Status, rate and (when not stored) the summary row of a line.
-void complete_item(RebuildItem& item, std::size_t rate_column) {
-  if (!item.row.empty()) {
-    const std::vector<std::string> cells = split_csv_cells(item.row);
-    item.ok = cells.size() > 2 && cells[2] == "ok";
-    if (item.ok && cells.size() > rate_column && !cells[rate_column].empty()) {
-      item.rate = std::strtod(cells[rate_column].c_str(), nullptr);
-    }
+/// The summary row of a line stored without one: made from its parsed JSON.
+std::string row_from_line(std::string_view line) {
+  const ojson j = ojson::parse(line, nullptr, false);
+  if (j.is_discarded()) throw std::runtime_error("a stored result line is not valid JSON");
+  return summary_row(summary_fields(j));
+}
+
+/// The column of the mallaunch rate in summary.csv.
+std::size_t rate_column() {
+  static const std::size_t column = [] {
+    const std::vector<std::string> names = split_csv_cells(summary_header());
+    return static_cast<std::size_t>(std::find(names.begin(), names.end(), "mallaunch_rate_mrad_s") - names.begin());
+  }();
+  return column;
+}
+
+/// A flight ok or failed, and an ok flight's finite mallaunch rate, from its summary row.
+void tally(RebuildTotals& totals, std::string_view row, std::size_t rate_at) {
+  if (raw_cell(row, 2) != "ok") {
+    ++totals.failed;
     return;
   }
-  const ojson j = ojson::parse(item.line, nullptr, false);
-  if (j.is_discarded()) throw std::runtime_error("a stored result line is not valid JSON");
-  const SummaryFields fields = summary_fields(j);
-  item.row = summary_row(fields);
-  item.ok = fields.status == "ok";
-  if (item.ok && fields.mallaunch_rate_mrad_s) item.rate = *fields.mallaunch_rate_mrad_s;
+  ++totals.ok;
+  const std::string_view rate = raw_cell(row, rate_at);
+  double v = 0.0;
+  if (!rate.empty() && std::from_chars(rate.data(), rate.data() + rate.size(), v).ec == std::errc() && std::isfinite(v)) {
+    totals.rates.push_back(v);
+  }
+}
+
+/// Lines rebuilt per window: bounds the rows held while they are made in parallel.
+constexpr std::size_t kRebuildWindow = 2048;
+
+/// [w * sources + src]: the lowest offset source `src` is still read at from window w on
+/// (journal lines are nearly in path order), so that the pages below it can be let go once
+/// window w - 1 is written. One entry more for "after the last window" (none).
+std::vector<std::uint64_t> lowest_offsets(const std::vector<Loc>& locs, std::size_t sources) {
+  const std::size_t windows = (locs.size() + kRebuildWindow - 1) / kRebuildWindow;
+  std::vector<std::uint64_t> low((windows + 1) * sources, std::numeric_limits<std::uint64_t>::max());
+  for (std::size_t k = 0; k < locs.size(); ++k) {
+    std::uint64_t& v = low[k / kRebuildWindow * sources + static_cast<std::size_t>(locs[k].src)];
+    v = std::min(v, locs[k].off);
+  }
+  for (std::size_t w = windows; w-- > 0;) {
+    for (std::size_t src = 0; src < sources; ++src) {
+      low[w * sources + src] = std::min(low[w * sources + src], low[(w + 1) * sources + src]);
+    }
+  }
+  return low;
 }
 
 }  // namespace
 
 RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds, const fs::path& outdir,
-                      tbb::task_arena& arena) {
-  AtomicOutput results(outdir / kResultsName);
+                      int threads) {
+  std::vector<Mapping> maps;
+  maps.reserve(fds.size());
+  for (const int fd : fds) maps.emplace_back(fd);
+  AtomicOutput results(outdir / kResultsName, /*hashed=*/true);
   AtomicOutput summary(outdir / kSummaryName);
   summary.append(summary_header());
   summary.append("\n");
   RebuildTotals totals;
-  static const std::size_t rate_column = [] {
-    const std::vector<std::string> names = split_csv_cells(summary_header());
-    return static_cast<std::size_t>(std::find(names.begin(), names.end(), "mallaunch_rate_mrad_s") - names.begin());
-  }();
-  using Item = std::shared_ptr<RebuildItem>;
-  std::size_t next = 0;
-  const auto read = [&](tbb::flow_control& fc) -> Item {
-    if (next == locs.size()) {
-      fc.stop();
-      return nullptr;
+  const std::size_t rate_at = rate_column();
+  const std::vector<std::uint64_t> low = lowest_offsets(locs, fds.size());
+  std::vector<std::size_t> unrowed;  // window positions whose row is made here
+  std::vector<std::string> made;
+  for (std::size_t w = 0; w < locs.size(); w += kRebuildWindow) {
+    const std::size_t end = std::min(locs.size(), w + kRebuildWindow);
+    const auto line_of = [&](const Loc& loc) { return maps[static_cast<std::size_t>(loc.src)].at(loc.off, loc.len); };
+    unrowed.clear();
+    for (std::size_t k = w; k < end; ++k) {
+      if (locs[k].row_len == 0) unrowed.push_back(k);
     }
-    return read_item(locs[next++], fds);
-  };
-  const auto complete = [&](Item item) {
-    complete_item(*item, rate_column);
-    return item;
-  };
-  const auto write = [&](Item item) {
-    results.append(item->line);
-    results.append("\n");
-    summary.append(item->row);
-    summary.append("\n");
-    if (!item->ok) {
-      ++totals.failed;
-      return;
+    made.assign(unrowed.size(), std::string());
+    if (!unrowed.empty()) {
+      parallel_indices(unrowed.size(), threads, [&](std::size_t i) { made[i] = row_from_line(line_of(locs[unrowed[i]])); });
     }
-    ++totals.ok;
-    if (std::isfinite(item->rate)) totals.rates.push_back(item->rate);
-  };
-  arena.execute([&] {
-    tbb::parallel_pipeline(static_cast<std::size_t>(4 * arena.max_concurrency() + 4),
-                           tbb::make_filter<void, Item>(tbb::filter_mode::serial_in_order, read) &
-                               tbb::make_filter<Item, Item>(tbb::filter_mode::parallel, complete) &
-                               tbb::make_filter<Item, void>(tbb::filter_mode::serial_in_order, write));
-  });
+    std::size_t next_made = 0;
+    for (std::size_t k = w; k < end; ++k) {
+      const Loc& loc = locs[k];
+      const std::string_view row = loc.row_len > 0 ? maps[static_cast<std::size_t>(loc.src)].at(loc.off + loc.len + 2, loc.row_len)
+                                                   : std::string_view(made[next_made++]);
+      results.append(line_of(loc));
+      results.append("\n");
+      summary.append(row);
+      summary.append("\n");
+      tally(totals, row, rate_at);
+    }
+    for (std::size_t src = 0; src < maps.size(); ++src) maps[src].release_before(low[(w / kRebuildWindow + 1) * fds.size() + src]);
+  }
   totals.results_hash = results.hash();
   results.commit();
   summary.commit();
@@ -269,7 +335,5 @@ void prepare_outdir(const fs::path& outdir) {
                                          ec ? ": " + ec.message() : std::string()));
   }
 }
-
-int concurrency(int jobs) { return jobs > 0 ? jobs : std::max(1, tbb::info::default_concurrency()); }
 
 }  // namespace lever::detail

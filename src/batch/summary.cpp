@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 
 #include <fmt/format.h>
 
@@ -35,11 +36,11 @@ std::optional<double> finite(double v) { return std::isfinite(v) ? std::optional
 
 void add(std::string& row, const std::optional<double>& v) {
   row += ',';
-  if (v) row += fmt::format("{}", *v);
+  if (v) fmt::format_to(std::back_inserter(row), "{}", *v);
 }
 void add(std::string& row, const std::optional<std::size_t>& v) {
   row += ',';
-  if (v) row += fmt::format("{}", *v);
+  if (v) fmt::format_to(std::back_inserter(row), "{}", *v);
 }
 void add(std::string& row, std::string_view text) {
   row += ',';
@@ -92,7 +93,9 @@ std::string summary_header() {
 }
 
 std::string summary_row(const SummaryFields& f) {
-  std::string row = csv_cell(f.path);
+  std::string row;
+  row.reserve(512);
+  row += csv_cell(f.path);
   add(row, f.flight);
   add(row, f.status);
   add(row, f.hash);

@@ -29,14 +29,6 @@ void check_options(const FlightOptions& options) {
   }
 }
 
-std::shared_ptr<const TwoBodyModel> build_model(const Rocket& rocket, const std::string& rocket_source) {
-  try {
-    return std::make_shared<const TwoBodyModel>(rocket);
-  } catch (const ModelError& e) {
-    throw InputError(rocket_source, 0, 0, e.what());
-  }
-}
-
 /// Fewer samples than free parameters is a bad input file, not a failed fit: name what the
 /// data cannot determine (the fit's own diagnosis when it has one).
 void check_sample_count(const TwoBodyModel& model, const FitSamples& samples, const LeverRecord& record,
@@ -74,10 +66,24 @@ ReportContext context_of(const LeverRecord& record, std::string rocket_source, c
 
 }  // namespace
 
+std::shared_ptr<const TwoBodyModel> flight_model(const Rocket& rocket, const std::string& rocket_source) {
+  try {
+    return std::make_shared<const TwoBodyModel>(rocket);
+  } catch (const ModelError& e) {
+    throw InputError(rocket_source, 0, 0, e.what());
+  }
+}
+
 Report fit_flight(const LeverRecord& record, const Rocket& rocket, std::string rocket_source,
                   const FlightOptions& options) {
   check_options(options);
-  std::shared_ptr<const TwoBodyModel> model = build_model(rocket, rocket_source);
+  std::shared_ptr<const TwoBodyModel> model = flight_model(rocket, rocket_source);
+  return fit_flight(record, std::move(model), std::move(rocket_source), options);
+}
+
+Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel> model, std::string rocket_source,
+                  const FlightOptions& options) {
+  check_options(options);
   FitSamples samples = select_samples(record, options.t_max_ms);
   check_sample_count(*model, samples, record, options);
 

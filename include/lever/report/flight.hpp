@@ -5,6 +5,7 @@
 // Data path and layers: docs/architecture.md.
 
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -42,6 +43,15 @@ struct FlightOptions {
 ///  - FitError "SOURCE: fit failed: WHY" when a fit fails or is not identifiable.
 Report fit_flight(const LeverRecord& record, const Rocket& rocket, std::string rocket_source,
                   const FlightOptions& options);
+
+/// The same with the rocket's model already built (flight_model): a batch of many flights of
+/// one rocket builds it once. Throws as above, except for the model.
+Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel> model, std::string rocket_source,
+                  const FlightOptions& options);
+
+/// The rocket's two-body model, as fit_flight builds it: InputError(rocket_source) when the
+/// rocket gives none.
+std::shared_ptr<const TwoBodyModel> flight_model(const Rocket& rocket, const std::string& rocket_source);
 
 /// A record with its rocket, as the front ends read them.
 struct FlightInput {

@@ -15,6 +15,7 @@
 #include "lever/batch/work_list.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
+#include "lever/model/two_body.hpp"
 
 namespace lever::detail {
 
@@ -39,6 +40,9 @@ class RocketCache {
     std::string source;           ///< as rocket_for_record names it
     std::exception_ptr error;     ///< InputError when it cannot be resolved
     std::uint64_t fingerprint = 0;  ///< rocket_fingerprint, or a fixed value for "no rocket"
+    /// Its two-body model, built once (flight_model), or why not (InputError naming `source`).
+    std::shared_ptr<const TwoBodyModel> model;
+    std::exception_ptr model_error;
   };
   /// Thread-safe; the entry lives as long as the cache.
   const Entry& get(const std::string& rocket_arg, const std::string& record_ref, const std::string& csv_path);

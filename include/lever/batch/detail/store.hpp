@@ -17,7 +17,6 @@
 #include <vector>
 
 #include <fmt/format.h>
-#include <tbb/task_arena.h>
 
 #include "lever/batch/work_list.hpp"
 
@@ -64,10 +63,11 @@ class Fd {
 };
 
 /// A file written in pieces, visible under its name only once complete: temporary file in
-/// the same folder, fsync, rename. Removed again when not committed.
+/// the same folder, fsync, rename. Removed again when not committed. With `hashed`, the
+/// FNV-1a 64 of its bytes is kept as they are appended (results.jsonl's, for done.json).
 class AtomicOutput {
  public:
-  explicit AtomicOutput(fs::path target) : target_(std::move(target)) {
+  explicit AtomicOutput(fs::path target, bool hashed = false) : target_(std::move(target)), hashed_(hashed) {
     tmp_ = target_.parent_path() / fmt::format(".{}.tmp.{}", target_.filename().string(), ::getpid());
     fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     if (fd_ < 0) throw std::runtime_error(fmt::format("{}: cannot create: {}", tmp_.string(), errno_text()));
@@ -80,7 +80,7 @@ class AtomicOutput {
     if (!committed_) ::unlink(tmp_.c_str());
   }
   void append(std::string_view s) {
-    hash_ = fnv1a64(s, hash_);
+    if (hashed_) hash_ = fnv1a64(s, hash_);
     buffer_ += s;
     if (buffer_.size() >= kBuffer) drain();
   }
@@ -95,7 +95,7 @@ class AtomicOutput {
     }
     committed_ = true;
   }
-  /// FNV-1a 64 of everything appended.
+  /// FNV-1a 64 of everything appended (when hashed).
   std::uint64_t hash() const { return hash_; }
 
  private:
@@ -105,6 +105,7 @@ class AtomicOutput {
     buffer_.clear();
   }
   fs::path target_, tmp_;
+  bool hashed_ = false;
   int fd_ = -1;
   bool committed_ = false;
   std::string buffer_;
@@ -121,9 +122,6 @@ struct Loc {
   std::uint32_t row_len = 0;  ///< the row is at off + len + 2 ("\n#")
   bool valid() const { return src >= 0; }
 };
-
-/// The line at `loc` plus `extra` bytes after it.
-std::string read_at(int fd, const Loc& loc, std::size_t extra = 0);
 
 /// Call fn(line, offset) for every complete ('\n'-terminated) line of the file; returns the
 /// offset just past the last complete line (a torn tail after it is ignored).
@@ -151,18 +149,16 @@ struct RebuildTotals {
 };
 
 /// Write OUTDIR/results.jsonl and OUTDIR/summary.csv from the lines at `locs` (in order),
-/// reading them from `fds`. Streamed through a pipeline: read (in order) -> parse and make
-/// the summary row (parallel) -> write (in order).
+/// read from `fds` (mapped into memory). In windows of lines: the summary rows that were not
+/// stored after their line (an earlier results.jsonl, merged folders) are made from the
+/// parsed line on `threads` threads, then the window is appended in order.
 RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds, const fs::path& outdir,
-                      tbb::task_arena& arena);
+                      int threads);
 
 /// Exclusive use of OUTDIR for the run (flock, released when the process ends).
 Fd lock_outdir(const fs::path& outdir);
 
 /// Create OUTDIR (and its parents); std::runtime_error when that fails.
 void prepare_outdir(const fs::path& outdir);
-
-/// Worker threads for --jobs (0: all cores).
-int concurrency(int jobs);
 
 }  // namespace lever::detail
