@@ -6,10 +6,11 @@
 #include <cmath>
 
 #include <fmt/format.h>
-#include <plplot.h>
 
 #include "lever/estimation/mallaunch.hpp"
 #include "lever/report/plot_session.hpp"
+#include "plot_draw.hpp"
+#include "plplot_api.hpp"
 
 namespace lever {
 
@@ -33,32 +34,25 @@ std::string stats_line(const std::vector<double>& sorted, double goal) {
                      100.0 * static_cast<double>(above) / static_cast<double>(n));
 }
 
-void draw_bars(const RateHistogram& h, double goal) {
+void draw_bars(const PlplotApi& pl, const RateHistogram& h, double goal) {
   for (std::size_t k = 0; k < h.counts.size(); ++k) {
     const double c = h.counts[k];
     if (c <= 0.0) continue;
     const double x0 = static_cast<double>(k) * h.width, x1 = x0 + h.width;
     PLFLT x[4] = {x0, x1, x1, x0};
     PLFLT y[4] = {0.0, 0.0, c, c};
-    plcol0(x0 + 0.5 * h.width > goal ? 3 : 2);
-    plfill(4, x, y);
-    plcol0(1);
-    plwidth(0.5);
-    plline(4, x, y);
+    pl.plcol0(x0 + 0.5 * h.width > goal ? 3 : 2);
+    pl.plfill(4, x, y);
+    pl.plcol0(1);
+    pl.plwidth(0.5);
+    pl.plline(4, x, y);
   }
 }
 
-void draw_goal(double goal, double xmax, double ymax) {
-  PLFLT gx[2] = {goal, goal};
-  PLFLT gy[2] = {0.0, ymax};
-  plcol0(3);
-  plwidth(2.5);
-  pllsty(2);
-  plline(2, gx, gy);
-  pllsty(1);
-  plwidth(1.0);
-  plschr(0.0, 0.7);
-  plptex(goal + 0.01 * xmax, 0.94 * ymax, 1.0, 0.0, 0.0, fmt::format("goal {:g} mrad/s", goal).c_str());
+void draw_goal(const PlplotApi& pl, double goal, double xmax, double ymax) {
+  plot::series_line(pl, {goal, goal}, {0.0, ymax}, 3, 2, 2.5);
+  pl.plschr(0.0, 0.7);
+  pl.plptex(goal + 0.01 * xmax, 0.94 * ymax, 1.0, 0.0, 0.0, fmt::format("goal {:g} mrad/s", goal).c_str());
 }
 
 }  // namespace
@@ -92,28 +86,26 @@ void write_mallaunch_histogram(const std::filesystem::path& file, const std::vec
   static constexpr std::array<PlotColour, 6> kPalette = {
       {{255, 255, 255}, {40, 40, 40}, {45, 110, 180}, {205, 60, 50}, {215, 215, 215}, {120, 120, 120}}};
   PlotSession session(file, 1400, 860, kPalette);
-  plfont(1);
-  plschr(0.0, 0.8);
-  plvpor(0.09, 0.97, 0.12, 0.84);
-  plwind(0.0, xmax, 0.0, ymax);
-  plcol0(4);
-  plwidth(0.6);
-  plbox("g", 0.0, 0, "g", 0.0, 0);
-  draw_bars(h, goal);
-  plcol0(1);
-  plwidth(1.0);
-  plbox("bcnst", 0.0, 0, "bcnstv", 0.0, 0);
-  draw_goal(goal, xmax, ymax);
-  plcol0(1);
-  plschr(0.0, 0.8);
-  pllab("vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)|  (mrad/s)", "flights", "");
-  plschr(0.0, 1.0);
-  plmtex("t", 3.2, 0.5, 0.5, fmt::format("Mallaunch rates of a batch — {}", title).c_str());
-  plschr(0.0, 0.7);
-  plmtex("t", 1.4, 0.5, 0.5, stats_line(rates, goal).c_str());
-  plschr(0.0, 0.65);
-  plcol0(1);
-  plptex(0.99 * xmax, 0.94 * ymax, 1.0, 0.0, 1.0, "bars: blue at or below the goal, red above it");
+  const PlplotApi& pl = session.pl();
+  pl.plfont(1);
+  pl.plschr(0.0, 0.8);
+  pl.plwidth(0.6);
+  plot::axes(pl, {0.09, 0.97, 0.12, 0.84}, {0.0, xmax}, {0.0, ymax}, "g", "g", 4);
+  draw_bars(pl, h, goal);
+  pl.plcol0(1);
+  pl.plwidth(1.0);
+  pl.plbox("bcnst", 0.0, 0, "bcnstv", 0.0, 0);
+  draw_goal(pl, goal, xmax, ymax);
+  pl.plcol0(1);
+  pl.plschr(0.0, 0.8);
+  pl.pllab("vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)|  (mrad/s)", "flights", "");
+  pl.plschr(0.0, 1.0);
+  pl.plmtex("t", 3.2, 0.5, 0.5, fmt::format("Mallaunch rates of a batch — {}", title).c_str());
+  pl.plschr(0.0, 0.7);
+  pl.plmtex("t", 1.4, 0.5, 0.5, stats_line(rates, goal).c_str());
+  pl.plschr(0.0, 0.65);
+  pl.plcol0(1);
+  pl.plptex(0.99 * xmax, 0.94 * ymax, 1.0, 0.0, 1.0, "bars: blue at or below the goal, red above it");
   session.finish();
 }
 
