@@ -91,6 +91,13 @@ else()
   target_link_libraries(lever_ceres INTERFACE Ceres::ceres)
 endif()
 
+# fmt: Debian ships only libfmt.so; its compiled part (src/common/fmt_format.cpp, fmt's
+# format.cc) is built into the core instead, so no command loads libfmt.so. Same headers and
+# FMT_SHARED define as fmt::fmt (visibility only), so the objects are those of fmt::fmt users.
+add_library(lever_fmt INTERFACE)
+target_include_directories(lever_fmt INTERFACE $<TARGET_PROPERTY:fmt::fmt,INTERFACE_INCLUDE_DIRECTORIES>)
+target_compile_definitions(lever_fmt INTERFACE FMT_SHARED)
+
 add_library(lever_warnings INTERFACE)
 target_compile_options(lever_warnings INTERFACE -Wall -Wextra -Wpedantic)
 if(LEVER_WERROR)
@@ -118,6 +125,7 @@ endif()
 # The library in layers (docs/architecture.md). Each folder of src/ is one layer; a layer
 # may include the headers of the layers listed before it, never after.
 set(LEVER_CORE_SOURCES
+  src/common/fmt_format.cpp
   src/common/errors.cpp
   src/common/error_status.cpp
   src/model/rocket.cpp
@@ -174,7 +182,7 @@ set(LEVER_APP_SOURCES
 add_library(lever_core STATIC ${LEVER_CORE_SOURCES})
 target_include_directories(lever_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(lever_core
-  PUBLIC Eigen3::Eigen fmt::fmt nlohmann_json::nlohmann_json
+  PUBLIC Eigen3::Eigen lever_fmt nlohmann_json::nlohmann_json
   PRIVATE lever_warnings lever_ceres Boost::headers lever_plplot_headers Threads::Threads ${CMAKE_DL_LIBS})
 # toml++ header-only (its default without TOML_HEADER_ONLY=0): no libtomlplusplus.so to load.
 target_include_directories(lever_core PRIVATE $<TARGET_PROPERTY:tomlplusplus::tomlplusplus,INTERFACE_INCLUDE_DIRECTORIES>)
@@ -200,6 +208,11 @@ foreach(tool_src ${LEVER_TOOLS})
   get_filename_component(tool_name ${tool_src} NAME_WE)
   add_executable(${tool_name} ${tool_src})
   target_link_libraries(${tool_name} PRIVATE lever lever_warnings CLI11::CLI11)
+  if(NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
+    # libstdc++ linked in: its relocations were ~1.5 ms of every command start (the sanitizer
+    # builds keep the shared one, whose operator new the sanitizers interpose).
+    target_link_options(${tool_name} PRIVATE -static-libstdc++)
+  endif()
 endforeach()
 
 if(LEVER_BUILD_TESTS)

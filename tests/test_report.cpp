@@ -4,6 +4,9 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -11,6 +14,7 @@
 #include <sstream>
 #include <unistd.h>
 #include <string>
+#include <vector>
 #include <thread>
 
 #include <Eigen/Dense>
@@ -20,6 +24,7 @@
 #include "lever/io/lever_csv.hpp"
 #include "lever/report/plot.hpp"
 #include "lever/report/report.hpp"
+#include "lever/report/report_json.hpp"
 #include "lever/model/rocket.hpp"
 
 using namespace lever;
@@ -179,6 +184,54 @@ TEST_CASE("JSON report of the graphical method alone", "[report][json]") {
   CHECK(j["estimates"]["theta_rate_n0_mrad_s"]["value"].get<double>() == r.graphical->value(kThetaRateN0));
   CHECK(j["residuals"]["pitch_rms_mrad"].get<double>() > 0.05);
   CHECK(j["graphical"]["readings"].contains("pitch_mean_rate"));
+}
+
+TEST_CASE("JSON text written directly: the bytes of to_json(report).dump(2)", "[report][json]") {
+  auto tree_text = [](const Report& r, const std::string* description) {
+    nlohmann::ordered_json j = to_json(r);
+    if (description) j["rocket"]["description"] = *description;
+    return j.dump(2) + "\n";
+  };
+  for (const Method m : {Method::kLeastSquares, Method::kGraphical, Method::kBoth}) {
+    INFO(std::string(to_string(m)));
+    Report r = gem8_report(m);
+    CHECK(json_text(r) == tree_text(r, nullptr));
+    const std::string description = "GEM 8\n  \"quoted\" \\ tab\there";
+    CHECK(json_text(r, &description) == tree_text(r, &description));
+    // Strings dump() escapes, UTF-8 it keeps, empty containers, optional numbers.
+    r.context.input_path = "dir/\"a\\b\"\n\r\t\b\f\x01\x1f\x7f é ω′ 𝛼.csv";
+    r.context.flight.clear();
+    r.context.t_max_ms = 1e21;
+    r.context.t_eog_ms = -0.0;
+    r.context.unknown_metadata = {"", "x"};
+    r.warnings.clear();
+    CHECK(json_text(r) == tree_text(r, nullptr));
+    r.warnings = {"w1", "w2 \"q\""};
+    CHECK(json_text(r) == tree_text(r, nullptr));
+  }
+  // Numbers: every formatting branch of nlohmann's to_chars (fixed, 0.000ddd, exponents with
+  // two or three digits, integers as d.0, -0.0, subnormals, the extremes), non-finite as null.
+  Report r = gem8_report(Method::kLeastSquares);
+  std::vector<double>& acf = r.least_squares->pitch.acf;
+  acf = {0.0, -0.0, 1.0, -1.0, 123.0, 0.1, 1.0 / 3.0, 1e-4, 1e-5, 1.5e-5, 1e15, 1e16, 1.25e16, 123456789012345678.0,
+         5e-324, 2.2250738585072014e-308, 1.7976931348623157e308, 1e100, -1e-100, std::nan(""),
+         std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> mantissa(-10.0, 10.0);
+  std::uniform_int_distribution<int> exponent(-30, 30);
+  std::uniform_int_distribution<std::uint64_t> bits;
+  for (int i = 0; i < 4000; ++i) acf.push_back(mantissa(rng) * std::pow(10.0, exponent(rng)));
+  for (int i = 0; i < 2000; ++i) {
+    const std::uint64_t b = bits(rng);
+    double x;
+    std::memcpy(&x, &b, sizeof x);
+    acf.push_back(x);  // any bit pattern, NaN and infinities included
+  }
+  CHECK(json_text(r) == tree_text(r, nullptr));
+  // Not UTF-8: the same exception as dump().
+  r.context.flight = "bad \xC3\x28 byte";
+  CHECK_THROWS_AS(tree_text(r, nullptr), nlohmann::json::type_error);
+  CHECK_THROWS_AS(json_text(r), nlohmann::json::type_error);
 }
 
 TEST_CASE("terminal table", "[report]") {

@@ -21,6 +21,7 @@
 #include "lever/io/lever_csv.hpp"
 #include "lever/report/plot.hpp"
 #include "lever/report/report.hpp"
+#include "lever/report/report_json.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/two_body.hpp"
 
@@ -118,9 +119,9 @@ FlightOptions flight_options(const FitCommand& cmd) {
 /// The stdout view the flags ask for: the JSON object or the table.
 std::string stdout_view(const FitCommand& cmd, const Report& report) {
   if (cmd.json) {
-    nlohmann::ordered_json j = to_json(report);
-    if (cmd.print_rocket) j["rocket"]["description"] = describe(report.model->rocket());
-    return j.dump(2) + "\n";
+    if (!cmd.print_rocket) return json_text(report);
+    const std::string description = describe(report.model->rocket());
+    return json_text(report, &description);
   }
   std::string text = cmd.print_rocket ? rocket_block(*report.model) : std::string();
   return text + format_table(report);

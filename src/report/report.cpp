@@ -1,11 +1,14 @@
 // The lever-fit report (report.hpp): table, JSON "lever-fit/1", residual CSV.
 #include "lever/report/report.hpp"
+#include "lever/report/report_json.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <iterator>
 #include <map>
 #include <numbers>
+#include <optional>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -516,6 +519,420 @@ json to_json(const Report& report) {
   }
   j["warnings"] = report.warnings;
   return j;
+}
+
+// ---------------------------------------------------------------------------------------
+// JSON text, written directly (issue 12): the same bytes as to_json(report).dump(2) without
+// building the nlohmann tree (which cost ~60 us a flight in allocations). Numbers go through
+// nlohmann's own double formatting (detail::to_chars, the one dump() uses), strings through
+// the same escaping; a string that is not valid UTF-8 (dump() throws for it) falls back to
+// the tree so that the error stays nlohmann's. tests/test_report.cpp compares both paths.
+
+namespace {
+
+struct NotUtf8 {};
+
+/// Pretty-printed JSON with dump(2)'s layout: "{", newline, two spaces per level, `"key": `,
+/// ",\n" between members, empty containers as {} and [].
+class JsonText {
+ public:
+  explicit JsonText(std::string& out) : out_(out) {}
+
+  void begin_object() { open('{'); }
+  void end_object() { close('}'); }
+  void begin_array() { open('['); }
+  void end_array() { close(']'); }
+
+  JsonText& key(std::string_view k) {
+    item();
+    string_literal(k);
+    out_ += ": ";
+    after_key_ = true;
+    return *this;
+  }
+  void null() {
+    item();
+    out_ += "null";
+  }
+  void boolean(bool b) {
+    item();
+    out_ += b ? "true" : "false";
+  }
+  void number(double v) {
+    item();
+    if (!std::isfinite(v)) {
+      out_ += "null";
+      return;
+    }
+    std::array<char, 64> buf{};
+    char* end = nlohmann::detail::to_chars(buf.data(), buf.data() + buf.size(), v);
+    out_.append(buf.data(), end);
+  }
+  void integer(long long v) {
+    item();
+    out_ += fmt::format_int(v).str();
+  }
+  void unsigned_integer(unsigned long long v) {
+    item();
+    out_ += fmt::format_int(v).str();
+  }
+  void string(std::string_view s) {
+    item();
+    string_literal(s);
+  }
+  void optional_number(const std::optional<double>& v) { v ? number(*v) : null(); }
+
+  template <typename Range>
+  void strings(const Range& v) {
+    begin_array();
+    for (const auto& s : v) string(s);
+    end_array();
+  }
+  void numbers(const std::vector<double>& v) {
+    begin_array();
+    for (double x : v) number(x);
+    end_array();
+  }
+
+ private:
+  void open(char c) {
+    item();
+    out_ += c;
+    empty_.push_back(true);
+  }
+  void close(char c) {
+    const bool empty = empty_.back();
+    empty_.pop_back();
+    if (!empty) {
+      out_ += '\n';
+      out_.append(2 * empty_.size(), ' ');
+    }
+    out_ += c;
+  }
+  /// Before a value or a key: nothing after a key, else the separator and the indentation.
+  void item() {
+    if (after_key_) {
+      after_key_ = false;
+      return;
+    }
+    if (empty_.empty()) return;  // the root
+    out_ += empty_.back() ? "\n" : ",\n";
+    empty_.back() = false;
+    out_.append(2 * empty_.size(), ' ');
+  }
+  /// nlohmann's escaping with ensure_ascii = false: ", \ and the control characters.
+  void string_literal(std::string_view s) {
+    check_utf8(s);
+    out_ += '"';
+    for (const char ch : s) {
+      const auto c = static_cast<unsigned char>(ch);
+      switch (c) {
+        case '"': out_ += "\\\""; break;
+        case '\\': out_ += "\\\\"; break;
+        case '\b': out_ += "\\b"; break;
+        case '\f': out_ += "\\f"; break;
+        case '\n': out_ += "\\n"; break;
+        case '\r': out_ += "\\r"; break;
+        case '\t': out_ += "\\t"; break;
+        default:
+          if (c <= 0x1F) {
+            out_ += fmt::format("\\u{:04x}", static_cast<unsigned>(c));
+          } else {
+            out_ += ch;
+          }
+      }
+    }
+    out_ += '"';
+  }
+  /// RFC 3629 UTF-8 (no overlong forms, no surrogates, at most U+10FFFF), as nlohmann decodes.
+  static void check_utf8(std::string_view s) {
+    std::size_t i = 0;
+    const std::size_t n = s.size();
+    while (i < n) {
+      const auto c = static_cast<unsigned char>(s[i]);
+      if (c < 0x80) {
+        ++i;
+        continue;
+      }
+      int len = 0;
+      unsigned lo = 0x80, hi = 0xBF;  // range of the second byte
+      if (c >= 0xC2 && c <= 0xDF) {
+        len = 2;
+      } else if (c >= 0xE0 && c <= 0xEF) {
+        len = 3;
+        if (c == 0xE0) lo = 0xA0;
+        if (c == 0xED) hi = 0x9F;
+      } else if (c >= 0xF0 && c <= 0xF4) {
+        len = 4;
+        if (c == 0xF0) lo = 0x90;
+        if (c == 0xF4) hi = 0x8F;
+      } else {
+        throw NotUtf8{};
+      }
+      if (i + static_cast<std::size_t>(len) > n) throw NotUtf8{};
+      const auto c1 = static_cast<unsigned char>(s[i + 1]);
+      if (c1 < lo || c1 > hi) throw NotUtf8{};
+      for (int k = 2; k < len; ++k) {
+        const auto ck = static_cast<unsigned char>(s[i + static_cast<std::size_t>(k)]);
+        if (ck < 0x80 || ck > 0xBF) throw NotUtf8{};
+      }
+      i += static_cast<std::size_t>(len);
+    }
+  }
+
+  std::string& out_;
+  std::vector<bool> empty_;  // per open container: nothing written in it yet
+  bool after_key_ = false;
+};
+
+void value_sigma_text(JsonText& w, double value, double sigma) {
+  w.begin_object();
+  w.key("value").number(value);
+  w.key("sigma").number(sigma);
+  w.end_object();
+}
+
+void estimates_text(JsonText& w, const Params& value, const Params& sigma, const std::array<bool, kNumParams>& fixed,
+                    double interval_factor, const Params* sigma_white, const Params* sigma_coloured) {
+  w.begin_object();
+  for (int j = 0; j < kNumParams; ++j) {
+    const auto js = static_cast<std::size_t>(j);
+    w.key(json_key(j)).begin_object();
+    w.key("value").number(value(j));
+    w.key("sigma").number(sigma(j));
+    w.key("unit").string(param_units()[js]);
+    w.key("fixed").boolean(fixed[js]);
+    w.key("ci95").begin_array();
+    w.number(value(j) - interval_factor * sigma(j));
+    w.number(value(j) + interval_factor * sigma(j));
+    w.end_array();
+    if (sigma_white) w.key("sigma_white").number((*sigma_white)(j));
+    if (sigma_coloured) w.key("sigma_coloured").number((*sigma_coloured)(j));
+    w.end_object();
+  }
+  w.end_object();
+}
+
+void matrix_text(JsonText& w, const Matrix6& m) {
+  w.begin_array();
+  for (int a = 0; a < kNumParams; ++a) {
+    w.begin_array();
+    for (int b = 0; b < kNumParams; ++b) w.number(m(a, b));
+    w.end_array();
+  }
+  w.end_array();
+}
+
+void correlation_text(JsonText& w, const Matrix6& corr) {
+  w.begin_object();
+  w.key("names").strings(param_names());
+  w.key("matrix");
+  matrix_text(w, corr);
+  w.end_object();
+}
+
+void mallaunch_text(JsonText& w, const Mallaunch& m) {
+  w.begin_object();
+  w.key("c_factor").number(m.c_factor);
+  w.key("c_factor_paper_formula").number(m.c_factor_paper);
+  w.key("rate_mrad_s");
+  value_sigma_text(w, m.magnitude_mrad_s, m.sigma_mrad_s);
+  w.key("pitch_rate_mrad_s");
+  value_sigma_text(w, m.rate_pitch_mrad_s, m.sigma_pitch_mrad_s);
+  w.key("yaw_rate_mrad_s");
+  value_sigma_text(w, m.rate_yaw_mrad_s, m.sigma_yaw_mrad_s);
+  w.key("goal_mrad_s").number(m.goal_mrad_s);
+  w.key("exceeds_goal").boolean(m.magnitude_mrad_s > m.goal_mrad_s);
+  w.key("misalignment_rate_mrad_s");
+  value_sigma_text(w, m.misalignment_mrad_s, m.misalignment_sigma_mrad_s);
+  w.key("misalignment_pitch_rate_mrad_s").number(m.misalignment_pitch_mrad_s);
+  w.key("misalignment_yaw_rate_mrad_s").number(m.misalignment_yaw_mrad_s);
+  w.end_object();
+}
+
+void input_text(JsonText& w, const Report& report) {
+  const ReportContext& c = report.context;
+  w.begin_object();
+  w.key("path").string(c.input_path);
+  w.key("flight").string(c.flight);
+  w.key("t_eog_ms").number(c.t_eog_ms);
+  w.key("t_max_ms").optional_number(c.t_max_ms);
+  w.key("pitch_samples").unsigned_integer(report.samples.pitch.size());
+  w.key("yaw_samples").unsigned_integer(report.samples.yaw.size());
+  w.key("dropped_before_eog").integer(c.dropped_before_eog);
+  w.key("unknown_metadata").strings(c.unknown_metadata);
+  w.end_object();
+}
+
+void rocket_text(JsonText& w, const Report& report, const std::string* description) {
+  const ReportContext& c = report.context;
+  const TwoBodyModel& model = *report.model;
+  const Rocket& rocket = model.rocket();
+  const DerivedQuantities q = derive(rocket);
+  w.begin_object();
+  w.key("name").string(rocket.name);
+  w.key("source").string(c.rocket_source);
+  w.key("k1").number(q.k1);
+  w.key("k2").number(q.k2);
+  w.key("I_T_kg_m2").number(q.I_T_kg_m2);
+  w.key("I_A_kg_m2").number(q.I_A_kg_m2);
+  w.key("l_C_m").number(q.l_C_m);
+  w.key("spin_rate_rad_s").number(rocket.spin_rate_rad_s);
+  w.key("thrust_N").number(rocket.thrust_N);
+  w.key("modes").begin_array();
+  for (const Mode& m : model.modes()) {
+    w.begin_object();
+    w.key("kind").string(m.kind);
+    w.key("body_frequency_hz").number(m.body_frequency_hz);
+    w.key("inertial_frequency_hz").number(m.inertial_frequency_hz);
+    w.key("damping_ratio").number(m.damping_ratio);
+    w.end_object();
+  }
+  w.end_array();
+  if (description) w.key("description").string(*description);
+  w.end_object();
+}
+
+void channel_text(JsonText& w, const ChannelFit& ch) {
+  w.begin_object();
+  w.key("samples").integer(ch.n);
+  w.key("rms_mrad").number(ch.rms_mrad);
+  w.key("noise_mrad").number(ch.noise_mrad);
+  w.key("noise_source").string(to_string(ch.noise_source));
+  w.key("ljung_box_q").number(ch.ljung_box_q);
+  w.key("ljung_box_lags").integer(ch.ljung_box_lags);
+  w.key("coloured_lags").integer(ch.coloured_lags);
+  w.key("acf").numbers(ch.acf);
+  w.end_object();
+}
+
+void least_squares_text(JsonText& w, const FitResult& f, const ReportContext& c) {
+  w.key("estimates");
+  estimates_text(w, f.value, f.sigma, f.fixed, f.interval_factor, &f.sigma_white, &f.sigma_coloured);
+  w.key("sigma_basis").string(f.sigma_basis());
+  w.key("interval_factor").number(f.interval_factor);
+  w.key("correlations");
+  correlation_text(w, f.correlation);
+  w.key("covariance");
+  matrix_text(w, f.covariance);
+  w.key("residuals").begin_object();
+  w.key("pitch_rms_mrad").number(f.pitch.rms_mrad);
+  w.key("yaw_rms_mrad").number(f.yaw.rms_mrad);
+  w.key("pitch_noise_mrad").number(f.pitch.noise_mrad);
+  w.key("yaw_noise_mrad").number(f.yaw.noise_mrad);
+  w.key("chi2").number(f.chi2);
+  w.key("dof").integer(f.dof);
+  w.key("variance_factor").number(f.variance_factor);
+  w.key("ljung_box").begin_object();
+  w.key("q").number(f.ljung_box_q);
+  w.key("dof").integer(f.ljung_box_dof);
+  w.key("p_value").number(f.ljung_box_p);
+  w.key("white").boolean(!f.coloured_headline);
+  w.end_object();
+  w.key("pitch");
+  channel_text(w, f.pitch);
+  w.key("yaw");
+  channel_text(w, f.yaw);
+  w.end_object();
+  w.key("fit").begin_object();
+  w.key("loss").string(c.loss.str());
+  w.key("n_samples").integer(f.n_samples);
+  w.key("n_free").integer(f.n_free);
+  w.key("iterations").integer(f.iterations);
+  w.key("condition_number").number(f.condition_number);
+  w.key("covariance_algorithm").string(f.covariance_algorithm);
+  w.end_object();
+}
+
+void graphical_primary_text(JsonText& w, const Report& report) {
+  const GraphicalResult& g = *report.graphical;
+  std::vector<double> rp, ry;
+  residuals_of(*report.model, report.samples, g.value, rp, ry);
+  w.key("estimates");
+  estimates_text(w, g.value, g.sigma, g.fixed, 1.959963984540054, nullptr, nullptr);
+  w.key("sigma_basis").string("graphical");
+  w.key("interval_factor").number(1.959963984540054);
+  w.key("correlations");
+  correlation_text(w, correlation_of(g.covariance));
+  w.key("covariance");
+  matrix_text(w, g.covariance);
+  w.key("residuals").begin_object();
+  w.key("pitch_rms_mrad").number(rms(rp));
+  w.key("yaw_rms_mrad").number(rms(ry));
+  w.key("pitch_noise_mrad").number(g.noise_mrad);
+  w.key("yaw_noise_mrad").number(g.noise_mrad);
+  w.end_object();
+}
+
+void graphical_text(JsonText& w, const Report& report) {
+  const GraphicalResult& g = *report.graphical;
+  std::vector<double> rp, ry;
+  residuals_of(*report.model, report.samples, g.value, rp, ry);
+  w.begin_object();
+  w.key("estimates");
+  estimates_text(w, g.value, g.sigma, g.fixed, 1.959963984540054, nullptr, nullptr);
+  w.key("correlations");
+  correlation_text(w, correlation_of(g.covariance));
+  w.key("readings").begin_object();
+  for (const Reading& r : g.readings) {
+    w.key(r.name).begin_object();
+    w.key("value").number(r.value);
+    w.key("sigma").number(r.sigma);
+    w.key("unit").string(r.unit);
+    w.end_object();
+  }
+  w.end_object();
+  w.key("eog_reading").string(g.eog_reading == EogReading::kCurve ? "curve" : "local-line");
+  w.key("curve_terms").integer(g.n_curve_terms);
+  w.key("curve_rms_mrad").number(g.curve_rms_mrad);
+  w.key("noise_mrad").number(g.noise_mrad);
+  w.key("residuals").begin_object();
+  w.key("pitch_rms_mrad").number(rms(rp));
+  w.key("yaw_rms_mrad").number(rms(ry));
+  w.end_object();
+  w.key("mallaunch");
+  mallaunch_text(w, *report.graphical_mallaunch);
+  w.end_object();
+}
+
+std::string json_text_direct(const Report& report, const std::string* rocket_description) {
+  std::string out;
+  out.reserve(12 * 1024);
+  JsonText w(out);
+  w.begin_object();
+  w.key("schema").string("lever-fit/1");
+  w.key("input");
+  input_text(w, report);
+  w.key("rocket");
+  rocket_text(w, report, rocket_description);
+  w.key("method").string(to_string(report.context.method));
+  if (report.least_squares) {
+    least_squares_text(w, *report.least_squares, report.context);
+  } else {
+    graphical_primary_text(w, report);
+  }
+  w.key("mallaunch");
+  mallaunch_text(w, report.mallaunch());
+  if (report.graphical) {
+    w.key("graphical");
+    graphical_text(w, report);
+  }
+  w.key("warnings").strings(report.warnings);
+  w.end_object();
+  out += '\n';
+  return out;
+}
+
+}  // namespace
+
+std::string json_text(const Report& report, const std::string* rocket_description) {
+  try {
+    return json_text_direct(report, rocket_description);
+  } catch (const NotUtf8&) {
+    json j = to_json(report);
+    if (rocket_description) j["rocket"]["description"] = *rocket_description;
+    return j.dump(2) + "\n";  // throws nlohmann's type_error for the invalid string
+  }
 }
 
 // ---------------------------------------------------------------------------------------
