@@ -151,19 +151,54 @@ std::vector<LinearInput> ExtendedModel::state_inputs(const Rocket& rocket, doubl
   return inputs;
 }
 
+namespace {
+
+// The instants of both channels, each once (the two channels of a lever usually share their
+// clock), and the row of each channel's sample in that list.
+struct Instants {
+  std::vector<double> t;
+  std::vector<Eigen::Index> pitch_row, yaw_row;
+};
+
+Instants distinct_instants(std::span<const double> pitch_t_s, std::span<const double> yaw_t_s) {
+  Instants in;
+  in.pitch_row.resize(pitch_t_s.size());
+  in.yaw_row.resize(yaw_t_s.size());
+  if (std::equal(pitch_t_s.begin(), pitch_t_s.end(), yaw_t_s.begin(), yaw_t_s.end())) {
+    in.t.assign(pitch_t_s.begin(), pitch_t_s.end());
+    std::iota(in.pitch_row.begin(), in.pitch_row.end(), Eigen::Index{0});
+    std::iota(in.yaw_row.begin(), in.yaw_row.end(), Eigen::Index{0});
+    return in;
+  }
+  std::vector<double> all(pitch_t_s.begin(), pitch_t_s.end());
+  all.insert(all.end(), yaw_t_s.begin(), yaw_t_s.end());
+  std::vector<std::size_t> order(all.size());
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return all[a] < all[b]; });
+  for (std::size_t k : order) {
+    if (in.t.empty() || in.t.back() != all[k]) in.t.push_back(all[k]);
+    const auto row = static_cast<Eigen::Index>(in.t.size() - 1);
+    if (k < pitch_t_s.size()) in.pitch_row[k] = row;
+    else in.yaw_row[k - pitch_t_s.size()] = row;
+  }
+  return in;
+}
+
+}  // namespace
+
 void ExtendedModel::design(const Eigen::VectorXd& nl, std::span<const double> pitch_t_s,
                            std::span<const double> yaw_t_s, Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const {
   const NonlinearValues v = unpack(nl);
-  // One evaluation on the union of both channels' instants, then scattered.
-  std::vector<double> t(pitch_t_s.begin(), pitch_t_s.end());
-  t.insert(t.end(), yaw_t_s.begin(), yaw_t_s.end());
+  // One evaluation on the distinct instants of both channels, then scattered: each instant's
+  // response does not depend on the other instants evaluated with it.
+  Instants in = distinct_instants(pitch_t_s, yaw_t_s);
   // §9 then §8: the file's clock scaled to true time, then shifted to the true EOG.
-  for (double& x : t) x = (1.0 + v.clock_scale) * x + v.eog_offset_ms * 1e-3;
+  for (double& x : in.t) x = (1.0 + v.clock_scale) * x + v.eog_offset_ms * 1e-3;
   Eigen::MatrixXd gp, gy;
   if (time_varying_) {
-    design_time_varying(v, t, gp, gy);
+    design_time_varying(v, in.t, gp, gy);
   } else {
-    design_closed_form(v, t, gp, gy);
+    design_closed_form(v, in.t, gp, gy);
   }
   apply_instrument(v, gp, gy);
   const auto np = static_cast<Eigen::Index>(pitch_t_s.size());
@@ -173,8 +208,8 @@ void ExtendedModel::design(const Eigen::VectorXd& nl, std::span<const double> pi
   // Columns: base 6, then bias (if any), launcher, imbalance, in theta's order.
   int col = 0;
   auto copy_state_col = [&](int state_col) {
-    pitch.col(col) = gp.col(state_col).head(np);
-    yaw.col(col) = gy.col(state_col).tail(ny);
+    for (Eigen::Index i = 0; i < np; ++i) pitch(i, col) = gp(in.pitch_row[static_cast<std::size_t>(i)], state_col);
+    for (Eigen::Index i = 0; i < ny; ++i) yaw(i, col) = gy(in.yaw_row[static_cast<std::size_t>(i)], state_col);
     ++col;
   };
   for (int j = 0; j < kNumParams; ++j) copy_state_col(j);
