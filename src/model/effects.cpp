@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
+#include <memory>
+#include <mutex>
 #include <numeric>
 
 #include <Eigen/Dense>
@@ -324,11 +326,10 @@ ExtendedModel::TimeVaryingSystem ExtendedModel::time_varying_system(const Nonlin
 
 void ExtendedModel::design_time_varying(const NonlinearValues& v, std::span<const double> t_s,
                                         Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const {
-  const TimeVaryingSystem sys = time_varying_system(v);
   if (integrator_ == TimeVaryingIntegrator::kRk4Reference) {
-    integrate_rk4(sys, t_s, pitch, yaw);
+    integrate_rk4(time_varying_system(v), t_s, pitch, yaw);
   } else {
-    integrate_taylor(sys, t_s, pitch, yaw);
+    integrate_taylor(v, t_s, pitch, yaw);
   }
 }
 
@@ -419,16 +420,14 @@ void ExtendedModel::integrate_rk4(const TimeVaryingSystem& sys, std::span<const 
 namespace {
 
 using Matrix8 = Eigen::Matrix<double, 8, 8>;
-// At most 16 input columns (10 today): fixed-capacity storage keeps the series off the heap.
-constexpr int kMaxColumns = 16;
-using Columns8 = Eigen::Matrix<double, 8, Eigen::Dynamic, 0, 8, kMaxColumns>;
-using Row = Eigen::Matrix<double, 1, Eigen::Dynamic, Eigen::RowMajor, 1, kMaxColumns>;
+using Vector8 = Eigen::Matrix<double, 8, 1>;
+using Vector4 = Eigen::Matrix<double, 4, 1>;
 
 // §T: the system in body-1 axes, Z = [x; e] with e = R(-Phi) (Theta, Psi), about t_c:
 //   dZ/dt (t_c + s) = (M0 + s M1 + s^2 M2) Z + F0 + s F1 + s^2 F2   (exact: Omega1 is linear in t)
 struct Expansion {
   Matrix8 M0 = Matrix8::Zero(), M1 = Matrix8::Zero(), M2 = Matrix8::Zero();
-  Columns8 F0, F1, F2;
+  Eigen::MatrixXd F0, F1, F2;  // 8 x columns
   bool m1_zero = true, m2_zero = true;
 };
 
@@ -452,9 +451,9 @@ void expand_about(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2, const
   e.m1_zero = (a == 0.0 && K == 0.0);
   e.m2_zero = e.m1_zero;
   const Eigen::Index n = F_const.cols();
-  e.F0 = Columns8::Zero(8, n);
-  e.F1 = Columns8::Zero(8, n);
-  e.F2 = Columns8::Zero(8, n);
+  e.F0.setZero(8, n);
+  e.F1.setZero(8, n);
+  e.F2.setZero(8, n);
   for (Eigen::Index c = 0; c < n; ++c) {
     if (imbalance[static_cast<std::size_t>(c)]) {
       e.F0.block(0, c, 6, 1) = W * W * F_spin2.col(c);
@@ -465,10 +464,6 @@ void expand_about(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2, const
     }
   }
 }
-
-}  // namespace
-
-namespace {
 
 // §T: an axisymmetric rocket's system commutes with the quarter turn about its axis (multiplying
 // each complex pair by i), and the inputs come in (y, z) pairs whose second is the first turned
@@ -499,29 +494,172 @@ bool quarter_turn_pairs(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2,
 
 }  // namespace
 
-void ExtendedModel::integrate_taylor(const TimeVaryingSystem& sys, std::span<const double> t_s,
-                                     Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) {
-  if (!quarter_turn_pairs(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.Y0, sys.F_const, sys.F_spin2)) {
-    integrate_taylor_columns(sys, t_s, pitch, yaw);
+// §T: the Taylor series of one set of dynamics (the key: the values that enter M and F), step
+// by step from EOG forward and backward, as far as the instants asked for so far. Every instant
+// inside a step is read off that step's series, so the same series serves every time map of
+// the instants (clock offset §8, clock scale §9) and every instrument map (§10, §11).
+struct ExtendedModel::TaylorSolution {
+  double stiffness_factor = 1.0, damping_factor = 1.0, spin_accel = 0.0, aero_k = 0.0;
+  TimeVaryingSystem sys;  // the columns integrated (one of each quarter-turn pair when `paired`)
+  bool paired = false;
+  Eigen::Index full_columns = 0;
+  struct Step {
+    double t_c = 0.0, h = 0.0;
+    std::size_t terms = 0;
+    std::vector<double> out;  // coefficient k of column j, rows x_4, x_5, e: out[(k n + j) 4 + r]
+  };
+  struct Branch {
+    std::vector<Step> steps;  // in the direction of integration
+    Eigen::MatrixXd Z;        // state at t_end
+    double t_end = 0.0;
+    double step_s = kTaylorStep_s;
+  };
+  Branch forward, backward;  // t >= 0 and t < 0
+  std::vector<double> scratch;
+  std::vector<std::vector<double>> spare;  // storage of a dropped solution's steps, reused
+
+  // Forget the series, keep the storage (freeing and growing it again costs page faults).
+  void clear() {
+    for (Branch* b : {&forward, &backward}) {
+      for (Step& st : b->steps) spare.push_back(std::move(st.out));
+      b->steps.clear();
+      b->t_end = 0.0;
+      b->step_s = kTaylorStep_s;
+    }
+  }
+
+  bool matches(const NonlinearValues& v) const {
+    return v.stiffness_factor == stiffness_factor && v.damping_factor == damping_factor &&
+           v.spin_accel_rad_s2 == spin_accel && v.aero_k == aero_k;
+  }
+  std::size_t series(double t_c, const Eigen::MatrixXd& Z, double h);
+  void extend(Branch& b, double dir, double t_target);
+  void read_off(std::span<const double> t_s, Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const;
+};
+
+// The Taylor coefficients c_k of one step (§T recurrence) into `scratch` (coefficient k of
+// column j at scratch[(k n + j) 8]); returns the number of terms, or 0 when the step is too
+// long for the rocket's fastest mode (terms growing far above the state).
+std::size_t ExtendedModel::TaylorSolution::series(double t_c, const Eigen::MatrixXd& Z, double h) {
+  Expansion ex;
+  expand_about(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.spin0_rad_s, sys.spin_accel_rad_s2, sys.aero_k,
+               sys.F_const, sys.F_spin2, sys.imbalance, t_c, ex);
+  const Eigen::Index n = Z.cols();
+  scratch.resize((kTaylorMaxOrder + 1) * static_cast<std::size_t>(n) * 8);
+  auto coef = [&](std::size_t k, Eigen::Index j) {
+    return Eigen::Map<Vector8>(scratch.data() + (k * static_cast<std::size_t>(n) + static_cast<std::size_t>(j)) * 8);
+  };
+  for (Eigen::Index j = 0; j < n; ++j) coef(0, j) = Z.col(j);
+  const double start = Z.cwiseAbs().maxCoeff();
+  double largest = start, hk = 1.0;
+  int quiet = 0;
+  for (std::size_t k = 0; k < kTaylorMaxOrder; ++k) {
+    double biggest = 0.0;
+    for (Eigen::Index j = 0; j < n; ++j) {
+      // (k + 1) c_{k+1} = M0 c_k + M1 c_{k-1} + M2 c_{k-2} + F_k (§T).
+      // Fixed-size products, unrolled (a general matrix-vector kernel costs twice as much here).
+      Vector8 next = ex.M0.lazyProduct(coef(k, j));
+      if (!ex.m1_zero && k >= 1) next += ex.M1.lazyProduct(coef(k - 1, j));
+      if (!ex.m2_zero && k >= 2) next += ex.M2.lazyProduct(coef(k - 2, j));
+      if (k == 0) next += ex.F0.col(j);
+      if (k == 1) next += ex.F1.col(j);
+      if (k == 2) next += ex.F2.col(j);
+      next /= static_cast<double>(k + 1);
+      coef(k + 1, j) = next;
+      biggest = std::max(biggest, next.cwiseAbs().maxCoeff());
+    }
+    hk *= std::abs(h);
+    const double term = biggest * hk;
+    largest = std::max(largest, term);
+    // Terms that grow far above the start would cancel in the sum and lose digits: the step
+    // is too long for the rocket's fastest mode; the caller halves it.
+    if (start > 0.0 && largest > 1e3 * start) return 0;
+    // Two small terms in a row after the forcing has entered (k >= 2): the rest is rounding.
+    quiet = (k >= 2 && term <= 1e-17 * largest) ? quiet + 1 : 0;
+    if (quiet == 2) return k + 2;
+  }
+  return 0;
+}
+
+// Steps of the branch (dir +1 forward, -1 backward) until it reaches t_target; each step keeps
+// the output rows of its series, and the branch the state at its end.
+void ExtendedModel::TaylorSolution::extend(Branch& b, double dir, double t_target) {
+  const Eigen::Index n = b.Z.cols();
+  while (dir * (t_target - b.t_end) > 0.0) {
+    const double remaining = t_target - b.t_end;
+    const double h = std::abs(remaining) <= b.step_s ? remaining : dir * b.step_s;
+    const std::size_t terms = series(b.t_end, b.Z, h);
+    if (terms == 0) {
+      b.step_s *= 0.5;
+      if (b.step_s < 1e-7) throw ModelError("time-varying model: the Taylor series does not converge");
+      continue;
+    }
+    Step step;
+    if (!spare.empty()) {
+      step.out = std::move(spare.back());
+      spare.pop_back();
+    }
+    step.t_c = b.t_end;
+    step.h = h;
+    step.terms = terms;
+    step.out.resize(terms * static_cast<std::size_t>(n) * 4);
+    for (std::size_t k = 0; k < terms; ++k)
+      for (Eigen::Index j = 0; j < n; ++j) {
+        const std::size_t kj = k * static_cast<std::size_t>(n) + static_cast<std::size_t>(j);
+        std::copy_n(scratch.data() + kj * 8 + 4, 4, step.out.data() + kj * 4);
+      }
+    // The state at the step's end, summed by Horner's rule.
+    for (Eigen::Index j = 0; j < n; ++j) {
+      auto c = [&](std::size_t k) {
+        return Eigen::Map<const Vector8>(scratch.data() + (k * static_cast<std::size_t>(n) + static_cast<std::size_t>(j)) * 8);
+      };
+      Vector8 z = c(terms - 1);
+      for (std::size_t k = terms - 1; k-- > 0;) z = z * h + c(k);
+      b.Z.col(j) = z;
+    }
+    b.steps.push_back(std::move(step));
+    b.t_end = b.t_end + h;
+  }
+}
+
+// Nose responses at the instants t_s, each read off the series of its step (dense output).
+void ExtendedModel::TaylorSolution::read_off(std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                                             Eigen::MatrixXd& yaw) const {
+  const Eigen::Index n = sys.Y0.cols();
+  const auto m = static_cast<Eigen::Index>(t_s.size());
+  Eigen::MatrixXd hp(m, n), hy(m, n);
+  const double a = sys.spin_accel_rad_s2;
+  for (Eigen::Index i = 0; i < m; ++i) {
+    const double t = t_s[static_cast<std::size_t>(i)];
+    const Branch& b = t >= 0.0 ? forward : backward;
+    // The first step whose end reaches t (its end is t_c + h, in the branch's direction).
+    const auto it = std::lower_bound(b.steps.begin(), b.steps.end(), t, [](const Step& s, double x) {
+      return s.h > 0.0 ? s.t_c + s.h < x : s.t_c + s.h > x;
+    });
+    if (it == b.steps.end()) throw ModelError("time-varying model: an instant outside the integrated span");
+    const double s = t - it->t_c;
+    const double phi = sys.spin0_rad_s * t + 0.5 * a * t * t;
+    const double cs = std::cos(phi), sn = std::sin(phi);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      auto c = [&](std::size_t k) {
+        return Eigen::Map<const Vector4>(it->out.data() + (k * static_cast<std::size_t>(n) + static_cast<std::size_t>(j)) * 4);
+      };
+      Vector4 o = c(it->terms - 1);  // x_4, x_5, e
+      for (std::size_t k = it->terms - 1; k-- > 0;) o = o * s + c(k);
+      // Eq. (5) with (Theta, Psi) = R(Phi) e: (P, Q) = R(Phi) (e + (x_4, x_5)).
+      const double ey = o(2) + o(0), ez = o(3) + o(1);
+      hp(i, j) = cs * ey - sn * ez;
+      hy(i, j) = sn * ey + cs * ez;
+    }
+  }
+  if (!paired) {
+    pitch = std::move(hp);
+    yaw = std::move(hy);
     return;
   }
-  TimeVaryingSystem half = sys;
-  const Eigen::Index pairs = sys.Y0.cols() / 2;
-  half.Y0.resize(8, pairs);
-  half.F_const.resize(6, pairs);
-  half.F_spin2.resize(6, pairs);
-  half.imbalance.resize(static_cast<std::size_t>(pairs));
-  for (Eigen::Index j = 0; j < pairs; ++j) {
-    half.Y0.col(j) = sys.Y0.col(2 * j);
-    half.F_const.col(j) = sys.F_const.col(2 * j);
-    half.F_spin2.col(j) = sys.F_spin2.col(2 * j);
-    half.imbalance[static_cast<std::size_t>(j)] = sys.imbalance[static_cast<std::size_t>(2 * j)];
-  }
-  Eigen::MatrixXd hp, hy;
-  integrate_taylor_columns(half, t_s, hp, hy);
-  pitch.resize(hp.rows(), 2 * pairs);
-  yaw.resize(hp.rows(), 2 * pairs);
-  for (Eigen::Index j = 0; j < pairs; ++j) {
+  pitch.resize(m, full_columns);
+  yaw.resize(m, full_columns);
+  for (Eigen::Index j = 0; j < n; ++j) {
     // (P + i Q) of the turned input is i (P + i Q) of the first.
     pitch.col(2 * j) = hp.col(j);
     yaw.col(2 * j) = hy.col(j);
@@ -530,115 +668,87 @@ void ExtendedModel::integrate_taylor(const TimeVaryingSystem& sys, std::span<con
   }
 }
 
-// §T: Taylor series of the body-axes system, steps of a few ms, every sample read off the
-// series of its step (dense output); the series is summed until its terms fall below 1e-17 of
-// the largest, so the result is exact to rounding where RK4 at 0.05 ms was exact to ~1e-7.
-void ExtendedModel::integrate_taylor_columns(const TimeVaryingSystem& sys, std::span<const double> t_s,
-                                             Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) {
-  const Eigen::Index n = sys.Y0.cols();
-  if (n > kMaxColumns) throw ModelError("time-varying model: more linear inputs than the integrator holds");
-  const auto m = static_cast<Eigen::Index>(t_s.size());
-  pitch.resize(m, n);
-  yaw.resize(m, n);
-  std::vector<std::size_t> order(t_s.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return t_s[a] < t_s[b]; });
-  const double a = sys.spin_accel_rad_s2;
+struct ExtendedModel::TaylorCache::Impl {
+  std::mutex mutex;
+  std::vector<std::unique_ptr<TaylorSolution>> solutions;  // the most recently used last
+};
 
-  // e(0) = (Theta, Psi)(0) since Phi(0) = 0: the ground-axes start is the body-axes start.
-  Columns8 Z0 = sys.Y0;
-  Expansion ex;
-  std::vector<Columns8> c;  // Taylor coefficients of the current step
-  Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, kMaxColumns> out4(4, n);
+ExtendedModel::TaylorCache::TaylorCache() : impl(std::make_unique<Impl>()) {}
+ExtendedModel::TaylorCache::~TaylorCache() = default;
+ExtendedModel::TaylorCache::TaylorCache(const TaylorCache&) : impl(std::make_unique<Impl>()) {}
+ExtendedModel::TaylorCache& ExtendedModel::TaylorCache::operator=(const TaylorCache&) {
+  impl = std::make_unique<Impl>();  // the series belong to the model assigned over
+  return *this;
+}
 
-  auto series = [&](double t_c, const Columns8& Z, double h) {
-    expand_about(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.spin0_rad_s, a, sys.aero_k, sys.F_const, sys.F_spin2,
-                 sys.imbalance, t_c, ex);
-    if (c.empty()) c.resize(1);
-    c[0] = Z;
-    const double start = Z.cwiseAbs().maxCoeff();
-    double largest = start, hk = 1.0;
-    int quiet = 0;
-    for (std::size_t k = 0; k < kTaylorMaxOrder; ++k) {
-      Columns8 next;
-      next.noalias() = ex.M0.lazyProduct(c[k]);
-      // M1 and M2 act only through their x rows and the e -> e block (expand_about): the
-      // products skip their zero blocks, a quarter of the series' arithmetic.
-      if (!ex.m1_zero && k >= 1) {
-        const Columns8& p = c[k - 1];
-        next.topRows<6>().noalias() += ex.M1.topLeftCorner<6, 6>().lazyProduct(p.topRows<6>());
-        next.topRows<6>().noalias() += ex.M1.topRightCorner<6, 2>().lazyProduct(p.bottomRows<2>());
-        next.bottomRows<2>().noalias() += ex.M1.bottomRightCorner<2, 2>().lazyProduct(p.bottomRows<2>());
-      }
-      if (!ex.m2_zero && k >= 2) {
-        const Columns8& p = c[k - 2];
-        next.topRows<6>().noalias() += ex.M2.topLeftCorner<6, 6>().lazyProduct(p.topRows<6>());
-        next.topRows<6>().noalias() += ex.M2.topRightCorner<6, 2>().lazyProduct(p.bottomRows<2>());
-      }
-      if (k == 0) next += ex.F0;
-      if (k == 1) next += ex.F1;
-      if (k == 2) next += ex.F2;
-      next /= static_cast<double>(k + 1);
-      hk *= std::abs(h);
-      const double term = next.cwiseAbs().maxCoeff() * hk;
-      if (c.size() < k + 2) c.resize(k + 2);
-      c[k + 1] = std::move(next);
-      largest = std::max(largest, term);
-      // Terms that grow far above the start would cancel in the sum and lose digits: the step
-      // is too long for the rocket's fastest mode; the caller halves it.
-      if (start > 0.0 && largest > 1e3 * start) return std::size_t{0};
-      // Two small terms in a row after the forcing has entered (k >= 2): the rest is rounding.
-      quiet = (k >= 2 && term <= 1e-17 * largest) ? quiet + 1 : 0;
-      if (quiet == 2) return k + 2;
+// The cached series of these dynamics, or a new one (the least recently used dropped).
+ExtendedModel::TaylorSolution& ExtendedModel::taylor_solution(const NonlinearValues& v) const {
+  auto& list = taylor_cache_.impl->solutions;
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    if (!list[i]->matches(v)) continue;
+    std::rotate(list.begin() + static_cast<std::ptrdiff_t>(i), list.begin() + static_cast<std::ptrdiff_t>(i) + 1,
+                list.end());
+    return *list.back();
+  }
+  std::unique_ptr<TaylorSolution> sol;
+  if (list.size() >= kTaylorCachedSeries) {
+    sol = std::move(list.front());  // the least recently used, its storage reused
+    list.erase(list.begin());
+    sol->clear();
+  } else {
+    sol = std::make_unique<TaylorSolution>();
+  }
+  sol->stiffness_factor = v.stiffness_factor;
+  sol->damping_factor = v.damping_factor;
+  sol->spin_accel = v.spin_accel_rad_s2;
+  sol->aero_k = v.aero_k;
+  sol->sys = time_varying_system(v);
+  TimeVaryingSystem& sys = sol->sys;
+  sol->full_columns = sys.Y0.cols();
+  sol->paired = quarter_turn_pairs(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.Y0, sys.F_const, sys.F_spin2);
+  if (sol->paired) {
+    // One column of each pair is integrated; read_off turns it for the other.
+    const Eigen::Index pairs = sys.Y0.cols() / 2;
+    TimeVaryingSystem half = sys;
+    half.Y0.resize(8, pairs);
+    half.F_const.resize(6, pairs);
+    half.F_spin2.resize(6, pairs);
+    half.imbalance.resize(static_cast<std::size_t>(pairs));
+    for (Eigen::Index j = 0; j < pairs; ++j) {
+      half.Y0.col(j) = sys.Y0.col(2 * j);
+      half.F_const.col(j) = sys.F_const.col(2 * j);
+      half.F_spin2.col(j) = sys.F_spin2.col(2 * j);
+      half.imbalance[static_cast<std::size_t>(j)] = sys.imbalance[static_cast<std::size_t>(2 * j)];
     }
-    return std::size_t{0};
-  };
-  auto sum = [&](std::size_t terms, double s, Eigen::Index rows_from, Eigen::Index rows, auto& out) {
-    out = c[terms - 1].middleRows(rows_from, rows);
-    for (std::size_t k = terms - 1; k-- > 0;) out = out * s + c[k].middleRows(rows_from, rows);
-  };
-  auto nose_of = [&](double t, std::size_t terms, double t_c, Eigen::Index row) {
-    sum(terms, t - t_c, 4, 4, out4);  // x_4, x_5, e
-    const double phi = sys.spin0_rad_s * t + 0.5 * a * t * t;
-    const double cs = std::cos(phi), sn = std::sin(phi);
-    // Eq. (5) with (Theta, Psi) = R(Phi) e: (P, Q) = R(Phi) (e + (x_4, x_5)).
-    const Row ey = out4.row(2) + out4.row(0), ez = out4.row(3) + out4.row(1);
-    pitch.row(row) = cs * ey - sn * ez;
-    yaw.row(row) = sn * ey + cs * ez;
-  };
-  // Forward from EOG for t >= 0, backward for samples before it (a clock offset).
-  for (const double dir : {1.0, -1.0}) {
-    std::vector<std::size_t> idx;
-    for (std::size_t i : order)
-      if ((dir > 0) == (t_s[i] >= 0.0)) idx.push_back(i);
-    if (dir < 0) std::reverse(idx.begin(), idx.end());
-    if (idx.empty()) continue;
-    const double t_last = t_s[idx.back()];
-    Columns8 Z = Z0;
-    double t_c = 0.0;
-    std::size_t next_sample = 0;
-    double step_s = kTaylorStep_s;
-    while (next_sample < idx.size()) {
-      const double remaining = t_last - t_c;
-      const double h = std::abs(remaining) <= step_s ? remaining : dir * step_s;
-      const std::size_t terms = series(t_c, Z, h);
-      if (terms == 0) {
-        step_s *= 0.5;
-        if (step_s < 1e-7) throw ModelError("time-varying model: the Taylor series does not converge");
-        continue;
-      }
-      const double t_end = t_c + h;
-      while (next_sample < idx.size() && (dir > 0 ? t_s[idx[next_sample]] <= t_end : t_s[idx[next_sample]] >= t_end)) {
-        nose_of(t_s[idx[next_sample]], terms, t_c, static_cast<Eigen::Index>(idx[next_sample]));
-        ++next_sample;
-      }
-      if (next_sample == idx.size()) break;
-      Columns8 Z_end;
-      sum(terms, h, 0, 8, Z_end);
-      Z = Z_end;
-      t_c = t_end;
+    sys = std::move(half);
+  }
+  // e(0) = (Theta, Psi)(0) since Phi(0) = 0: the ground-axes start is the body-axes start.
+  sol->forward.Z = sol->backward.Z = sys.Y0;
+  list.push_back(std::move(sol));
+  return *list.back();
+}
+
+// §T: Taylor series of the body-axes system in steps of a few ms, every instant read off the
+// series of its step; the series is summed until its terms fall below 1e-17 of the largest,
+// so the result is exact to rounding where RK4 at 0.05 ms was exact to ~1e-7. The series of
+// the last few sets of dynamics are kept (docs/diagnose.md §T, "Reuse").
+void ExtendedModel::integrate_taylor(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                                     Eigen::MatrixXd& yaw) const {
+  const std::lock_guard<std::mutex> lock(taylor_cache_.impl->mutex);
+  TaylorSolution& sol = taylor_solution(v);
+  double t_min = 0.0, t_max = 0.0;
+  bool any_forward = false;
+  for (double t : t_s) {
+    if (t >= 0.0) {
+      t_max = any_forward ? std::max(t_max, t) : t;
+      any_forward = true;
+    } else {
+      t_min = std::min(t_min, t);
     }
   }
+  if (any_forward) sol.extend(sol.forward, 1.0, t_max);
+  if (t_min < 0.0) sol.extend(sol.backward, -1.0, t_min);
+  sol.read_off(t_s, pitch, yaw);
 }
 
 void ExtendedModel::predict(const Eigen::VectorXd& theta, std::span<const double> pitch_t_s,

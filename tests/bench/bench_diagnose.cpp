@@ -36,21 +36,24 @@ void BM_DiagnoseSpinDrift(benchmark::State& state) {
 BENCHMARK(BM_DiagnoseSpinDrift)->Arg(50)->Arg(150)->Arg(250)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 // One design-matrix evaluation of the time-varying model (spin drift, 150 samples per channel):
-// the unit the workflow repeats; the integrator is the argument (0 Taylor, 1 RK4 reference).
+// the unit the workflow repeats. Argument: 0 Taylor with a new spin acceleration every call (a
+// new series, as in a grid or a Ceres step), 1 the RK4 reference, 2 Taylor at the same values
+// every call (the series kept, read off again: a clock or instrument parameter changing).
 void BM_TimeVaryingDesign(benchmark::State& state) {
   const lever::FitSamples samples = flight(150, 150.0);
   lever::ExtendedModel model(lever::rocket_preset("gem8"), {lever::Effect::kSpinRateDrift});
-  model.set_integrator(state.range(0) == 0 ? lever::TimeVaryingIntegrator::kTaylor
-                                           : lever::TimeVaryingIntegrator::kRk4Reference);
+  model.set_integrator(state.range(0) == 1 ? lever::TimeVaryingIntegrator::kRk4Reference
+                                           : lever::TimeVaryingIntegrator::kTaylor);
   Eigen::VectorXd nl(1);
   nl << 150.0;
   Eigen::MatrixXd pitch, yaw;
   for (auto _ : state) {
+    if (state.range(0) == 0) nl(0) += 1e-9;
     model.design(nl, samples.pitch.t_s, samples.yaw.t_s, pitch, yaw);
     benchmark::DoNotOptimize(pitch.data());
   }
 }
-BENCHMARK(BM_TimeVaryingDesign)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_TimeVaryingDesign)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
 }  // namespace
 
 BENCHMARK_MAIN();

@@ -16,6 +16,7 @@
 // Units of theta ("fit units"): angles and misalignments mrad, rates mrad/s, then each
 // effect's own unit (EffectParam::unit). Predictions are in mrad.
 
+#include <memory>
 #include <optional>
 #include <span>
 #include <string>
@@ -137,10 +138,21 @@ class ExtendedModel {
   TimeVaryingSystem time_varying_system(const NonlinearValues& v) const;
   static void integrate_rk4(const TimeVaryingSystem& sys, std::span<const double> t_s, Eigen::MatrixXd& pitch,
                             Eigen::MatrixXd& yaw);
-  static void integrate_taylor(const TimeVaryingSystem& sys, std::span<const double> t_s, Eigen::MatrixXd& pitch,
-                               Eigen::MatrixXd& yaw);
-  static void integrate_taylor_columns(const TimeVaryingSystem& sys, std::span<const double> t_s,
-                                       Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw);
+  void integrate_taylor(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                        Eigen::MatrixXd& yaw) const;
+  // The Taylor path's series of the last few sets of dynamics (docs/diagnose.md §T, "Reuse"):
+  // a design that changes only the time map or the instrument reads off a kept series. A copy
+  // of a model starts with none; design() may be called from several threads (it locks).
+  struct TaylorSolution;
+  struct TaylorCache {
+    struct Impl;
+    std::unique_ptr<Impl> impl;
+    TaylorCache();
+    ~TaylorCache();
+    TaylorCache(const TaylorCache&);
+    TaylorCache& operator=(const TaylorCache&);
+  };
+  TaylorSolution& taylor_solution(const NonlinearValues& v) const;  // with the cache locked
 
   Rocket rocket_;
   std::vector<Effect> effects_;
@@ -150,6 +162,7 @@ class ExtendedModel {
   bool has_bias_ = false, has_launcher_ = false, has_imbalance_ = false;
   bool time_varying_ = false;
   TimeVaryingIntegrator integrator_ = TimeVaryingIntegrator::kTaylor;
+  mutable TaylorCache taylor_cache_;
 };
 
 /// Integration step of the time-varying path, s (RK4; 0.05 ms keeps its error near 1e-7
@@ -159,5 +172,8 @@ inline constexpr double kTimeVaryingStep_s = 0.05e-3;
 /// Step of the Taylor path, s, and the most terms its series may need (docs/diagnose.md §T).
 inline constexpr double kTaylorStep_s = 8e-3;
 inline constexpr std::size_t kTaylorMaxOrder = 120;
+/// How many sets of dynamics the Taylor path keeps the series of: a central-difference
+/// Jacobian in two nonlinear parameters needs the centre's series after the first pair.
+inline constexpr std::size_t kTaylorCachedSeries = 4;
 
 }  // namespace lever
