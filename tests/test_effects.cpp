@@ -1,6 +1,7 @@
 // Tests of the model extensions (module effects): each path against an independent one.
 #include <catch2/catch.hpp>
 
+#include <array>
 #include <cmath>
 #include <vector>
 
@@ -213,4 +214,46 @@ TEST_CASE("the Taylor path is the closed form to rounding when nothing varies", 
   const double diff = std::max((cp - tp).cwiseAbs().maxCoeff(), (cy - ty).cwiseAbs().maxCoeff());
   INFO("|taylor - closed form| = " << diff << " of " << scale);
   CHECK(diff < 1e-9 * scale);
+}
+
+TEST_CASE("a kept Taylor series gives the design of a new one", "[effects][taylor]") {
+  // The Taylor path keeps the series of its last few sets of dynamics (docs/diagnose.md §T,
+  // "Reuse") and reads a design whose time map (clock offset, clock scale) or instrument
+  // (gain, skew) changed off it, extending it when the instants reach further. Every design of
+  // one model, asked in an order that hits, extends and evicts the kept series, must equal the
+  // design of a new model at the same values to rounding.
+  const Rocket rocket = rocket_preset("gem8");
+  const std::vector<Effect> effects = {Effect::kSpinRateDrift, Effect::kLauncherRate, Effect::kEogTimeOffset,
+                                       Effect::kClockScale, Effect::kChannelGain};
+  std::vector<double> tp, ty;
+  for (int i = 0; i < 60; ++i) tp.push_back(0.004 * i + 0.0005 * std::sin(1.7 * i));
+  for (int i = 0; i < 50; ++i) ty.push_back(0.0047 * i);
+  const ExtendedModel kept(rocket, effects);
+  REQUIRE(kept.num_nonlinear() == 4);  // spin_accel, eog_offset_ms, clock_scale, gain_difference
+  // spin acceleration, clock offset (ms), clock scale, gain difference
+  const std::vector<std::array<double, 4>> values = {
+      {150.0, 0.0, 0.0, 0.0},  {150.0, -6.0, 0.0, 0.0},  {150.0, 4.0, 0.03, 0.0},   {150.0, 4.0, -0.04, 0.02},
+      {-90.0, 1.0, 0.0, 0.0},  {20.0, 0.0, 0.0, 0.0},    {35.0, 0.0, 0.01, 0.0},    {36.0, 0.0, 0.0, 0.0},
+      {150.0, -9.5, 0.05, 0.0}, {-90.0, 9.0, -0.05, 0.01}, {150.0, 0.0, 0.0, 0.0}};
+  for (const auto& v : values) {
+    const Eigen::VectorXd nl = Eigen::Map<const Eigen::Vector4d>(v.data());
+    Eigen::MatrixXd kp, ky, np, ny;
+    kept.design(nl, tp, ty, kp, ky);
+    const ExtendedModel fresh(rocket, effects);
+    fresh.design(nl, tp, ty, np, ny);
+    const double scale = std::max(np.cwiseAbs().maxCoeff(), ny.cwiseAbs().maxCoeff());
+    const double diff = std::max((kp - np).cwiseAbs().maxCoeff(), (ky - ny).cwiseAbs().maxCoeff());
+    INFO("a = " << v[0] << ", offset " << v[1] << " ms, scale " << v[2] << ", gain " << v[3] << ": |kept - new| = "
+                << diff << " of " << scale);
+    CHECK(scale > 0.0);
+    CHECK(diff <= 1e-12 * scale);
+  }
+  // A copy starts without series and gives the same designs.
+  const ExtendedModel copy = kept;
+  Eigen::MatrixXd cp, cy, kp, ky;
+  const Eigen::Vector4d nl(150.0, 2.0, 0.0, 0.0);
+  copy.design(nl, tp, ty, cp, cy);
+  kept.design(nl, tp, ty, kp, ky);
+  CHECK((cp - kp).cwiseAbs().maxCoeff() <= 1e-12 * kp.cwiseAbs().maxCoeff());
+  CHECK((cy - ky).cwiseAbs().maxCoeff() <= 1e-12 * ky.cwiseAbs().maxCoeff());
 }
