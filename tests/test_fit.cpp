@@ -128,6 +128,32 @@ TEST_CASE("known noise 0.1 mrad gives the README's 1-sigma (Cramer-Rao bound)", 
   CHECK(f.interval_factor == Approx(1.959964).epsilon(1e-6));
 }
 
+TEST_CASE("the white covariance from the pass's QR equals an independent (J'WJ)^-1", "[fit][gem8]") {
+  // The fit reads (J'WJ)^-1 off the QR it solved with (it used to call ceres::Covariance
+  // DENSE_SVD, which the baseline comparison tools/compare-json.py matched to 1e-11); here it
+  // is checked against the normal equations built from the public influence matrix.
+  FitOptions o;
+  o.pitch_noise_mrad = 0.1;
+  o.yaw_noise_mrad = 0.12;
+  o.fixed[kAlphaZ] = 3.214;
+  const FitSamples s = gem8_samples("lever.csv");
+  const FitResult f = fit(gem8(), s, o);
+  const Eigen::MatrixXd H = stacked_influence(gem8(), s);
+  Eigen::MatrixXd J(H.rows(), 5);
+  for (Eigen::Index i = 0; i < H.rows(); ++i) {
+    const double w = i < static_cast<Eigen::Index>(s.pitch.size()) ? 1.0 / 0.1 : 1.0 / 0.12;
+    J.row(i) = H.row(i).head(5) * w;
+  }
+  const Eigen::MatrixXd c = (J.transpose() * J).inverse();
+  for (int a = 0; a < kNumParams; ++a) {
+    for (int b = 0; b < kNumParams; ++b) {
+      const double expected = a < 5 && b < 5 ? c(a, b) : 0.0;
+      INFO(a << "," << b);
+      CHECK(f.cov_white(a, b) == Approx(expected).epsilon(1e-9).margin(1e-12 * std::sqrt(c(0, 0) * c(3, 3))));
+    }
+  }
+}
+
 TEST_CASE("estimates and sigmas are honest over 200 noise realizations", "[fit][montecarlo]") {
   const Synth synth;
   const Params truth = truth_lsq();

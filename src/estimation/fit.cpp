@@ -1,13 +1,17 @@
 // Least-squares fit of the two-body influence functions (docs/fitting.md).
 //
-// Rows of the problem: one residual block per sample (pitch samples first, then yaw), each a
-// ceres::SizedCostFunction<1, 6> with residual (model - data) / sigma_channel and the
-// analytic Jacobian h_i / sigma_channel, h_i the precomputed influence row. Parameters in
-// display units (mrad, mrad/s), which are well scaled for the solver.
+// Rows of the problem: pitch samples first, then yaw, each with residual (model - data) /
+// sigma_channel and the analytic Jacobian h_i / sigma_channel, h_i the precomputed influence
+// row; Ceres sees them in residual blocks of 64 rows (squared loss) or one (robust losses).
+// The model is linear in the six parameters, so each pass is one QR of the whitened,
+// column-scaled N x 6 Jacobian: the linear solution (Ceres' start, which it confirms), the
+// rank test, the leverages and the covariance all come from it. Parameters in display units
+// (mrad, mrad/s), which are well scaled for the solver.
 #include "lever/estimation/fit.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <numbers>
@@ -158,28 +162,54 @@ FitSamples make_samples(const std::vector<double>& pitch_time_ms, const std::vec
   return s;
 }
 
-Eigen::MatrixXd stacked_influence(const TwoBodyModel& model, const FitSamples& samples) {
+namespace {
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, kNumParams, Eigen::RowMajor>;
+
+/// Influence rows of the samples into H (N x 6, pitch rows then yaw rows), evaluated once per
+/// distinct instant of the merged channels (both are sorted) and copied to every sample at that
+/// instant. The instants go through the model in chunks, so that no N x 6 temporary is made
+/// beside H (a 10^5-sample record used to hold three more copies of it).
+void stack_influence_rows(const TwoBodyModel& model, const FitSamples& samples, RowMatrix& H) {
   const std::size_t np = samples.pitch.size(), ny = samples.yaw.size();
-  // Union of the instants (both channels are sorted): merge, remembering each sample's row.
+  H.resize(static_cast<Eigen::Index>(np + ny), kNumParams);
+  constexpr std::size_t kChunk = 256;
+  struct Copy {
+    Eigen::Index row, slot;  // H row, instant within the chunk
+    bool yaw;
+  };
   std::vector<double> t;
-  t.reserve(np + ny);
-  std::vector<Eigen::Index> row_p(np), row_y(ny);
+  std::vector<Copy> copies;
+  t.reserve(kChunk);
+  copies.reserve(2 * kChunk);
+  Eigen::MatrixXd hp(static_cast<Eigen::Index>(kChunk), kNumParams), hy(hp.rows(), kNumParams);
+  const auto flush = [&] {
+    if (t.empty()) return;
+    const auto m = static_cast<Eigen::Index>(t.size());
+    model.influence(t, hp.topRows(m), hy.topRows(m));
+    for (const Copy& c : copies) H.row(c.row) = (c.yaw ? hy : hp).row(c.slot);
+    t.clear();
+    copies.clear();
+  };
   std::size_t i = 0, k = 0;
   while (i < np || k < ny) {
     const double tp = i < np ? samples.pitch.t_s[i] : std::numeric_limits<double>::infinity();
     const double ty = k < ny ? samples.yaw.t_s[k] : std::numeric_limits<double>::infinity();
     const double tn = std::min(tp, ty);
-    if (t.empty() || t.back() != tn) t.push_back(tn);
-    const auto r = static_cast<Eigen::Index>(t.size() - 1);
-    if (tp == tn) row_p[i++] = r;
-    if (ty == tn) row_y[k++] = r;
+    if (t.empty() || t.back() != tn) {
+      if (t.size() == kChunk) flush();  // only before a new instant: equal times share a chunk
+      t.push_back(tn);
+    }
+    const auto slot = static_cast<Eigen::Index>(t.size() - 1);
+    if (tp == tn) copies.push_back({static_cast<Eigen::Index>(i++), slot, false});
+    if (ty == tn) copies.push_back({static_cast<Eigen::Index>(np + k++), slot, true});
   }
-  const auto n = static_cast<Eigen::Index>(t.size());
-  Eigen::MatrixXd hp(n, kNumParams), hy(n, kNumParams);
-  if (n > 0) model.influence(t, hp, hy);
-  Eigen::MatrixXd H(static_cast<Eigen::Index>(np + ny), kNumParams);
-  for (std::size_t a = 0; a < np; ++a) H.row(static_cast<Eigen::Index>(a)) = hp.row(row_p[a]);
-  for (std::size_t a = 0; a < ny; ++a) H.row(static_cast<Eigen::Index>(np + a)) = hy.row(row_y[a]);
+  flush();
+}
+}  // namespace
+
+Eigen::MatrixXd stacked_influence(const TwoBodyModel& model, const FitSamples& samples) {
+  RowMatrix H;
+  stack_influence_rows(model, samples, H);
   return H;
 }
 
@@ -256,39 +286,6 @@ void check_sampling(const TwoBodyModel& model, const FitSamples& samples, const 
 
 namespace {
 
-/// Consecutive whitened, column-scaled rows r_i = hw_i . z - yw_i with Jacobian hw_i, read in
-/// place from the solve's matrix (no copy per sample). A robust loss acts per residual block,
-/// so it gets one row per block; the squared loss gets chunks of rows, which is the same
-/// least-squares problem with a fraction of Ceres' per-block memory and time.
-class RowsCost final : public ceres::CostFunction {
- public:
-  RowsCost(const double* hw_rows, const double* yw, int rows) : hw_(hw_rows), yw_(yw) {
-    set_num_residuals(rows);
-    mutable_parameter_block_sizes()->push_back(kNumParams);
-  }
-  bool Evaluate(double const* const* x, double* residual, double** jacobian) const override {
-    const int rows = num_residuals();
-    for (int i = 0; i < rows; ++i) {
-      const double* h = hw_ + static_cast<std::ptrdiff_t>(i) * kNumParams;
-      double s = -yw_[i];
-      for (int j = 0; j < kNumParams; ++j) s += h[j] * x[0][j];
-      residual[i] = s;
-    }
-    if (jacobian != nullptr && jacobian[0] != nullptr) {
-      std::copy(hw_, hw_ + static_cast<std::ptrdiff_t>(rows) * kNumParams, jacobian[0]);  // row-major, as Ceres wants
-    }
-    return true;
-  }
-
- private:
-  const double* hw_;
-  const double* yw_;
-};
-
-constexpr int kRowsPerBlock = 64;  // squared loss: rows per residual block
-
-using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, kNumParams, Eigen::RowMajor>;
-
 /// The stacked problem: rows 0..np-1 pitch, np..N-1 yaw.
 struct Stacked {
   RowMatrix H;          // influence rows (display units in, mrad out)
@@ -297,12 +294,205 @@ struct Stacked {
   int N() const { return np + ny; }
 };
 
+/// The whitening and column scaling of one pass (docs/fitting.md §1). The solver, the rank
+/// test, the leverages and the covariance all see S = W H C^-1, S_ij = H_ij f_j with
+/// f_j = 1 / (sigma c_j) for the row's channel and c_j the norm of the whitened column j: mrad
+/// and mrad/s are already well scaled for the GEM 8 records, but a short window or a single
+/// channel can leave columns differing by orders of magnitude, and the rank test and the
+/// covariance should judge the shape of the columns, not their size.
+struct Scaling {
+  double sp = 1.0, sy = 1.0;                        // channel sigmas, mrad
+  Params norm = Params::Zero();                     // of the whitened column (0: no information)
+  Params c = Params::Ones();                        // column scale: the norm, 1 for a zero column
+  Params fp = Params::Ones(), fy = Params::Ones();  // f_j of the pitch rows and of the yaw rows
+  const double* f(int row, int np) const { return row < np ? fp.data() : fy.data(); }
+  double w(int row, int np) const { return row < np ? 1.0 / sp : 1.0 / sy; }  // whitening weight
+};
+
+Scaling make_scaling(const Stacked& st, double sp, double sy) {
+  Scaling sc;
+  sc.sp = sp;
+  sc.sy = sy;
+  Params s2 = Params::Zero();
+  for (int i = 0; i < st.N(); ++i) {
+    const double w = sc.w(i, st.np);
+    for (int j = 0; j < kNumParams; ++j) {
+      const double v = st.H(i, j) * w;
+      s2(j) += v * v;
+    }
+  }
+  for (int j = 0; j < kNumParams; ++j) {
+    sc.norm(j) = std::sqrt(s2(j));
+    sc.c(j) = s2(j) > 0.0 ? sc.norm(j) : 1.0;
+    sc.fp(j) = 1.0 / (sp * sc.c(j));
+    sc.fy(j) = 1.0 / (sy * sc.c(j));
+  }
+  return sc;
+}
+
+/// The scaled free columns S_free (N x nf), each row times row_factor(i) when given (the
+/// robust loss's sqrt(rho'), as Ceres applies it to the Jacobian).
+Eigen::MatrixXd scaled_columns(const Stacked& st, const Scaling& sc, const std::vector<int>& free,
+                               const Eigen::VectorXd* row_factor = nullptr) {
+  Eigen::MatrixXd S(st.N(), static_cast<Eigen::Index>(free.size()));
+  for (int i = 0; i < st.N(); ++i) {
+    const double* f = sc.f(i, st.np);
+    for (std::size_t k = 0; k < free.size(); ++k) {
+      const double v = st.H(i, free[k]) * f[free[k]];
+      S(i, static_cast<Eigen::Index>(k)) = row_factor != nullptr ? v * (*row_factor)(i) : v;
+    }
+  }
+  return S;
+}
+
+// At most 6 x 6, on the stack: the small matrices of every pass (no heap, unrolled loops).
+using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, kNumParams, kNumParams>;
+using SmallVector = Eigen::Matrix<double, Eigen::Dynamic, 1, Eigen::ColMajor, kNumParams, 1>;
+
+/// The QR S_free P = Q R of one pass's scaled free columns, and what is read off it instead of
+/// a decomposition each (docs/fitting.md §1-2): the singular values of R (those of S) for the
+/// rank test and the condition number, Q' rhs for the linear solution, R and P for the
+/// leverages and the covariance (J'WJ)^-1 = C^-1 P (R'R)^-1 P' C^-1.
+struct DesignQR {
+  Small R;  // nf x nf, upper triangular
+  Eigen::PermutationMatrix<Eigen::Dynamic, kNumParams> P;
+  SmallVector sv;      // singular values of R, decreasing
+  SmallVector qt_rhs;  // the first nf entries of Q' rhs, when a rhs was given
+  Eigen::MatrixXd right_singular_vectors() const {  // of S: P V_R (only for the rank test's message)
+    return P * Eigen::JacobiSVD<Small>(R, Eigen::ComputeFullV).matrixV();
+  }
+};
+
+/// Decomposes S in place (no second N x nf copy); needs N >= nf >= 1.
+DesignQR decompose(Eigen::MatrixXd S, const Eigen::VectorXd* rhs) {
+  DesignQR d;
+  const Eigen::Index nf = S.cols();
+  const Eigen::ColPivHouseholderQR<Eigen::Ref<Eigen::MatrixXd>> qr(S);
+  d.R = qr.matrixR().topLeftCorner(nf, nf).triangularView<Eigen::Upper>();
+  d.P = qr.colsPermutation();
+  if (rhs != nullptr) d.qt_rhs = (qr.householderQ().adjoint() * *rhs).head(nf);
+  d.sv = Eigen::JacobiSVD<Small>(d.R).singularValues();
+  return d;
+}
+
+/// (J'WJ)^-1 in display units from a QR of the scaled free Jacobian, fixed rows and columns
+/// exactly zero. Refused, as ceres::Covariance refuses it (min_reciprocal_condition_number
+/// 1e-16 on J'J), when a singular value of S is below 1e-8 of the largest.
+Matrix6 covariance_from(const DesignQR& d, const Scaling& sc, const std::vector<int>& free) {
+  if (d.sv(d.sv.size() - 1) < 1e-8 * d.sv(0)) {
+    throw FitError("the covariance could not be computed (the problem is rank-deficient)");
+  }
+  const auto nf = static_cast<Eigen::Index>(free.size());
+  const Small Rinv = d.R.triangularView<Eigen::Upper>().solve(Small::Identity(nf, nf));
+  const Small cz = d.P * (Rinv * Rinv.transpose()) * d.P.transpose();  // of z = C x
+  Matrix6 cov = Matrix6::Zero();
+  for (Eigen::Index a = 0; a < nf; ++a) {
+    for (Eigen::Index b = 0; b < nf; ++b) {
+      const int ja = free[static_cast<std::size_t>(a)], jb = free[static_cast<std::size_t>(b)];
+      cov(ja, jb) = cz(a, b) / (sc.c(ja) * sc.c(jb));
+    }
+  }
+  return 0.5 * (cov + cov.transpose());
+}
+
+/// One pass's weights and decomposition (docs/fitting.md §1): the scaling, the QR, the
+/// weighted linear least-squares solution (the exact minimiser for the squared loss, fixed
+/// parameters at x0) and the leverages (diagonal of the hat matrix, rows of Q = S P R^-1).
+struct Design {
+  Scaling sc;
+  DesignQR qr;                 // empty when every parameter is fixed
+  Params x_linear = Params::Zero();
+  Eigen::VectorXd leverage;
+  double condition_number() const {  // of the scaled J'J
+    if (qr.sv.size() == 0) return 1.0;
+    const double r = qr.sv(0) / qr.sv(qr.sv.size() - 1);
+    return qr.sv(qr.sv.size() - 1) > 0.0 ? r * r : std::numeric_limits<double>::infinity();
+  }
+};
+
+Eigen::VectorXd leverages(const Stacked& st, const Scaling& sc, const std::vector<int>& free, const DesignQR& d) {
+  const auto nf = static_cast<int>(free.size());
+  Eigen::VectorXd lev = Eigen::VectorXd::Zero(st.N());
+  std::array<double, kNumParams> q{};
+  for (int i = 0; i < st.N(); ++i) {
+    const double* f = sc.f(i, st.np);
+    double sum = 0.0;
+    for (int k = 0; k < nf; ++k) {  // q R = (S P)_i, forward substitution
+      const int j = free[static_cast<std::size_t>(d.P.indices()(k))];
+      double v = st.H(i, j) * f[j];
+      for (int l = 0; l < k; ++l) v -= q[static_cast<std::size_t>(l)] * d.R(l, k);
+      q[static_cast<std::size_t>(k)] = v / d.R(k, k);
+      sum += q[static_cast<std::size_t>(k)] * q[static_cast<std::size_t>(k)];
+    }
+    lev(i) = sum;
+  }
+  return lev;
+}
+
+Design make_design(const Stacked& st, double sp, double sy, const std::vector<int>& free, const Params& x0) {
+  Design d;
+  d.sc = make_scaling(st, sp, sy);
+  d.x_linear = x0;
+  if (free.empty() || st.N() < static_cast<int>(free.size())) {
+    d.leverage = Eigen::VectorXd::Zero(st.N());
+    return d;
+  }
+  Eigen::VectorXd rhs(st.N());  // whitened data minus the fixed parameters' part
+  for (int i = 0; i < st.N(); ++i) rhs(i) = (st.y(i) - st.H.row(i).dot(x0)) * d.sc.w(i, st.np);
+  d.qr = decompose(scaled_columns(st, d.sc, free), &rhs);
+  const SmallVector z = d.qr.P * d.qr.R.triangularView<Eigen::Upper>().solve(d.qr.qt_rhs);
+  for (std::size_t k = 0; k < free.size(); ++k) d.x_linear(free[k]) += z(static_cast<Eigen::Index>(k)) / d.sc.c(free[k]);
+  d.leverage = leverages(st, d.sc, free, d.qr);
+  return d;
+}
+
+/// Consecutive whitened, column-scaled rows r_i = s_i . z - w y_i with Jacobian s_i,
+/// s_ij = H_ij f_j, read in place from the influence rows (no copy per sample, and no whitened
+/// copy of H). A robust loss acts per residual block, so it gets one row per block; the
+/// squared loss gets chunks of rows, which is the same least-squares problem with a fraction of
+/// Ceres' per-block memory and time.
+class RowsCost final : public ceres::CostFunction {
+ public:
+  RowsCost(const double* h_rows, const double* y, int rows, const double* f, double w)
+      : h_(h_rows), y_(y), f_(f), w_(w) {
+    set_num_residuals(rows);
+    mutable_parameter_block_sizes()->push_back(kNumParams);
+  }
+  bool Evaluate(double const* const* x, double* residual, double** jacobian) const override {
+    const int rows = num_residuals();
+    for (int i = 0; i < rows; ++i) residual[i] = row_residual(h_ + static_cast<std::ptrdiff_t>(i) * kNumParams, y_[i], x[0]);
+    if (jacobian != nullptr && jacobian[0] != nullptr) {
+      for (int i = 0; i < rows; ++i) {  // row-major, as Ceres wants
+        const double* h = h_ + static_cast<std::ptrdiff_t>(i) * kNumParams;
+        for (int j = 0; j < kNumParams; ++j) jacobian[0][i * kNumParams + j] = h[j] * f_[j];
+      }
+    }
+    return true;
+  }
+  /// The residual exactly as Evaluate computes it (the robust covariance reweights by it).
+  double row_residual(const double* h, double y, const double* z) const {
+    double s = -(y * w_);
+    for (int j = 0; j < kNumParams; ++j) s += (h[j] * f_[j]) * z[j];
+    return s;
+  }
+
+ private:
+  const double* h_;
+  const double* y_;
+  const double* f_;
+  double w_;
+};
+
+constexpr int kRowsPerBlock = 64;  // squared loss: rows per residual block
+
 struct PassResult {
   Params x = Params::Zero();
   int iterations = 0;
   Matrix6 cov = Matrix6::Zero();  // of the whitened problem, display units
   std::string cov_algorithm;
 };
+
+constexpr const char* kCovarianceAlgorithm = "QR of the whitened Jacobian, (J'WJ)^-1 = (R'R)^-1";
 
 std::unique_ptr<ceres::LossFunction> make_loss(const LossSpec& spec, double sigma) {
   const double a = spec.scale_mrad / sigma;  // the scale in whitened units
@@ -314,48 +504,48 @@ std::unique_ptr<ceres::LossFunction> make_loss(const LossSpec& spec, double sigm
   return nullptr;
 }
 
-/// One Ceres solve with weights 1/sigma per channel; optionally the covariance.
-PassResult solve(const Stacked& st, double sigma_pitch, double sigma_yaw, const LossSpec& loss,
+/// The robust loss's covariance, as ceres::Covariance computes it with apply_loss_function:
+/// each row of the Jacobian times sqrt(rho'(r_i^2)) at the solution (Ceres' Corrector; the
+/// curvature term is dropped where rho'' <= 0, which holds everywhere for Huber and Cauchy).
+Matrix6 robust_covariance(const Stacked& st, const Scaling& sc, const std::vector<int>& free,
+                          const std::vector<std::unique_ptr<RowsCost>>& rows, const std::array<ceres::LossFunction*, 2>& loss,
+                          const double* z) {
+  Eigen::VectorXd factor(st.N());
+  for (int i = 0; i < st.N(); ++i) {
+    const double r = rows[static_cast<std::size_t>(i)]->row_residual(st.H.row(i).data(), st.y(i), z);
+    double rho[3];
+    loss[i < st.np ? 0 : 1]->Evaluate(r * r, rho);
+    factor(i) = std::sqrt(rho[1]);
+  }
+  return covariance_from(decompose(scaled_columns(st, sc, free, &factor), nullptr), sc, free);
+}
+
+/// One Ceres solve with the design's weights, from x0; optionally the covariance (from the
+/// design's QR for the squared loss: the Jacobian Ceres solves with is S itself).
+PassResult solve(const Stacked& st, const Design& design, const std::vector<int>& free, const LossSpec& loss,
                  const Params& x0, const std::array<bool, kNumParams>& fixed, int max_iterations,
                  bool want_covariance) {
   PassResult out;
-  // The solver sees column-scaled parameters z_j = c_j x_j, c_j the norm of the whitened
-  // influence column: mrad and mrad/s are already well scaled for the GEM 8 records, but a
-  // short window or a single channel can leave columns differing by orders of magnitude, and
-  // the covariance's rank test should judge the shape of the columns, not their size.
-  std::array<double, kNumParams> c{};
-  for (int j = 0; j < kNumParams; ++j) {
-    double s2 = 0.0;
-    for (int i = 0; i < st.N(); ++i) {
-      const double w = st.H(i, j) / (i < st.np ? sigma_pitch : sigma_yaw);
-      s2 += w * w;
-    }
-    c[static_cast<std::size_t>(j)] = s2 > 0.0 ? std::sqrt(s2) : 1.0;
-  }
-  std::array<double, kNumParams> x{};
-  for (int j = 0; j < kNumParams; ++j) x[static_cast<std::size_t>(j)] = x0(j) * c[static_cast<std::size_t>(j)];
+  const Scaling& sc = design.sc;
+  std::array<double, kNumParams> x{};  // z = C x, what the solver sees
+  for (int j = 0; j < kNumParams; ++j) x[static_cast<std::size_t>(j)] = x0(j) * sc.c(j);
 
+  const auto loss_p = make_loss(loss, sc.sp);
+  const auto loss_y = make_loss(loss, sc.sy);
+  const bool per_sample = loss.kind != LossKind::kSquared;
+  std::vector<std::unique_ptr<RowsCost>> costs;  // outlive the problem, which does not own them
   ceres::Problem::Options popt;
   popt.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  popt.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   popt.enable_fast_removal = false;
   ceres::Problem problem(popt);
-  const auto loss_p = make_loss(loss, sigma_pitch);
-  const auto loss_y = make_loss(loss, sigma_yaw);
-  // The whitened, scaled rows live here for the whole solve and covariance.
-  RowMatrix hw(st.N(), kNumParams);
-  Eigen::VectorXd yw(st.N());
-  for (int i = 0; i < st.N(); ++i) {
-    const double s = i < st.np ? sigma_pitch : sigma_yaw;
-    for (int j = 0; j < kNumParams; ++j) hw(i, j) = st.H(i, j) / (s * c[static_cast<std::size_t>(j)]);
-    yw(i) = st.y(i) / s;
-  }
-  const bool per_sample = loss.kind != LossKind::kSquared;
+  costs.reserve(static_cast<std::size_t>(per_sample ? st.N() : st.N() / kRowsPerBlock + 2));
   for (int i = 0; i < st.N();) {
-    // A block never spans the two channels (their losses differ in scale).
+    // A block never spans the two channels (their weights and loss scales differ).
     const int channel_end = i < st.np ? st.np : st.N();
     const int rows = per_sample ? 1 : std::min(kRowsPerBlock, channel_end - i);
-    problem.AddResidualBlock(new RowsCost(hw.row(i).data(), yw.data() + i, rows),
-                             i < st.np ? loss_p.get() : loss_y.get(), x.data());
+    costs.push_back(std::make_unique<RowsCost>(st.H.row(i).data(), st.y.data() + i, rows, sc.f(i, st.np), sc.w(i, st.np)));
+    problem.AddResidualBlock(costs.back().get(), i < st.np ? loss_p.get() : loss_y.get(), x.data());
     i += rows;
   }
   std::vector<int> constant;
@@ -387,71 +577,38 @@ PassResult solve(const Stacked& st, double sigma_pitch, double sigma_yaw, const 
                                  ceres::TerminationTypeToString(summary.termination_type), summary.message));
     }
   }
-  for (int j = 0; j < kNumParams; ++j) out.x(j) = x[static_cast<std::size_t>(j)] / c[static_cast<std::size_t>(j)];
+  for (int j = 0; j < kNumParams; ++j) out.x(j) = x[static_cast<std::size_t>(j)] / sc.c(j);
 
   if (want_covariance && !all_fixed) {
-    ceres::Covariance::Options copt;
-    copt.algorithm_type = ceres::DENSE_SVD;
-    copt.num_threads = 1;
-    copt.apply_loss_function = true;
-    copt.min_reciprocal_condition_number = 1e-16;  // fit() has already rejected rank deficiency
-    ceres::Covariance covariance(copt);
-    const std::vector<std::pair<const double*, const double*>> blocks = {{x.data(), x.data()}};
-    if (!covariance.Compute(blocks, &problem)) {
-      throw FitError("the covariance could not be computed (the problem is rank-deficient)");
-    }
-    Eigen::Matrix<double, kNumParams, kNumParams, Eigen::RowMajor> cm;
-    covariance.GetCovarianceBlock(x.data(), x.data(), cm.data());
-    const Params inv_c = Eigen::Map<const Params>(c.data()).cwiseInverse();
-    out.cov = inv_c.asDiagonal() * cm * inv_c.asDiagonal();
-    for (int j : constant) {  // exactly zero, whatever the SVD round-off
-      out.cov.row(j).setZero();
-      out.cov.col(j).setZero();
-    }
-    out.cov_algorithm = "ceres::Covariance DENSE_SVD";
+    // (J'WJ)^-1 of the Jacobian Ceres solved with, from a QR (ceres::Covariance DENSE_SVD gives
+    // the same matrix, checked in test_fit, at several times the cost).
+    out.cov = per_sample ? robust_covariance(st, sc, free, costs, {loss_p.get(), loss_y.get()}, x.data())
+                         : covariance_from(design.qr, sc, free);
+    out.cov_algorithm = kCovarianceAlgorithm;
   }
   return out;
 }
 
-/// Row weights 1/sigma of each stacked row.
-Eigen::VectorXd row_weights(const Stacked& st, double sp, double sy) {
-  Eigen::VectorXd w(st.N());
-  w.head(st.np).setConstant(1.0 / sp);
-  w.tail(st.ny).setConstant(1.0 / sy);
-  return w;
-}
-
-/// Whitened Jacobian restricted to the free columns.
-Eigen::MatrixXd free_jacobian(const Stacked& st, const Eigen::VectorXd& w, const std::vector<int>& free) {
-  Eigen::MatrixXd J(st.N(), static_cast<Eigen::Index>(free.size()));
-  for (std::size_t k = 0; k < free.size(); ++k) {
-    J.col(static_cast<Eigen::Index>(k)) = st.H.col(free[k]).cwiseProduct(w);
-  }
-  return J;
-}
-
-/// Identifiability of the free parameters: condition number of J'J after column scaling;
-/// throws FitError naming the null-space parameters when rank-deficient.
-/// Singular values of the whitened, column-scaled Jacobian below 1/sqrt(max_condition) of the
-/// largest count as zero (the condition number of J'J is their squared ratio).
-double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free, int N, double max_condition) {
+/// Identifiability of the free parameters from the singular values sv of the whitened,
+/// column-scaled free Jacobian (col_norm: its columns' norms before scaling); throws FitError
+/// naming the null-space parameters when rank-deficient. Singular values below
+/// 1/sqrt(max_condition) of the largest count as zero (the condition number of J'J is their
+/// squared ratio). right_vectors gives V, asked for only to name the null space.
+void check_identifiable(const Params& col_norm, const Eigen::VectorXd& sv,
+                        const std::function<Eigen::MatrixXd()>& right_vectors, const std::vector<int>& free, int N,
+                        double max_condition) {
   const double rank_tolerance = 1.0 / std::sqrt(max_condition);
   const auto nf = static_cast<int>(free.size());
-  if (nf == 0) return 1.0;
+  if (nf == 0) return;
   const auto& names = param_names();
-  Eigen::VectorXd scale(nf);
   std::vector<std::string> dead;
-  for (int k = 0; k < nf; ++k) {
-    scale(k) = J.col(k).norm();
-    if (!(scale(k) > 0.0)) dead.push_back(names[static_cast<std::size_t>(free[static_cast<std::size_t>(k)])]);
+  for (int j : free) {
+    if (!(col_norm(j) > 0.0)) dead.push_back(names[static_cast<std::size_t>(j)]);
   }
   if (!dead.empty()) {
     throw FitError(fmt::format("not identifiable: the data carry no information on {} (fix with --fix NAME=VALUE)",
                                fmt::join(dead, ", ")));
   }
-  const Eigen::MatrixXd S = J * scale.cwiseInverse().asDiagonal();
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(S, Eigen::ComputeFullV);
-  const Eigen::VectorXd& sv = svd.singularValues();
   const double smax = sv(0);
   int rank = 0;
   for (Eigen::Index k = 0; k < sv.size(); ++k) {
@@ -459,7 +616,7 @@ double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free
   }
   if (rank < nf) {
     // Parameters with a sizeable share of the null space (V columns rank..nf-1).
-    const Eigen::MatrixXd null = svd.matrixV().rightCols(nf - rank);
+    const Eigen::MatrixXd null = right_vectors().rightCols(nf - rank);
     std::vector<std::string> involved;
     for (int k = 0; k < nf; ++k) {
       if (null.row(k).norm() > 0.1) involved.push_back(names[static_cast<std::size_t>(free[static_cast<std::size_t>(k)])]);
@@ -470,38 +627,15 @@ double check_identifiable(const Eigen::MatrixXd& J, const std::vector<int>& free
                                "or add samples)",
                                why, fmt::join(involved, ", ")));
   }
-  const double ratio = smax / sv(sv.size() - 1);
-  return ratio * ratio;
 }
 
-/// Condition number of J'J after scaling J's columns to unit length.
-double scaled_condition(const Eigen::MatrixXd& J) {
-  if (J.cols() == 0) return 1.0;
-  const Eigen::VectorXd inv = J.colwise().norm().cwiseInverse().transpose();
-  const Eigen::MatrixXd S = J * inv.asDiagonal();
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(S.transpose() * S, Eigen::EigenvaluesOnly);
-  const Eigen::VectorXd& ev = eig.eigenvalues();
-  return ev(0) > 0.0 ? ev(ev.size() - 1) / ev(0) : std::numeric_limits<double>::infinity();
-}
-
-/// Leverages (diagonal of the hat matrix) of the whitened free Jacobian.
-Eigen::VectorXd leverages(const Eigen::MatrixXd& J) {
-  if (J.cols() == 0) return Eigen::VectorXd::Zero(J.rows());
-  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(J);
-  const Eigen::MatrixXd Q = qr.householderQ() * Eigen::MatrixXd::Identity(J.rows(), J.cols());
-  return Q.rowwise().squaredNorm();
-}
-
-/// Weighted linear least squares over the free columns (fixed ones at x0): the exact
-/// minimiser for the squared loss, used as the solver's start.
-Params linear_solution(const Stacked& st, const Eigen::VectorXd& w, const std::vector<int>& free, const Params& x0) {
-  Params x = x0;
-  if (free.empty()) return x;
-  const Eigen::MatrixXd J = free_jacobian(st, w, free);
-  const Eigen::VectorXd rhs = (st.y - st.H * x0).cwiseProduct(w);
-  const Eigen::VectorXd dx = J.colPivHouseholderQr().solve(rhs);
-  for (std::size_t k = 0; k < free.size(); ++k) x(free[k]) = x0(free[k]) + dx(static_cast<Eigen::Index>(k));
-  return x;
+/// The rank test on fewer samples than free parameters (no QR: S is wider than tall).
+void check_identifiable_short(const Stacked& st, const std::vector<int>& free, double max_condition) {
+  const Scaling sc = make_scaling(st, 1.0, 1.0);
+  const Eigen::MatrixXd S = scaled_columns(st, sc, free);
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(S, Eigen::ComputeFullV);
+  check_identifiable(sc.norm, svd.singularValues(), [&] { return Eigen::MatrixXd(svd.matrixV()); }, free, st.N(),
+                     max_condition);
 }
 
 double median_abs(std::vector<double> v) {
@@ -559,6 +693,7 @@ struct FitState {
   std::vector<int> free;
   bool estimate_pitch = false, estimate_yaw = false, robust = false;
   double sp = 1.0, sy = 1.0;  // channel sigmas, mrad
+  Design design;              // of the last pass: its leverages, condition number, covariance
   bool any_estimated() const { return estimate_pitch || estimate_yaw; }
 };
 
@@ -573,11 +708,12 @@ double channel_scale(const Eigen::VectorXd& e, int first, int n, double dof, boo
 }
 
 /// The noise of the channels to be estimated, from the residuals of the first pass (§1).
-void estimate_noise(FitState& s, const PassResult& pass, const FitOptions& options, FitResult& res) {
+void estimate_noise(FitState& s, const PassResult& pass, const Design& first, const FitOptions& options,
+                    FitResult& res) {
   const Stacked& st = s.st;
   const int N = st.N();
   const Eigen::VectorXd e = st.y - st.H * pass.x;  // data - model
-  const Eigen::VectorXd h = leverages(free_jacobian(st, row_weights(st, s.sp, s.sy), s.free));
+  const Eigen::VectorXd& h = first.leverage;
   const double dof_p = st.np - h.head(st.np).sum();
   const double dof_y = st.ny - h.tail(st.ny).sum();
   const bool ok_p = s.estimate_pitch && dof_p >= options.min_channel_dof;
@@ -628,27 +764,34 @@ PassResult solve_passes(FitState& s, const FitOptions& options, FitResult& res) 
   const Stacked& st = s.st;
   s.sp = options.pitch_noise_mrad.value_or(1.0);
   s.sy = options.yaw_noise_mrad.value_or(1.0);
-  check_identifiable(free_jacobian(st, row_weights(st, s.sp, s.sy), s.free), s.free, st.N(),
+  // One QR per pass: the rank test, the linear solution, the leverages and the covariance
+  // are read off it.
+  Design first = make_design(st, s.sp, s.sy, s.free, s.x0);
+  check_identifiable(first.sc.norm, first.qr.sv, [&] { return first.qr.right_singular_vectors(); }, s.free, st.N(),
                      options.limits.max_condition_number);
   // For the squared loss the first fit is the linear solution itself (no Ceres needed when the
   // noise is to be estimated: it only provides residuals); robust losses need the solver.
   PassResult pass;
   if (s.robust || !s.any_estimated()) {
-    const Params start = s.robust ? s.x0 : linear_solution(st, row_weights(st, s.sp, s.sy), s.free, s.x0);
-    pass = solve(st, s.sp, s.sy, options.loss, start, res.fixed, options.max_iterations, !s.any_estimated());
+    const Params start = s.robust ? s.x0 : first.x_linear;
+    pass = solve(st, first, s.free, options.loss, start, res.fixed, options.max_iterations, !s.any_estimated());
     res.iterations += pass.iterations;
   } else {
-    pass.x = linear_solution(st, row_weights(st, s.sp, s.sy), s.free, s.x0);
+    pass.x = first.x_linear;
   }
   res.pitch.noise_source = st.np > 0 ? NoiseSource::kGiven : NoiseSource::kNone;
   res.yaw.noise_source = st.ny > 0 ? NoiseSource::kGiven : NoiseSource::kNone;
-  if (s.any_estimated()) {
-    estimate_noise(s, pass, options, res);
-    // Pass 2: weights 1/sigma, starting from pass 1.
-    const Params start = s.robust ? pass.x : linear_solution(st, row_weights(st, s.sp, s.sy), s.free, s.x0);
-    pass = solve(st, s.sp, s.sy, options.loss, start, res.fixed, options.max_iterations, true);
-    res.iterations += pass.iterations;
+  if (!s.any_estimated()) {
+    s.design = std::move(first);
+    return pass;
   }
+  estimate_noise(s, pass, first, options, res);
+  // Pass 2: weights 1/sigma, starting from pass 1.
+  first = Design{};  // its N x 1 leverages and the QR are not needed any more
+  s.design = make_design(st, s.sp, s.sy, s.free, s.x0);
+  const Params start = s.robust ? pass.x : s.design.x_linear;
+  pass = solve(st, s.design, s.free, options.loss, start, res.fixed, options.max_iterations, true);
+  res.iterations += pass.iterations;
   return pass;
 }
 
@@ -664,13 +807,13 @@ Eigen::MatrixXd sandwich(const Eigen::MatrixXd& bread, const Eigen::MatrixXd& mi
 bool positive_semidefinite(const Eigen::MatrixXd& c) {
   const Eigen::Index p = c.rows();
   if (p == 0) return true;
-  Eigen::VectorXd d(p);
+  SmallVector d(p);
   for (Eigen::Index a = 0; a < p; ++a) {
     if (!(c(a, a) >= 0.0)) return false;
     d(a) = c(a, a) > 0.0 ? 1.0 / std::sqrt(c(a, a)) : 0.0;
   }
-  const Eigen::MatrixXd corr = d.asDiagonal() * c * d.asDiagonal();
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(corr, Eigen::EigenvaluesOnly);
+  const Small corr = d.asDiagonal() * c * d.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Small> eig(corr, Eigen::EigenvaluesOnly);
   return eig.eigenvalues().minCoeff() >= -1e-12;
 }
 
@@ -678,8 +821,8 @@ bool positive_semidefinite(const Eigen::MatrixXd& c) {
 /// sandwich's middle term sum_i sum_j J_i' R(|i-j|) J_j (§2), as J' (T J) with T the banded
 /// Toeplitz matrix of the kept lags: O(n K) or O(n log n), never n x n.
 /// With `bartlett`, the kept lags are weighted 1 - k/(K+1) (see coloured_covariance).
-void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Eigen::MatrixXd& J, int first, int n,
-                    Eigen::MatrixXd& middle, bool bartlett) {
+void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Stacked& st, const std::vector<int>& free,
+                    double w, int first, int n, Eigen::MatrixXd& middle, bool bartlett) {
   if (n == 0) return;
   const std::span<const double> seq(u.data() + first, static_cast<std::size_t>(n));
   const int kmax = std::min(n - 1, std::max(1, n / 4));
@@ -703,24 +846,27 @@ void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Eigen::Matri
     const double weight = bartlett ? 1.0 - k / (K + 1.0) : 1.0;
     R[static_cast<std::size_t>(k)] = weight * r0 * dof_factor * ch.acf[static_cast<std::size_t>(k)];
   }
-  const auto block = J.middleRows(first, n);
-  Eigen::MatrixXd TJ(n, J.cols());
-  for (Eigen::Index c = 0; c < J.cols(); ++c) TJ.col(c) = stats::toeplitz_times(R, block.col(c));
-  middle.noalias() += block.transpose() * TJ;
+  // The channel's whitened free Jacobian J_c (rows H_i w), and J_c' T J_c.
+  Eigen::MatrixXd block(n, static_cast<Eigen::Index>(free.size()));
+  for (int i = 0; i < n; ++i) {
+    for (std::size_t k = 0; k < free.size(); ++k) block(i, static_cast<Eigen::Index>(k)) = st.H(first + i, free[k]) * w;
+  }
+  middle += stats::toeplitz_quadratic_forms(R, block);
 }
 
 /// Residuals, chi2, per-channel statistics, white and coloured covariances (§2).
 void residual_statistics(const FitState& s, const PassResult& pass, const FitOptions& options, FitResult& res) {
   const Stacked& st = s.st;
   const int nf = static_cast<int>(s.free.size());
-  const Eigen::VectorXd w = row_weights(st, s.sp, s.sy);
-  const Eigen::MatrixXd J = free_jacobian(st, w, s.free);
-  res.condition_number = scaled_condition(J);
+  const double wp = 1.0 / s.sp, wy = 1.0 / s.sy;  // whitening weights
+  res.condition_number = s.design.condition_number();
   const Eigen::VectorXd model_v = st.H * res.value;
   const Eigen::VectorXd e = st.y - model_v;
-  const Eigen::VectorXd u = e.cwiseProduct(w);  // whitened
+  Eigen::VectorXd u(st.N());  // whitened
+  u.head(st.np) = e.head(st.np) * wp;
+  u.tail(st.ny) = e.tail(st.ny) * wy;
   res.chi2 = u.squaredNorm();
-  const Eigen::VectorXd lev = leverages(J);
+  const Eigen::VectorXd& lev = s.design.leverage;
   auto fill_channel = [&](ChannelFit& ch, int first, int n) {
     ch.n = n;
     ch.residual_mrad.assign(e.data() + first, e.data() + first + n);
@@ -731,7 +877,7 @@ void residual_statistics(const FitState& s, const PassResult& pass, const FitOpt
   fill_channel(res.pitch, 0, st.np);
   fill_channel(res.yaw, st.np, st.ny);
 
-  // White covariance: Ceres' covariance of the whitened problem, rescaled by chi2/dof when
+  // White covariance: (J'WJ)^-1 of the whitened problem, rescaled by chi2/dof when
   // a noise was estimated (robust fits: the MAD scale already is the estimate).
   res.variance_factor = (s.any_estimated() && !s.robust && res.dof > 0) ? res.chi2 / res.dof : 1.0;
   const Matrix6& bread = pass.cov;  // (J'WJ)^-1, display units, zero rows for fixed params
@@ -741,8 +887,8 @@ void residual_statistics(const FitState& s, const PassResult& pass, const FitOpt
   bool bartlett_weighted = false;
   const auto coloured_middle = [&](bool bartlett) {
     Eigen::MatrixXd middle = Eigen::MatrixXd::Zero(nf, nf);
-    channel_colour(res.pitch, u, J, 0, st.np, middle, bartlett);
-    channel_colour(res.yaw, u, J, st.np, st.ny, middle, bartlett);
+    channel_colour(res.pitch, u, st, s.free, wp, 0, st.np, middle, bartlett);
+    channel_colour(res.yaw, u, st, s.free, wy, st.np, st.ny, middle, bartlett);
     return middle;
   };
   const Eigen::MatrixXd middle = coloured_middle(false);
@@ -841,7 +987,7 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
   st.np = static_cast<int>(samples.pitch.size());
   st.ny = static_cast<int>(samples.yaw.size());
   const int N = st.N();
-  st.H = stacked_influence(model, samples);
+  stack_influence_rows(model, samples, st.H);
   st.y.resize(N);
   for (int i = 0; i < st.np; ++i) st.y(i) = samples.pitch.value_mrad[static_cast<std::size_t>(i)];
   for (int i = 0; i < st.ny; ++i) st.y(st.np + i) = samples.yaw.value_mrad[static_cast<std::size_t>(i)];
@@ -853,7 +999,7 @@ FitResult fit(const TwoBodyModel& model, const FitSamples& samples, const FitOpt
   if (N == 0) throw FitError("not identifiable: there are no samples in the fit window");
   if (N < nf) {
     // Rank can be at most N: name the null space from the (unweighted) Jacobian.
-    check_identifiable(free_jacobian(st, Eigen::VectorXd::Ones(N), s.free), s.free, N, options.limits.max_condition_number);
+    check_identifiable_short(st, s.free, options.limits.max_condition_number);
     throw FitError(fmt::format("not identifiable: {} samples for {} free parameters", N, nf));
   }
   check_sampling(model, samples, options);

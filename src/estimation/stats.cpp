@@ -2,6 +2,7 @@
 #include "lever/estimation/stats.hpp"
 
 #include <algorithm>
+#include <array>
 #include <complex>
 #include <cstddef>
 #include <vector>
@@ -28,13 +29,24 @@ std::size_t fft_size(std::size_t at_least) {
 double chi2_sf(double q, double dof) {
   if (!(dof > 0.0)) return 1.0;
   if (!(q > 0.0)) return 1.0;
-  return boost::math::gamma_q(0.5 * dof, 0.5 * q);
+  // In double: Boost's default promotes to long double, 2-3 us a call for digits beyond the
+  // 1e-15 that a p-value needs.
+  using Double = boost::math::policies::policy<boost::math::policies::promote_double<false>>;
+  return boost::math::gamma_q(0.5 * dof, 0.5 * q, Double());
 }
 
 double t95(int dof) {
   if (dof <= 0) return kNormal95;
+  // Boost's quantile works in long double (5-7 us a call, a twentieth of a GEM 8 fit), and a
+  // batch asks for the same few dof again and again: remembered per thread, the same bits.
+  constexpr int kCached = 512;
+  thread_local std::array<double, kCached> cache{};  // 0: not computed yet (t95 > 1.9)
+  double* slot = dof < kCached ? &cache[static_cast<std::size_t>(dof)] : nullptr;
+  if (slot != nullptr && *slot != 0.0) return *slot;
   const boost::math::students_t dist(static_cast<double>(dof));
-  return boost::math::quantile(boost::math::complement(dist, 0.025));
+  const double t = boost::math::quantile(boost::math::complement(dist, 0.025));
+  if (slot != nullptr) *slot = t;
+  return t;
 }
 
 std::vector<double> autocorrelation(std::span<const double> u, int kmax, double* r0_out) {
@@ -145,6 +157,52 @@ Eigen::VectorXd toeplitz_times(std::span<const double> r, const Eigen::Ref<const
   fft.inv(conv, fa);
   for (std::size_t i = 0; i < n; ++i) y(static_cast<Eigen::Index>(i)) = conv[i + L - 1];
   return y;
+}
+
+Eigen::MatrixXd toeplitz_quadratic_forms(std::span<const double> r, const Eigen::Ref<const Eigen::MatrixXd>& X) {
+  const auto n = static_cast<std::size_t>(X.rows());
+  const Eigen::Index p = X.cols();
+  Eigen::MatrixXd out = Eigen::MatrixXd::Zero(p, p);
+  if (n == 0 || r.empty() || p == 0) return out;
+  const std::size_t L = std::min(r.size(), n);
+  if (static_cast<double>(n) * static_cast<double>(2 * L - 1) <= kDirectWork) {
+    Eigen::MatrixXd TX(X.rows(), p);
+    for (Eigen::Index c = 0; c < p; ++c) TX.col(c) = toeplitz_times(r, X.col(c));
+    out.noalias() = X.transpose() * TX;
+    return out;
+  }
+  // Circular correlation over m >= n + L - 1 points equals the banded sum for every pair
+  // i, j < n (a lag |i - j| >= L never lands on the kernel's support 0..L-1, m-L+1..m-1).
+  // The kernel is real and symmetric, so its transform K is real; the columns are real, so
+  // the half spectrum carries everything: f = 0 and m/2 once, the others twice.
+  const std::size_t m = fft_size(n + L - 1);
+  Eigen::FFT<double> fft;  // one plan for all p + 1 transforms of length m
+  fft.SetFlag(Eigen::FFT<double>::HalfSpectrum);
+  std::vector<double> buffer(m, 0.0);
+  buffer[0] = r[0];
+  for (std::size_t k = 1; k < L; ++k) buffer[k] = buffer[m - k] = r[k];
+  std::vector<std::complex<double>> kernel;
+  fft.fwd(kernel, buffer);
+  const std::size_t half = m / 2 + 1;
+  std::vector<std::vector<std::complex<double>>> spectra(static_cast<std::size_t>(p));
+  for (Eigen::Index c = 0; c < p; ++c) {
+    std::fill(buffer.begin(), buffer.end(), 0.0);
+    for (std::size_t i = 0; i < n; ++i) buffer[i] = X(static_cast<Eigen::Index>(i), c);
+    fft.fwd(spectra[static_cast<std::size_t>(c)], buffer);
+  }
+  for (Eigen::Index a = 0; a < p; ++a) {
+    const auto& xa = spectra[static_cast<std::size_t>(a)];
+    for (Eigen::Index b = a; b < p; ++b) {
+      const auto& xb = spectra[static_cast<std::size_t>(b)];
+      double s = 0.0;
+      for (std::size_t f = 1; f + 1 < half; ++f) s += kernel[f].real() * (xa[f].real() * xb[f].real() + xa[f].imag() * xb[f].imag());
+      s *= 2.0;
+      s += kernel[0].real() * xa[0].real() * xb[0].real();
+      s += kernel[half - 1].real() * (xa[half - 1].real() * xb[half - 1].real() + xa[half - 1].imag() * xb[half - 1].imag());
+      out(a, b) = out(b, a) = s / static_cast<double>(m);
+    }
+  }
+  return out;
 }
 
 }  // namespace lever::stats

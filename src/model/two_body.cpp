@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <vector>
 
 #include <Eigen/Dense>
 #include <Eigen/Eigenvalues>
@@ -24,6 +25,22 @@ Complex phi1(Complex z, double t, Complex ezt) {
   const Complex zt = z * t;
   if (std::abs(zt) < 1e-4) return t * (1.0 + zt * (0.5 + zt * (1.0 / 6.0 + zt / 24.0)));
   return (ezt - 1.0) / z;
+}
+
+// Complex product of finite numbers: the textbook formula, without the C99 Annex G recovery
+// of infinities that std::complex's operator* checks for on every product.
+inline Complex mul(Complex a, Complex b) {
+  return {a.real() * b.real() - a.imag() * b.imag(), a.real() * b.imag() + a.imag() * b.real()};
+}
+
+// phi1 with |z| and 1/z given (the influence functions' inner loop: a product is several times
+// cheaper than a complex division, and differs from it by an ulp; |z t| = |z| |t|).
+Complex phi1_reciprocal(Complex z, double abs_z, Complex inv_z, double t, Complex ezt) {
+  if (abs_z * std::abs(t) < 1e-4) {
+    const Complex zt = z * t;
+    return t * (1.0 + zt * (0.5 + zt * (1.0 / 6.0 + zt / 24.0)));
+  }
+  return mul(ezt - 1.0, inv_z);
 }
 
 // A complex coefficient a + ib acting on the complex variable v2 + i v3 becomes the real
@@ -156,6 +173,23 @@ TwoBodyModel::TwoBodyModel(const Rocket& rocket, ThrustModel thrust)
     euler0_(j) = in.euler0;
   }
 
+  for (int k = 0; k < 6; ++k) {
+    inv_s_(k) = 1.0 / s_(k);
+    z_(k) = s_(k) + kI * spin_rad_s_;
+    inv_z_(k) = 1.0 / z_(k);
+    abs_s_(k) = std::abs(s_(k));
+    abs_z_(k) = std::abs(z_(k));
+    rate_row_(k) = V_(0, k) + kI * V_(1, k);
+    bend_row_(k) = V_(4, k) + kI * V_(5, k);
+    conjugate_of_[static_cast<std::size_t>(k)] = -1;
+    for (int m = 0; m < k; ++m) {
+      if (s_(m) == std::conj(s_(k)) && s_(k).imag() != 0.0 && conjugate_of_[static_cast<std::size_t>(m)] < 0) {
+        conjugate_of_[static_cast<std::size_t>(k)] = m;
+        break;
+      }
+    }
+  }
+
   // The precession mode: of the positive-whirl modes, the one slowest from the ground.
   double best = std::numeric_limits<double>::infinity();
   for (int k = 0; k < 6; ++k) {
@@ -282,30 +316,52 @@ void TwoBodyModel::modal_influence(const ModalColumns& eta0, const ModalColumns&
                                    const Eigen::Matrix<Complex, 1, Eigen::Dynamic>& euler0,
                                    std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
                                    Eigen::Ref<Eigen::MatrixXd> yaw) const {
-  // Per sample: 13 complex exponentials, then a 6-term sum per input (Eqs. T2, T4, T5).
-  Eigen::Matrix<Complex, 6, 1> rate_row, bend_row;  // (V1 + i V2)_k, (V5 + i V6)_k
-  for (int k = 0; k < 6; ++k) {
-    rate_row(k) = V_(0, k) + kI * V_(1, k);
-    bend_row(k) = V_(4, k) + kI * V_(5, k);
-  }
+  // Per instant: the spin phasor e^{i Omega1 t} and the modal exponentials e^{s_k t} (three
+  // complex exponentials for the three conjugate pairs), e^{z_k t} = e^{s_k t} e^{i Omega1 t},
+  // then a 6-term sum per input (Eqs. T2, T4, T5). An input without initial amplitudes (the
+  // misalignments) or without forcing (the EOG angles and rates) skips that half of the sum:
+  // its terms are exact zeros.
   const Complex spin_i = kI * spin_rad_s_;
+  const Complex inv_spin_i = 1.0 / spin_i;
+  const double abs_spin = std::abs(spin_rad_s_);
   const Eigen::Index n_inputs = eta0.cols();
+  // Which halves of the sum each input needs (the parameters: 6 inputs; others: few).
+  constexpr Eigen::Index kFlags = 64;
+  std::array<bool, kFlags> has_eta0{}, has_g{};
+  for (Eigen::Index c = 0; c < n_inputs; ++c) {
+    const bool a = !eta0.col(c).isZero(0.0), b = !g.col(c).isZero(0.0);
+    if (c < kFlags) {
+      has_eta0[static_cast<std::size_t>(c)] = a;
+      has_g[static_cast<std::size_t>(c)] = b;
+    }
+  }
+  const auto needs = [&](const std::array<bool, kFlags>& flags, Eigen::Index c) {
+    return c >= kFlags || flags[static_cast<std::size_t>(c)];
+  };
+  std::array<Complex, 6> e_s{}, a_eta0{}, a_g{};  // e^{s_k t}; weights of eta0 and g in the nose angle
   for (std::size_t i = 0; i < t_s.size(); ++i) {
     const double t = t_s[i];
     const Complex e_spin = std::exp(spin_i * t);
-    const Complex q0 = phi1(spin_i, t, e_spin);
-    Eigen::Matrix<Complex, 6, 1> a_eta0, a_g;  // weights of eta0 and g in the nose angle
+    const Complex q0 = phi1_reciprocal(spin_i, abs_spin, inv_spin_i, t, e_spin);
     for (int k = 0; k < 6; ++k) {
-      const Complex e_s = std::exp(s_(k) * t);
-      const Complex p1 = phi1(s_(k), t, e_s);
-      const Complex z = s_(k) + spin_i;
-      const Complex qk = phi1(z, t, std::exp(z * t));
-      a_eta0(k) = rate_row(k) * qk + e_spin * bend_row(k) * e_s;
-      a_g(k) = rate_row(k) * (qk - q0) / s_(k) + e_spin * bend_row(k) * p1;
+      const auto ku = static_cast<std::size_t>(k);
+      const int pair = conjugate_of_[ku];
+      e_s[ku] = pair >= 0 ? std::conj(e_s[static_cast<std::size_t>(pair)]) : std::exp(s_(k) * t);
+      const Complex p1 = phi1_reciprocal(s_(k), abs_s_(k), inv_s_(k), t, e_s[ku]);
+      const Complex e_z = mul(e_s[ku], e_spin);
+      const Complex qk = phi1_reciprocal(z_(k), abs_z_(k), inv_z_(k), t, e_z);
+      a_eta0[ku] = mul(rate_row_(k), qk) + mul(bend_row_(k), e_z);
+      a_g[ku] = mul(mul(rate_row_(k), qk - q0), inv_s_(k)) + mul(mul(e_spin, bend_row_(k)), p1);
     }
     const auto row = static_cast<Eigen::Index>(i);
     for (Eigen::Index c = 0; c < n_inputs; ++c) {
-      const Complex n = euler0(c) + (a_eta0.transpose() * eta0.col(c))(0) + (a_g.transpose() * g.col(c))(0);
+      Complex n = euler0(c);
+      if (needs(has_eta0, c)) {
+        for (int k = 0; k < 6; ++k) n += mul(a_eta0[static_cast<std::size_t>(k)], eta0(k, c));
+      }
+      if (needs(has_g, c)) {
+        for (int k = 0; k < 6; ++k) n += mul(a_g[static_cast<std::size_t>(k)], g(k, c));
+      }
       pitch(row, c) = n.real();
       yaw(row, c) = n.imag();
     }

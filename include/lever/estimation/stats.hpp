@@ -51,4 +51,12 @@ Eigen::MatrixXd correlation(const Eigen::MatrixXd& covariance);
 /// directly or O(n log n) by FFT.
 Eigen::VectorXd toeplitz_times(std::span<const double> r, const Eigen::Ref<const Eigen::VectorXd>& x);
 
+/// X' T X for an n x p matrix X and T as in toeplitz_times: the middle term
+/// sum_i sum_j X_i' r(|i-j|) X_j of the coloured-residual sandwich (docs/fitting.md §2).
+/// Short records: T X column by column (toeplitz_times) and the product, as before. Long ones
+/// (n (2L - 1) above 2^20 multiply-adds): by Parseval on zero-padded real FFTs,
+/// (X' T X)_ab = (1/m) sum_f conj(X_a(f)) K(f) X_b(f), K the (real) transform of the symmetric
+/// kernel: p + 1 transforms and no inverse ones, the same numbers to rounding.
+Eigen::MatrixXd toeplitz_quadratic_forms(std::span<const double> r, const Eigen::Ref<const Eigen::MatrixXd>& X);
+
 }  // namespace lever::stats

@@ -157,6 +157,14 @@ class TwoBodyModel {
   Eigen::Matrix<std::complex<double>, 6, kNumParams> g_;
   Eigen::Matrix<std::complex<double>, 1, kNumParams> euler0_;  // Theta0 + i Psi0
   int precession_index_ = 0;
+  // Per mode, for the influence functions' inner loop (constant, so computed once): the
+  // moduli and reciprocals of s_k and z_k = s_k + i Omega1 (a product instead of a complex division per
+  // instant), the rows (V1 + i V2)_k and (V5 + i V6)_k of the nose angle, and the index of an
+  // earlier mode whose eigenvalue is exactly conj(s_k) (-1 if none): e^{s_k t} is then the
+  // conjugate of that mode's, one complex exponential saved per pair.
+  Eigen::Matrix<std::complex<double>, 6, 1> inv_s_, z_, inv_z_, rate_row_, bend_row_;
+  Eigen::Matrix<double, 6, 1> abs_s_, abs_z_;  // |s_k|, |z_k|: phi1's small-argument test
+  std::array<int, 6> conjugate_of_{};
 };
 
 }  // namespace lever
