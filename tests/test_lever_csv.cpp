@@ -117,7 +117,7 @@ TEST_CASE("unknown metadata keys are kept and reported", "[csv]") {
 TEST_CASE("samples before t_eog are rejected or dropped on request", "[csv]") {
   const std::string text = "# t_eog_ms: 0\ntime_ms,pitch_mrad,yaw_mrad\n-4,1,2\n-2,,3\n0,4,5\n";
   check_rejected(text, 3, 1, "before t_eog");
-  CHECK_THAT(rejection(text).problem(), Contains("-4.0 ms") && Contains("--drop-before-eog"));
+  CHECK_THAT(rejection(text).problem(), Contains("-4.0 ms") && Contains("must be dropped"));
   const LeverRecord r = parse(text, lever::ReadOptions{true});
   CHECK(r.dropped_before_eog == 3);
   CHECK(r.pitch.time_ms == std::vector<double>{0.0});
@@ -165,8 +165,7 @@ TEST_CASE("every rejection names the problem with line and column", "[csv][rejec
                    "time 4.0 ms is not after previous 4.0 ms (times must be strictly increasing)");
     check_rejected("yaw_mrad,time_s\n1,0.002\n1,0.001\n", 3, 2, "not after previous");
     check_rejected("# t_eog_ms: 0\n" + header + "-2,1,\n", 3, 1,
-                   "sample at -2.0 ms is before t_eog 0.0 ms (not free flight; drop such samples with "
-                   "--drop-before-eog)");
+                   "sample at -2.0 ms is before t_eog 0.0 ms (not free flight; such samples must be dropped)");
   }
   SECTION("metadata and layout") {
     check_rejected("# t_eog_ms: soon\n" + header + "0,1,2\n", 1, 1, "t_eog_ms is not a number");
