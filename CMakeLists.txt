@@ -207,11 +207,20 @@ file(GLOB LEVER_TOOLS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/*.cpp)
 foreach(tool_src ${LEVER_TOOLS})
   get_filename_component(tool_name ${tool_src} NAME_WE)
   add_executable(${tool_name} ${tool_src})
-  target_link_libraries(${tool_name} PRIVATE lever lever_warnings CLI11::CLI11)
+  set(LEVER_TOOL_UNWINDER "")
+  if(NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
+    # libgcc's unwinder first on the link line, ahead of the libunwind.so the static glog pulls in.
+    set(LEVER_TOOL_UNWINDER -Wl,--push-state,-Bstatic gcc_eh -Wl,--pop-state)
+  endif()
+  target_link_libraries(${tool_name} PRIVATE ${LEVER_TOOL_UNWINDER} lever lever_warnings CLI11::CLI11)
   if(NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
     # libstdc++ linked in: its relocations were ~1.5 ms of every command start (the sanitizer
-    # builds keep the shared one, whose operator new the sanitizers interpose).
-    target_link_options(${tool_name} PRIVATE -static-libstdc++)
+    # builds keep the shared one, whose operator new the sanitizers interpose). libgcc too:
+    # otherwise __cxa_throw binds _Unwind_RaiseException to libunwind.so (needed by the static
+    # glog and loaded first), whose setcontext-based unwinding reads below the stack pointer
+    # (valgrind memcheck: "Invalid read", tools/memcheck.sh) on every thrown error.
+    target_link_options(${tool_name} PRIVATE -static-libstdc++ -static-libgcc -Wl,--undefined=_Unwind_RaiseException
+                        -Wl,--undefined=_Unwind_Resume)
   endif()
 endforeach()
 
