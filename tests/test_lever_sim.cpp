@@ -2,6 +2,9 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "lever/io/lever_csv.hpp"
 #include "support/run_command.hpp"
@@ -28,24 +31,23 @@ TEST_CASE("lever-sim refuses bad flags (status 2) and bad rocket files (status 3
   std::ofstream(dir / "garbage.toml") << "name = \"x\"\n[body1\nmass_kg = 1\n";
 
   // The one error map (lever/error_status.hpp): a rocket that is not a preset or a valid file is
-  // a bad input file, as for lever-fit.
-  for (const std::string& args : {std::string("--rocket nosuchrocket"), "--rocket " + (dir / "negative.toml").string(),
-                                  "--rocket " + (dir / "garbage.toml").string()}) {
+  // a bad input file (3), as for lever-fit; bad flags and requests are 2.
+  const std::vector<std::pair<std::string, int>> cases = {
+      {"--rocket nosuchrocket", 3},
+      {"--rocket " + (dir / "negative.toml").string(), 3},
+      {"--rocket " + (dir / "garbage.toml").string(), 3},
+      {"", 2},
+      {"--rocket gem8 --dt-ms 0", 2},
+      {"--rocket gem8 --dt-ms -1", 2},
+      {"--rocket gem8 --t-end-ms -5", 2},
+      {"--rocket gem8 --noise-mrad -0.1", 2},
+      {"--rocket gem8 --pitch0-mrad abc", 2},
+      {"--rocket gem8 --model modalish", 2},
+      {"--rocket gem8 --unknown-flag 1", 2}};
+  for (const auto& [args, status] : cases) {
     const auto r = run_tool("lever-sim", args);
     INFO("args: " << args << "\nstderr: " << r.err);
-    CHECK(r.exit_code == 3);
-    CHECK(one_line(r.err));
-    CHECK(r.err.rfind("lever-sim: ", 0) == 0);
-    CHECK(r.out.empty());
-  }
-  for (const std::string& args :
-       {std::string(""), std::string("--rocket gem8 --dt-ms 0"),
-        std::string("--rocket gem8 --dt-ms -1"), std::string("--rocket gem8 --t-end-ms -5"),
-        std::string("--rocket gem8 --noise-mrad -0.1"), std::string("--rocket gem8 --pitch0-mrad abc"),
-        std::string("--rocket gem8 --model modalish"), std::string("--rocket gem8 --unknown-flag 1")}) {
-    const auto r = run_tool("lever-sim", args);
-    INFO("args: " << args << "\nstderr: " << r.err);
-    CHECK(r.exit_code == 2);
+    CHECK(r.exit_code == status);
     CHECK(one_line(r.err));
     CHECK(r.err.rfind("lever-sim: ", 0) == 0);
     CHECK(r.out.empty());
