@@ -16,6 +16,11 @@ option(LEVER_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(LEVER_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 option(LEVER_BUILD_PYTHON "Build the leverfit Python module (pybind11) into build/python" ON)
 option(LEVER_STATIC_DEPS "Link Ceres' dependencies (glog, gflags, SuiteSparse, LAPACK, BLAS) from Debian's static archives: fewer shared libraries to load at every command start" ON)
+if(LEVER_SANITIZE OR LEVER_FUZZ)
+  # The static archives only shorten the command start; the sanitizer and fuzz builds keep
+  # Ceres' shared dependencies, the configuration their runtimes have been checked with.
+  set(LEVER_STATIC_DEPS OFF CACHE BOOL "" FORCE)
+endif()
 
 # Every dependency comes from a Debian package (tools/setup-deps.sh installs them).
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
