@@ -2,7 +2,8 @@
 // __builtin_unreachable() when it asks whether certain non-ASCII characters are whitespace.
 // These claims hold the guard to TOML itself: every text with non-ASCII only where TOML allows
 // it still parses to the same values, and every other place is refused with its line and
-// column before the parser sees it. Under UBSan (tools/test.sh) a case that slipped past the
+// column before the parser sees it. The same holds for a table header that does not start with
+// a key, which toml++ asserts never happens (a debug build aborts; clang assumes it). Under UBSan (tools/test.sh) a case that slipped past the
 // guard would stop the run, so the accepted texts double as the check that the parser is safe.
 #include <catch2/catch.hpp>
 
@@ -75,7 +76,7 @@ TEST_CASE("non-ASCII outside strings and comments is refused at its line and col
     int column;
   };
   const std::vector<Place> places = {
-      {"", " = 1", 1, 1},           {"a = 1 ", "", 1, 7},          {"[", "]", 1, 2},
+      {"", " = 1", 1, 1},           {"a = 1 ", "", 1, 7},          {"[a", "]", 1, 3},
       {"a = [1, ", "]", 1, 9},      {"a = { b = ", " }", 1, 11},   {"a = ", "", 1, 5},
       {"a = \"x\"", "", 1, 8},      {"a = 1\n", "", 2, 1},         {"a.", " = 1", 1, 3},
       {"[a]", "", 1, 4},            {"a = 1979-05-27", "", 1, 15}, {"s = \"\u00E9\" # \u00E9\nb = ", "", 2, 5},
@@ -131,4 +132,36 @@ TEST_CASE("bytes that are not UTF-8 outside strings are named as bytes", "[toml]
   CHECK(e.line() == 2);
   CHECK(e.column() == 3);
   CHECK(e.problem() == "invalid TOML: byte 0xFF outside a string or comment");
+}
+
+TEST_CASE("a table header must start with a key; arrays of a value may start with anything", "[toml]") {
+  struct Header {
+    std::string text;
+    int line;
+    int column;
+    std::string problem;
+  };
+  const std::vector<Header> headers = {
+      {"[=]", 1, 2, "'='"},
+      {"a = 1\n  [ @b]", 2, 5, "'@'"},
+      {"[[.x]]", 1, 3, "'.'"},
+      {"[\x01joint]", 1, 2, "character U+0001"},
+      {"[\nx = 1", 1, 2, "the end of the line"},
+      {"a = [\n]\n[{]", 3, 2, "'{'"},
+  };
+  for (const Header& h : headers) {
+    INFO(h.text);
+    const InputError e = refusal(h.text);
+    CHECK(e.line() == h.line);
+    CHECK(e.column() == h.column);
+    CHECK(e.problem() == "invalid TOML: a table header starts with a key, not " + h.problem);
+  }
+  // Brackets at a line start inside a multi-line array or an inline table are values.
+  const toml::table t = parse_toml("a = [\n[{ x = 1 }],\n[+1],\n[ [2] ],\n]\n[ \"q\" ]\n[[r]]\n[s-1]\n", "t.toml");
+  CHECK(t["a"][0][0]["x"].value_or(0) == 1);
+  CHECK(t["a"][1][0].value_or(0) == 1);
+  CHECK(t["a"][2][0][0].value_or(0) == 2);
+  CHECK(t["q"].is_table());
+  CHECK(t["r"].is_array_of_tables());
+  CHECK(t["s-1"].is_table());
 }

@@ -2,6 +2,7 @@
 #include "lever/io/detail/toml_input.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -36,8 +37,9 @@ namespace {
 // refused here, as the parser would have refused it; after a line-ending backslash, where it is
 // legal, the refusal names the escape that reads the same. Strings and comments pass untouched:
 // the parser never classifies their characters (tests/test_toml_input.cpp, UBSan).
-// The scan tracks only string and comment boundaries, not TOML: the parser stops at its first
-// error, so a text the scan misreads is one the parser rejects before they disagree.
+// The same scan refuses a table header that does not start with a key (check_table_header).
+// It tracks only strings, comments, brackets and line starts, not TOML: the parser stops at its
+// first error, so a text the scan misreads is one the parser rejects before they disagree.
 
 struct Cursor {
   std::string_view text;
@@ -67,6 +69,7 @@ struct Cursor {
 // The code point starting at the cursor, for the message; -1 when the bytes are not UTF-8.
 long code_point_at(const Cursor& c) {
   const unsigned char lead = c.peek();
+  if (lead < 0x80U) return lead;
   const int extra = lead >= 0xF8U ? -1 : lead >= 0xF0U ? 3 : lead >= 0xE0U ? 2 : lead >= 0xC0U ? 1 : -1;
   if (extra < 0) return -1;
   long cp = lead & (0x3FU >> extra);
@@ -134,12 +137,52 @@ void skip_string(Cursor& c, const std::string& source, unsigned char quote, bool
   }
 }
 
+bool starts_key(unsigned char c) {
+  return std::isalnum(c) != 0 || c == '_' || c == '-' || c == '"' || c == '\'';
+}
+
+std::string shown(const Cursor& c) {
+  const unsigned char ch = c.peek();
+  if (c.done()) return "the end of the file";
+  if (ch == '\n' || ch == '\r') return "the end of the line";
+  if (ch >= 0x21U && ch < 0x7FU) return fmt::format("'{}'", static_cast<char>(ch));
+  return character_name(c);
+}
+
+// At a '[' that opens a table header. toml++ 3.3 hands the first character inside it to its
+// key parser without looking (parser.inl, parse_table_header), which asserts that it starts a
+// key: a debug build aborts, and clang's release build is told to assume it
+// (__builtin_assume), undefined behaviour when it is false.
+void check_table_header(Cursor c, const std::string& source) {
+  c.step();
+  if (c.peek() == '[') c.step();
+  while (c.peek() == ' ' || c.peek() == '\t') c.step();
+  if (c.peek() == ']' || starts_key(c.peek())) return;
+  refuse(c, source, fmt::format("a table header starts with a key, not {}", shown(c)));
+}
+
 void check_characters(std::string_view text, const std::string& source) {
   Cursor c{text};
   if (text.substr(0, 3) == "\xEF\xBB\xBF") c.at = 3;  // a byte-order mark, which the parser skips
+  bool line_start = true;  // only spaces and tabs so far on this line, outside strings
+  int depth = 0;           // open arrays and inline tables of a value
   while (!c.done()) {
     const unsigned char ch = c.peek();
-    if (ch == '#') {
+    if (ch == '\n') {
+      line_start = true;
+      c.step();
+      continue;
+    }
+    if (ch == ' ' || ch == '\t') {
+      c.step();
+      continue;
+    }
+    const bool header = line_start && depth == 0 && ch == '[';
+    line_start = false;
+    if (header) {
+      check_table_header(c, source);
+      c.step();
+    } else if (ch == '#') {
       while (!c.done() && c.peek() != '\n') c.step();
     } else if (ch == '"' || ch == '\'') {
       const bool multi_line = c.peek(1) == ch && c.peek(2) == ch;
@@ -148,6 +191,8 @@ void check_characters(std::string_view text, const std::string& source) {
     } else if (ch >= 0x80U) {
       refuse(c, source, fmt::format("{} outside a string or comment", character_name(c)));
     } else {
+      if (ch == '[' || ch == '{') ++depth;
+      if ((ch == ']' || ch == '}') && depth > 0) --depth;
       c.step();
     }
   }
