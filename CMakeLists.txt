@@ -140,6 +140,7 @@ set(LEVER_CORE_SOURCES
   src/model/modal_model.cpp
   src/model/effects.cpp
   src/io/toml_input.cpp
+  src/io/toml_guard.cpp
   src/io/rocket_file.cpp
   src/io/lever_csv.cpp
   src/io/atomic_file.cpp

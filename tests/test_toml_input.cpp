@@ -81,6 +81,9 @@ TEST_CASE("non-ASCII outside strings and comments is refused at its line and col
       {"a = \"x\"", "", 1, 8},      {"a = 1\n", "", 2, 1},         {"a.", " = 1", 1, 3},
       {"[a]", "", 1, 4},            {"a = 1979-05-27", "", 1, 15}, {"s = \"\u00E9\" # \u00E9\nb = ", "", 2, 5},
       {"m = \"\"\"x\"\"\"\"\"", "", 1, 14},
+      // A quote inside a bare value is part of it: the parser reads the value to its terminator.
+      {"r = 0.09\"", "\"", 1, 10},       {"r = 1[\"", "\"]", 1, 8},    {"r = 1=\"", "\"", 1, 8},
+      {"r = [1, 2\"", "\"]", 1, 11},    {"r = {a = x'", "'}", 1, 12},
   };
   for (const std::string& ch : kCharacters) {
     for (const Place& p : places) {
@@ -119,6 +122,8 @@ TEST_CASE("string boundaries the guard must not misread", "[toml]") {
       "a = \"\"\nb = \"\xC3\xA9\"",                     // empty string
       "\xEF\xBB\xBF" "b = \"\xC3\xA9\"",                // byte-order mark
       "a = \"\"\"\\\"\"\"\"\nb = \"\xC3\xA9\"",         // escaped quote before the close
+      "a = [\"x\", {c = 'y'}, [\"z\"]]\nb = \"\xC3\xA9\"",  // strings in arrays and inline tables
+      "a = { c.\"\xC3\xA9\" = 1 }\nb = \"\xC3\xA9\"",       // a dotted quoted key in an inline table
   };
   for (const std::string& text : texts) {
     INFO(text);
