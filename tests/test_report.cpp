@@ -186,16 +186,24 @@ TEST_CASE("JSON report of the graphical method alone", "[report][json]") {
   CHECK(j["graphical"]["readings"].contains("pitch_mean_rate"));
 }
 
-TEST_CASE("JSON text written directly: the bytes of to_json(report).dump(2)", "[report][json]") {
-  auto tree_text = [](const Report& r, const std::string* description) {
-    nlohmann::ordered_json j = to_json(r);
-    if (description) j["rocket"]["description"] = *description;
-    return j.dump(2) + "\n";
-  };
+namespace {
+/// The nlohmann tree's text of a report: what json_text and json_line must reproduce.
+std::string tree_text(const Report& r, const std::string* description) {
+  nlohmann::ordered_json j = to_json(r);
+  if (description) j["rocket"]["description"] = *description;
+  return j.dump(2) + "\n";
+}
+std::string tree_line(const Report& r) {
+  return to_json(r).dump(-1, ' ', false, nlohmann::ordered_json::error_handler_t::replace);
+}
+}  // namespace
+
+TEST_CASE("JSON text written directly: the bytes of to_json(report).dump(2) and dump(-1)", "[report][json]") {
   for (const Method m : {Method::kLeastSquares, Method::kGraphical, Method::kBoth}) {
     INFO(std::string(to_string(m)));
     Report r = gem8_report(m);
     CHECK(json_text(r) == tree_text(r, nullptr));
+    CHECK(json_line(r) == tree_line(r));
     const std::string description = "GEM 8\n  \"quoted\" \\ tab\there";
     CHECK(json_text(r, &description) == tree_text(r, &description));
     // Strings dump() escapes, UTF-8 it keeps, empty containers, optional numbers.
@@ -206,8 +214,13 @@ TEST_CASE("JSON text written directly: the bytes of to_json(report).dump(2)", "[
     r.context.unknown_metadata = {"", "x"};
     r.warnings.clear();
     CHECK(json_text(r) == tree_text(r, nullptr));
+    CHECK(json_line(r) == tree_line(r));
     r.warnings = {"w1", "w2 \"q\""};
     CHECK(json_text(r) == tree_text(r, nullptr));
+    CHECK(json_line(r) == tree_line(r));
+    std::string line = "{\"head\":1,\"report\":";
+    append_json_line(line, r);
+    CHECK(line == "{\"head\":1,\"report\":" + tree_line(r));
   }
   // Numbers: every formatting branch of nlohmann's to_chars (fixed, 0.000ddd, exponents with
   // two or three digits, integers as d.0, -0.0, subnormals, the extremes), non-finite as null.
@@ -228,10 +241,16 @@ TEST_CASE("JSON text written directly: the bytes of to_json(report).dump(2)", "[
     acf.push_back(x);  // any bit pattern, NaN and infinities included
   }
   CHECK(json_text(r) == tree_text(r, nullptr));
-  // Not UTF-8: the same exception as dump().
+  CHECK(json_line(r) == tree_line(r));
+  // Not UTF-8: the same exception as dump(), or the same replacement as dump(-1, replace).
   r.context.flight = "bad \xC3\x28 byte";
   CHECK_THROWS_AS(tree_text(r, nullptr), nlohmann::json::type_error);
   CHECK_THROWS_AS(json_text(r), nlohmann::json::type_error);
+  CHECK(json_line(r) == tree_line(r));
+  CHECK(json_line(r).find("bad \xEF\xBF\xBD( byte") != std::string::npos);
+  std::string line = "{\"head\":1,\"report\":";
+  append_json_line(line, r);
+  CHECK(line == "{\"head\":1,\"report\":" + tree_line(r));
 }
 
 TEST_CASE("terminal table", "[report]") {

@@ -18,6 +18,7 @@
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
 #include "lever/report/report.hpp"
+#include "lever/report/report_json.hpp"
 
 namespace lever::detail {
 
@@ -217,7 +218,7 @@ FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const
     if (rocket.error) std::rethrow_exception(rocket.error);
     if (rocket.model_error) std::rethrow_exception(rocket.model_error);  // as fit_flight would throw it
     const Report report = fit_flight(*in.record, rocket.model, rocket.source, FlightOptions{});
-    report_text = to_json(report).dump(-1, ' ', false, kDumpReplace);
+    report_text = json_line(report);  // the bytes of to_json(report).dump(-1), tests/test_report.cpp
     add_report_fields(row, report);
     if (label.empty()) label = report.context.flight;
   } catch (...) {

@@ -10,15 +10,17 @@
 #include <cmath>
 #include <cstring>
 #include <cstdint>
-#include <fstream>
 #include <map>
 #include <numbers>
 #include <optional>
 #include <ostream>
 #include <set>
-#include <sstream>
 #include <stdexcept>
 #include <system_error>
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <fmt/format.h>
 
@@ -404,27 +406,62 @@ std::string peek_metadata(std::string_view text, std::string_view key) {
   return {};
 }
 
+namespace {
+/// Closes the descriptor on every way out.
+struct Fd {
+  int fd;
+  ~Fd() {
+    if (fd >= 0) ::close(fd);
+  }
+};
+
+[[noreturn]] void unreadable(const std::string& name, int error) {
+  throw InputError(name, 0, 0, fmt::format("cannot read file: {}", std::strerror(error)));
+}
+
+/// The whole file, read with one open, one fstat and (for a regular file) one read: the
+/// batch and the single-flight command read thousands of small files, where
+/// std::filesystem's two stat calls and an ifstream cost more than parsing them.
+std::string read_whole_file(const std::filesystem::path& path, const std::string& name, const ReadOptions& options) {
+  const Fd f{::open(path.c_str(), O_RDONLY | O_CLOEXEC)};
+  if (f.fd < 0) {
+    const int error = errno;
+    std::error_code ec;
+    if (std::filesystem::is_directory(path, ec)) throw InputError(name, 0, 0, "cannot read file: is a directory");
+    unreadable(name, error);
+  }
+  struct stat st {};
+  if (::fstat(f.fd, &st) != 0) unreadable(name, errno);
+  if (S_ISDIR(st.st_mode)) throw InputError(name, 0, 0, "cannot read file: is a directory");
+  // The size before the contents: a huge file is refused before memory is spent on it. A
+  // regular file is read up to its size (as it was when opened); anything else (a pipe)
+  // until its end, the limit checked by the parser.
+  const bool regular = S_ISREG(st.st_mode);
+  const auto size = static_cast<std::uintmax_t>(st.st_size);
+  if (regular && size > options.max_file_bytes()) too_large(name, size, options);
+  std::string text(regular ? static_cast<std::size_t>(size) : 4096, '\0');
+  std::size_t got = 0;
+  for (;;) {
+    if (got == text.size()) {
+      if (regular) break;
+      text.resize(2 * text.size());
+    }
+    const ssize_t n = ::read(f.fd, text.data() + got, text.size() - got);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      throw InputError(name, 0, 0, "cannot read file: read error");
+    }
+    if (n == 0) break;
+    got += static_cast<std::size_t>(n);
+  }
+  text.resize(got);
+  return text;
+}
+}  // namespace
+
 LeverRecord read_lever_csv(const std::filesystem::path& path, const ReadOptions& options) {
   const std::string name = path.string();
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw InputError(name, 0, 0, "cannot read file: is a directory");
-  // The size before the contents: a huge file is refused before memory is spent on it.
-  const std::uintmax_t bytes = std::filesystem::file_size(path, ec);
-  if (!ec && bytes > options.max_file_bytes()) too_large(name, bytes, options);
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(name, 0, 0, fmt::format("cannot read file: {}", std::strerror(errno)));
-  std::string text;
-  if (!ec) {
-    text.resize(static_cast<std::size_t>(bytes));
-    in.read(text.data(), static_cast<std::streamsize>(text.size()));
-    text.resize(static_cast<std::size_t>(in.gcount()));
-  } else {  // not a regular file (a pipe): read what comes, within the limit
-    std::ostringstream all;
-    all << in.rdbuf();
-    text = all.str();
-  }
-  if (in.bad()) throw InputError(name, 0, 0, "cannot read file: read error");
-  return parse_lever_csv(text, name, options);
+  return parse_lever_csv(read_whole_file(path, name, options), name, options);
 }
 
 void write_lever_csv(std::ostream& out, const LeverRecord& record) {

@@ -1,13 +1,17 @@
 // One flight in, one Report out (flight.hpp).
 #include "lever/report/flight.hpp"
 
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <memory>
+#include <mutex>
 #include <utility>
 
 #include <fmt/format.h>
 
 #include "lever/errors.hpp"
+#include "lever/model/rocket_fingerprint.hpp"
 #include "lever/model/two_body.hpp"
 
 namespace lever {
@@ -67,11 +71,30 @@ ReportContext context_of(const LeverRecord& record, std::string rocket_source, c
 }  // namespace
 
 std::shared_ptr<const TwoBodyModel> flight_model(const Rocket& rocket, const std::string& rocket_source) {
+  // A model costs about as much as a quarter of a fit (its modes); a process that fits many
+  // flights of one rocket (the Python module, benchmarks, a test suite) builds it once. The
+  // model is immutable, so one instance is shared by every report and thread. Only models
+  // built without error are kept: a failure is rethrown with this caller's source.
+  const std::uint64_t fingerprint = rocket_fingerprint(rocket);
+  static std::mutex mutex;
+  static std::array<std::pair<std::uint64_t, std::shared_ptr<const TwoBodyModel>>, 4> recent;
+  static std::size_t next = 0;
+  {
+    const std::lock_guard<std::mutex> lock(mutex);
+    for (const auto& [key, model] : recent) {
+      if (model && key == fingerprint) return model;
+    }
+  }
+  std::shared_ptr<const TwoBodyModel> model;
   try {
-    return std::make_shared<const TwoBodyModel>(rocket);
+    model = std::make_shared<const TwoBodyModel>(rocket);
   } catch (const ModelError& e) {
     throw InputError(rocket_source, 0, 0, e.what());
   }
+  const std::lock_guard<std::mutex> lock(mutex);
+  recent[next] = {fingerprint, model};
+  next = (next + 1) % recent.size();
+  return model;
 }
 
 Report fit_flight(const LeverRecord& record, const Rocket& rocket, std::string rocket_source,

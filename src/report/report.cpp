@@ -522,21 +522,32 @@ json to_json(const Report& report) {
 }
 
 // ---------------------------------------------------------------------------------------
-// JSON text, written directly (issue 12): the same bytes as to_json(report).dump(2) without
-// building the nlohmann tree (which cost ~60 us a flight in allocations). Numbers go through
-// nlohmann's own double formatting (detail::to_chars, the one dump() uses), strings through
-// the same escaping; a string that is not valid UTF-8 (dump() throws for it) falls back to
-// the tree so that the error stays nlohmann's. tests/test_report.cpp compares both paths.
+// JSON text, written directly (issue 12): the same bytes as to_json(report).dump(2) (the
+// `--json` command) or .dump(-1) (a batch result line) without building the nlohmann tree
+// (which cost ~60 us a flight in allocations). Numbers go through nlohmann's own double
+// formatting (detail::to_chars, the one dump() uses), strings through the same escaping; a
+// string that is not valid UTF-8 (dump() throws for it, or replaces it) falls back to the tree
+// so that the error or the replacement stays nlohmann's. tests/test_report.cpp compares both.
 
 namespace {
 
 struct NotUtf8 {};
 
-/// Pretty-printed JSON with dump(2)'s layout: "{", newline, two spaces per level, `"key": `,
-/// ",\n" between members, empty containers as {} and [].
+/// The report's parameter keys ("theta_n0_mrad", ...), built once: every report writes them.
+const std::array<std::string, kNumParams>& json_keys() {
+  static const std::array<std::string, kNumParams> keys = [] {
+    std::array<std::string, kNumParams> k;
+    for (int j = 0; j < kNumParams; ++j) k[static_cast<std::size_t>(j)] = json_key(j);
+    return k;
+  }();
+  return keys;
+}
+
+/// JSON text in dump(2)'s layout ("{", newline, two spaces per level, `"key": `, ",\n" between
+/// members, empty containers as {} and []) or, not pretty, dump(-1)'s (no whitespace at all).
 class JsonText {
  public:
-  explicit JsonText(std::string& out) : out_(out) {}
+  JsonText(std::string& out, bool pretty) : out_(out), pretty_(pretty) {}
 
   void begin_object() { open('{'); }
   void end_object() { close('}'); }
@@ -546,7 +557,7 @@ class JsonText {
   JsonText& key(std::string_view k) {
     item();
     string_literal(k);
-    out_ += ": ";
+    out_ += pretty_ ? std::string_view(": ") : std::string_view(":");
     after_key_ = true;
     return *this;
   }
@@ -570,11 +581,13 @@ class JsonText {
   }
   void integer(long long v) {
     item();
-    out_ += fmt::format_int(v).str();
+    const fmt::format_int text(v);
+    out_.append(text.data(), text.size());
   }
   void unsigned_integer(unsigned long long v) {
     item();
-    out_ += fmt::format_int(v).str();
+    const fmt::format_int text(v);
+    out_.append(text.data(), text.size());
   }
   void string(std::string_view s) {
     item();
@@ -598,32 +611,51 @@ class JsonText {
   void open(char c) {
     item();
     out_ += c;
-    empty_.push_back(true);
+    // The report's own nesting is at most 5 deep; deeper would be a bug in this file.
+    if (depth_ == empty_.size()) throw std::logic_error("JsonText: nesting too deep");
+    empty_[depth_++] = true;
   }
   void close(char c) {
-    const bool empty = empty_.back();
-    empty_.pop_back();
-    if (!empty) {
+    const bool empty = empty_[--depth_];
+    if (!empty && pretty_) {
       out_ += '\n';
-      out_.append(2 * empty_.size(), ' ');
+      out_.append(2 * depth_, ' ');
     }
     out_ += c;
   }
-  /// Before a value or a key: nothing after a key, else the separator and the indentation.
+  /// Before a value or a key: nothing after a key, else the separator (and the indentation).
   void item() {
     if (after_key_) {
       after_key_ = false;
       return;
     }
-    if (empty_.empty()) return;  // the root
-    out_ += empty_.back() ? "\n" : ",\n";
-    empty_.back() = false;
-    out_.append(2 * empty_.size(), ' ');
+    if (depth_ == 0) return;  // the root
+    bool& first = empty_[depth_ - 1];
+    if (pretty_) {
+      out_ += first ? std::string_view("\n") : std::string_view(",\n");
+      out_.append(2 * depth_, ' ');
+    } else if (!first) {
+      out_ += ',';
+    }
+    first = false;
   }
   /// nlohmann's escaping with ensure_ascii = false: ", \ and the control characters.
   void string_literal(std::string_view s) {
-    check_utf8(s);
     out_ += '"';
+    // Keys, units and most paths are printable ASCII: copied as they are.
+    const bool plain = std::all_of(s.begin(), s.end(), [](char ch) {
+      const auto c = static_cast<unsigned char>(ch);
+      return c >= 0x20 && c < 0x80 && c != '"' && c != '\\';
+    });
+    if (plain) {
+      out_ += s;
+    } else {
+      escaped(s);
+    }
+    out_ += '"';
+  }
+  void escaped(std::string_view s) {
+    check_utf8(s);
     for (const char ch : s) {
       const auto c = static_cast<unsigned char>(ch);
       switch (c) {
@@ -642,7 +674,6 @@ class JsonText {
           }
       }
     }
-    out_ += '"';
   }
   /// RFC 3629 UTF-8 (no overlong forms, no surrogates, at most U+10FFFF), as nlohmann decodes.
   static void check_utf8(std::string_view s) {
@@ -681,7 +712,9 @@ class JsonText {
   }
 
   std::string& out_;
-  std::vector<bool> empty_;  // per open container: nothing written in it yet
+  bool pretty_;
+  std::array<bool, 8> empty_{};  // per open container: nothing written in it yet
+  std::size_t depth_ = 0;
   bool after_key_ = false;
 };
 
@@ -697,7 +730,7 @@ void estimates_text(JsonText& w, const Params& value, const Params& sigma, const
   w.begin_object();
   for (int j = 0; j < kNumParams; ++j) {
     const auto js = static_cast<std::size_t>(j);
-    w.key(json_key(j)).begin_object();
+    w.key(json_keys()[js]).begin_object();
     w.key("value").number(value(j));
     w.key("sigma").number(sigma(j));
     w.key("unit").string(param_units()[js]);
@@ -895,10 +928,8 @@ void graphical_text(JsonText& w, const Report& report) {
   w.end_object();
 }
 
-std::string json_text_direct(const Report& report, const std::string* rocket_description) {
-  std::string out;
-  out.reserve(12 * 1024);
-  JsonText w(out);
+/// The report object in `w`'s layout (no trailing newline).
+void report_text(JsonText& w, const Report& report, const std::string* rocket_description) {
   w.begin_object();
   w.key("schema").string("lever-fit/1");
   w.key("input");
@@ -919,20 +950,41 @@ std::string json_text_direct(const Report& report, const std::string* rocket_des
   }
   w.key("warnings").strings(report.warnings);
   w.end_object();
-  out += '\n';
-  return out;
 }
 
 }  // namespace
 
 std::string json_text(const Report& report, const std::string* rocket_description) {
   try {
-    return json_text_direct(report, rocket_description);
+    std::string out;
+    out.reserve(12 * 1024);
+    JsonText w(out, true);
+    report_text(w, report, rocket_description);
+    out += '\n';
+    return out;
   } catch (const NotUtf8&) {
     json j = to_json(report);
     if (rocket_description) j["rocket"]["description"] = *rocket_description;
     return j.dump(2) + "\n";  // throws nlohmann's type_error for the invalid string
   }
+}
+
+void append_json_line(std::string& out, const Report& report) {
+  const std::size_t start = out.size();
+  try {
+    JsonText w(out, false);
+    report_text(w, report, nullptr);
+  } catch (const NotUtf8&) {
+    out.resize(start);
+    out += to_json(report).dump(-1, ' ', false, json::error_handler_t::replace);
+  }
+}
+
+std::string json_line(const Report& report) {
+  std::string out;
+  out.reserve(6 * 1024);
+  append_json_line(out, report);
+  return out;
 }
 
 // ---------------------------------------------------------------------------------------

@@ -50,7 +50,8 @@ Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel>
                   const FlightOptions& options);
 
 /// The rocket's two-body model, as fit_flight builds it: InputError(rocket_source) when the
-/// rocket gives none.
+/// rocket gives none. The last few models are kept process-wide by rocket_fingerprint, so a
+/// rocket seen again (every flight of an archive) shares the model already built.
 std::shared_ptr<const TwoBodyModel> flight_model(const Rocket& rocket, const std::string& rocket_source);
 
 /// A record with its rocket, as the front ends read them.

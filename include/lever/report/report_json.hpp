@@ -12,4 +12,12 @@ namespace lever {
 /// throws (nlohmann::json::type_error) for a string that is not UTF-8.
 std::string json_text(const Report& report, const std::string* rocket_description = nullptr);
 
+/// Byte for byte to_json(report).dump(-1, ' ', false, error_handler_t::replace), the one-line
+/// form of a batch result line (docs/batch.md), written directly like json_text. A string
+/// that is not UTF-8 is replaced (U+FFFD) as dump() replaces it, so this never throws for it.
+std::string json_line(const Report& report);
+
+/// json_line(report) appended to `out` (a batch line is built in one string).
+void append_json_line(std::string& out, const Report& report);
+
 }  // namespace lever
