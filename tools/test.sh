@@ -30,7 +30,10 @@ fi
 
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
-step() { printf '\n=== %s ===\n' "$*"; }
+# Each step says when it starts (seconds since the run began), so a CI log shows where the time
+# goes; CI allows 50 minutes for the whole run.
+step() { printf '\n=== %s (at %d s) ===\n' "$*" "$SECONDS"; }
+trap 'printf "\ntest.sh: %d s in all\n" "$SECONDS"' EXIT
 
 step "dependencies"
 bash tools/setup-deps.sh
