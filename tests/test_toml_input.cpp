@@ -170,3 +170,12 @@ TEST_CASE("a table header must start with a key; arrays of a value may start wit
   CHECK(t["r"].is_array_of_tables());
   CHECK(t["s-1"].is_table());
 }
+
+TEST_CASE("an array element cannot start with a closing brace", "[toml]") {
+  for (const std::string& text : {std::string("a = [}"), std::string("a = [1, }"), std::string("a = [ # c\n}"),
+                                  std::string("x = {a = [}]}")}) {
+    INFO(text);
+    CHECK(refusal(text).problem() == "invalid TOML: an array element cannot start with '}'");
+  }
+  CHECK(parse_toml("a = [{}, {b = 1}]\nx = { }", "t.toml")["a"][1]["b"].value_or(0) == 1);
+}
