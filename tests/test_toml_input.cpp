@@ -179,3 +179,16 @@ TEST_CASE("an array element cannot start with a closing brace", "[toml]") {
   }
   CHECK(parse_toml("a = [{}, {b = 1}]\nx = { }", "t.toml")["a"][1]["b"].value_or(0) == 1);
 }
+
+TEST_CASE("a date followed by a space and one digit is refused at the digit", "[toml]") {
+  for (const std::string& text : {std::string("a = 1979-05-27 0\n"), std::string("a = [1979-05-27 0]")}) {
+    INFO(text);
+    const InputError e = refusal(text);
+    CHECK(e.column() == (text[4] == '[' ? 17 : 16));
+    CHECK(e.problem() == "invalid TOML: a date followed by a space and one digit is not a date-time");
+  }
+  const toml::table t = parse_toml("a = 1979-05-27 07:32:00\nb = 1979-05-27\nc = [1979-05-27, 1]", "t.toml");
+  CHECK(t["a"].is_date_time());
+  CHECK(t["b"].is_date());
+  CHECK(t["c"][1].value_or(0) == 1);
+}

@@ -7,7 +7,8 @@
 //   by fuzz_beam_toml with the bytes EF BB BE 3F;
 // - it hands on characters its callees assert they never see: the first character inside a table
 //   header to the key parser (parse_table_header), a '}' where an array expects an element to
-//   the value parser (parse_array); a debug build aborts, and clang's release build is told to
+//   the value parser (parse_array), the terminator after "1979-05-27 0" to the date-time scan
+//   (parse_value); a debug build aborts, and clang's release build is told to
 //   assume the assertion (__builtin_assume), undefined behaviour when it is false.
 // The parser asks the whitespace question of every character it reads outside strings and
 // comments (keys, bare values such as numbers and dates up to their terminator, the gaps
@@ -197,6 +198,24 @@ struct Scan {
     }
   }
 
+  // A bare value (number, date, boolean): the parser reads it to its terminator, quotes and
+  // brackets included. A date of 10 characters (underscores not counted) followed by a space and
+  // a digit makes it read on for a date-time's time, asserting that a value character follows
+  // the digit; a terminator there is refused (no valid date-time has a one-digit time).
+  void read_bare_value() {
+    std::string kept;  // the value's characters without underscores, as the parser counts them
+    while (!c.done() && !ends_bare_value(c.peek())) {
+      if (c.peek() >= 0x80U) refuse_outside(c, source);
+      if (c.peek() != '_' && kept.size() < 11) kept.push_back(static_cast<char>(c.peek()));
+      c.step();
+    }
+    const bool date_like = kept.size() == 10 && kept[4] == '-' && kept[7] == '-';
+    if (date_like && c.peek() == ' ' && std::isdigit(c.peek(1)) != 0 && c.peek(2) != 0 && ends_bare_value(c.peek(2))) {
+      c.step();
+      refuse(c, source, "a date followed by a space and one digit is not a date-time");
+    }
+  }
+
   void run() {
     if (c.text.substr(0, 3) == "\xEF\xBB\xBF") c.at = 3;  // a byte-order mark, which the parser skips
     while (!c.done()) {
@@ -233,11 +252,7 @@ struct Scan {
         c.step();
         expect = ch == '[' ? Expect::value : Expect::key;
       } else if (expect == Expect::value && ch != ']' && ch != '}' && ch != ',') {
-        // A bare value: the parser reads it to its terminator, quotes and brackets included.
-        while (!c.done() && !ends_bare_value(c.peek())) {
-          if (c.peek() >= 0x80U) refuse_outside(c, source);
-          c.step();
-        }
+        read_bare_value();
         expect = Expect::other;
       } else {
         on_structure(ch);

@@ -283,9 +283,14 @@ ModalModel::ModalModel(Beam beam, double thrust_N, double spin_rad_s, int modes)
   if (modes < 1 || modes > kMaxModes) throw ModelError(fmt::format("modal model: 1..{} modes (got {})", kMaxModes, modes));
   if (!std::isfinite(thrust_N) || !std::isfinite(spin_rad_s)) throw ModelError("modal model: thrust and spin must be finite");
   mass_ = mass_properties(beam_);
-  const double L = beam_.length_m(), aft = beam_.x_aft_m;
+  place_quadrature();
+  guidance_ = build_phase(ModalPhase::kGuidance);
+  free_ = build_phase(ModalPhase::kFreeFlight);
+}
 
-  // Quadrature: Gauss panels between the breakpoints (piece ends, P, Q), at most L/40 long.
+void ModalModel::place_quadrature() {
+  const double L = beam_.length_m(), aft = beam_.x_aft_m;
+  // Gauss panels between the breakpoints (piece ends, P, Q), at most L/40 long.
   std::vector<double> cuts{aft, 0.0, beam_.x_Q_m};
   for (const BeamSegment& s : beam_.segments) cuts.push_back(s.x_end_m);
   std::sort(cuts.begin(), cuts.end());
@@ -311,76 +316,86 @@ ModalModel::ModalModel(Beam beam, double thrust_N, double spin_rad_s, int modes)
     ei_nodes_.push_back(beam_.segments[seg].EI_N_m2);
     axial_nodes_.push_back(mass_properties(beam_, aft, x).mass_kg / mass_.mass_kg - (x > 0.0 ? 1.0 : 0.0));
   }
+}
 
-  const double xc = mass_.centre_m, it = mass_.inertia_kg_m2, m = mass_.mass_kg;
+// The shapes and their first two derivatives at the quadrature nodes; in free flight with the
+// mass-weighted rigid part removed, so that the frame is the principal axes (M4).
+void ModalModel::sample_shapes(Phase& ph) const {
+  const double aft = beam_.x_aft_m, xc = mass_.centre_m, it = mass_.inertia_kg_m2, m = mass_.mass_kg;
   const int N = static_cast<int>(x_nodes_.size());
-  auto build = [&](ModalPhase kind) {
-    std::vector<double> pins;
-    if (kind == ModalPhase::kGuidance) pins = {0.0 - aft, beam_.x_Q_m - aft};
-    auto ph = std::make_shared<Phase>(kind, UniformBeamModes(L, pins, n_));
-    ph->rigid_a = Eigen::VectorXd::Zero(n_);
-    ph->rigid_b = Eigen::VectorXd::Zero(n_);
-    ph->phi0.resize(N, n_);
-    ph->phi1.resize(N, n_);
-    ph->phi2.resize(N, n_);
-    for (int k = 0; k < n_; ++k) {
-      for (int i = 0; i < N; ++i) {
-        for (int d = 0; d < 3; ++d) {
-          const double v = ph->modes.shape(k, x_nodes_[static_cast<std::size_t>(i)] - aft, d);
-          (d == 0 ? ph->phi0 : d == 1 ? ph->phi1 : ph->phi2)(i, k) = v;
-        }
-      }
-      if (kind == ModalPhase::kFreeFlight) {
-        // M4: remove the mass-weighted rigid part so that the frame is the principal axes.
-        double s0 = 0.0, s1 = 0.0;
-        for (int i = 0; i < N; ++i) {
-          const double wm = w_nodes_[static_cast<std::size_t>(i)] * mu_nodes_[static_cast<std::size_t>(i)];
-          s0 += wm * ph->phi0(i, k);
-          s1 += wm * (x_nodes_[static_cast<std::size_t>(i)] - xc) * ph->phi0(i, k);
-        }
-        ph->rigid_a(k) = s0 / m;
-        ph->rigid_b(k) = s1 / it;
-        for (int i = 0; i < N; ++i) {
-          ph->phi0(i, k) -= ph->rigid_a(k) + ph->rigid_b(k) * (x_nodes_[static_cast<std::size_t>(i)] - xc);
-          ph->phi1(i, k) -= ph->rigid_b(k);
-        }
-      }
-    }
-    ph->M = Eigen::MatrixXd::Zero(n_, n_);
-    ph->KE = Eigen::MatrixXd::Zero(n_, n_);
-    ph->KT = Eigen::MatrixXd::Zero(n_, n_);
+  ph.rigid_a = Eigen::VectorXd::Zero(n_);
+  ph.rigid_b = Eigen::VectorXd::Zero(n_);
+  ph.phi0.resize(N, n_);
+  ph.phi1.resize(N, n_);
+  ph.phi2.resize(N, n_);
+  for (int k = 0; k < n_; ++k) {
     for (int i = 0; i < N; ++i) {
-      const double w = w_nodes_[static_cast<std::size_t>(i)];
-      const auto r0 = ph->phi0.row(i), r1 = ph->phi1.row(i), r2 = ph->phi2.row(i);
-      ph->M.noalias() += (w * mu_nodes_[static_cast<std::size_t>(i)]) * r0.transpose() * r0;
-      ph->KE.noalias() += (w * ei_nodes_[static_cast<std::size_t>(i)]) * r2.transpose() * r2;
-      ph->KT.noalias() += (w * axial_nodes_[static_cast<std::size_t>(i)]) * r1.transpose() * r1;
+      for (int d = 0; d < 3; ++d) {
+        const double v = ph.modes.shape(k, x_nodes_[static_cast<std::size_t>(i)] - aft, d);
+        (d == 0 ? ph.phi0 : d == 1 ? ph.phi1 : ph.phi2)(i, k) = v;
+      }
     }
-    ph->psiP.resize(n_);
-    ph->dpsiP.resize(n_);
-    ph->psiQ.resize(n_);
-    ph->dpsiN.resize(n_);
-    for (int k = 0; k < n_; ++k) {
-      ph->psiP(k) = shape_of(*ph, k, 0.0, 0);
-      ph->dpsiP(k) = shape_of(*ph, k, 0.0, 1);
-      ph->psiQ(k) = shape_of(*ph, k, beam_.x_Q_m, 0);
-      ph->dpsiN(k) = shape_of(*ph, k, beam_.x_nose_m(), 1);
+    if (ph.kind != ModalPhase::kFreeFlight) continue;
+    double s0 = 0.0, s1 = 0.0;
+    for (int i = 0; i < N; ++i) {
+      const double wm = w_nodes_[static_cast<std::size_t>(i)] * mu_nodes_[static_cast<std::size_t>(i)];
+      s0 += wm * ph.phi0(i, k);
+      s1 += wm * (x_nodes_[static_cast<std::size_t>(i)] - xc) * ph.phi0(i, k);
     }
-    if (kind == ModalPhase::kGuidance) {
-      // P is pinned: the thrust's transverse force goes into the launcher (M5).
-      ph->psiP.setZero();
-      ph->psiQ.setZero();
-    } else {
-      ph->KT.noalias() -= ph->psiP * ph->dpsiP.transpose();  // follower thrust at P (M5)
+    ph.rigid_a(k) = s0 / m;
+    ph.rigid_b(k) = s1 / it;
+    for (int i = 0; i < N; ++i) {
+      ph.phi0(i, k) -= ph.rigid_a(k) + ph.rigid_b(k) * (x_nodes_[static_cast<std::size_t>(i)] - xc);
+      ph.phi1(i, k) -= ph.rigid_b(k);
     }
-    ph->Minv = ph->M.inverse();
-    ph->AE = ph->Minv * ph->KE;
-    ph->AT = ph->Minv * ph->KT;
-    ph->bP = ph->Minv * ph->psiP;
-    return ph;
-  };
-  guidance_ = build(ModalPhase::kGuidance);
-  free_ = build(ModalPhase::kFreeFlight);
+  }
+}
+
+// Mass, bending and thrust matrices by quadrature, the end values of the shapes, and the
+// matrices of the first-order form (M5).
+void ModalModel::assemble_matrices(Phase& ph) const {
+  const int N = static_cast<int>(x_nodes_.size());
+  ph.M = Eigen::MatrixXd::Zero(n_, n_);
+  ph.KE = Eigen::MatrixXd::Zero(n_, n_);
+  ph.KT = Eigen::MatrixXd::Zero(n_, n_);
+  for (int i = 0; i < N; ++i) {
+    const double w = w_nodes_[static_cast<std::size_t>(i)];
+    const auto r0 = ph.phi0.row(i), r1 = ph.phi1.row(i), r2 = ph.phi2.row(i);
+    ph.M.noalias() += (w * mu_nodes_[static_cast<std::size_t>(i)]) * r0.transpose() * r0;
+    ph.KE.noalias() += (w * ei_nodes_[static_cast<std::size_t>(i)]) * r2.transpose() * r2;
+    ph.KT.noalias() += (w * axial_nodes_[static_cast<std::size_t>(i)]) * r1.transpose() * r1;
+  }
+  ph.psiP.resize(n_);
+  ph.dpsiP.resize(n_);
+  ph.psiQ.resize(n_);
+  ph.dpsiN.resize(n_);
+  for (int k = 0; k < n_; ++k) {
+    ph.psiP(k) = shape_of(ph, k, 0.0, 0);
+    ph.dpsiP(k) = shape_of(ph, k, 0.0, 1);
+    ph.psiQ(k) = shape_of(ph, k, beam_.x_Q_m, 0);
+    ph.dpsiN(k) = shape_of(ph, k, beam_.x_nose_m(), 1);
+  }
+  if (ph.kind == ModalPhase::kGuidance) {
+    // P is pinned: the thrust's transverse force goes into the launcher (M5).
+    ph.psiP.setZero();
+    ph.psiQ.setZero();
+  } else {
+    ph.KT.noalias() -= ph.psiP * ph.dpsiP.transpose();  // follower thrust at P (M5)
+  }
+  ph.Minv = ph.M.inverse();
+  ph.AE = ph.Minv * ph.KE;
+  ph.AT = ph.Minv * ph.KT;
+  ph.bP = ph.Minv * ph.psiP;
+}
+
+std::shared_ptr<const ModalModel::Phase> ModalModel::build_phase(ModalPhase kind) const {
+  const double L = beam_.length_m(), aft = beam_.x_aft_m;
+  std::vector<double> pins;
+  if (kind == ModalPhase::kGuidance) pins = {0.0 - aft, beam_.x_Q_m - aft};
+  auto ph = std::make_shared<Phase>(kind, UniformBeamModes(L, pins, n_));
+  sample_shapes(*ph);
+  assemble_matrices(*ph);
+  return ph;
 }
 
 double ModalModel::shape_of(const Phase& ph, int k, double x, int deriv) const {

@@ -225,6 +225,10 @@ class ModalModel {
  private:
   double thrust_at(const ModalInputs& in, double t_s) const;
   double shape_of(const Phase& ph, int k, double x, int deriv) const;
+  void place_quadrature();
+  std::shared_ptr<const Phase> build_phase(ModalPhase kind) const;
+  void sample_shapes(Phase& ph) const;
+  void assemble_matrices(Phase& ph) const;
 
   Beam beam_;
   double thrust_N_;
