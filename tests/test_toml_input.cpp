@@ -170,3 +170,25 @@ TEST_CASE("a table header must start with a key; arrays of a value may start wit
   CHECK(t["r"].is_array_of_tables());
   CHECK(t["s-1"].is_table());
 }
+
+TEST_CASE("an array element cannot start with a closing brace", "[toml]") {
+  for (const std::string& text : {std::string("a = [}"), std::string("a = [1, }"), std::string("a = [ # c\n}"),
+                                  std::string("x = {a = [}]}")}) {
+    INFO(text);
+    CHECK(refusal(text).problem() == "invalid TOML: an array element cannot start with '}'");
+  }
+  CHECK(parse_toml("a = [{}, {b = 1}]\nx = { }", "t.toml")["a"][1]["b"].value_or(0) == 1);
+}
+
+TEST_CASE("a date followed by a space and one digit is refused at the digit", "[toml]") {
+  for (const std::string& text : {std::string("a = 1979-05-27 0\n"), std::string("a = [1979-05-27 0]")}) {
+    INFO(text);
+    const InputError e = refusal(text);
+    CHECK(e.column() == (text[4] == '[' ? 17 : 16));
+    CHECK(e.problem() == "invalid TOML: a date followed by a space and one digit is not a date-time");
+  }
+  const toml::table t = parse_toml("a = 1979-05-27 07:32:00\nb = 1979-05-27\nc = [1979-05-27, 1]", "t.toml");
+  CHECK(t["a"].is_date_time());
+  CHECK(t["b"].is_date());
+  CHECK(t["c"][1].value_or(0) == 1);
+}
