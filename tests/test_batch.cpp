@@ -279,6 +279,26 @@ TEST_CASE("batch: hashes, shards, manifest cells, progress text", "[batch]") {
   CHECK(lever::fnv1a64("a") == 0xaf63dc4c8601ec8cull);
   CHECK(lever::fnv1a64("foobar") == 0x85944171f73967e8ull);
   CHECK(lever::hash_string(0xaf63dc4c8601ec8cull) == "fnv1a64:af63dc4c8601ec8c");
+  // done.json's word-wise FNV-1a (values from an independent Python implementation), the same
+  // value however the bytes are cut into pieces.
+  auto word_hash = [](std::initializer_list<std::string_view> pieces) {
+    lever::WordHash h;
+    for (const std::string_view p : pieces) h.update(p);
+    return h.value();
+  };
+  CHECK(word_hash({}) == 0xaf63bd4c8601b7dfull);
+  CHECK(word_hash({"a"}) == 0x089be307b544f397ull);
+  CHECK(word_hash({"foobar"}) == 0xa1a073430586a9edull);
+  CHECK(word_hash({"0123456789abcdef"}) == 0x807d051569cf61ffull);
+  const std::string line = "{\"schema\":\"lever-fit-batch/1\"}\n";
+  CHECK(word_hash({line}) == 0x97b9c4242a8c3c11ull);
+  for (std::size_t a = 0; a <= line.size(); ++a) {
+    for (std::size_t b = a; b <= line.size(); b += 3) {
+      const std::string_view v(line);
+      CHECK(word_hash({v.substr(0, a), v.substr(a, b - a), v.substr(b)}) == 0x97b9c4242a8c3c11ull);
+    }
+  }
+  CHECK(lever::word_hash_string(0x089be307b544f397ull) == "fnv1a64w:089be307b544f397");
 
   CHECK(lever::parse_shard("3/8").index == 3);
   CHECK(lever::parse_shard("3/8").count == 8);
@@ -603,6 +623,27 @@ TEST_CASE("batch: two shards merged equal the unsharded run", "[batch]") {
   CHECK(same_files(reference500(), merged));
 
   CHECK(fs::exists(merged / "done.json"));  // the merged folder is a finished 1/1 shard itself
+  lever::WordHash results_hash;
+  results_hash.update(slurp(s1 / "results.jsonl"));
+  CHECK(json::parse(slurp(s1 / "done.json"))["results"] == lever::word_hash_string(results_hash.value()));
+
+  // A shard folder finished by an older lever-fit: its done.json has the byte-wise
+  // "fnv1a64:" hash of results.jsonl, which merge still checks.
+  json old_done = json::parse(slurp(s1 / "done.json"));
+  old_done["results"] = lever::hash_string(lever::fnv1a64(slurp(s1 / "results.jsonl")));
+  std::ofstream(s1 / "done.json", std::ios::trunc) << old_done.dump() << '\n';
+  const fs::path merged_old = scratch_dir("batch-out-merged-old");
+  const lever::test::CommandResult r_old =
+      run_tool("lever-fit", "merge '" + s2.string() + "' '" + s1.string() + "' -o '" + merged_old.string() + "'");
+  INFO(r_old.err);
+  CHECK(r_old.exit_code == lever::kExitSomeFailed);
+  CHECK(same_files(reference500(), merged_old));
+  old_done["results"] = lever::hash_string(lever::fnv1a64(slurp(s1 / "results.jsonl") + " "));
+  std::ofstream(s1 / "done.json", std::ios::trunc) << old_done.dump() << '\n';
+  const lever::test::CommandResult r_bad =
+      run_tool("lever-fit", "merge '" + s2.string() + "' '" + s1.string() + "' -o '" + merged_old.string() + "'");
+  CHECK(r_bad.exit_code == lever::kExitInput);
+  CHECK(r_bad.err.find("does not match") != std::string::npos);
 }
 
 namespace {

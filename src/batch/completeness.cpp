@@ -43,16 +43,19 @@ std::optional<std::string> read_whole(const fs::path& file) {
   return s.str();
 }
 
+/// "PREFIX<16 hex digits>" -> the hash, nullopt for anything else.
+std::optional<std::uint64_t> hash_with_prefix(const ojson& v, std::string_view prefix) {
+  if (!v.is_string()) return std::nullopt;
+  const std::string& s = v.get_ref<const std::string&>();
+  std::uint64_t h = 0;
+  if (s.size() != prefix.size() + 16 || s.compare(0, prefix.size(), prefix) != 0) return std::nullopt;
+  const auto r = std::from_chars(s.data() + prefix.size(), s.data() + s.size(), h, 16);
+  if (r.ec != std::errc() || r.ptr != s.data() + s.size()) return std::nullopt;
+  return h;
+}
+
 std::uint64_t parse_hash_text(const ojson& v, const std::string& source, const char* key) {
-  constexpr std::string_view kPrefix = "fnv1a64:";
-  if (v.is_string()) {
-    const std::string& s = v.get_ref<const std::string&>();
-    std::uint64_t h = 0;
-    if (s.size() == kPrefix.size() + 16 && s.compare(0, kPrefix.size(), kPrefix) == 0) {
-      const auto r = std::from_chars(s.data() + kPrefix.size(), s.data() + s.size(), h, 16);
-      if (r.ec == std::errc() && r.ptr == s.data() + s.size()) return h;
-    }
-  }
+  if (const auto h = hash_with_prefix(v, "fnv1a64:")) return *h;
   throw InputError(source, 0, 0, fmt::format("'{}' is not a \"fnv1a64:<16 hex digits>\" hash", key));
 }
 
@@ -149,7 +152,7 @@ std::string done_record_json(const DoneRecord& r) {
   j["flights"] = r.flights;
   j["ok"] = r.ok;
   j["failed"] = r.failed;
-  j["results"] = hash_string(r.results_hash);
+  j["results"] = r.results_word_hash ? word_hash_string(r.results_hash) : hash_string(r.results_hash);
   return j.dump() + "\n";
 }
 
@@ -158,7 +161,14 @@ DoneRecord parse_done_record(std::string_view text, const std::string& source) {
   DoneRecord r;
   r.shard = shard_from(j, source);
   r.archive_id = parse_hash_text(j.value("archive_id", ojson()), source, "archive_id");
-  r.results_hash = parse_hash_text(j.value("results", ojson()), source, "results");
+  // "fnv1a64w:" since issue 12 (WordHash); "fnv1a64:" from older runs, still checked.
+  const ojson results = j.value("results", ojson());
+  if (const auto h = hash_with_prefix(results, "fnv1a64w:")) {
+    r.results_hash = *h;
+  } else {
+    r.results_hash = parse_hash_text(results, source, "results");
+    r.results_word_hash = false;
+  }
   for (const auto& [key, slot] : {std::pair{"flights", &r.flights}, std::pair{"ok", &r.ok}, std::pair{"failed", &r.failed}}) {
     const auto it = j.find(key);
     if (it == j.end() || !it->is_number_unsigned()) throw InputError(source, 0, 0, fmt::format("no count '{}'", key));

@@ -59,11 +59,19 @@ FolderResults read_folder_results(const ShardFolder& f, std::size_t folder) {
     r.why_not = fmt::format("no {} and no {}", kResultsName, kDoneFileName);
     return r;
   }
-  std::uint64_t hash = kFnvOffset;
+  // The hash its done.json was written with: WordHash, or fnv1a64 from an older lever-fit.
+  const bool word_hash = !f.done || f.done->results_word_hash;
+  WordHash words;
+  std::uint64_t bytes_hash = kFnvOffset;
   int line_no = 0;
   const std::uint64_t complete = scan_lines(r.fd.get(), [&](std::string_view line, std::uint64_t off) {
     ++line_no;
-    hash = fnv1a64("\n", fnv1a64(line, hash));
+    if (word_hash) {
+      words.update(line);
+      words.update("\n");
+    } else {
+      bytes_hash = fnv1a64("\n", fnv1a64(line, bytes_hash));
+    }
     auto keys = line_keys(line);
     if (!keys) throw InputError(file.string(), line_no, 0, "not a lever-fit batch result line");
     if (shard_of(keys->rel, shard.count) != shard.index) {
@@ -74,6 +82,7 @@ FolderResults read_folder_results(const ShardFolder& f, std::size_t folder) {
     r.entries.push_back({std::move(keys->path), std::move(keys->rel), keys->hash, folder,
                          Loc{static_cast<int>(folder), off, static_cast<std::uint32_t>(line.size())}});
   });
+  const std::uint64_t hash = word_hash ? words.value() : bytes_hash;
   struct stat st {};
   const bool torn = ::fstat(r.fd.get(), &st) != 0 || static_cast<std::uint64_t>(st.st_size) != complete;
   if (!f.done) {
@@ -201,7 +210,7 @@ BatchStats run_merge(const MergeOptions& opt, std::ostream& err) {
   const RebuildTotals totals = rebuild(order, fds, opt.outdir, concurrency(0));
   if (missing.empty()) {
     finish_shard(opt.outdir, DoneRecord{whole.shard, whole.archive_id(), order.size(), totals.ok, totals.failed,
-                                        totals.results_hash});
+                                        totals.results_hash, true});
   }
   for (const auto& [rel, shard] : missing) {
     err << fmt::format("{} merge: missing {} (shard {}/{})\n", kProgram, rel, shard, folders.front().record.shard.count);

@@ -476,7 +476,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   fsync_dir(opt.outdir);
   if (!stats.stopped) {
     finish_shard(opt.outdir, DoneRecord{opt.shard, shard.record.archive_id(), totals.ok + totals.failed, totals.ok,
-                                        totals.failed, totals.results_hash});
+                                        totals.failed, totals.results_hash, true});
     if (!opt.summary_plot.empty()) {
       const std::string part = opt.shard.count > 1 ? fmt::format(" (shard {}/{})", opt.shard.index, opt.shard.count) : "";
       write_mallaunch_histogram(opt.summary_plot, totals.rates,

@@ -140,6 +140,35 @@ void walk_folder(const fs::path& root, const std::string& root_text, std::vector
 
 std::string hash_string(std::uint64_t h) { return fmt::format("fnv1a64:{:016x}", h); }
 
+std::string word_hash_string(std::uint64_t h) { return fmt::format("fnv1a64w:{:016x}", h); }
+
+void WordHash::update(std::string_view bytes) {
+  size_ += bytes.size();
+  std::size_t i = 0;
+  while (pending_bytes_ > 0 && pending_bytes_ < 8 && i < bytes.size()) {
+    pending_ |= std::uint64_t{static_cast<std::uint8_t>(bytes[i++])} << (8 * pending_bytes_++);
+  }
+  if (pending_bytes_ == 8) {
+    h_ = (h_ ^ pending_) * kFnvPrime;
+    pending_ = 0;
+    pending_bytes_ = 0;
+  }
+  for (; i + 8 <= bytes.size(); i += 8) {
+    std::uint64_t word = 0;
+    for (unsigned k = 0; k < 8; ++k) word |= std::uint64_t{static_cast<std::uint8_t>(bytes[i + k])} << (8 * k);
+    h_ = (h_ ^ word) * kFnvPrime;
+  }
+  for (; i < bytes.size(); ++i) {
+    pending_ |= std::uint64_t{static_cast<std::uint8_t>(bytes[i])} << (8 * pending_bytes_++);
+  }
+}
+
+std::uint64_t WordHash::value() const {
+  std::uint64_t h = h_;
+  if (pending_bytes_ > 0) h = (h ^ pending_) * kFnvPrime;
+  return (h ^ size_) * kFnvPrime;
+}
+
 ShardSpec parse_shard(std::string_view text) {
   const auto bad = [&]() -> ShardSpec {
     throw UsageError(fmt::format("--shard: '{}' is not I/N with 1 <= I <= N (e.g. 3/8)", text));

@@ -44,7 +44,9 @@ struct DoneRecord {
   std::size_t flights = 0;  ///< result lines in results.jsonl
   std::size_t ok = 0;
   std::size_t failed = 0;
-  std::uint64_t results_hash = 0;  ///< FNV-1a 64 of results.jsonl's bytes
+  std::uint64_t results_hash = 0;  ///< WordHash of results.jsonl's bytes ("fnv1a64w:")
+  /// False for a record an older lever-fit wrote: its "fnv1a64:" is fnv1a64 of the bytes.
+  bool results_word_hash = true;
 };
 
 std::string shard_record_json(const ShardRecord& record);

@@ -27,6 +27,25 @@ constexpr std::uint64_t fnv1a64(std::string_view bytes, std::uint64_t h = kFnvOf
 /// "fnv1a64:" and 16 lower-case hex digits.
 std::string hash_string(std::uint64_t h);
 
+/// FNV-1a 64 over 8-byte little-endian words instead of bytes (the last partial word padded
+/// with zeros), then over the byte count: done.json's check of results.jsonl ("fnv1a64w:"),
+/// eight times fewer serial multiplications than fnv1a64 over ~6 KB a flight. Fed in pieces
+/// of any size, it gives the value of the whole at once.
+class WordHash {
+ public:
+  void update(std::string_view bytes);
+  std::uint64_t value() const;
+
+ private:
+  std::uint64_t h_ = kFnvOffset;
+  std::uint64_t pending_ = 0;   ///< the bytes of an unfinished word, little-endian
+  unsigned pending_bytes_ = 0;  ///< how many (0-7)
+  std::uint64_t size_ = 0;
+};
+
+/// "fnv1a64w:" and 16 lower-case hex digits.
+std::string word_hash_string(std::uint64_t h);
+
 // --- Shards --------------------------------------------------------------------------------
 
 /// `--shard I/N`: the I-th of N shares, 1 <= I <= N.

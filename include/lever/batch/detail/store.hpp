@@ -64,7 +64,7 @@ class Fd {
 
 /// A file written in pieces, visible under its name only once complete: temporary file in
 /// the same folder, fsync, rename. Removed again when not committed. With `hashed`, the
-/// FNV-1a 64 of its bytes is kept as they are appended (results.jsonl's, for done.json).
+/// WordHash of its bytes is kept as they are appended (results.jsonl's, for done.json).
 class AtomicOutput {
  public:
   explicit AtomicOutput(fs::path target, bool hashed = false) : target_(std::move(target)), hashed_(hashed) {
@@ -80,7 +80,7 @@ class AtomicOutput {
     if (!committed_) ::unlink(tmp_.c_str());
   }
   void append(std::string_view s) {
-    if (hashed_) hash_ = fnv1a64(s, hash_);
+    if (hashed_) hash_.update(s);
     buffer_ += s;
     if (buffer_.size() >= kBuffer) drain();
   }
@@ -95,8 +95,8 @@ class AtomicOutput {
     }
     committed_ = true;
   }
-  /// FNV-1a 64 of everything appended (when hashed).
-  std::uint64_t hash() const { return hash_; }
+  /// WordHash of everything appended (when hashed).
+  std::uint64_t hash() const { return hash_.value(); }
 
  private:
   static constexpr std::size_t kBuffer = 1 << 20;
@@ -109,7 +109,7 @@ class AtomicOutput {
   int fd_ = -1;
   bool committed_ = false;
   std::string buffer_;
-  std::uint64_t hash_ = kFnvOffset;
+  WordHash hash_;
 };
 
 /// Where a complete result line is: file (index into the sources), offset, length (no '\n').
@@ -144,7 +144,7 @@ std::optional<LineKeys> line_keys(std::string_view line);
 /// What rebuilding the final files counted.
 struct RebuildTotals {
   std::size_t ok = 0, failed = 0;
-  std::uint64_t results_hash = 0;  ///< of results.jsonl's bytes (the done record's check)
+  std::uint64_t results_hash = 0;  ///< WordHash of results.jsonl's bytes (the done record's check)
   std::vector<double> rates;  ///< finite mallaunch rates of the ok flights
 };
 
