@@ -120,15 +120,15 @@ std::vector<std::string_view> split_lines(std::string_view text) {
   return lines;
 }
 
-std::vector<std::string_view> split_cells(std::string_view line) {
-  std::vector<std::string_view> cells;
+/// The trimmed cells of a line into `cells` (reused from row to row: no allocation a row).
+void split_cells(std::string_view line, std::vector<std::string_view>& cells) {
+  cells.clear();
   for (;;) {
     const size_t comma = line.find(',');
     cells.push_back(trim(line.substr(0, comma)));
     if (comma == std::string_view::npos) break;
     line.remove_prefix(comma + 1);
   }
-  return cells;
 }
 
 bool is_snake_case(std::string_view key) {
@@ -157,6 +157,7 @@ class Parser {
     read_header(line_number(i), lines_[i]);
     const int header_line = line_number(i);
     if (i + 1 == lines_.size()) fail(header_line, 1, "no data rows after header");
+    reserve_channels(std::min(lines_.size() - i - 1, options_.max_samples_per_channel));
     for (++i; i < lines_.size(); ++i) read_row(line_number(i), lines_[i]);
     if (record_.pitch.time_ms.empty() && record_.yaw.time_ms.empty()) {
       fail(header_line, 1,
@@ -200,7 +201,8 @@ class Parser {
 
   void read_header(int line, std::string_view text) {
     if (is_blank(text)) fail(line, 1, "blank line (only allowed at the end of the file)");
-    const std::vector<std::string_view> cells = split_cells(text);
+    split_cells(text, cells_);
+    const std::vector<std::string_view>& cells = cells_;
     for (size_t c = 0; c < cells.size(); ++c) {
       const int column = static_cast<int>(c) + 1;
       const std::string_view name = cells[c];
@@ -243,7 +245,8 @@ class Parser {
     if (is_blank(text)) fail(line, 1, "blank line (only allowed at the end of the file)");
     if (trim(text).starts_with('#'))
       fail(line, 1, "metadata line after the header (metadata must come before the header)");
-    const std::vector<std::string_view> cells = split_cells(text);
+    split_cells(text, cells_);
+    const std::vector<std::string_view>& cells = cells_;
     if (cells.size() != columns_.size()) {
       const int column = static_cast<int>(std::min(cells.size(), columns_.size())) + 1;
       fail(line, column, fmt::format("wrong number of cells: {} (the header has {})", cells.size(), columns_.size()));
@@ -287,6 +290,18 @@ class Parser {
     if (yaw_mrad) add(record_.yaw, *time_ms, *yaw_mrad, line, "yaw");
   }
 
+  /// At most one sample per row and channel: room for all of them at once, for the
+  /// channels the header has (the vectors would otherwise grow a dozen times for 50 rows).
+  void reserve_channels(std::size_t rows) {
+    for (const Column& c : columns_) {
+      if (c.quantity == Quantity::time) continue;
+      Channel* channel = c.quantity == Quantity::pitch ? &record_.pitch : &record_.yaw;
+      channel->time_ms.reserve(rows);
+      channel->value_mrad.reserve(rows);
+      channel->line.reserve(rows);
+    }
+  }
+
   void add(Channel& channel, double time_ms, double value_mrad, int line, const char* name) const {
     if (channel.time_ms.size() >= options_.max_samples_per_channel) {
       fail(line, 1, fmt::format("more than {} {} samples (the limit per channel, which a larger sample limit raises)",
@@ -301,6 +316,7 @@ class Parser {
   ReadOptions options_;
   std::vector<std::string_view> lines_;
   std::vector<Column> columns_;
+  std::vector<std::string_view> cells_;
   std::set<std::string> seen_keys_;
   std::optional<double> previous_time_ms_;
   LeverRecord record_;

@@ -554,7 +554,19 @@ class JsonText {
   void begin_array() { open('['); }
   void end_array() { close(']'); }
 
+  /// A key that is one of this file's own identifiers (ASCII letters, digits, '_'): written
+  /// without the escaping scan, which was a tenth of the text's cost. tests/test_report.cpp
+  /// compares every key with dump()'s.
   JsonText& key(std::string_view k) {
+    item();
+    out_ += '"';
+    out_ += k;
+    out_ += pretty_ ? std::string_view("\": ") : std::string_view("\":");
+    after_key_ = true;
+    return *this;
+  }
+  /// A key from elsewhere, escaped as a string.
+  JsonText& any_key(std::string_view k) {
     item();
     string_literal(k);
     out_ += pretty_ ? std::string_view(": ") : std::string_view(":");
@@ -908,7 +920,7 @@ void graphical_text(JsonText& w, const Report& report) {
   correlation_text(w, correlation_of(g.covariance));
   w.key("readings").begin_object();
   for (const Reading& r : g.readings) {
-    w.key(r.name).begin_object();
+    w.any_key(r.name).begin_object();
     w.key("value").number(r.value);
     w.key("sigma").number(r.sigma);
     w.key("unit").string(r.unit);
