@@ -2,6 +2,8 @@
 #include "lever/batch/work_list.hpp"
 
 #include <algorithm>
+#include <bit>
+#include <cstring>
 #include <charconv>
 #include <fstream>
 #include <iterator>
@@ -155,7 +157,8 @@ void WordHash::update(std::string_view bytes) {
   }
   for (; i + 8 <= bytes.size(); i += 8) {
     std::uint64_t word = 0;
-    for (unsigned k = 0; k < 8; ++k) word |= std::uint64_t{static_cast<std::uint8_t>(bytes[i + k])} << (8 * k);
+    std::memcpy(&word, bytes.data() + i, sizeof word);  // one load; the value is little-endian
+    if constexpr (std::endian::native == std::endian::big) word = __builtin_bswap64(word);
     h_ = (h_ ^ word) * kFnvPrime;
   }
   for (; i < bytes.size(); ++i) {
