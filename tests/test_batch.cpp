@@ -119,8 +119,9 @@ Archive make_archive(const std::string& name, std::size_t count, bool broken) {
   return a;
 }
 
-/// The archive that is killed midway: big enough that 50 results come long before the end.
-constexpr std::size_t kBig = 1200;
+/// The archive that is killed midway: big enough that 50 results come long before the end
+/// (at ~100 us a flight, 1,200 flights could all finish before the signal on a loaded machine).
+constexpr std::size_t kBig = 4000;
 
 const Archive& archive500() {
   static const Archive a = make_archive("batch-archive-500", 500, true);
