@@ -28,6 +28,7 @@
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
 #include "lever/report/report.hpp"
+#include "lever/report/report_json.hpp"
 #include "lever/sim/simulate.hpp"
 #include "record_from_arrays.hpp"
 
@@ -301,14 +302,8 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
   return out;
 }
 
-}  // namespace
-}  // namespace leverfit
-
-PYBIND11_MODULE(leverfit, m) {
-  using namespace leverfit;
-  m.doc() = "lever-fit: two-body reduction of optical-lever data of spinning free-flight rockets (docs/python.md)";
-
-  // The library's errors with the CLI's messages; InputError is also a ValueError.
+// The library's errors with the CLI's messages; InputError is also a ValueError.
+void bind_errors(py::module_& m) {
   static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
   static py::exception<FitError> fit_error(m, "FitError", PyExc_RuntimeError);
   static py::exception<ModelError> model_error(m, "ModelError", PyExc_ValueError);
@@ -323,7 +318,9 @@ PYBIND11_MODULE(leverfit, m) {
       model_error(e.what());
     }
   });
+}
 
+void bind_rocket(py::module_& m) {
   py::class_<lever::Rocket, std::shared_ptr<lever::Rocket>>(m, "Rocket", "Rocket v1 parameters (formats.md section 2)")
       .def_static("preset", &rocket_preset, py::arg("name"), "a built-in preset: 'gem7' or 'gem8'")
       .def_static("from_toml", &rocket_from_toml, py::arg("path"), "load and validate a rocket v1 TOML file")
@@ -336,7 +333,9 @@ PYBIND11_MODULE(leverfit, m) {
       .def_property_readonly("c_factor", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); })
       .def("describe", &lever::describe)
       .def("__repr__", [](const lever::Rocket& r) { return fmt::format("<leverfit.Rocket '{}'>", r.name); });
+}
 
+void bind_fit(py::module_& m) {
   py::class_<Fit, std::shared_ptr<Fit>>(m, "Fit", "the result of leverfit.fit(): one report, several views")
       .def_property_readonly_static("names", [](py::object) { return lever::param_names(); })
       .def_property_readonly_static("units", [](py::object) { return lever::param_units(); })
@@ -359,7 +358,7 @@ PYBIND11_MODULE(leverfit, m) {
       .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
            "the report as `lever-fit FILE --json` writes it (schema lever-fit/1), as Python objects")
-      .def("to_json", [](const Fit& f) { return lever::to_json(f.report).dump(2) + "\n"; },
+      .def("to_json", [](const Fit& f) { return lever::json_text(f.report); },
            "the text `lever-fit FILE --json` prints")
       .def("table", [](const Fit& f) { return lever::format_table(f.report); }, "the text `lever-fit FILE` prints")
       .def("residuals_csv", [](const Fit& f) { return lever::residuals_csv(f.report); })
@@ -370,7 +369,9 @@ PYBIND11_MODULE(leverfit, m) {
              return py::make_tuple(vector_array(p), vector_array(y));
            },
            py::arg("t_s"), "model pitch and yaw (mrad) of the estimate at times t_s after EOG");
+}
 
+void bind_diagnosis(py::module_& m) {
   py::class_<Diagnosis, std::shared_ptr<Diagnosis>>(m, "Diagnosis", "the result of leverfit.diagnose()")
       .def_property_readonly("effects_found", [](const Diagnosis& d) { return d.result.effects_found; })
       .def_property_readonly("c_factor", [](const Diagnosis& d) { return d.result.c_factor; })
@@ -379,7 +380,9 @@ PYBIND11_MODULE(leverfit, m) {
            [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket_name, d.significance, d.limits)); },
            "the report as `lever-fit diagnose FILE --json` writes it")
       .def("table", [](const Diagnosis& d) { return lever::format_diagnosis(d.result, d.path, d.rocket_name, d.significance, d.limits); });
+}
 
+void bind_functions(py::module_& m) {
   m.def("fit", &fit, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(), py::arg("method") = "least-squares",
         py::arg("fix") = py::none(), py::arg("loss") = py::none(), py::arg("t_max_ms") = py::none(),
         py::arg("pitch_noise_mrad") = py::none(), py::arg("yaw_noise_mrad") = py::none(),
@@ -393,4 +396,16 @@ PYBIND11_MODULE(leverfit, m) {
         py::arg("alpha_z_mrad") = 0.0, py::arg("t_end_ms") = 250.0, py::arg("dt_ms") = 1.0,
         py::arg("model") = "closed-form", py::arg("noise_mrad") = 0.0, py::arg("seed") = 1,
         py::arg("flight") = "simulated", "A synthetic flight as lever-sim makes it, as arrays fit() takes.");
+}
+
+}  // namespace
+}  // namespace leverfit
+
+PYBIND11_MODULE(leverfit, m) {
+  m.doc() = "lever-fit: two-body reduction of optical-lever data of spinning free-flight rockets (docs/python.md)";
+  leverfit::bind_errors(m);
+  leverfit::bind_rocket(m);
+  leverfit::bind_fit(m);
+  leverfit::bind_diagnosis(m);
+  leverfit::bind_functions(m);
 }

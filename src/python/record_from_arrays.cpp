@@ -27,6 +27,67 @@ std::string exact(double v) {
 
 }  // namespace
 
+namespace {
+
+// The arrays' "header": which column is which (column numbers are 1-based positions).
+struct ColumnRoles {
+  const std::vector<double>* time = nullptr;
+  const std::vector<double>* pitch = nullptr;
+  const std::vector<double>* yaw = nullptr;
+  double time_factor = 1.0;
+  int time_col = 0, pitch_col = 0, yaw_col = 0;
+  std::string time_name;
+};
+
+ColumnRoles column_roles(const ArrayColumns& in) {
+  ColumnRoles k;
+  for (std::size_t c = 0; c < in.columns.size(); ++c) {
+    const auto& [name, values] = in.columns[c];
+    const int col = static_cast<int>(c) + 1;
+    if (name == "time_ms" || name == "time_s") {
+      if (k.time) fail(0, col, fmt::format("two time columns ('{}' and '{}')", k.time_name, name));
+      k.time = &values;
+      k.time_name = name;
+      k.time_factor = name == "time_s" ? 1000.0 : 1.0;
+      k.time_col = col;
+    } else if (name == "pitch_mrad") {
+      k.pitch = &values;
+      k.pitch_col = col;
+    } else if (name == "yaw_mrad") {
+      k.yaw = &values;
+      k.yaw_col = col;
+    } else {
+      fail(0, col, fmt::format("unknown column '{}' (expected {})", name, kExpected));
+    }
+  }
+  if (!k.time) fail(0, 0, "no time column (expected time_s or time_ms)");
+  if (!k.pitch && !k.yaw) fail(0, 0, "no angle column (expected pitch_mrad and/or yaw_mrad)");
+  for (const auto& [name, values] : in.columns) {
+    if (values.size() != k.time->size()) {
+      fail(0, 0, fmt::format("column {} has {} values, {} has {} (the columns must have equal lengths)", name,
+                             values.size(), k.time_name, k.time->size()));
+    }
+  }
+  if (k.time->empty()) fail(0, 0, "no data rows");
+  return k;
+}
+
+// Row i's time in ms, checked as the CSV reader checks a time cell.
+double row_time_ms(const ColumnRoles& k, std::size_t i, const std::optional<double>& previous_ms) {
+  const int row = static_cast<int>(i) + 1;
+  const double raw_t = (*k.time)[i];
+  if (std::isnan(raw_t)) fail(row, k.time_col, "a row with no time (the time cell is empty)");
+  if (!std::isfinite(raw_t)) fail(row, k.time_col, fmt::format("NaN/inf not allowed (got '{}' in column {})", raw_t, k.time_name));
+  const double t_ms = raw_t * k.time_factor;
+  if (!std::isfinite(t_ms)) fail(row, k.time_col, fmt::format("value '{}' in column {} is out of range after unit conversion", raw_t, k.time_name));
+  if (previous_ms && !(t_ms > *previous_ms)) {
+    fail(row, k.time_col, fmt::format("time {} ms is not after previous {} ms (times must be strictly increasing)", exact(t_ms), exact(*previous_ms)));
+  }
+  return t_ms;
+}
+
+}  // namespace
+
 lever::LeverRecord record_from_arrays(const ArrayColumns& in, bool drop_before_eog) {
   lever::LeverRecord r;
   r.source = kArraysSource;
@@ -37,58 +98,15 @@ lever::LeverRecord record_from_arrays(const ArrayColumns& in, bool drop_before_e
   if (!r.flight.empty()) r.metadata.emplace_back("flight", r.flight);
   if (!r.rocket_ref.empty()) r.metadata.emplace_back("rocket", r.rocket_ref);
 
-  // The "header": which column is which (column numbers are 1-based positions).
-  const std::vector<double>* time = nullptr;
-  const std::vector<double>* pitch = nullptr;
-  const std::vector<double>* yaw = nullptr;
-  double time_factor = 1.0;
-  int time_col = 0, pitch_col = 0, yaw_col = 0;
-  std::string time_name;
-  for (std::size_t c = 0; c < in.columns.size(); ++c) {
-    const auto& [name, values] = in.columns[c];
-    const int col = static_cast<int>(c) + 1;
-    if (name == "time_ms" || name == "time_s") {
-      if (time) fail(0, col, fmt::format("two time columns ('{}' and '{}')", time_name, name));
-      time = &values;
-      time_name = name;
-      time_factor = name == "time_s" ? 1000.0 : 1.0;
-      time_col = col;
-    } else if (name == "pitch_mrad") {
-      pitch = &values;
-      pitch_col = col;
-    } else if (name == "yaw_mrad") {
-      yaw = &values;
-      yaw_col = col;
-    } else {
-      fail(0, col, fmt::format("unknown column '{}' (expected {})", name, kExpected));
-    }
-  }
-  if (!time) fail(0, 0, "no time column (expected time_s or time_ms)");
-  if (!pitch && !yaw) fail(0, 0, "no angle column (expected pitch_mrad and/or yaw_mrad)");
-  for (const auto& [name, values] : in.columns) {
-    if (values.size() != time->size()) {
-      fail(0, 0, fmt::format("column {} has {} values, {} has {} (the columns must have equal lengths)", name,
-                             values.size(), time_name, time->size()));
-    }
-  }
-  if (time->empty()) fail(0, 0, "no data rows");
-
-  // The "rows".
+  const ColumnRoles k = column_roles(in);
   std::optional<double> previous_ms;
-  for (std::size_t i = 0; i < time->size(); ++i) {
+  for (std::size_t i = 0; i < k.time->size(); ++i) {
     const int row = static_cast<int>(i) + 1;
-    const double raw_t = (*time)[i];
-    if (std::isnan(raw_t)) fail(row, time_col, "a row with no time (the time cell is empty)");
-    if (!std::isfinite(raw_t)) fail(row, time_col, fmt::format("NaN/inf not allowed (got '{}' in column {})", raw_t, time_name));
-    const double t_ms = raw_t * time_factor;
-    if (!std::isfinite(t_ms)) fail(row, time_col, fmt::format("value '{}' in column {} is out of range after unit conversion", raw_t, time_name));
-    if (previous_ms && !(t_ms > *previous_ms)) {
-      fail(row, time_col, fmt::format("time {} ms is not after previous {} ms (times must be strictly increasing)", exact(t_ms), exact(*previous_ms)));
-    }
+    const double t_ms = row_time_ms(k, i, previous_ms);
     previous_ms = t_ms;
     std::optional<double> p, y;
     for (const auto& [values, col, name, slot] :
-         {std::tuple{pitch, pitch_col, "pitch_mrad", &p}, std::tuple{yaw, yaw_col, "yaw_mrad", &y}}) {
+         {std::tuple{k.pitch, k.pitch_col, "pitch_mrad", &p}, std::tuple{k.yaw, k.yaw_col, "yaw_mrad", &y}}) {
       if (!values || std::isnan((*values)[i])) continue;  // an empty cell
       if (!std::isfinite((*values)[i])) fail(row, col, fmt::format("NaN/inf not allowed (got '{}' in column {})", (*values)[i], name));
       *slot = (*values)[i];
@@ -100,8 +118,8 @@ lever::LeverRecord record_from_arrays(const ArrayColumns& in, bool drop_before_e
         r.dropped_before_eog += samples;
         continue;
       }
-      fail(row, time_col, fmt::format("sample at {} ms is before t_eog {} ms (not free flight; such samples must be dropped)",
-                                      exact(t_ms), exact(r.t_eog_ms)));
+      fail(row, k.time_col, fmt::format("sample at {} ms is before t_eog {} ms (not free flight; such samples must be dropped)",
+                                        exact(t_ms), exact(r.t_eog_ms)));
     }
     for (const auto& [v, ch] : {std::pair{p, &r.pitch}, std::pair{y, &r.yaw}}) {
       if (!v) continue;
