@@ -3,6 +3,7 @@
 #include "lever/model/effects.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <complex>
 #include <memory>
@@ -492,6 +493,73 @@ bool quarter_turn_pairs(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2,
   return true;
 }
 
+// §T, "Block structure": the zeros of M that the two-body equations (docs/two-body-model.md §3)
+// give every rocket: the bending-angle rows x_4, x_5 are dh/dt = (x_2, x_3), with no spin
+// term; the Omega1^2 terms (A2) act on h only; the aero moment loads the rate rows only.
+// Checked, not assumed: a system without these zeros takes the dense kernel.
+bool block_structured(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2, const Matrix6& Ad,
+                      const Matrix6& I_inv) {
+  Matrix6 a0 = A0;
+  a0.block<2, 2>(4, 2).setZero();  // dh/dt = (x_2, x_3)
+  const bool rows_h = a0.bottomRows<2>().isZero(0.0) && A1.bottomRows<2>().isZero(0.0) &&
+                      A2.bottomRows<2>().isZero(0.0) && Ad.bottomRows<2>().isZero(0.0) &&
+                      I_inv.block<2, 2>(4, 0).isZero(0.0);
+  return rows_h && A2.topLeftCorner<4, 4>().isZero(0.0);
+}
+
+// One coefficient of the §T recurrence, (k + 1) c_{k+1} = M0 c_k + M1 c_{k-1} + M2 c_{k-2} + F_k
+// before the division, by the nonzero blocks of M only (block_structured): the rate rows
+// x_0..x_3 by 4 x 6 blocks (4 x 8 with an aero moment, whose columns are e), the bending-angle
+// rows by dh/dt = (x_2, x_3), the e rows by Eq. (4), de/dt = (x_0, x_1) - Omega1 J e. 60
+// multiply-adds instead of the dense 192; the terms are summed in the dense product's order,
+// so the result is the same to the last bit (the skipped terms are exact zeros).
+template <bool kAero>
+Vector8 next_blocks(const Expansion& ex, const double* c0, const double* c1, const double* c2) {
+  constexpr int kCols = kAero ? 8 : 6;
+  const Eigen::Map<const Eigen::Matrix<double, kCols, 1>> x0(c0);
+  Vector8 next;
+  next.head<4>() = ex.M0.block<4, kCols>(0, 0).lazyProduct(x0);
+  next.segment<2>(4) = ex.M0.block<2, 2>(4, 2).lazyProduct(Eigen::Map<const Eigen::Vector2d>(c0 + 2));
+  next(6) = c0[0] + ex.M0(6, 7) * c0[7];
+  next(7) = c0[1] + ex.M0(7, 6) * c0[6];
+  if (c1 != nullptr) {
+    next.head<4>() += ex.M1.block<4, kCols>(0, 0).lazyProduct(Eigen::Map<const Eigen::Matrix<double, kCols, 1>>(c1));
+    next(6) += ex.M1(6, 7) * c1[7];
+    next(7) += ex.M1(7, 6) * c1[6];
+  }
+  if (c2 != nullptr) {
+    constexpr int kTail = kCols - 4;  // h (and e with an aero moment)
+    next.head<4>() += ex.M2.block<4, kTail>(0, 4).lazyProduct(Eigen::Map<const Eigen::Matrix<double, kTail, 1>>(c2 + 4));
+  }
+  return next;
+}
+
+Vector8 next_dense(const Expansion& ex, const double* c0, const double* c1, const double* c2) {
+  Vector8 next = ex.M0.lazyProduct(Eigen::Map<const Vector8>(c0));
+  if (c1 != nullptr) next += ex.M1.lazyProduct(Eigen::Map<const Vector8>(c1));
+  if (c2 != nullptr) next += ex.M2.lazyProduct(Eigen::Map<const Vector8>(c2));
+  return next;
+}
+
+// Storage of dropped series, kept for the next on this thread (TaylorSolution::clear); bounded
+// by a few models' worth.
+constexpr std::size_t kBufferPoolLimit = 1024;
+std::vector<std::vector<double>>& buffer_pool() {
+  thread_local std::vector<std::vector<double>> pool;
+  return pool;
+}
+std::vector<double> take_buffer() {
+  auto& pool = buffer_pool();
+  if (pool.empty()) return {};
+  std::vector<double> b = std::move(pool.back());
+  pool.pop_back();
+  return b;
+}
+void give_buffer(std::vector<double>&& b) {
+  auto& pool = buffer_pool();
+  if (b.capacity() > 0 && pool.size() < kBufferPoolLimit) pool.push_back(std::move(b));
+}
+
 }  // namespace
 
 // §T: the Taylor series of one set of dynamics (the key: the values that enter M and F), step
@@ -502,6 +570,7 @@ struct ExtendedModel::TaylorSolution {
   double stiffness_factor = 1.0, damping_factor = 1.0, spin_accel = 0.0, aero_k = 0.0;
   TimeVaryingSystem sys;  // the columns integrated (one of each quarter-turn pair when `paired`)
   bool paired = false;
+  bool blocks = false;  // M has the two-body zeros (block_structured): the sparse kernel
   Eigen::Index full_columns = 0;
   struct Step {
     double t_c = 0.0, h = 0.0;
@@ -515,13 +584,21 @@ struct ExtendedModel::TaylorSolution {
     double step_s = kTaylorStep_s;
   };
   Branch forward, backward;  // t >= 0 and t < 0
-  std::vector<double> scratch;
-  std::vector<std::vector<double>> spare;  // storage of a dropped solution's steps, reused
+  std::vector<double> scratch = take_buffer();
 
-  // Forget the series, keep the storage (freeing and growing it again costs page faults).
+  TaylorSolution() = default;
+  TaylorSolution(const TaylorSolution&) = delete;
+  TaylorSolution& operator=(const TaylorSolution&) = delete;
+  ~TaylorSolution() {
+    clear();
+    give_buffer(std::move(scratch));
+  }
+
+  // Forget the series, keep the storage for the next (freeing and growing it again costs page
+  // faults and heap trims: a diagnose drops a model with ~0.5 MB of series per candidate).
   void clear() {
     for (Branch* b : {&forward, &backward}) {
-      for (Step& st : b->steps) spare.push_back(std::move(st.out));
+      for (Step& st : b->steps) give_buffer(std::move(st.out));
       b->steps.clear();
       b->t_end = 0.0;
       b->step_s = kTaylorStep_s;
@@ -550,17 +627,21 @@ std::size_t ExtendedModel::TaylorSolution::series(double t_c, const Eigen::Matri
     return Eigen::Map<Vector8>(scratch.data() + (k * static_cast<std::size_t>(n) + static_cast<std::size_t>(j)) * 8);
   };
   for (Eigen::Index j = 0; j < n; ++j) coef(0, j) = Z.col(j);
+  const bool aero = sys.aero_k != 0.0;
   const double start = Z.cwiseAbs().maxCoeff();
   double largest = start, hk = 1.0;
   int quiet = 0;
   for (std::size_t k = 0; k < kTaylorMaxOrder; ++k) {
     double biggest = 0.0;
     for (Eigen::Index j = 0; j < n; ++j) {
-      // (k + 1) c_{k+1} = M0 c_k + M1 c_{k-1} + M2 c_{k-2} + F_k (§T).
-      // Fixed-size products, unrolled (a general matrix-vector kernel costs twice as much here).
-      Vector8 next = ex.M0.lazyProduct(coef(k, j));
-      if (!ex.m1_zero && k >= 1) next += ex.M1.lazyProduct(coef(k - 1, j));
-      if (!ex.m2_zero && k >= 2) next += ex.M2.lazyProduct(coef(k - 2, j));
+      // (k + 1) c_{k+1} = M0 c_k + M1 c_{k-1} + M2 c_{k-2} + F_k (§T), by fixed-size products
+      // (unrolled: a general matrix-vector kernel costs twice as much here).
+      const double* c0 = coef(k, j).data();
+      const double* c1 = (!ex.m1_zero && k >= 1) ? coef(k - 1, j).data() : nullptr;
+      const double* c2 = (!ex.m2_zero && k >= 2) ? coef(k - 2, j).data() : nullptr;
+      Vector8 next = !blocks ? next_dense(ex, c0, c1, c2)
+                     : aero  ? next_blocks<true>(ex, c0, c1, c2)
+                             : next_blocks<false>(ex, c0, c1, c2);
       if (k == 0) next += ex.F0.col(j);
       if (k == 1) next += ex.F1.col(j);
       if (k == 2) next += ex.F2.col(j);
@@ -595,10 +676,7 @@ void ExtendedModel::TaylorSolution::extend(Branch& b, double dir, double t_targe
       continue;
     }
     Step step;
-    if (!spare.empty()) {
-      step.out = std::move(spare.back());
-      spare.pop_back();
-    }
+    step.out = take_buffer();
     step.t_c = b.t_end;
     step.h = h;
     step.terms = terms;
@@ -606,7 +684,7 @@ void ExtendedModel::TaylorSolution::extend(Branch& b, double dir, double t_targe
     for (std::size_t k = 0; k < terms; ++k)
       for (Eigen::Index j = 0; j < n; ++j) {
         const std::size_t kj = k * static_cast<std::size_t>(n) + static_cast<std::size_t>(j);
-        std::copy_n(scratch.data() + kj * 8 + 4, 4, step.out.data() + kj * 4);
+        Eigen::Map<Vector4>(step.out.data() + kj * 4) = Eigen::Map<const Vector4>(scratch.data() + kj * 8 + 4);
       }
     // The state at the step's end, summed by Horner's rule.
     for (Eigen::Index j = 0; j < n; ++j) {
@@ -668,10 +746,55 @@ void ExtendedModel::TaylorSolution::read_off(std::span<const double> t_s, Eigen:
   }
 }
 
+// The system to integrate without its spin acceleration and aero coefficient, which enter only
+// through M's expansion about each step (expand_about): the same for every grid point and
+// Ceres step that keeps the joint's stiffness and damping, so it is kept (the set-up, three
+// linear_matrices and a TwoBodyModel for the inputs, cost as much as a few steps).
+struct ExtendedModel::Prepared {
+  double stiffness_factor = 0.0, damping_factor = 0.0;
+  TimeVaryingSystem sys;  // one column of each quarter-turn pair when `paired`
+  bool paired = false, blocks = false;
+  Eigen::Index full_columns = 0;
+};
+
 struct ExtendedModel::TaylorCache::Impl {
   std::mutex mutex;
   std::vector<std::unique_ptr<TaylorSolution>> solutions;  // the most recently used last
+  std::unique_ptr<Prepared> prepared;                      // of the last joint seen
 };
+
+// The system of §T for these dynamics' joint (spin acceleration and aero coefficient left to
+// the caller), from the cache or made: the quarter-turn pairs and the block structure checked.
+const ExtendedModel::Prepared& ExtendedModel::prepared_system(const NonlinearValues& v) const {
+  std::unique_ptr<Prepared>& kept = taylor_cache_.impl->prepared;
+  if (kept && kept->stiffness_factor == v.stiffness_factor && kept->damping_factor == v.damping_factor) return *kept;
+  auto prep = std::make_unique<Prepared>();
+  prep->stiffness_factor = v.stiffness_factor;
+  prep->damping_factor = v.damping_factor;
+  TimeVaryingSystem& sys = prep->sys;
+  sys = time_varying_system(v);
+  prep->full_columns = sys.Y0.cols();
+  prep->paired = quarter_turn_pairs(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.Y0, sys.F_const, sys.F_spin2);
+  prep->blocks = block_structured(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv);
+  if (prep->paired) {
+    // One column of each pair is integrated; read_off turns it for the other.
+    const Eigen::Index pairs = sys.Y0.cols() / 2;
+    TimeVaryingSystem half = sys;
+    half.Y0.resize(8, pairs);
+    half.F_const.resize(6, pairs);
+    half.F_spin2.resize(6, pairs);
+    half.imbalance.resize(static_cast<std::size_t>(pairs));
+    for (Eigen::Index j = 0; j < pairs; ++j) {
+      half.Y0.col(j) = sys.Y0.col(2 * j);
+      half.F_const.col(j) = sys.F_const.col(2 * j);
+      half.F_spin2.col(j) = sys.F_spin2.col(2 * j);
+      half.imbalance[static_cast<std::size_t>(j)] = sys.imbalance[static_cast<std::size_t>(2 * j)];
+    }
+    sys = std::move(half);
+  }
+  kept = std::move(prep);
+  return *kept;
+}
 
 ExtendedModel::TaylorCache::TaylorCache() : impl(std::make_unique<Impl>()) {}
 ExtendedModel::TaylorCache::~TaylorCache() = default;
@@ -702,26 +825,14 @@ ExtendedModel::TaylorSolution& ExtendedModel::taylor_solution(const NonlinearVal
   sol->damping_factor = v.damping_factor;
   sol->spin_accel = v.spin_accel_rad_s2;
   sol->aero_k = v.aero_k;
-  sol->sys = time_varying_system(v);
-  TimeVaryingSystem& sys = sol->sys;
-  sol->full_columns = sys.Y0.cols();
-  sol->paired = quarter_turn_pairs(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.Y0, sys.F_const, sys.F_spin2);
-  if (sol->paired) {
-    // One column of each pair is integrated; read_off turns it for the other.
-    const Eigen::Index pairs = sys.Y0.cols() / 2;
-    TimeVaryingSystem half = sys;
-    half.Y0.resize(8, pairs);
-    half.F_const.resize(6, pairs);
-    half.F_spin2.resize(6, pairs);
-    half.imbalance.resize(static_cast<std::size_t>(pairs));
-    for (Eigen::Index j = 0; j < pairs; ++j) {
-      half.Y0.col(j) = sys.Y0.col(2 * j);
-      half.F_const.col(j) = sys.F_const.col(2 * j);
-      half.F_spin2.col(j) = sys.F_spin2.col(2 * j);
-      half.imbalance[static_cast<std::size_t>(j)] = sys.imbalance[static_cast<std::size_t>(2 * j)];
-    }
-    sys = std::move(half);
-  }
+  const Prepared& prep = prepared_system(v);
+  sol->sys = prep.sys;
+  sol->sys.spin_accel_rad_s2 = v.spin_accel_rad_s2;
+  sol->sys.aero_k = v.aero_k;
+  sol->paired = prep.paired;
+  sol->blocks = prep.blocks;
+  sol->full_columns = prep.full_columns;
+  const TimeVaryingSystem& sys = sol->sys;
   // e(0) = (Theta, Psi)(0) since Phi(0) = 0: the ground-axes start is the body-axes start.
   sol->forward.Z = sol->backward.Z = sys.Y0;
   list.push_back(std::move(sol));

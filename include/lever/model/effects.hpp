@@ -10,7 +10,7 @@
 // (sensor bias, launcher rate, dynamic imbalance). The nonlinear parameters (spin
 // acceleration, stiffness and damping factors, aerodynamic coefficient, EOG time offset,
 // clock scale, channel gain difference, axis skew) change G itself. Effects whose dynamics are time-varying (spin drift, aero moment) are
-// integrated numerically (fixed-step RK4 on the linear time-varying Eq. (1)); all others use
+// integrated numerically (a Taylor series of the linear time-varying Eq. (1), docs/diagnose.md §T); all others use
 // the closed form.
 //
 // Units of theta ("fit units"): angles and misalignments mrad, rates mrad/s, then each
@@ -153,6 +153,8 @@ class ExtendedModel {
     TaylorCache& operator=(const TaylorCache&);
   };
   TaylorSolution& taylor_solution(const NonlinearValues& v) const;  // with the cache locked
+  struct Prepared;
+  const Prepared& prepared_system(const NonlinearValues& v) const;  // with the cache locked
 
   Rocket rocket_;
   std::vector<Effect> effects_;
