@@ -246,16 +246,46 @@ void ExtendedModel::apply_instrument(const NonlinearValues& v, Eigen::MatrixXd& 
   yaw = (1.0 - v.gain_diff) * (s * p + c * yaw);
 }
 
-void ExtendedModel::design_closed_form(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
-                                       Eigen::MatrixXd& yaw) const {
+// The kept series and set-ups of a model (docs/diagnose.md §T, "Reuse"); design() may be
+// called from several threads, so they are reached under the lock.
+struct ExtendedModel::TaylorCache::Impl {
+  std::mutex mutex;
+  std::vector<std::unique_ptr<TaylorSolution>> solutions;  // the most recently used last
+  std::unique_ptr<Prepared> prepared;                      // of the last joint seen
+  std::shared_ptr<const ClosedForm> closed_form;           // of the last joint seen
+};
+
+// The closed form of one joint and its inputs (docs/diagnose.md §3-§4). Kept for the last
+// joint: the clock-offset, clock-scale, gain and skew grids and their central differences keep
+// it, and each TwoBodyModel costs an eigendecomposition (two per design before).
+struct ExtendedModel::ClosedForm {
+  double stiffness_factor, damping_factor;
+  TwoBodyModel model;
+  std::vector<LinearInput> inputs;
+};
+
+std::shared_ptr<const ExtendedModel::ClosedForm> ExtendedModel::closed_form(const NonlinearValues& v) const {
+  {
+    const std::lock_guard<std::mutex> lock(taylor_cache_.impl->mutex);
+    const auto& kept = taylor_cache_.impl->closed_form;
+    if (kept && kept->stiffness_factor == v.stiffness_factor && kept->damping_factor == v.damping_factor) return kept;
+  }
   Rocket rocket = rocket_;
   rocket.stiffness_N_m_per_rad *= v.stiffness_factor;  // §3
   rocket.damping_N_m_s_per_rad *= v.damping_factor;    // §4
-  const TwoBodyModel model(rocket);
-  const std::vector<LinearInput> inputs = state_inputs(rocket, rocket.spin_rate_rad_s);
-  pitch.resize(static_cast<Eigen::Index>(t_s.size()), static_cast<Eigen::Index>(inputs.size()));
+  auto made = std::make_shared<const ClosedForm>(
+      ClosedForm{v.stiffness_factor, v.damping_factor, TwoBodyModel(rocket), state_inputs(rocket, rocket.spin_rate_rad_s)});
+  const std::lock_guard<std::mutex> lock(taylor_cache_.impl->mutex);
+  taylor_cache_.impl->closed_form = made;
+  return made;
+}
+
+void ExtendedModel::design_closed_form(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
+                                       Eigen::MatrixXd& yaw) const {
+  const std::shared_ptr<const ClosedForm> cf = closed_form(v);
+  pitch.resize(static_cast<Eigen::Index>(t_s.size()), static_cast<Eigen::Index>(cf->inputs.size()));
   yaw.resizeLike(pitch);
-  model.influence(inputs, t_s, pitch, yaw);
+  cf->model.influence(cf->inputs, t_s, pitch, yaw);
 }
 
 // The linear time-varying system of the time-varying effects (docs/diagnose.md §2, §7 and §T),
@@ -757,11 +787,6 @@ struct ExtendedModel::Prepared {
   Eigen::Index full_columns = 0;
 };
 
-struct ExtendedModel::TaylorCache::Impl {
-  std::mutex mutex;
-  std::vector<std::unique_ptr<TaylorSolution>> solutions;  // the most recently used last
-  std::unique_ptr<Prepared> prepared;                      // of the last joint seen
-};
 
 // The system of §T for these dynamics' joint (spin acceleration and aero coefficient left to
 // the caller), from the cache or made: the quarter-turn pairs and the block structure checked.

@@ -130,6 +130,8 @@ class ExtendedModel {
   // Linear inputs of Eq. (1) for the model-state columns (base, launcher rate, imbalance),
   // for a rocket with the given joint; bias columns are added separately.
   std::vector<LinearInput> state_inputs(const Rocket& rocket, double spin_rad_s) const;
+  struct ClosedForm;
+  std::shared_ptr<const ClosedForm> closed_form(const NonlinearValues& v) const;
   void design_closed_form(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
                           Eigen::MatrixXd& yaw) const;
   void design_time_varying(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,
