@@ -363,6 +363,26 @@ struct DesignQR {
   }
 };
 
+/// Singular values of the nf x nf upper-triangular R, decreasing. Where R is well conditioned
+/// they are the square roots of the eigenvalues of R'R, a third of the cost of the Jacobi SVD
+/// (two of them per fit): a backward-stable eigen solver gets the smallest eigenvalue to about
+/// eps times the condition number of R'R relative, so below 1e5 it agrees with the SVD's to
+/// ~1e-11 (GEM 8: 1.6e3); beyond, and always near the rank test's 1e12, the SVD decides.
+SmallVector singular_values(const Small& R) {
+  const Eigen::Index nf = R.rows();
+  const Small gram = (R.transpose() * R).eval();
+  const Eigen::SelfAdjointEigenSolver<Small> eig(gram, Eigen::EigenvaluesOnly);
+  if (eig.info() == Eigen::Success) {
+    const SmallVector ev = eig.eigenvalues();  // increasing
+    if (ev(0) > 1e-5 * ev(nf - 1)) {
+      SmallVector sv(nf);
+      for (Eigen::Index k = 0; k < nf; ++k) sv(k) = std::sqrt(ev(nf - 1 - k));
+      return sv;
+    }
+  }
+  return Eigen::JacobiSVD<Small>(R).singularValues();
+}
+
 /// Decomposes S in place (no second N x nf copy); needs N >= nf >= 1.
 DesignQR decompose(Eigen::MatrixXd S, const Eigen::VectorXd* rhs) {
   DesignQR d;
@@ -371,7 +391,7 @@ DesignQR decompose(Eigen::MatrixXd S, const Eigen::VectorXd* rhs) {
   d.R = qr.matrixR().topLeftCorner(nf, nf).triangularView<Eigen::Upper>();
   d.P = qr.colsPermutation();
   if (rhs != nullptr) d.qt_rhs = (qr.householderQ().adjoint() * *rhs).head(nf);
-  d.sv = Eigen::JacobiSVD<Small>(d.R).singularValues();
+  d.sv = singular_values(d.R);
   return d;
 }
 
@@ -410,19 +430,27 @@ struct Design {
   }
 };
 
+/// Leverages h_i = |q_i|^2, q_i = (S P)_i R^-1 the rows of the thin Q. With R^-1 formed once
+/// (6 x 6) each row is a triangular matrix-vector product, not a chain of divisions.
 Eigen::VectorXd leverages(const Stacked& st, const Scaling& sc, const std::vector<int>& free, const DesignQR& d) {
   const auto nf = static_cast<int>(free.size());
-  Eigen::VectorXd lev = Eigen::VectorXd::Zero(st.N());
-  std::array<double, kNumParams> q{};
+  const Small Rinv = d.R.triangularView<Eigen::Upper>().solve(Small::Identity(nf, nf));
+  std::array<int, kNumParams> col{};  // parameter of column k of S P
+  for (int k = 0; k < nf; ++k) col[static_cast<std::size_t>(k)] = free[static_cast<std::size_t>(d.P.indices()(k))];
+  Eigen::VectorXd lev(st.N());
+  std::array<double, kNumParams> sp{};
   for (int i = 0; i < st.N(); ++i) {
     const double* f = sc.f(i, st.np);
+    const double* h = st.H.row(i).data();
+    for (int k = 0; k < nf; ++k) {
+      const int j = col[static_cast<std::size_t>(k)];
+      sp[static_cast<std::size_t>(k)] = h[j] * f[j];
+    }
     double sum = 0.0;
-    for (int k = 0; k < nf; ++k) {  // q R = (S P)_i, forward substitution
-      const int j = free[static_cast<std::size_t>(d.P.indices()(k))];
-      double v = st.H(i, j) * f[j];
-      for (int l = 0; l < k; ++l) v -= q[static_cast<std::size_t>(l)] * d.R(l, k);
-      q[static_cast<std::size_t>(k)] = v / d.R(k, k);
-      sum += q[static_cast<std::size_t>(k)] * q[static_cast<std::size_t>(k)];
+    for (int k = 0; k < nf; ++k) {
+      double q = 0.0;
+      for (int l = 0; l <= k; ++l) q += sp[static_cast<std::size_t>(l)] * Rinv(l, k);
+      sum += q * q;
     }
     lev(i) = sum;
   }
@@ -812,6 +840,11 @@ bool positive_semidefinite(const Eigen::MatrixXd& c) {
     d(a) = c(a, a) > 0.0 ? 1.0 / std::sqrt(c(a, a)) : 0.0;
   }
   const Small corr = d.asDiagonal() * c * d.asDiagonal();
+  // Cholesky of corr + 1e-12 I succeeds exactly when the smallest eigenvalue is above -1e-12
+  // (up to its rounding, ~1e-15): the common case decided at a fifth of the eigen solver's cost.
+  Small shifted = corr;
+  shifted.diagonal().array() += 1e-12;
+  if (corr.allFinite() && Eigen::LLT<Small>(shifted).info() == Eigen::Success) return true;
   const Eigen::SelfAdjointEigenSolver<Small> eig(corr, Eigen::EigenvaluesOnly);
   return eig.eigenvalues().minCoeff() >= -1e-12;
 }

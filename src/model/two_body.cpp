@@ -190,6 +190,8 @@ TwoBodyModel::TwoBodyModel(const Rocket& rocket, ThrustModel thrust)
     }
   }
 
+  parameter_sums_ = exponential_sums(eta0_, g_, euler0_);
+
   // The precession mode: of the positive-whirl modes, the one slowest from the ground.
   double best = std::numeric_limits<double>::infinity();
   for (int k = 0; k < 6; ++k) {
@@ -295,7 +297,86 @@ LinearInput TwoBodyModel::parameter_input(int j) const {
 
 void TwoBodyModel::influence(std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
                              Eigen::Ref<Eigen::MatrixXd> yaw) const {
-  modal_influence(eta0_, g_, euler0_, t_s, pitch, yaw);
+  // The sums of exponentials cost a third of the modal form per instant, but their terms are
+  // up to 1/(|z| t) times the result (phi1's cancellation, which the modal form avoids by its
+  // series for small |z t|): used when that factor is below 1e3 over the instants asked for,
+  // i.e. the rounding stays below ~1e-13 of the largest value (docs/fitting.md §1).
+  double t_max = 0.0;
+  for (const double t : t_s) t_max = std::max(t_max, std::abs(t));
+  if (parameter_sums_.min_rate * t_max >= 1e-3) {
+    sum_exponentials(parameter_sums_, t_s, pitch, yaw);
+  } else {
+    modal_influence(eta0_, g_, euler0_, t_s, pitch, yaw);
+  }
+}
+
+TwoBodyModel::ExponentialSums TwoBodyModel::exponential_sums(
+    const ModalColumns& eta0, const ModalColumns& g, const Eigen::Matrix<Complex, 1, Eigen::Dynamic>& euler0) const {
+  // Eqs. (T2), (T4), (T5) with phi1 written out and G = g / s_k (docs/fitting.md §1):
+  //   N_c(t) = C_c + e^{i Omega1 t} [B_c + sum_k A_kc e^{s_k t}],
+  //   A_kc = (eta0_kc + G_kc) (rate_k / z_k + bend_k),  B_c = -sum_k G_kc (rate_k / (i Omega1) + bend_k),
+  //   C_c = euler0_c + sum_k [G_kc rate_k (1 / (i Omega1) - 1 / z_k) - eta0_kc rate_k / z_k].
+  // A conjugate pair (k, m) has e^{s_m t} = conj(e^{s_k t}) = a - ib, so A_k e + A_m conj(e) =
+  // (A_k + A_m) a + i (A_k - A_m) b: two complex-times-real products instead of two complex products.
+  const Eigen::Index n = eta0.cols();
+  const Complex inv_spin_i = 1.0 / (kI * spin_rad_s_);
+  ExponentialSums out;
+  out.P.setZero(6, n);
+  out.Q.setZero(6, n);
+  out.B.setZero(1, n);
+  out.C = euler0;
+  out.min_rate = std::numeric_limits<double>::infinity();
+  std::array<int, 6> slot{};
+  for (int k = 0; k < 6; ++k) {
+    const int pair = conjugate_of_[static_cast<std::size_t>(k)];
+    if (pair >= 0) {
+      slot[static_cast<std::size_t>(k)] = slot[static_cast<std::size_t>(pair)];
+    } else {
+      slot[static_cast<std::size_t>(k)] = out.count;
+      out.mode[static_cast<std::size_t>(out.count++)] = k;
+    }
+    out.min_rate = std::min({out.min_rate, abs_s_(k), abs_z_(k)});
+  }
+  for (int k = 0; k < 6; ++k) {
+    const int m = slot[static_cast<std::size_t>(k)];
+    const bool conjugate = conjugate_of_[static_cast<std::size_t>(k)] >= 0;  // e^{s_k t} = a - ib
+    const Complex rate_z = rate_row_(k) * inv_z_(k);
+    for (Eigen::Index c = 0; c < n; ++c) {
+      const Complex G = g(k, c) * inv_s_(k);
+      const Complex A = (eta0(k, c) + G) * (rate_z + bend_row_(k));
+      out.P(m, c) += A;
+      out.Q(m, c) += conjugate ? -kI * A : kI * A;
+      out.B(c) -= G * (rate_row_(k) * inv_spin_i + bend_row_(k));
+      out.C(c) += G * rate_row_(k) * (inv_spin_i - inv_z_(k)) - eta0(k, c) * rate_z;
+    }
+  }
+  return out;
+}
+
+void TwoBodyModel::sum_exponentials(const ExponentialSums& sums, std::span<const double> t_s,
+                                    Eigen::Ref<Eigen::MatrixXd> pitch, Eigen::Ref<Eigen::MatrixXd> yaw) const {
+  const Eigen::Index n_inputs = sums.P.cols();
+  std::array<double, 6> re{}, im{};  // e^{s_m t}
+  for (std::size_t i = 0; i < t_s.size(); ++i) {
+    const double t = t_s[i];
+    for (int m = 0; m < sums.count; ++m) {
+      const Complex s = s_(sums.mode[static_cast<std::size_t>(m)]);
+      const double decay = std::exp(s.real() * t);
+      re[static_cast<std::size_t>(m)] = decay * std::cos(s.imag() * t);
+      im[static_cast<std::size_t>(m)] = decay * std::sin(s.imag() * t);
+    }
+    const Complex e_spin(std::cos(spin_rad_s_ * t), std::sin(spin_rad_s_ * t));
+    const auto row = static_cast<Eigen::Index>(i);
+    for (Eigen::Index c = 0; c < n_inputs; ++c) {
+      Complex w = sums.B(c);
+      for (int m = 0; m < sums.count; ++m) {
+        w += sums.P(m, c) * re[static_cast<std::size_t>(m)] + sums.Q(m, c) * im[static_cast<std::size_t>(m)];
+      }
+      const Complex nose = sums.C(c) + mul(e_spin, w);
+      pitch(row, c) = nose.real();
+      yaw(row, c) = nose.imag();
+    }
+  }
 }
 
 void TwoBodyModel::influence(std::span<const LinearInput> inputs, std::span<const double> t_s,

@@ -145,6 +145,21 @@ class TwoBodyModel {
                        std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
                        Eigen::Ref<Eigen::MatrixXd> yaw) const;
 
+  // The nose angles of inputs as sums of exponentials (docs/fitting.md §1, "Influence
+  // functions"): N_c(t) = C_c + e^{i Omega1 t} (B_c + sum_m (P_mc Re e^{s_m t} + Q_mc Im e^{s_m t}))
+  // over the distinct exponentials m (a conjugate pair of modes shares one).
+  struct ExponentialSums {
+    std::array<int, 6> mode{};  // mode k of exponential m (its conjugate partner folded in)
+    int count = 0;
+    Eigen::Matrix<std::complex<double>, 6, Eigen::Dynamic> P, Q;
+    Eigen::Matrix<std::complex<double>, 1, Eigen::Dynamic> B, C;
+    double min_rate = 0.0;  // min_k min(|s_k|, |z_k|), rad/s: the cancellation test
+  };
+  ExponentialSums exponential_sums(const ModalColumns& eta0, const ModalColumns& g,
+                                   const Eigen::Matrix<std::complex<double>, 1, Eigen::Dynamic>& euler0) const;
+  void sum_exponentials(const ExponentialSums& sums, std::span<const double> t_s, Eigen::Ref<Eigen::MatrixXd> pitch,
+                        Eigen::Ref<Eigen::MatrixXd> yaw) const;
+
   Rocket rocket_;
   LinearMatrices matrices_;
   double spin_rad_s_;
@@ -165,6 +180,7 @@ class TwoBodyModel {
   Eigen::Matrix<std::complex<double>, 6, 1> inv_s_, z_, inv_z_, rate_row_, bend_row_;
   Eigen::Matrix<double, 6, 1> abs_s_, abs_z_;  // |s_k|, |z_k|: phi1's small-argument test
   std::array<int, 6> conjugate_of_{};
+  ExponentialSums parameter_sums_;  // of the six parameters' inputs
 };
 
 }  // namespace lever
