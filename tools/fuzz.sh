@@ -13,16 +13,11 @@ if ! [[ "$total" =~ ^[0-9]+$ ]]; then
   exit 2
 fi
 
-# Targets with findings whose fix is pending in another helper's module (posted on the
-# project board, their inputs kept in tests/fuzz/corpus/<target>/): they are fuzzed and a
-# finding is printed, but it does not fail the run. Empty this list as the fixes land.
-#   fuzz_fit_numbers: its findings (the coloured covariance of estimation/fit.cpp not
-#   symmetric, violating Cauchy-Schwarz, not positive semi-definite: tests/fuzz/findings/,
-#   corpus/fuzz_fit_numbers/finding-*.bin) are fixed on main (symmetrised sandwich, Bartlett
-#   lags when the rectangular truncation is not PSD, the identifiability rule; checked by
-#   tests/test_fit.cpp), but no fuzz run has confirmed it yet: drop it from this list after
-#   one clean CI time box.
-pending=(fuzz_fit_numbers)
+# Targets with findings whose fix is pending in another module (their inputs kept in
+# tests/fuzz/corpus/<target>/): they are fuzzed and a finding is printed, but it does not fail
+# the run. Empty now: fuzz_fit_numbers left it in session 5 after its fixes ran clean (150 s,
+# with its corpus of the earlier findings replayed first).
+pending=()
 is_pending() { printf '%s\n' "${pending[@]}" | grep -qx "$1"; }
 
 targets=()
