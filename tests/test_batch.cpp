@@ -70,6 +70,22 @@ std::string flight_csv(int i, bool with_rocket = true) {
   return text;
 }
 
+/// A flight with 100,001 samples per channel: ~2,000 times the work of a GEM 8-size one.
+std::string slow_flight_csv() {
+  lever::SimRequest req;
+  req.rocket = lever::rocket_preset("gem8");
+  req.rocket_ref = "gem8";
+  req.flight = "slow";
+  req.truth << 1e-3, -1e-3, 0.2, -0.1, 1e-3, 0.0;
+  req.t_end_ms = 250.0;
+  req.dt_ms = 0.0025;
+  req.noise_mrad = 0.1;
+  req.seed = 7;
+  std::ostringstream out;
+  lever::write_lever_csv(out, lever::simulate_flight(req));
+  return out.str();
+}
+
 void write_text(const fs::path& p, const std::string& text) {
   fs::create_directories(p.parent_path());
   std::ofstream(p, std::ios::binary) << text;
@@ -119,9 +135,11 @@ Archive make_archive(const std::string& name, std::size_t count, bool broken) {
   return a;
 }
 
-/// The archive that is killed midway: big enough that 50 results come long before the end
-/// (at ~100 us a flight, 1,200 flights could all finish before the signal on a loaded machine).
-constexpr std::size_t kBig = 4000;
+/// The archive that is killed midway: 4,000 small flights and, 101st in path order, a slow one
+/// that holds a one-worker run for ~2,000 small flights' time after 100 results are in the
+/// journal (its first write is at most 100 ms after the start): the signal comes long before
+/// the end, on any machine (all 4,000 small ones take ~0.3 s with one worker).
+constexpr std::size_t kBig = 4001;
 
 const Archive& archive500() {
   static const Archive a = make_archive("batch-archive-500", 500, true);
@@ -129,7 +147,12 @@ const Archive& archive500() {
 }
 
 const Archive& archive_big() {
-  static const Archive a = make_archive("batch-archive-big", kBig, false);
+  static const Archive a = [] {
+    Archive b = make_archive("batch-archive-big", kBig - 1, false);
+    // Between flight-0495.csv and flight-0500.csv of 2015/ ('-' sorts before '.').
+    write_text(b.dir / "2015" / "flight-0500-slow.csv", slow_flight_csv());
+    return b;
+  }();
   return a;
 }
 
@@ -191,6 +214,7 @@ const fs::path& reference500() {
     const fs::path o = scratch_dir("batch-out-ref500");
     const lever::BatchStats s = run_in_process(options(archive500().dir, o, 1));
     REQUIRE(s.total == 500);
+    REQUIRE(s.in_place);  // one worker: every line reaches the journal in path order
     return o;
   }();
   return out;
@@ -493,6 +517,7 @@ TEST_CASE("batch: --resume after a complete run does no work and changes nothing
   CHECK(s.ok == 494);
   CHECK(s.failed == 6);
   CHECK(s.exit_status() == lever::kExitSomeFailed);
+  CHECK_FALSE(s.in_place);  // the reused lines are in results.jsonl, not the journal: rebuilt
   CHECK(same_files(reference500(), out));
 
   SECTION("--retry-failed fits the failed ones again, and only them") {
@@ -520,6 +545,23 @@ TEST_CASE("batch: --resume after a complete run does no work and changes nothing
     CHECK(t.reused == 0);
     CHECK(t.fitted == 500);
   }
+}
+
+TEST_CASE("batch: lines held back behind a slow flight go out of order past the limit; rebuilt files equal renamed ones",
+          "[batch]") {
+  const Archive a = make_archive("batch-archive-held", 300, false);
+  write_text(a.dir / "0000-slow.csv", slow_flight_csv());  // first in path order
+  const fs::path in_order = scratch_dir("batch-out-held-jobs1"), held = scratch_dir("batch-out-held-jobs2");
+  const lever::BatchStats s1 = run_in_process(options(a.dir, in_order, 1));
+  CHECK(s1.ok == 301);
+  CHECK(s1.in_place);
+  lever::BatchOptions o = options(a.dir, held, 2);
+  o.max_held_lines = 8;  // the other worker finishes the 300 small flights while the slow one runs
+  const lever::BatchStats s2 = run_in_process(o);
+  CHECK(s2.ok == 301);
+  CHECK_FALSE(s2.in_place);
+  CHECK(same_files(in_order, held));
+  CHECK(leftovers(held).empty());
 }
 
 TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes them", "[batch]") {

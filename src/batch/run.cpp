@@ -3,9 +3,11 @@
 //   2. with --resume, the complete lines of OUTDIR/results.jsonl and OUTDIR/journal.jsonl
 //      indexed by flight (open_result_files);
 //   3. the flights in parallel on a driver thread (parallel_indices; FlightWork::run per flight), each
-//      finished line handed to the main thread (Handoff), which appends it to the journal
-//      and draws the progress (JournalWriter);
-//   4. the final files rebuilt in path order, the done record, the last line (finish_run).
+//      finished line handed to the main thread (Handoff), which appends the lines to the journal
+//      and their rows to the row file in path order and draws the progress (JournalWriter);
+//   4. the final files: a fresh run that wrote every flight in path order renames the journal and
+//      the row file into place; any other run rebuilds them in path order; then the done
+//      record and the last line.
 #include "lever/batch/batch.hpp"
 
 #include <fcntl.h>
@@ -16,9 +18,11 @@
 #include <chrono>
 #include <condition_variable>
 #include <csignal>
+#include <deque>
 #include <exception>
 #include <functional>
 #include <iostream>
+#include <map>
 #include <mutex>
 #include <ostream>
 #include <stdexcept>
@@ -34,6 +38,7 @@
 #include "lever/batch/files.hpp"
 #include "lever/error_status.hpp"
 #include "lever/batch/progress.hpp"
+#include "lever/batch/summary.hpp"
 #include "lever/report/plot_histogram.hpp"
 #include "lever/report/plot_session.hpp"
 
@@ -154,11 +159,16 @@ struct Previous {
   bool ok = false;
 };
 
-/// The open files of the run: results.jsonl (source 0, resume only) and the journal (source 1).
+/// The sources of the final files (rebuild's fds, in this order).
+enum Source : int { kFromResults = 0, kFromJournal = 1, kFromRows = 2 };
+
+/// The open files of the run: results.jsonl (resume only), the journal (result lines) and the
+/// row file (the summary header, then a row per journal line, in the same order).
 struct ResultFiles {
   Fd results;
   Fd journal;
-  std::uint64_t journal_end = 0;
+  Fd rows;
+  std::uint64_t journal_end = 0, rows_end = 0;
   std::vector<Previous> prev;  ///< by flight index (resume only)
 };
 
@@ -173,9 +183,11 @@ std::uint64_t index_source(int fd, int src, const std::vector<BatchFlight>& flig
   std::optional<std::size_t> last;  // the flight of the previous line, if it was a result
   return scan_lines(fd, [&](std::string_view line, std::uint64_t off) {
     if (!line.empty() && line.front() == '#') {
-      // A summary row right after its result line.
+      // A summary row right after its result line (the journal of an older lever-fit).
       if (last && prev[*last].loc.src == src && prev[*last].loc.off + prev[*last].loc.len + 1 == off) {
         prev[*last].loc.row_len = static_cast<std::uint32_t>(line.size() - 1);
+        prev[*last].loc.row_src = src;
+        prev[*last].loc.row_off = off + 1;
       }
       last.reset();
       return;
@@ -197,16 +209,24 @@ std::uint64_t index_source(int fd, int src, const std::vector<BatchFlight>& flig
 
 ResultFiles open_result_files(const BatchOptions& opt, const std::vector<BatchFlight>& flights) {
   const fs::path journal_path = opt.outdir / kJournalName;
+  const fs::path rows_path = opt.outdir / kJournalRowsName;
   const fs::path results_path = opt.outdir / kResultsName;
   ResultFiles files;
   const int truncate = opt.resume ? 0 : O_TRUNC;  // a run without --resume starts afresh
   files.journal = Fd(::open(journal_path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC | truncate, 0644));
   if (!files.journal) throw UsageError(fmt::format("{}: cannot open: {}", journal_path.string(), errno_text()));
+  // Always afresh: the rows of an earlier run have no recorded places (a resumed line without
+  // one gets its row from the line).
+  files.rows = Fd(::open(rows_path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC | O_TRUNC, 0644));
+  if (!files.rows) throw UsageError(fmt::format("{}: cannot open: {}", rows_path.string(), errno_text()));
+  const std::string header = summary_header() + "\n";
+  write_all(files.rows.get(), header, rows_path);
+  files.rows_end = header.size();
   if (!opt.resume) return files;
   files.prev.resize(flights.size());
   files.results = Fd(::open(results_path.c_str(), O_RDONLY | O_CLOEXEC));
-  if (files.results) (void)index_source(files.results.get(), 0, flights, files.prev);
-  files.journal_end = index_source(files.journal.get(), 1, flights, files.prev);
+  if (files.results) (void)index_source(files.results.get(), kFromResults, flights, files.prev);
+  files.journal_end = index_source(files.journal.get(), kFromJournal, flights, files.prev);
   // Cut a torn last line (a run killed while writing) so that new lines start clean.
   if (::ftruncate(files.journal.get(), static_cast<off_t>(files.journal_end)) != 0) {
     throw std::runtime_error(fmt::format("{}: cannot truncate: {}", journal_path.string(), errno_text()));
@@ -223,13 +243,20 @@ struct Finished {
   std::string row;
 };
 
-/// Workers push, the main thread takes, about ten times a second or when all is done.
+/// Workers push; the main thread takes about ten times a second, when kWakeLines are waiting
+/// (so that the lines' memory is reused while it is warm) or when all is done.
 class Handoff {
  public:
+  static constexpr std::size_t kWakeLines = 256;
   void push(Finished f, std::string message = {}) {
-    const std::lock_guard<std::mutex> lk(mutex_);
-    pending_.push_back(std::move(f));
-    if (!message.empty()) messages_.push_back(std::move(message));
+    bool wake = false;
+    {
+      const std::lock_guard<std::mutex> lk(mutex_);
+      pending_.push_back(std::move(f));
+      if (!message.empty()) messages_.push_back(std::move(message));
+      wake = pending_.size() == kWakeLines;
+    }
+    if (wake) wake_.notify_one();
   }
   void close() {
     {
@@ -241,7 +268,7 @@ class Handoff {
   /// Waits up to 100 ms; returns true once closed (everything pushed is then taken).
   bool wait_and_take(std::vector<Finished>& lines, std::vector<std::string>& messages) {
     std::unique_lock<std::mutex> lk(mutex_);
-    wake_.wait_for(lk, std::chrono::milliseconds(100), [&] { return closed_; });
+    wake_.wait_for(lk, std::chrono::milliseconds(100), [&] { return closed_ || pending_.size() >= kWakeLines; });
     lines.swap(pending_);
     messages.swap(messages_);
     return closed_;
@@ -318,38 +345,53 @@ std::thread start_driver(int jobs, FlightWork& work, const std::function<bool()>
   });
 }
 
-/// The main thread's side: lines appended to the journal in one write per round, fdatasync
-/// about once a second, errors printed (the first kMaxPrintedErrors), progress drawn.
+/// The main thread's side: lines appended to the journal and rows to the row file in path
+/// order, in one gathered write each per round, fdatasync about once a second, errors printed
+/// (the first kMaxPrintedErrors), progress drawn. A flight that finishes before one ahead of it
+/// waits for it, unless that one takes long (then the waiting are written out of order and the
+/// final files are rebuilt instead of renamed).
 class JournalWriter {
  public:
   JournalWriter(const BatchOptions& opt, ResultFiles& files, std::size_t n, Progress& progress)
       : opt_(opt), files_(files), progress_(progress), loc_(n), examined_(n, 0) {}
 
-  void write(std::vector<Finished>& lines, const std::vector<std::string>& messages, bool sync) {
-    buffer_.clear();
-    for (Finished& fin : lines) {
-      examined_[fin.index] = 1;
-      if (fin.line.empty()) {
-        loc_[fin.index] = files_.prev[fin.index].loc;
-        continue;
-      }
-      loc_[fin.index] = Loc{1, files_.journal_end + buffer_.size(), static_cast<std::uint32_t>(fin.line.size()),
-                            static_cast<std::uint32_t>(fin.row.size())};
-      buffer_ += fin.line;
-      buffer_ += "\n#";
-      buffer_ += fin.row;
-      buffer_ += '\n';
-    }
-    if (!buffer_.empty()) {
-      write_all(files_.journal.get(), buffer_, opt_.outdir / kJournalName);
-      files_.journal_end += buffer_.size();
-    }
+  /// Take a round's finished flights and write those whose turn has come; with `last`, all.
+  void write(std::vector<Finished>& lines, const std::vector<std::string>& messages, bool last) {
     const auto now = std::chrono::steady_clock::now();
-    if (sync || now - last_sync_ > std::chrono::seconds(1)) {
+    for (Finished& fin : lines) waiting_.emplace(fin.index, Waiting{std::move(fin), now});
+    while (!waiting_.empty() && waiting_.begin()->first == next_) take(waiting_.begin());
+    const bool held_long = !waiting_.empty() && now - waiting_.begin()->second.since > std::chrono::seconds(1);
+    if (last || held_long || waiting_.size() > opt_.max_held_lines) {
+      while (!waiting_.empty()) take(waiting_.begin());
+    }
+    write_all(files_.journal.get(), journal_parts_, opt_.outdir / kJournalName);
+    write_all(files_.rows.get(), row_parts_, opt_.outdir / kJournalRowsName);
+    taken_.clear();  // their bytes are written
+    if (last || now - last_sync_ > std::chrono::seconds(1)) {
       (void)::fdatasync(files_.journal.get());
       last_sync_ = now;
     }
     for (const std::string& m : messages) print(m);
+  }
+
+  /// Every flight fitted by this run and written in path order: the journal is results.jsonl
+  /// and the row file summary.csv, byte for byte.
+  bool in_path_order() const { return !opt_.resume && in_order_ && next_ == loc_.size(); }
+
+  /// Rename the journal and the row file into place (in_path_order() only): what rebuild would
+  /// write, without copying it.
+  RebuildTotals commit_in_place() {
+    const fs::path results = opt_.outdir / kResultsName, summary = opt_.outdir / kSummaryName;
+    const fs::path journal = opt_.outdir / kJournalName, rows = opt_.outdir / kJournalRowsName;
+    if (::fdatasync(files_.journal.get()) != 0 || ::fdatasync(files_.rows.get()) != 0) {
+      throw std::runtime_error(fmt::format("{}: cannot flush: {}", journal.string(), errno_text()));
+    }
+    // The rows first: until the journal is renamed, a crash leaves it for --resume.
+    if (::rename(rows.c_str(), summary.c_str()) != 0 || ::rename(journal.c_str(), results.c_str()) != 0) {
+      throw std::runtime_error(fmt::format("{}: cannot rename into place: {}", results.string(), errno_text()));
+    }
+    totals_.results_hash = hash_.value();
+    return totals_;
   }
 
   /// Where each flight's line is, in path order: this run's, reused ones, and (after a
@@ -370,6 +412,39 @@ class JournalWriter {
   }
 
  private:
+  struct Waiting {
+    Finished fin;
+    std::chrono::steady_clock::time_point since;
+  };
+  using WaitingMap = std::map<std::size_t, Waiting>;
+
+  /// Queue one flight's line and row for this round's writes and record where they will be.
+  void take(WaitingMap::iterator it) {
+    Finished& fin = it->second.fin;
+    const std::size_t i = fin.index;
+    if (i != next_) in_order_ = false;
+    next_ = i + 1;
+    examined_[i] = 1;
+    if (fin.line.empty()) {
+      loc_[i] = files_.prev[i].loc;
+      waiting_.erase(it);
+      return;
+    }
+    const auto len = static_cast<std::uint32_t>(fin.line.size()), row_len = static_cast<std::uint32_t>(fin.row.size());
+    loc_[i] = Loc{kFromJournal, files_.journal_end, len, row_len, kFromRows, files_.rows_end};
+    files_.journal_end += fin.line.size() + 1;
+    files_.rows_end += fin.row.size() + 1;
+    hash_.update(fin.line);
+    hash_.update("\n");
+    tally(totals_, fin.row);
+    taken_.push_back(std::move(fin));
+    waiting_.erase(it);
+    // Views of the strings where they now stay: a deque's elements never move.
+    const Finished& kept = taken_.back();
+    journal_parts_.insert(journal_parts_.end(), {kept.line, "\n"});
+    row_parts_.insert(row_parts_.end(), {kept.row, "\n"});
+  }
+
   void print(const std::string& m) {
     if (printed_ < kMaxPrintedErrors) {
       progress_.message(fmt::format("{}: {}", kProgram, m));
@@ -385,7 +460,13 @@ class JournalWriter {
   Progress& progress_;
   std::vector<Loc> loc_;
   std::vector<std::uint8_t> examined_;
-  std::string buffer_;
+  WaitingMap waiting_;
+  std::deque<Finished> taken_;  ///< this round's, until written
+  std::vector<std::string_view> journal_parts_, row_parts_;
+  std::size_t next_ = 0;  ///< the flight after the last one taken
+  bool in_order_ = true;
+  WordHash hash_;          ///< of the journal as written (results.jsonl's, when renamed)
+  RebuildTotals totals_;   ///< of the rows as written
   std::size_t printed_ = 0;
   std::chrono::steady_clock::time_point last_sync_ = std::chrono::steady_clock::now();
 };
@@ -469,10 +550,18 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   stats.ok = count.ok.load();
   stats.signal = g_stop_signal.load();
   stats.stopped = stats.signal != 0 || (opt.stop != nullptr && opt.stop->load());
-  const std::vector<Loc> order = journal.order(stats.not_done);
-  const RebuildTotals totals = rebuild(order, {files.results ? files.results.get() : -1, files.journal.get()}, opt.outdir, jobs);
+  RebuildTotals totals;
+  stats.in_place = !stats.stopped && journal.in_path_order();
+  if (stats.in_place) {
+    totals = journal.commit_in_place();
+  } else {
+    const std::vector<Loc> order = journal.order(stats.not_done);
+    totals = rebuild(order, {files.results ? files.results.get() : -1, files.journal.get(), files.rows.get()},
+                     opt.outdir, jobs);
+  }
   files = ResultFiles{};
   ::unlink((opt.outdir / kJournalName).c_str());
+  ::unlink((opt.outdir / kJournalRowsName).c_str());
   fsync_dir(opt.outdir);
   if (!stats.stopped) {
     finish_shard(opt.outdir, DoneRecord{opt.shard, shard.record.archive_id(), totals.ok + totals.failed, totals.ok,

@@ -5,6 +5,7 @@
 #include <sys/file.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
+#include <sys/uio.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -69,6 +70,36 @@ void write_all(int fd, std::string_view data, const fs::path& what) {
     }
     data.remove_prefix(static_cast<std::size_t>(n));
   }
+}
+
+void write_all(int fd, std::vector<std::string_view>& parts, const fs::path& what) {
+  static const std::size_t iov_max = [] {
+    const long m = ::sysconf(_SC_IOV_MAX);
+    return m > 0 ? static_cast<std::size_t>(m) : std::size_t{16};
+  }();
+  std::vector<iovec> iov;
+  iov.reserve(std::min(parts.size(), iov_max));
+  std::size_t first = 0;  // parts before it are written
+  while (first < parts.size()) {
+    if (parts[first].empty()) {
+      ++first;
+      continue;
+    }
+    iov.clear();
+    for (std::size_t k = first; k < parts.size() && iov.size() < iov_max; ++k) {
+      if (!parts[k].empty()) iov.push_back({const_cast<char*>(parts[k].data()), parts[k].size()});
+    }
+    const ssize_t n = ::writev(fd, iov.data(), static_cast<int>(iov.size()));
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      throw std::runtime_error(fmt::format("{}: write error: {}", what.string(), errno_text()));
+    }
+    // Step past what was written: whole pieces, then the front of a piece cut short.
+    auto left = static_cast<std::size_t>(n);
+    while (first < parts.size() && left >= parts[first].size()) left -= parts[first++].size();
+    if (left > 0) parts[first].remove_prefix(left);
+  }
+  parts.clear();
 }
 
 void fsync_dir(const fs::path& dir) {
@@ -234,8 +265,8 @@ std::size_t rate_column() {
   return column;
 }
 
-/// A flight ok or failed, and an ok flight's finite mallaunch rate, from its summary row.
-void tally(RebuildTotals& totals, std::string_view row, std::size_t rate_at) {
+/// tally, with the rate column already found.
+void tally_at(RebuildTotals& totals, std::string_view row, std::size_t rate_at) {
   if (raw_cell(row, 2) != "ok") {
     ++totals.failed;
     return;
@@ -260,6 +291,10 @@ std::vector<std::uint64_t> lowest_offsets(const std::vector<Loc>& locs, std::siz
   for (std::size_t k = 0; k < locs.size(); ++k) {
     std::uint64_t& v = low[k / kRebuildWindow * sources + static_cast<std::size_t>(locs[k].src)];
     v = std::min(v, locs[k].off);
+    if (locs[k].row_len > 0) {
+      std::uint64_t& r = low[k / kRebuildWindow * sources + static_cast<std::size_t>(locs[k].row_src)];
+      r = std::min(r, locs[k].row_off);
+    }
   }
   for (std::size_t w = windows; w-- > 0;) {
     for (std::size_t src = 0; src < sources; ++src) {
@@ -270,6 +305,8 @@ std::vector<std::uint64_t> lowest_offsets(const std::vector<Loc>& locs, std::siz
 }
 
 }  // namespace
+
+void tally(RebuildTotals& totals, std::string_view row) { tally_at(totals, row, rate_column()); }
 
 RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds, const fs::path& outdir,
                       int threads) {
@@ -299,13 +336,13 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
     std::size_t next_made = 0;
     for (std::size_t k = w; k < end; ++k) {
       const Loc& loc = locs[k];
-      const std::string_view row = loc.row_len > 0 ? maps[static_cast<std::size_t>(loc.src)].at(loc.off + loc.len + 2, loc.row_len)
+      const std::string_view row = loc.row_len > 0 ? maps[static_cast<std::size_t>(loc.row_src)].at(loc.row_off, loc.row_len)
                                                    : std::string_view(made[next_made++]);
       results.append(line_of(loc));
       results.append("\n");
       summary.append(row);
       summary.append("\n");
-      tally(totals, row, rate_at);
+      tally_at(totals, row, rate_at);
     }
     for (std::size_t src = 0; src < maps.size(); ++src) maps[src].release_before(low[(w / kRebuildWindow + 1) * fds.size() + src]);
   }

@@ -54,6 +54,10 @@ struct BatchOptions {
   double progress_interval_s = 10.0;  ///< plain progress lines (not a terminal)
   bool handle_signals = true;          ///< SIGINT/SIGTERM stop the run cleanly
   const std::atomic<bool>* stop = nullptr;  ///< another way to ask for a clean stop (tests)
+  /// Finished lines held back for a slower flight ahead of them in path order, at most; beyond
+  /// that (or after a second) they go to the journal out of order and the final files are
+  /// rebuilt instead of renamed into place. Bounds the memory of a run (tests set it small).
+  std::size_t max_held_lines = 4096;
 };
 
 struct BatchStats {
@@ -66,6 +70,7 @@ struct BatchStats {
   std::size_t missing = 0;    ///< merge --allow-partial: flights of the archive without a result
   int signal = 0;             ///< the signal that stopped the run, 0 if none
   bool stopped = false;
+  bool in_place = false;      ///< the journal was renamed to results.jsonl (else: rebuilt)
   double seconds = 0.0;
 
   /// The exit status of the run (0, kExitSomeFailed or 128 + signal).

@@ -32,6 +32,10 @@ std::optional<std::string> read_file(const std::string& path);
 /// Write all of `data` (EINTR retried); std::runtime_error naming `what` otherwise.
 void write_all(int fd, std::string_view data, const fs::path& what);
 
+/// Write the pieces, in order, with as few `writev` calls as IOV_MAX allows (EINTR and short
+/// writes continued); std::runtime_error naming `what` otherwise. `parts` is used up.
+void write_all(int fd, std::vector<std::string_view>& parts, const fs::path& what);
+
 /// Make a folder's entries (renames, removals) durable.
 void fsync_dir(const fs::path& dir);
 
@@ -112,14 +116,17 @@ class AtomicOutput {
   WordHash hash_;
 };
 
-/// Where a complete result line is: file (index into the sources), offset, length (no '\n').
-/// In the journal a result line may be followed by its summary row, on a line of its own
-/// starting with '#' (row_len > 0): rebuilding then needs no parsing.
+/// Where a complete result line is: file (index into the sources), offset, length (no '\n'),
+/// and where its summary row is (row_len > 0), so that rebuilding does not parse the line
+/// again: in the run's row file (journal-rows.csv), or, in a journal of an older lever-fit,
+/// on the line after it, starting with '#'.
 struct Loc {
   int src = -1;
   std::uint64_t off = 0;
   std::uint32_t len = 0;
-  std::uint32_t row_len = 0;  ///< the row is at off + len + 2 ("\n#")
+  std::uint32_t row_len = 0;
+  int row_src = -1;
+  std::uint64_t row_off = 0;
   bool valid() const { return src >= 0; }
 };
 
@@ -148,9 +155,12 @@ struct RebuildTotals {
   std::vector<double> rates;  ///< finite mallaunch rates of the ok flights
 };
 
+/// Count one summary row: ok or failed, and an ok flight's finite mallaunch rate.
+void tally(RebuildTotals& totals, std::string_view row);
+
 /// Write OUTDIR/results.jsonl and OUTDIR/summary.csv from the lines at `locs` (in order),
 /// read from `fds` (mapped into memory). In windows of lines: the summary rows that were not
-/// stored after their line (an earlier results.jsonl, merged folders) are made from the
+/// stored with their line (an earlier results.jsonl, merged folders) are made from the
 /// parsed line on `threads` threads, then the window is appended in order.
 RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds, const fs::path& outdir,
                       int threads);
