@@ -115,6 +115,12 @@ void walk_folder(const fs::path& root, const std::string& root_text, std::vector
   std::error_code ec;
   fs::recursive_directory_iterator it(root, fs::directory_options::skip_permission_denied, ec), end;
   if (ec) throw UsageError(fmt::format("{}: cannot list the folder: {}", root_text, ec.message()));
+  std::string root_prefix = normal(fs::path(root_text));  // what each path starts with
+  if (root_prefix == ".") {
+    root_prefix.clear();
+  } else if (root_prefix.back() != '/') {
+    root_prefix += '/';
+  }
   for (; it != end; it.increment(ec)) {
     if (ec) throw UsageError(fmt::format("{}: cannot list the folder: {}", root_text, ec.message()));
     const fs::path& p = it->path();
@@ -131,9 +137,14 @@ void walk_folder(const fs::path& root, const std::string& root_text, std::vector
       continue;
     }
     if (!it->is_regular_file(ec) || !iequals_ext(p, ".csv")) continue;
+    // The entry's path is the root's text, a '/' and names read from the folders: the part
+    // after the root is normal already, only the root needs normalising (once).
+    std::string_view tail(p.native());
+    tail.remove_prefix(std::min(root.native().size(), tail.size()));
+    while (!tail.empty() && tail.front() == '/') tail.remove_prefix(1);
     BatchFlight f;
-    f.rel = normal(p.lexically_relative(root));
-    f.path = normal(fs::path(root_text) / f.rel);
+    f.rel = std::string(tail);
+    f.path = root_prefix + f.rel;
     out.push_back(std::move(f));
   }
 }
