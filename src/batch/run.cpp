@@ -367,6 +367,12 @@ class JournalWriter {
     write_all(files_.journal.get(), journal_parts_, opt_.outdir / kJournalName);
     write_all(files_.rows.get(), row_parts_, opt_.outdir / kJournalRowsName);
     taken_.clear();  // their bytes are written
+#ifdef SYNC_FILE_RANGE_WRITE
+    // Start writing the new pages to disk now, not waiting: the fdatasyncs (each second, and
+    // before the rename) then find little left to do.
+    (void)::sync_file_range(files_.journal.get(), 0, 0, SYNC_FILE_RANGE_WRITE);
+    (void)::sync_file_range(files_.rows.get(), 0, 0, SYNC_FILE_RANGE_WRITE);
+#endif
     if (last || now - last_sync_ > std::chrono::seconds(1)) {
       (void)::fdatasync(files_.journal.get());
       last_sync_ = now;

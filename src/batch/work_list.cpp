@@ -35,13 +35,6 @@ bool is_preset(const std::string& name) {
   return std::find(presets.begin(), presets.end(), name) != presets.end();
 }
 
-bool iequals_ext(const fs::path& p, std::string_view ext) {
-  std::string e = p.extension().string();
-  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return e == ext;
-}
-
-
 /// Split one manifest line into cells ("..." quoting with "" for a quote).
 std::vector<std::string> split_cells_impl(std::string_view line) {
   std::vector<std::string> cells;
@@ -111,6 +104,15 @@ void read_manifest(const fs::path& manifest, std::vector<BatchFlight>& out) {
   std::move(flights.begin(), flights.end(), std::back_inserter(out));
 }
 
+/// A file name whose extension is ".csv" in any case (the name does not start with '.').
+bool csv_leaf(std::string_view leaf) {
+  if (leaf.size() < 5 || leaf[leaf.size() - 4] != '.') return false;
+  const std::string_view ext = leaf.substr(leaf.size() - 3);
+  return std::equal(ext.begin(), ext.end(), "csv", [](char a, char b) {
+    return std::tolower(static_cast<unsigned char>(a)) == b;
+  });
+}
+
 void walk_folder(const fs::path& root, const std::string& root_text, std::vector<BatchFlight>& out) {
   std::error_code ec;
   fs::recursive_directory_iterator it(root, fs::directory_options::skip_permission_denied, ec), end;
@@ -124,7 +126,8 @@ void walk_folder(const fs::path& root, const std::string& root_text, std::vector
   for (; it != end; it.increment(ec)) {
     if (ec) throw UsageError(fmt::format("{}: cannot list the folder: {}", root_text, ec.message()));
     const fs::path& p = it->path();
-    const std::string leaf = p.filename().string();
+    const std::string_view native(p.native());
+    const std::string_view leaf = native.substr(native.rfind('/') + 1);  // the whole text when no '/'
     if (!leaf.empty() && leaf.front() == '.') {  // hidden files and folders (.git, temporaries)
       if (it->is_directory(ec)) it.disable_recursion_pending();
       continue;
@@ -136,10 +139,10 @@ void walk_folder(const fs::path& root, const std::string& root_text, std::vector
       }
       continue;
     }
-    if (!it->is_regular_file(ec) || !iequals_ext(p, ".csv")) continue;
+    if (!it->is_regular_file(ec) || !csv_leaf(leaf)) continue;
     // The entry's path is the root's text, a '/' and names read from the folders: the part
     // after the root is normal already, only the root needs normalising (once).
-    std::string_view tail(p.native());
+    std::string_view tail = native;
     tail.remove_prefix(std::min(root.native().size(), tail.size()));
     while (!tail.empty() && tail.front() == '/') tail.remove_prefix(1);
     BatchFlight f;
