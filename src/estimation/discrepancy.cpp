@@ -155,21 +155,21 @@ double rms(const std::vector<double>& v) {
 
 }  // namespace
 
-ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, const Eigen::VectorXd& start) {
-  const Data data = gather(samples);
-  const int nlin = model.num_linear(), nnl = model.num_nonlinear(), p = model.num_params();
-  const auto n = static_cast<int>(data.d.size());
-  if (n <= p) throw FitError(fmt::format("{} samples cannot determine the {} parameters of the extended model", n, p));
+namespace {
 
-  Eigen::VectorXd lin = start.head(nlin), nl = start.tail(nnl);
-  auto profile_rss = [&](const Eigen::VectorXd& nl_value, Eigen::VectorXd* lin_out) {
-    const Eigen::MatrixXd G = stacked_design(model, data, nl_value);
-    const Eigen::VectorXd x = G.colPivHouseholderQr().solve(data.d);
-    if (lin_out) *lin_out = x;
-    return (G * x - data.d).squaredNorm();
-  };
-  // Locate each new (still neutral) nonlinear parameter on its grid, the linear ones solved.
-  for (int k = 0; k < nnl; ++k) {
+/// The linear parameters' least-squares solution for given nonlinear ones, and its RSS.
+double profile_rss(const ExtendedModel& model, const Data& data, const Eigen::VectorXd& nl, Eigen::VectorXd* lin_out) {
+  const Eigen::MatrixXd G = stacked_design(model, data, nl);
+  const Eigen::VectorXd x = G.colPivHouseholderQr().solve(data.d);
+  if (lin_out) *lin_out = x;
+  return (G * x - data.d).squaredNorm();
+}
+
+/// Each new (still neutral) nonlinear parameter put at the best point of its locating grid,
+/// the linear ones solved at every trial: the joint refinement then starts in the right basin.
+void locate_new_parameters(const ExtendedModel& model, const Data& data, Eigen::VectorXd& nl) {
+  const int nlin = model.num_linear();
+  for (Eigen::Index k = 0; k < nl.size(); ++k) {
     const ExtendedParamInfo& info = model.params()[static_cast<std::size_t>(nlin + k)];
     if (nl(k) != info.neutral) continue;
     double best = std::numeric_limits<double>::infinity();
@@ -179,7 +179,7 @@ ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, 
       trial(k) = g;
       double rss = std::numeric_limits<double>::infinity();
       try {
-        rss = profile_rss(trial, nullptr);
+        rss = profile_rss(model, data, trial, nullptr);
       } catch (const std::exception&) {
         continue;
       }
@@ -190,14 +190,13 @@ ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, 
     }
     nl(k) = best_value;
   }
-  profile_rss(nl, &lin);  // a consistent linear start for the joint refinement
+}
 
-  // Joint refinement of all parameters in Ceres (linear ones with their exact Jacobian,
-  // nonlinear ones by central differences).
-  std::vector<double> lin_block(lin.data(), lin.data() + nlin), nl_block(nl.data(), nl.data() + nnl);
-  ceres::Problem problem;
-  auto* cost = new ExtendedCost(model, data);
-  if (nnl > 0) {
+/// Joint refinement of all parameters in Ceres (linear ones with their exact Jacobian,
+/// nonlinear ones by central differences), in place.
+void refine_jointly(ceres::Problem& problem, ExtendedCost* cost, std::vector<double>& lin_block,
+                    std::vector<double>& nl_block) {
+  if (!nl_block.empty()) {
     problem.AddResidualBlock(cost, nullptr, lin_block.data(), nl_block.data());
   } else {
     problem.AddResidualBlock(cost, nullptr, lin_block.data());
@@ -213,24 +212,13 @@ ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, 
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
   if (!summary.IsSolutionUsable()) throw FitError(fmt::format("extended fit failed: {}", summary.message));
+}
 
-  ExtendedFit fit;
-  fit.effects = model.effects();
-  fit.params = model.params();
-  fit.theta.resize(p);
-  for (int i = 0; i < nlin; ++i) fit.theta(i) = lin_block[static_cast<std::size_t>(i)];
-  for (int i = 0; i < nnl; ++i) fit.theta(nlin + i) = nl_block[static_cast<std::size_t>(i)];
-
-  // Residuals and the Jacobian at the solution, for the covariance.
-  Eigen::VectorXd r(n);
-  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> J0(n, nlin), J1(n, std::max(nnl, 1));
-  double* jac[2] = {J0.data(), J1.data()};
-  const double* par[2] = {lin_block.data(), nl_block.data()};
-  if (!cost->Evaluate(par, r.data(), jac)) throw FitError("extended fit: the model cannot be evaluated at the solution");
-  Eigen::MatrixXd J(n, p);
-  J.leftCols(nlin) = J0;
-  if (nnl > 0) J.rightCols(nnl) = J1.leftCols(nnl);
-
+/// Noise, covariance (pseudo-inverse of J'J through the SVD of J), residuals, model values,
+/// BIC and whiteness of a fit from its residuals r = model - data and Jacobian J.
+void fill_statistics(ExtendedFit& fit, const Data& data, const Eigen::VectorXd& r, const Eigen::MatrixXd& J) {
+  const auto n = static_cast<int>(r.size());
+  const int p = static_cast<int>(J.cols());
   fit.n = n;
   fit.p = p;
   fit.rss = r.squaredNorm();
@@ -259,6 +247,42 @@ ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, 
   fit.max_abs_residual_mrad = r.cwiseAbs().maxCoeff();
   fit.bic = rt::bic(fit.rss, p, n);
   fit.whiteness_p = ljung_box_both(fit.pitch_residual_mrad, fit.yaw_residual_mrad, nullptr);
+}
+
+}  // namespace
+
+ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, const Eigen::VectorXd& start) {
+  const Data data = gather(samples);
+  const int nlin = model.num_linear(), nnl = model.num_nonlinear(), p = model.num_params();
+  const auto n = static_cast<int>(data.d.size());
+  if (n <= p) throw FitError(fmt::format("{} samples cannot determine the {} parameters of the extended model", n, p));
+
+  Eigen::VectorXd lin = start.head(nlin), nl = start.tail(nnl);
+  locate_new_parameters(model, data, nl);
+  profile_rss(model, data, nl, &lin);  // a consistent linear start for the joint refinement
+
+  std::vector<double> lin_block(lin.data(), lin.data() + nlin), nl_block(nl.data(), nl.data() + nnl);
+  ceres::Problem problem;  // owns the cost, which is evaluated once more below
+  auto* cost = new ExtendedCost(model, data);
+  refine_jointly(problem, cost, lin_block, nl_block);
+
+  ExtendedFit fit;
+  fit.effects = model.effects();
+  fit.params = model.params();
+  fit.theta.resize(p);
+  for (int i = 0; i < nlin; ++i) fit.theta(i) = lin_block[static_cast<std::size_t>(i)];
+  for (int i = 0; i < nnl; ++i) fit.theta(nlin + i) = nl_block[static_cast<std::size_t>(i)];
+
+  // Residuals and the Jacobian at the solution, for the covariance.
+  Eigen::VectorXd r(n);
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> J0(n, nlin), J1(n, std::max(nnl, 1));
+  double* jac[2] = {J0.data(), J1.data()};
+  const double* par[2] = {lin_block.data(), nl_block.data()};
+  if (!cost->Evaluate(par, r.data(), jac)) throw FitError("extended fit: the model cannot be evaluated at the solution");
+  Eigen::MatrixXd J(n, p);
+  J.leftCols(nlin) = J0;
+  if (nnl > 0) J.rightCols(nnl) = J1.leftCols(nnl);
+  fill_statistics(fit, data, r, J);
   return fit;
 }
 
