@@ -197,93 +197,105 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
   return out;
 }
 
+namespace {
+
+using ojson = nlohmann::ordered_json;
+
+ojson windows_json(const std::vector<ResidualDiagnostics::Window>& windows) {
+  ojson a = ojson::array();
+  for (const auto& w : windows)
+    a.push_back({{"channel", w.channel}, {"t_start_ms", w.t_start_ms}, {"t_end_ms", w.t_end_ms},
+                 {"samples", w.samples}, {"max_abs_mrad", w.max_abs_mrad}});
+  return a;
+}
+
+ojson outliers_json(const std::vector<OutlierSample>& v) {
+  ojson a = ojson::array();
+  for (const auto& o : v)
+    a.push_back({{"channel", o.channel}, {"time_ms", o.time_ms}, {"residual_mrad", o.residual_mrad},
+                 {"size_sigma", o.size_sigma}});
+  return a;
+}
+
+ojson residual_diagnostics_json(const ResidualDiagnostics& d) {
+  ojson j;
+  j["noise_mrad"] = d.noise_mrad;
+  j["windows"] = windows_json(d.windows);
+  j["ljung_box"] = {{"q", d.ljung_box.statistic}, {"lags", d.ljung_box.dof}, {"p", d.ljung_box.p_value}};
+  j["runs_test_p"] = d.runs.p_value;
+  j["trend_p"] = {{"pitch", d.trend_pitch.p_value}, {"yaw", d.trend_yaw.p_value}};
+  j["lines"] = ojson::array();
+  for (const auto& l : d.lines)
+    j["lines"].push_back({{"channel", l.channel}, {"frequency_hz", l.frequency_hz}, {"power", l.power},
+                          {"false_alarm", l.false_alarm}, {"relation", l.relation}});
+  return j;
+}
+
+/// One step of the workflow: the model fitted, its parameters, residuals and candidates.
+ojson step_json(const DiagnoseStep& s) {
+  ojson step;
+  step["model"] = s.added ? effect_info(*s.added).name : "base";
+  step["f_statistic"] = s.f_statistic;
+  step["p_value"] = s.p_value;
+  ojson params = ojson::object();
+  for (std::size_t i = 0; i < s.fit.params.size(); ++i)
+    params[s.fit.params[i].name] = {{"value", s.fit.theta(static_cast<Eigen::Index>(i))},
+                                    {"sigma", s.fit.sigma(static_cast<Eigen::Index>(i))},
+                                    {"unit", s.fit.params[i].unit}};
+  step["parameters"] = params;
+  step["residuals"] = {{"pitch_rms_mrad", s.fit.pitch_rms_mrad},
+                       {"yaw_rms_mrad", s.fit.yaw_rms_mrad},
+                       {"max_abs_mrad", s.fit.max_abs_residual_mrad},
+                       {"whiteness_p", s.fit.whiteness_p}};
+  step["bic"] = s.fit.bic;
+  ojson cands = ojson::array();
+  for (const auto& c : s.candidates)
+    cands.push_back({{"effect", effect_info(c.effect).name}, {"rss", c.rss}, {"f", c.f_statistic},
+                     {"p", c.p_value}, {"bic", c.bic}, {"significant", c.significant}});
+  step["candidates"] = cands;
+  return step;
+}
+
+/// What remains unexplained, and what could cause it (verdict "unexplained" only).
+ojson unexplained_json(const Unexplained& u) {
+  ojson uj;
+  uj["failed_checks"] = u.failed_checks;
+  uj["lines"] = ojson::array();
+  for (const auto& l : u.lines)
+    uj["lines"].push_back({{"frequency_hz", l.frequency_hz}, {"channels", l.channels},
+                           {"amplitude_mrad", l.amplitude_mrad}, {"false_alarm", l.false_alarm},
+                           {"model_frequency", l.model_frequency}, {"relation", l.relation}});
+  uj["outliers"] = outliers_json(u.outliers);
+  uj["trends"] = ojson::array();
+  for (const auto& t : u.trends)
+    uj["trends"].push_back({{"channel", t.channel}, {"slope_mrad_s", t.slope_mrad_s}, {"p", t.p_value}});
+  uj["windows"] = windows_json(u.windows);
+  uj["causes"] = u.causes;
+  return uj;
+}
+
+}  // namespace
+
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string& data_path,
                                       const std::string& rocket_name, double significance,
                                       const std::vector<DetectionLimit>& limits) {
-  using json = nlohmann::ordered_json;
-  auto diag = [](const ResidualDiagnostics& d) {
-    json j;
-    j["noise_mrad"] = d.noise_mrad;
-    j["windows"] = json::array();
-    for (const auto& w : d.windows)
-      j["windows"].push_back({{"channel", w.channel}, {"t_start_ms", w.t_start_ms}, {"t_end_ms", w.t_end_ms},
-                              {"samples", w.samples}, {"max_abs_mrad", w.max_abs_mrad}});
-    j["ljung_box"] = {{"q", d.ljung_box.statistic}, {"lags", d.ljung_box.dof}, {"p", d.ljung_box.p_value}};
-    j["runs_test_p"] = d.runs.p_value;
-    j["trend_p"] = {{"pitch", d.trend_pitch.p_value}, {"yaw", d.trend_yaw.p_value}};
-    j["lines"] = json::array();
-    for (const auto& l : d.lines)
-      j["lines"].push_back({{"channel", l.channel}, {"frequency_hz", l.frequency_hz}, {"power", l.power},
-                            {"false_alarm", l.false_alarm}, {"relation", l.relation}});
-    return j;
-  };
-  json j;
+  ojson j;
   j["schema"] = "lever-fit-diagnose/1";
   j["input"] = data_path;
   j["rocket"] = rocket_name;
   j["significance"] = significance;
   j["effects_found"] = r.effects_found;
-  j["base_diagnostics"] = diag(r.base_diagnostics);
-  j["steps"] = json::array();
-  for (const DiagnoseStep& s : r.steps) {
-    json step;
-    step["model"] = s.added ? effect_info(*s.added).name : "base";
-    step["f_statistic"] = s.f_statistic;
-    step["p_value"] = s.p_value;
-    json params = json::object();
-    for (std::size_t i = 0; i < s.fit.params.size(); ++i)
-      params[s.fit.params[i].name] = {{"value", s.fit.theta(static_cast<Eigen::Index>(i))},
-                                      {"sigma", s.fit.sigma(static_cast<Eigen::Index>(i))},
-                                      {"unit", s.fit.params[i].unit}};
-    step["parameters"] = params;
-    step["residuals"] = {{"pitch_rms_mrad", s.fit.pitch_rms_mrad},
-                         {"yaw_rms_mrad", s.fit.yaw_rms_mrad},
-                         {"max_abs_mrad", s.fit.max_abs_residual_mrad},
-                         {"whiteness_p", s.fit.whiteness_p}};
-    step["bic"] = s.fit.bic;
-    json cands = json::array();
-    for (const auto& c : s.candidates)
-      cands.push_back({{"effect", effect_info(c.effect).name}, {"rss", c.rss}, {"f", c.f_statistic},
-                       {"p", c.p_value}, {"bic", c.bic}, {"significant", c.significant}});
-    step["candidates"] = cands;
-    j["steps"].push_back(step);
-  }
-  j["final_diagnostics"] = diag(r.final_diagnostics);
+  j["base_diagnostics"] = residual_diagnostics_json(r.base_diagnostics);
+  j["steps"] = ojson::array();
+  for (const DiagnoseStep& s : r.steps) j["steps"].push_back(step_json(s));
+  j["final_diagnostics"] = residual_diagnostics_json(r.final_diagnostics);
   j["verdict"] = verdict_name(r.verdict);
-  j["checks"] = json::array();
+  j["checks"] = ojson::array();
   for (const auto& c : r.checks) j["checks"].push_back({{"test", c.name}, {"p", c.p_value}, {"rejected", c.rejected}});
-  auto outlier_json = [](const std::vector<OutlierSample>& v) {
-    json a = json::array();
-    for (const auto& o : v)
-      a.push_back({{"channel", o.channel}, {"time_ms", o.time_ms}, {"residual_mrad", o.residual_mrad},
-                   {"size_sigma", o.size_sigma}});
-    return a;
-  };
-  j["outliers"] = outlier_json(r.outliers);
+  j["outliers"] = outliers_json(r.outliers);
   j["alternatives"] = r.alternatives;
   if (!limits.empty()) j["detection_limits"] = detection_limits_json(limits);
-  if (r.verdict == Verdict::kUnexplained) {
-    const Unexplained& u = r.unexplained;
-    json uj;
-    uj["failed_checks"] = u.failed_checks;
-    uj["lines"] = json::array();
-    for (const auto& l : u.lines)
-      uj["lines"].push_back({{"frequency_hz", l.frequency_hz}, {"channels", l.channels},
-                             {"amplitude_mrad", l.amplitude_mrad}, {"false_alarm", l.false_alarm},
-                             {"model_frequency", l.model_frequency}, {"relation", l.relation}});
-    uj["outliers"] = outlier_json(u.outliers);
-    uj["trends"] = json::array();
-    for (const auto& t : u.trends)
-      uj["trends"].push_back({{"channel", t.channel}, {"slope_mrad_s", t.slope_mrad_s}, {"p", t.p_value}});
-    uj["windows"] = json::array();
-    for (const auto& w : u.windows)
-      uj["windows"].push_back({{"channel", w.channel}, {"t_start_ms", w.t_start_ms}, {"t_end_ms", w.t_end_ms},
-                               {"samples", w.samples}, {"max_abs_mrad", w.max_abs_mrad}});
-    uj["causes"] = u.causes;
-    j["unexplained"] = uj;
-  } else {
-    j["unexplained"] = nullptr;
-  }
+  j["unexplained"] = r.verdict == Verdict::kUnexplained ? unexplained_json(r.unexplained) : ojson(nullptr);
   j["mallaunch"] = {{"c_factor", r.c_factor},
                     {"rate_mrad_s", {{"value", r.vibration_rate_mrad_s.norm()}, {"sigma", r.vibration_rate_sigma_mrad_s}}},
                     {"components_mrad_s", {r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y()}},
