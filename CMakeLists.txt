@@ -252,10 +252,13 @@ if(LEVER_BUILD_TESTS)
     # Long statistical matrices are tagged [slow] and run in the Release build only: under
     # the sanitizers they would take most of CI's time and test nothing new about memory.
     # "~[.]" keeps the hidden cases (run by hand) out too: an exclusion alone selects them.
-    catch_discover_tests(lever_tests TEST_SPEC "~[slow]~[.]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    catch_discover_tests(lever_tests TEST_SPEC "~[slow]~[.]" EXTRA_ARGS --warn NoTests
+                         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   else()
-    catch_discover_tests(lever_tests WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    catch_discover_tests(lever_tests EXTRA_ARGS --warn NoTests WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   endif()
+  # --warn NoTests: a case whose name ctest cannot pass whole (a ';' splits it, CMake's list
+  # separator) matches nothing and would pass without running; with it, it fails instead.
 endif()
 
 if(LEVER_BUILD_BENCHMARKS)

@@ -371,7 +371,7 @@ TEST_CASE("batch: hashes, shards, manifest cells, progress text", "[batch]") {
   CHECK(lines.render(50, 0, 100.0, 1.0) == "lever-fit batch: 50/200 flights (25%), 100/s, 1 s elapsed, about 2 s left");
 }
 
-TEST_CASE("batch: 500 flights equal their single-flight --json results; broken ones carry their errors", "[batch]") {
+TEST_CASE("batch: 500 flights equal their single-flight --json results, broken ones carry their errors", "[batch]") {
   const Archive& a = archive500();
   const fs::path& out = reference500();
   const std::vector<json> lines = read_jsonl(out / "results.jsonl");
@@ -486,7 +486,7 @@ TEST_CASE("batch: each summary row, made from the typed report, equals the row m
   CHECK_FALSE(std::getline(summary, row));
 }
 
-TEST_CASE("batch: --jobs 1 and --jobs 2 (the executable) give byte-identical outputs; exit status 5", "[batch]") {
+TEST_CASE("batch: --jobs 1 and --jobs 2 (the executable) give byte-identical outputs, exit status 5", "[batch]") {
   const Archive& a = archive500();
   const fs::path out2 = scratch_dir("batch-out-jobs2");
   const fs::path plot = out2.parent_path() / "batch-mallaunch.png";
@@ -547,7 +547,7 @@ TEST_CASE("batch: --resume after a complete run does no work and changes nothing
   }
 }
 
-TEST_CASE("batch: lines held back behind a slow flight go out of order past the limit; rebuilt files equal renamed ones",
+TEST_CASE("batch: lines held back behind a slow flight go out of order past the limit, rebuilt files equal renamed ones",
           "[batch]") {
   const Archive a = make_archive("batch-archive-held", 300, false);
   write_text(a.dir / "0000-slow.csv", slow_flight_csv());  // first in path order
@@ -611,7 +611,7 @@ TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes th
   CHECK(same_files(ref, merged));
 }
 
-TEST_CASE("batch: SIGKILL midway never leaves a half file; --resume uses the journal", "[batch]") {
+TEST_CASE("batch: SIGKILL midway never leaves a half file, --resume uses the journal", "[batch]") {
   const Archive& a = archive_big();
   const fs::path& ref = reference_big();
   const fs::path out = scratch_dir("batch-out-sigkill");

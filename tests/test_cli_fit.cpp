@@ -269,7 +269,7 @@ TEST_CASE("lever-fit: table, --fix, --plot, --residuals, --print-rocket", "[cli]
   CHECK(prd.out.find("precession") != std::string::npos);
 }
 
-TEST_CASE("lever-fit: rocket from the CSV, relative to the CSV's folder; --drop-before-eog; window", "[cli]") {
+TEST_CASE("lever-fit: rocket from the CSV, relative to the CSV's folder, --drop-before-eog, window", "[cli]") {
   Sandbox sb;
   fs::create_directories(sb.dir() / "flight" / "rockets");
   std::ofstream(sb.dir() / "flight" / "rockets" / "r.toml") << slurp(dataset("gem8.toml"));

@@ -135,7 +135,7 @@ TEST_CASE("the spread of 500 simulated records' estimates is the predicted sigma
   }
 }
 
-TEST_CASE("denser and longer samplings predict smaller sigmas; sweeps are log-spaced", "[plan]") {
+TEST_CASE("denser and longer samplings predict smaller sigmas, sweeps are log-spaced", "[plan]") {
   PlanRequest r = gem8_request();
   r.t_end_ms = 200.0;
   r.sweeps = {{PlanSweep::Quantity::kRate, 100.0, 1600.0, 5}, {PlanSweep::Quantity::kTEnd, 50.0, 400.0, 4}};

@@ -139,7 +139,7 @@ TEST_CASE("bytes that are not UTF-8 outside strings are named as bytes", "[toml]
   CHECK(e.problem() == "invalid TOML: byte 0xFF outside a string or comment");
 }
 
-TEST_CASE("a table header must start with a key; arrays of a value may start with anything", "[toml]") {
+TEST_CASE("a table header must start with a key, arrays of a value may start with anything", "[toml]") {
   struct Header {
     std::string text;
     int line;
