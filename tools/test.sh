@@ -62,8 +62,10 @@ cmake -S . -B build-asan -G Ninja -DLEVER_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWith
 cmake --build build-asan
 rm -rf build-asan/test-scratch
 # tools/lsan.supp: PLplot's driver handles (libltdl) live until exit; nothing of ours is suppressed.
+# print_suppressions=0: LSan's table of the suppressions used would follow a tool's own last
+# line of standard error, which the tests read.
 ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-  LSAN_OPTIONS="suppressions=$PWD/tools/lsan.supp" \
+  LSAN_OPTIONS="suppressions=$PWD/tools/lsan.supp:print_suppressions=0" \
   ctest --test-dir build-asan --output-on-failure -j2
 
 if ((fuzz_seconds == 0)); then
