@@ -265,8 +265,10 @@ std::size_t rate_column() {
   return column;
 }
 
-/// tally, with the rate column already found.
-void tally_at(RebuildTotals& totals, std::string_view row, std::size_t rate_at) {
+}  // namespace
+
+void tally(RebuildTotals& totals, std::string_view row) {
+  const std::size_t rate_at = rate_column();
   if (raw_cell(row, 2) != "ok") {
     ++totals.failed;
     return;
@@ -278,6 +280,8 @@ void tally_at(RebuildTotals& totals, std::string_view row, std::size_t rate_at) 
     totals.rates.push_back(v);
   }
 }
+
+namespace {
 
 /// Lines rebuilt per window: bounds the rows held while they are made in parallel.
 constexpr std::size_t kRebuildWindow = 2048;
@@ -306,8 +310,6 @@ std::vector<std::uint64_t> lowest_offsets(const std::vector<Loc>& locs, std::siz
 
 }  // namespace
 
-void tally(RebuildTotals& totals, std::string_view row) { tally_at(totals, row, rate_column()); }
-
 RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds, const fs::path& outdir,
                       int threads) {
   std::vector<Mapping> maps;
@@ -318,7 +320,6 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
   summary.append(summary_header());
   summary.append("\n");
   RebuildTotals totals;
-  const std::size_t rate_at = rate_column();
   const std::vector<std::uint64_t> low = lowest_offsets(locs, fds.size());
   std::vector<std::size_t> unrowed;  // window positions whose row is made here
   std::vector<std::string> made;
@@ -342,7 +343,7 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
       results.append("\n");
       summary.append(row);
       summary.append("\n");
-      tally_at(totals, row, rate_at);
+      tally(totals, row);
     }
     for (std::size_t src = 0; src < maps.size(); ++src) maps[src].release_before(low[(w / kRebuildWindow + 1) * fds.size() + src]);
   }
