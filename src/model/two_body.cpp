@@ -141,6 +141,29 @@ EogState eog_state(const Rocket& rocket, const Params& p) {
   return e;
 }
 
+Eigen::Vector2d transverse_momentum_rate(const Rocket& rocket, const Vector6& x) {
+  const DerivedQuantities q = derive(rocket);
+  const double W = rocket.spin_rate_rad_s;
+  const double A2 = rocket.body2.axial_inertia_kg_m2, J2 = rocket.body2.transverse_inertia_kg_m2;
+  const double L = rocket.body1.l_m + rocket.body2.r_m;
+  const double a = J2 + q.sigma_kg * rocket.body2.r_m * L;                  // row A's coupling, §3
+  const double tilt = W * (J2 - A2 + q.sigma_kg * rocket.body2.r_m * L);  // body 2's axial momentum tilted by h, §4
+  // H^ = I_T w + a u + i tilt h, written in (y, z) parts; i (h2 + i h3) = -h3 + i h2.
+  const double Hy = q.I_T_kg_m2 * x(0) + a * x(2) - tilt * x(5);
+  const double Hz = q.I_T_kg_m2 * x(1) + a * x(3) + tilt * x(4);
+  return Eigen::Vector2d(Hy, Hz) / q.I_T_kg_m2;
+}
+
+Eigen::Matrix<double, 2, kNumParams> eog_transverse_rate_map(const Rocket& rocket) {
+  Eigen::Matrix<double, 2, kNumParams> M;
+  for (int j = 0; j < kNumParams; ++j) {
+    Params unit = Params::Zero();
+    unit(j) = 1.0;
+    M.col(j) = transverse_momentum_rate(rocket, eog_state(rocket, unit).x0);
+  }
+  return M;
+}
+
 TwoBodyModel::TwoBodyModel(const Rocket& rocket, ThrustModel thrust)
     : rocket_(rocket), matrices_(linear_matrices(rocket, thrust)), spin_rad_s_(rocket.spin_rate_rad_s) {
   const Matrix6 A = matrices_.I.lu().solve(matrices_.B);
@@ -235,6 +258,8 @@ std::complex<double> TwoBodyModel::precession_rate_at_eog(const Params& p) const
   const int k = precession_index_;
   return (V_(0, k) + kI * V_(1, k)) * (eta0_.row(k) * p.cast<Complex>())(0);
 }
+
+double TwoBodyModel::momentum_c_factor() const { return eog_transverse_rate_map(rocket_)(0, kThetaRateN0); }
 
 double TwoBodyModel::c_factor_paper_formula() const {
   // The seed paper's printed formula with its GEM 8 reading B1 = A2, B2 = J2 (§5).

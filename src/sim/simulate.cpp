@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <random>
+#include <span>
 #include <vector>
 
 #include <fmt/format.h>
@@ -129,18 +130,30 @@ std::vector<NoseAngles> modal_history(const SimRequest& request, const std::vect
   return nose;
 }
 
-/// Two rigid bodies, nonlinear (docs/nonlinear-sim.md), with the hidden physical effects.
-std::vector<NoseAngles> nonlinear_history(const Rocket& rocket, const SimRequest& request,
-                                          const std::vector<double>& t_s) {
-  const HiddenEffects& hidden = request.hidden;
-  std::vector<NoseAngles> nose(t_s.size());
+/// The hidden physical effects as the nonlinear simulation's options.
+NonlinearOptions nonlinear_options(const Rocket& rocket, const HiddenEffects& hidden) {
   NonlinearOptions options;
   options.spin_torque_N_m = derive(rocket).I_A_kg_m2 * hidden.spin_accel_rad_s2;  // Eq. (2)
   options.launcher_rate_rad_s = hidden.launcher_rate_mrad_s * 1e-3;
   options.imbalance_rad = hidden.imbalance_rad *
                           Eigen::Vector2d(std::cos(hidden.imbalance_phase_rad), std::sin(hidden.imbalance_phase_rad));
   options.aero_k_N_m_per_rad_s2 = hidden.aero_k;
-  const auto samples = simulate_nonlinear(rocket, request.truth, t_s, options);
+  return options;
+}
+
+/// The rocket the truth is simulated with: the file's, with the hidden joint factors.
+Rocket true_rocket(const SimRequest& request) {
+  Rocket rocket = request.rocket;
+  rocket.stiffness_N_m_per_rad *= request.hidden.stiffness_factor;
+  rocket.damping_N_m_s_per_rad *= request.hidden.damping_factor;
+  return rocket;
+}
+
+/// Two rigid bodies, nonlinear (docs/nonlinear-sim.md), with the hidden physical effects.
+std::vector<NoseAngles> nonlinear_history(const Rocket& rocket, const SimRequest& request,
+                                          const std::vector<double>& t_s) {
+  std::vector<NoseAngles> nose(t_s.size());
+  const auto samples = simulate_nonlinear(rocket, request.truth, t_s, nonlinear_options(rocket, request.hidden));
   for (std::size_t i = 0; i < t_s.size(); ++i) nose[i] = {samples[i].pitch_rad, samples[i].yaw_rad};
   return nose;
 }
@@ -205,11 +218,25 @@ LeverRecord simulate_flight(const SimRequest& request) {
     time_ms.push_back(t_file_ms);
     t_s.push_back(tau_ms * 1e-3);
   }
-  Rocket rocket = request.rocket;
-  rocket.stiffness_N_m_per_rad *= hidden.stiffness_factor;
-  rocket.damping_N_m_s_per_rad *= hidden.damping_factor;
+  return lever_record(request, time_ms, nose_history(true_rocket(request), request, t_s));
+}
 
-  return lever_record(request, time_ms, nose_history(rocket, request, t_s));
+Eigen::Vector2d true_transverse_rate_mrad_s(const SimRequest& request) {
+  checked_count(request);
+  if (request.model == SimModel::kModal)
+    throw ModelError("the transverse angular momentum at EOG is measured in the nonlinear two-body simulation");
+  const Rocket rocket = true_rocket(request);
+  const double t0 = 0.0;
+  const NonlinearSample s =
+      simulate_nonlinear(rocket, request.truth, std::span<const double>(&t0, 1), nonlinear_options(rocket, request.hidden))
+          .front();
+  // H about the mass centre, less its component along body 1's axis (the spin's momentum):
+  // what the rocket must follow as a rigid body once the bending has died out.
+  const Eigen::Vector3d& x1 = s.body1_axis;
+  const Eigen::Vector3d h = s.angular_momentum_N_m_s;
+  const Eigen::Vector3d h_perp = h - h.dot(x1) * x1;
+  // OXYZ's Y and Z rates are the pitch and yaw rates at EOG (d Theta = omega_Y, d Psi = omega_Z).
+  return 1e3 * Eigen::Vector2d(h_perp.y(), h_perp.z()) / derive(request.rocket).I_T_kg_m2;
 }
 
 }  // namespace lever

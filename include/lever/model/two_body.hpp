@@ -62,6 +62,18 @@ struct EogState {
 };
 EogState eog_state(const Rocket& rocket, const Params& p);
 
+/// The transverse angular momentum of the whole rocket about its mass centre, normal to body
+/// 1's axis, over I_T, for a state x of Eq. (1): H^ / I_T with H^ = I_T w + a u + i Omega1
+/// (J2 - A2 + sigma r2 L) h (docs/two-body-model.md §4, §7). Returned as (pitch, yaw) rates:
+/// at EOG (Phi = 0) body 1's y and z axes are the ground's, so these are the rates about Y
+/// and Z (rad/s for x in SI; mrad/s for x in mrad, mrad/s).
+Eigen::Vector2d transverse_momentum_rate(const Rocket& rocket, const Vector6& x);
+
+/// The same at EOG as a linear map of the six parameters through Eq. (6): rate = M p. The
+/// misalignment columns are zero (its torque acts only after EOG); M(0, kThetaRateN0) is the
+/// momentum form of C (TwoBodyModel::momentum_c_factor).
+Eigen::Matrix<double, 2, kNumParams> eog_transverse_rate_map(const Rocket& rocket);
+
 /// Nose angles of Eq. (5).
 struct NoseAngles {
   double pitch_rad;  ///< Theta_n
@@ -111,6 +123,12 @@ class TwoBodyModel {
 
   /// Same ratio from the paper's printed formula, for comparison in docs and reports.
   double c_factor_paper_formula() const;
+
+  /// C from the angular momentum at EOG, H^ / I_T per unit nose rate (k1 (J2 + sigma r2 L) /
+  /// I_T - k1 / k2): the rate the rocket keeps once internal damping has handed the bending
+  /// modes' share of the momentum back to the rigid body (docs/two-body-model.md §7). 0.25%
+  /// below c_factor() for the GEM rockets.
+  double momentum_c_factor() const;
 
   /// Influence functions: pitch(i, j) = d Theta_n(t_i) / d p_j, yaw likewise, t_i in s
   /// after EOG. The matrices must be t.size() x 6.

@@ -60,4 +60,11 @@ struct SimRequest {
 /// (non-positive dt, t_end < 0, negative noise, more than 10 million samples).
 LeverRecord simulate_flight(const SimRequest& request);
 
+/// The truth of the mallaunch rate: the transverse angular momentum of the whole rocket about
+/// its mass centre right after the true EOG (normal to body 1's axis), over I_T, as (pitch,
+/// yaw) rates in mrad/s, from the nonlinear two-body simulation with every hidden physical
+/// effect (docs/two-body-model.md §7). The same for any request.model except the modal one,
+/// which throws ModelError.
+Eigen::Vector2d true_transverse_rate_mrad_s(const SimRequest& request);
+
 }  // namespace lever
