@@ -151,6 +151,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/discrepancy.cpp
   src/estimation/detection.cpp
   src/estimation/mallaunch.cpp
+  src/estimation/headline.cpp
   src/estimation/plan.cpp
   src/report/flight.cpp
   src/report/report.cpp

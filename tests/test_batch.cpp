@@ -384,7 +384,7 @@ TEST_CASE("batch: 500 flights equal their single-flight --json results, broken o
   for (const json& l : lines) {
     const std::string path = l["path"];
     INFO(path);
-    CHECK(l["schema"] == "lever-fit-batch/1");
+    CHECK(l["schema"] == "lever-fit-batch/2");
     CHECK(l["hash"] == lever::hash_string(lever::fnv1a64(slurp(path))));
     const Single s = single(path);  // in-process: the code path of `lever-fit PATH --json`
     if (a.broken.count(path) > 0) {

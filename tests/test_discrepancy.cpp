@@ -17,6 +17,8 @@
 #include "lever/app/cli_diagnose.hpp"
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/sim/simulate.hpp"
+#include "lever/report/diagnosis_report.hpp"
+#include "lever/report/flight.hpp"
 
 using namespace lever;
 
@@ -477,4 +479,73 @@ TEST_CASE("look-alikes: on a short GEM 7 record a clock error and a stiffness er
   const ExtendedFit f = fit_extended(stiff, samples, stiff.neutral_theta(Params::Zero()));
   INFO("stiffness factor " << f.value("stiffness_factor") << " +- " << f.sigma_of("stiffness_factor"));
   CHECK(f.value("stiffness_factor") == Approx(1.02 * 1.02).margin(0.01));
+}
+
+TEST_CASE("look-alikes whose headlines differ by many sigma: the record does not determine the mallaunch rate",
+          "[discrepancy][headline]") {
+  // The short GEM 7 record of the case above with twice the paper's nose rates: the clock
+  // model reads the rates per true second, the stiffness model per file second, 2% apart
+  // (5 mrad/s on 225), while their fits are equally good (BIC within 0.2).
+  SimRequest req;
+  req.rocket = rocket_preset("gem7");
+  req.truth = paper_values();
+  req.truth(kThetaRateN0) *= 2.0;
+  req.truth(kPsiRateN0) *= 2.0;
+  req.t_end_ms = 80.0;
+  req.dt_ms = 1.0;
+  req.model = SimModel::kNonlinear;
+  req.noise_mrad = 0.05;
+  req.seed = 3;
+  req.hidden.clock_scale = 0.02;
+  const DiagnoseResult r = diagnose(req.rocket, select_samples(simulate_flight(req)));
+  const Headline& h = r.headline;
+  REQUIRE(h.models.size() >= 2);
+  const ModelHeadline* clock = nullptr;
+  const ModelHeadline* stiff = nullptr;
+  for (const ModelHeadline& m : h.models) {
+    if (m.names == std::vector<std::string>{"clock_scale"}) clock = &m;
+    if (m.names == std::vector<std::string>{"joint_stiffness"}) stiff = &m;
+  }
+  REQUIRE(clock != nullptr);
+  REQUIRE(stiff != nullptr);
+  const double gap = std::abs(clock->total.total.magnitude_mrad_s - stiff->total.total.magnitude_mrad_s);
+  const double combined = std::hypot(clock->total.total.sigma_mrad_s, stiff->total.total.sigma_mrad_s);
+  INFO("clock " << clock->total.total.magnitude_mrad_s << " +- " << clock->total.total.sigma_mrad_s << ", stiffness "
+                << stiff->total.total.magnitude_mrad_s << " +- " << stiff->total.total.sigma_mrad_s);
+  CHECK(gap > 5.0 * combined);
+  // The ratio of the two is the clock's: the stiffness model reads file seconds as true ones.
+  CHECK(stiff->total.total.magnitude_mrad_s / clock->total.total.magnitude_mrad_s == Approx(1.02).margin(0.01));
+  CHECK_FALSE(h.determined);
+  // The averaged sigma covers the spread: at least half the gap.
+  CHECK(h.total_sigma_mrad_s > 0.4 * gap);
+  const std::string text = format_diagnosis(r, "short.csv", "gem7", 0.01);
+  CHECK(text.find("this record does not determine the mallaunch rate") != std::string::npos);
+  CHECK(text.find(fmt::format("{:.1f} under clock_scale", clock->total.total.magnitude_mrad_s)) != std::string::npos);
+  CHECK(text.find(fmt::format("{:.1f} under joint_stiffness", stiff->total.total.magnitude_mrad_s)) != std::string::npos);
+  const auto j = diagnosis_json(r, "short.csv", "gem7", 0.01, {});
+  CHECK(j["mallaunch"]["determined"] == false);
+  CHECK(j["mallaunch"]["models"].size() == h.models.size());
+}
+
+TEST_CASE("nothing named: diagnose's headline is lever-fit's, to the last bit", "[discrepancy][headline]") {
+  for (const char* rocket : {"gem8", "gem7"}) {
+    SimRequest req;
+    req.rocket = rocket_preset(rocket);
+    req.rocket_ref = rocket;
+    req.truth = paper_values();
+    req.dt_ms = 2.0;
+    req.model = SimModel::kNonlinear;
+    req.noise_mrad = 0.05;
+    req.seed = 17;
+    const LeverRecord rec = simulate_flight(req);
+    const DiagnoseResult d = diagnose_flight(rec, req.rocket);
+    REQUIRE(d.effects_found.empty());
+    const Report plain = fit_flight(rec, req.rocket, rocket, FlightOptions{});
+    const Mallaunch& m = plain.mallaunch();
+    CHECK(d.headline.models.size() == 1);
+    CHECK(d.headline.total_rate_mrad_s == Approx(m.total.total.magnitude_mrad_s).epsilon(1e-9));
+    CHECK(d.headline.total_sigma_mrad_s == Approx(m.total.total.sigma_mrad_s).epsilon(1e-9));
+    CHECK(d.headline.rate_mrad_s == Approx(m.magnitude_mrad_s).epsilon(1e-9));
+    CHECK(d.headline.determined);
+  }
 }

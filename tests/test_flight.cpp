@@ -129,16 +129,17 @@ TEST_CASE("fit_flight_file reads the record and its # rocket: line once and fits
   CHECK(from_file.context.input_path == lever_csv());
 }
 
-TEST_CASE("the report carries the mallaunch of each estimate: omega' = C (dTheta_n0, dPsi_n0)", "[flight]") {
+TEST_CASE("the report carries the mallaunch of each estimate: H_perp / I_T of its EOG state", "[flight]") {
   FlightOptions o;
   o.method = Method::kBoth;
   const Report r = fit_flight_file(lever_csv(), "", o);
   REQUIRE(r.least_squares_mallaunch);
   REQUIRE(r.graphical_mallaunch);
-  const double C = r.model->c_factor();
   for (const auto& [m, est] : {std::pair{*r.least_squares_mallaunch, r.least_squares->value},
                                std::pair{*r.graphical_mallaunch, r.graphical->value}}) {
-    CHECK(m.magnitude_mrad_s == Approx(C * std::hypot(est(kThetaRateN0), est(kPsiRateN0))).epsilon(1e-12));
+    // The momentum of the Eq. (6) state (two_body.hpp), built here from eog_state.
+    const EogState e = eog_state(r.model->rocket(), est);
+    CHECK(m.magnitude_mrad_s == Approx(transverse_momentum_rate(r.model->rocket(), e.x0).norm()).epsilon(1e-12));
     // The misalignment's mean drift A alpha, with A from the slope formula.
     const Eigen::Vector2d drift = slope_map(*r.model, 0.2) * Eigen::Vector2d(est(kAlphaY), est(kAlphaZ));
     CHECK(m.misalignment_mrad_s == Approx(drift.norm()).epsilon(1e-9));

@@ -57,27 +57,41 @@ std::filesystem::path temp_dir(const std::string& tag) {
 }
 }  // namespace
 
-TEST_CASE("mallaunch rate: omega' = C (dTheta_n0, dPsi_n0) and its propagated sigma", "[report]") {
+TEST_CASE("mallaunch rate: H_perp / I_T of the Eq. (6) state, C_H (dTheta_n0, dPsi_n0) plus the angles' share, and its sigma",
+          "[report]") {
   const FitResult f = fit(gem8(), select_samples(read_lever_csv(lever_csv())));
   const Mallaunch m = mallaunch(gem8(), f.value, f.covariance);
-  const double C = gem8().c_factor();
-  CHECK(m.c_factor == C);
-  CHECK(m.rate_pitch_mrad_s == Approx(C * f.value(kThetaRateN0)));
-  CHECK(m.rate_yaw_mrad_s == Approx(C * f.value(kPsiRateN0)));
+  // docs/two-body-model.md (M2), written out from the rocket's numbers.
+  const Rocket& rk = gem8().rocket();
+  const DerivedQuantities q = derive(rk);
+  const double L = rk.body1.l_m + rk.body2.r_m;
+  const double C_H = q.k1 * (rk.body2.transverse_inertia_kg_m2 + q.sigma_kg * rk.body2.r_m * L) / q.I_T_kg_m2 - q.k1 / q.k2;
+  const double c_angle = rk.spin_rate_rad_s * q.k1 * rk.body2.axial_inertia_kg_m2 / q.I_T_kg_m2;
+  CHECK(m.c_factor == Approx(C_H).epsilon(1e-12));
+  CHECK(m.c_factor_precession == gem8().c_factor());
+  CHECK(m.rate_pitch_mrad_s == Approx(C_H * f.value(kThetaRateN0) + c_angle * f.value(kPsiN0)).epsilon(1e-12));
+  CHECK(m.rate_yaw_mrad_s == Approx(C_H * f.value(kPsiRateN0) - c_angle * f.value(kThetaN0)).epsilon(1e-12));
   CHECK(m.magnitude_mrad_s == Approx(std::hypot(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s)));
+  // The base model's total is its vibration-induced rate, one source.
+  REQUIRE(m.total.sources.size() == 1);
+  CHECK(m.total.sources[0].name == "vibration");
+  CHECK(m.total.total.magnitude_mrad_s == m.magnitude_mrad_s);
+  CHECK(m.total.total.sigma_mrad_s == m.sigma_mrad_s);
   // Seed paper: "an estimated magnitude ... of about 111 mrad/s" from its least-squares rates;
-  // our exact C (0.276) gives 112.5 mrad/s for the paper's rates, so the GEM 8 fit lands there.
+  // C_H (0.2753) gives 112.3 mrad/s for the paper's rates, so the GEM 8 fit lands there.
   CHECK(m.magnitude_mrad_s == Approx(111.0).margin(3.0 * m.sigma_mrad_s));
-  // First-order propagation against sampling the estimate's distribution.
+  // First-order propagation against sampling the estimate's distribution (all six parameters:
+  // the nose angles enter too).
   std::mt19937 rng(11);
   std::normal_distribution<double> n01;
-  const Eigen::LLT<Eigen::Matrix2d> llt(f.covariance.block<2, 2>(kThetaRateN0, kThetaRateN0));
+  const Eigen::LLT<Matrix6> llt(f.covariance + 1e-18 * Matrix6::Identity());
   double s1 = 0.0, s2 = 0.0;
   const int draws = 20000;
   for (int i = 0; i < draws; ++i) {
-    const Eigen::Vector2d r = Eigen::Vector2d(f.value(kThetaRateN0), f.value(kPsiRateN0)) +
-                              llt.matrixL() * Eigen::Vector2d(n01(rng), n01(rng));
-    const double mag = C * r.norm();
+    Params z;
+    for (int j = 0; j < kNumParams; ++j) z(j) = n01(rng);
+    const Params v = f.value + llt.matrixL() * z;
+    const double mag = std::hypot(C_H * v(kThetaRateN0) + c_angle * v(kPsiN0), C_H * v(kPsiRateN0) - c_angle * v(kThetaN0));
     s1 += mag;
     s2 += mag * mag;
   }
@@ -158,7 +172,7 @@ TEST_CASE("JSON report: schema lever-fit/1 with the documented keys", "[report][
     CHECK(j["estimates"][keys[k]]["sigma"].get<double>() == f.sigma(k));
     REQUIRE(j["graphical"]["estimates"].contains(keys[k]));
   }
-  CHECK(j["mallaunch"]["c_factor"].get<double>() == gem8().c_factor());
+  CHECK(j["mallaunch"]["c_factor"].get<double>() == gem8().momentum_c_factor());
   CHECK(j["mallaunch"]["rate_mrad_s"]["value"].get<double>() > 100.0);
   CHECK(j["mallaunch"]["rate_mrad_s"]["sigma"].get<double>() > 0.0);
   CHECK(j["residuals"]["pitch_rms_mrad"].get<double>() == f.pitch.rms_mrad);

@@ -137,11 +137,18 @@ ojson diagnose_json(const BatchFlight& f, const LeverRecord& record, const Rocke
   const ExtendedFit& base = d.steps.front().fit;
   const ExtendedFit& last = d.final_step().fit;
   row.effects = d.effects_found;
+  const Headline& h = d.headline;
+  const auto finite = [](double v) { return std::isfinite(v) ? std::optional<double>(v) : std::nullopt; };
+  row.total_rate_mrad_s = finite(h.total_rate_mrad_s);
+  row.total_rate_sigma_mrad_s = finite(h.total_sigma_mrad_s);
+  row.determined = h.determined;
   return ojson{{"effects_found", d.effects_found},
                {"verdict", verdict_name(d.verdict)},
-               {"vibration_rate_mrad_s", num(d.vibration_rate_mrad_s.norm())},
-               {"vibration_rate_sigma_mrad_s", num(d.vibration_rate_sigma_mrad_s)},
-               {"other_rate_mrad_s", num(d.other_rate_mrad_s.norm())},
+               {"vibration_rate_mrad_s", num(h.rate_mrad_s)},
+               {"vibration_rate_sigma_mrad_s", num(h.rate_sigma_mrad_s)},
+               {"total_rate_mrad_s", num(h.total_rate_mrad_s)},
+               {"total_rate_sigma_mrad_s", num(h.total_sigma_mrad_s)},
+               {"determined", h.determined},
                {"base_whiteness_p", num(base.whiteness_p)},
                {"final_whiteness_p", num(last.whiteness_p)},
                {"base_noise_mrad", num(base.noise_mrad)},

@@ -87,7 +87,8 @@ std::string summary_header() {
     h += ',';
     h += param_key(j, "_sigma_");
   }
-  h += ",mallaunch_rate_mrad_s,mallaunch_rate_sigma_mrad_s,exceeds_goal,misalignment_rate_mrad_s,"
+  h += ",mallaunch_rate_mrad_s,mallaunch_rate_sigma_mrad_s,total_rate_mrad_s,total_rate_sigma_mrad_s,determined,"
+       "exceeds_goal,misalignment_rate_mrad_s,"
        "pitch_rms_mrad,yaw_rms_mrad,whiteness_p,sigma_basis,warnings,effects_found,error";
   return h;
 }
@@ -108,6 +109,10 @@ std::string summary_row(const SummaryFields& f) {
   }
   add(row, f.mallaunch_rate_mrad_s);
   add(row, f.mallaunch_rate_sigma_mrad_s);
+  add(row, f.total_rate_mrad_s);
+  add(row, f.total_rate_sigma_mrad_s);
+  row += ',';
+  if (f.determined) row += *f.determined ? "true" : "false";
   row += ',';
   if (f.exceeds_goal) row += *f.exceeds_goal ? "true" : "false";
   add(row, f.misalignment_rate_mrad_s);
@@ -141,6 +146,8 @@ void add_report_fields(SummaryFields& f, const Report& report) {
   const Mallaunch& m = report.mallaunch();
   f.mallaunch_rate_mrad_s = finite(m.magnitude_mrad_s);
   f.mallaunch_rate_sigma_mrad_s = finite(m.sigma_mrad_s);
+  f.total_rate_mrad_s = finite(m.total.total.magnitude_mrad_s);
+  f.total_rate_sigma_mrad_s = finite(m.total.total.sigma_mrad_s);
   f.exceeds_goal = m.exceeds_goal();
   f.misalignment_rate_mrad_s = finite(m.misalignment_mrad_s);
   // The residual statistics of the least-squares fit (the batch's method); the graphical
@@ -177,6 +184,8 @@ SummaryFields summary_fields(const ojson& r) {
     }
     f.mallaunch_rate_mrad_s = double_at(report, {"mallaunch", "rate_mrad_s", "value"});
     f.mallaunch_rate_sigma_mrad_s = double_at(report, {"mallaunch", "rate_mrad_s", "sigma"});
+    f.total_rate_mrad_s = double_at(report, {"mallaunch", "total_rate_mrad_s", "value"});
+    f.total_rate_sigma_mrad_s = double_at(report, {"mallaunch", "total_rate_mrad_s", "sigma"});
     if (const ojson* e = at(report, {"mallaunch", "exceeds_goal"}); e != nullptr && e->is_boolean()) {
       f.exceeds_goal = e->get<bool>();
     }
@@ -190,6 +199,10 @@ SummaryFields summary_fields(const ojson& r) {
   if (const ojson* d = at(r, {"diagnose", "effects_found"}); d != nullptr && d->is_array()) {
     f.effects.emplace();
     for (const ojson& e : *d) f.effects->push_back(e.is_string() ? e.get<std::string>() : e.dump());
+    // Under --diagnose the headline is diagnose's model average (docs/diagnose.md §M).
+    f.total_rate_mrad_s = double_at(r, {"diagnose", "total_rate_mrad_s"});
+    f.total_rate_sigma_mrad_s = double_at(r, {"diagnose", "total_rate_sigma_mrad_s"});
+    if (const ojson* b = at(r, {"diagnose", "determined"}); b != nullptr && b->is_boolean()) f.determined = b->get<bool>();
   }
   return f;
 }

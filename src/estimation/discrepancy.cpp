@@ -380,9 +380,6 @@ ResidualDiagnostics diagnose_residuals(const Rocket& rocket, const FitSamples& s
   return out;
 }
 
-namespace {
-
-// theta of `from` carried over by parameter name into `to`'s layout, new ones neutral.
 Eigen::VectorXd carry_over(const ExtendedFit& from, const ExtendedModel& to) {
   Eigen::VectorXd theta(to.num_params());
   for (int i = 0; i < to.num_params(); ++i) {
@@ -392,8 +389,6 @@ Eigen::VectorXd carry_over(const ExtendedFit& from, const ExtendedModel& to) {
   }
   return theta;
 }
-
-}  // namespace
 
 std::string verdict_name(Verdict verdict) {
   switch (verdict) {
@@ -718,25 +713,6 @@ void find_alternatives(const Rocket& rocket, DiagnoseResult& result) {
   }
 }
 
-void mallaunch(const Rocket& rocket, DiagnoseResult& result) {
-  // Mallaunch under the final model (the seed paper's omega' = C (dTheta_n0, dPsi_n0)).
-  const ExtendedFit& last = result.steps.back().fit;
-  Rocket final_rocket = rocket;
-  if (const double f = last.value("stiffness_factor"); !std::isnan(f)) final_rocket.stiffness_N_m_per_rad *= f;
-  if (const double f = last.value("damping_factor"); !std::isnan(f)) final_rocket.damping_N_m_s_per_rad *= f;
-  result.c_factor = TwoBodyModel(final_rocket).c_factor();
-  const Eigen::Vector2d rates(last.theta(kThetaRateN0), last.theta(kPsiRateN0));
-  result.vibration_rate_mrad_s = result.c_factor * rates;
-  const double mag = rates.norm();
-  if (mag > 0) {
-    const Eigen::Vector2d g = rates / mag;
-    const Eigen::Matrix2d cov = last.covariance.block<2, 2>(kThetaRateN0, kThetaRateN0);
-    result.vibration_rate_sigma_mrad_s = result.c_factor * std::sqrt(g.dot(cov * g));
-  }
-  if (const double y = last.value("launcher_rate_y_mrad_s"); !std::isnan(y))
-    result.other_rate_mrad_s = Eigen::Vector2d(y, last.value("launcher_rate_z_mrad_s"));
-}
-
 }  // namespace
 
 DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const DiagnoseOptions& options) {
@@ -792,6 +768,7 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
   const ExtendedFit& last = result.final_step().fit;
   result.final_diagnostics = diagnose_residuals(rocket, result.samples_used, last, options.noise_mrad);
   result.checks = residual_checks(result.samples_used, last, result.final_diagnostics, options);
+  result.verdict_significance = options.verdict_significance;
   const bool passes = std::none_of(result.checks.begin(), result.checks.end(), [](const auto& c) { return c.rejected; });
   if (!passes) {
     result.verdict = Verdict::kUnexplained;
@@ -801,7 +778,9 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
     result.verdict = result.effects_found.empty() ? Verdict::kComplete : Verdict::kExplained;
   }
   find_alternatives(rocket, result);
-  mallaunch(rocket, result);
+  // C of the final model's rocket (the momentum form does not depend on the joint, §M).
+  result.c_factor = TwoBodyModel(rocket).momentum_c_factor();
+  result.headline = diagnose_headline(rocket, result, options);
   return result;
 }
 

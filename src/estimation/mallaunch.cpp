@@ -90,19 +90,47 @@ Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) 
   return cache.get(model, std::max(span_s, 0.05));
 }
 
+RateVector rate_vector(const Eigen::Vector2d& rate_mrad_s, const Eigen::Matrix2d& covariance) {
+  RateVector v;
+  v.rate_mrad_s = rate_mrad_s;
+  v.covariance = covariance;
+  v.magnitude_mrad_s = rate_mrad_s.norm();
+  v.sigma_mrad_s = propagated_sigma(rate_mrad_s, covariance, 1.0);
+  return v;
+}
+
+TransverseRate transverse_rate(const Eigen::MatrixXd& map, const Eigen::VectorXd& value,
+                               const Eigen::MatrixXd& covariance, const std::vector<std::string>& source_of) {
+  TransverseRate t;
+  t.total = rate_vector(map * value, map * covariance * map.transpose());
+  // Each named source from its own columns, in the order the columns first name them.
+  std::vector<std::string> names;
+  for (const std::string& s : source_of)
+    if (!s.empty() && std::find(names.begin(), names.end(), s) == names.end()) names.push_back(s);
+  for (const std::string& name : names) {
+    Eigen::MatrixXd part = Eigen::MatrixXd::Zero(map.rows(), map.cols());
+    for (Eigen::Index c = 0; c < map.cols(); ++c)
+      if (source_of[static_cast<std::size_t>(c)] == name) part.col(c) = map.col(c);
+    t.sources.push_back({name, rate_vector(part * value, part * covariance * part.transpose())});
+  }
+  return t;
+}
+
 Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov, const Eigen::Matrix2d& A) {
   Mallaunch m;
-  m.c_factor = model.c_factor();
+  m.c_factor = model.momentum_c_factor();
+  m.c_factor_precession = model.c_factor();
   m.c_factor_paper = model.c_factor_paper_formula();
-  const double C = m.c_factor;
-  m.rate_pitch_mrad_s = C * value(kThetaRateN0);
-  m.rate_yaw_mrad_s = C * value(kPsiRateN0);
-  m.sigma_pitch_mrad_s = C * std::sqrt(std::max(0.0, cov(kThetaRateN0, kThetaRateN0)));
-  m.sigma_yaw_mrad_s = C * std::sqrt(std::max(0.0, cov(kPsiRateN0, kPsiRateN0)));
-  m.magnitude_mrad_s = std::hypot(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s);
-  // First-order propagation: |omega'| = C |r|, gradient C r / |r| on (dTheta_n0, dPsi_n0).
-  const Eigen::Vector2d r(value(kThetaRateN0), value(kPsiRateN0));
-  m.sigma_mrad_s = propagated_sigma(r, cov.block<2, 2>(kThetaRateN0, kThetaRateN0), C);
+  // The momentum at EOG through Eq. (6): the base model's only source is the vibration.
+  const Eigen::Matrix<double, 2, kNumParams> M = eog_transverse_rate_map(model.rocket());
+  m.total = transverse_rate(M, value, cov, std::vector<std::string>(kNumParams, "vibration"));
+  const RateVector& r = m.total.total;
+  m.rate_pitch_mrad_s = r.rate_mrad_s(0);
+  m.rate_yaw_mrad_s = r.rate_mrad_s(1);
+  m.sigma_pitch_mrad_s = std::sqrt(std::max(0.0, r.covariance(0, 0)));
+  m.sigma_yaw_mrad_s = std::sqrt(std::max(0.0, r.covariance(1, 1)));
+  m.magnitude_mrad_s = r.magnitude_mrad_s;
+  m.sigma_mrad_s = r.sigma_mrad_s;
   // The misalignment's drift of the mean axis, A alpha, with covariance A C_alpha A'.
   const Eigen::Vector2d alpha(value(kAlphaY), value(kAlphaZ));
   const Eigen::Vector2d drift = A * alpha;

@@ -71,6 +71,16 @@ std::pair<Vector6, Vector6> imbalance_forcing(const Rocket& rocket, double spin_
   fz(1) = fz(3) = c;
   return {fy, fz};
 }
+// §6 / §M: the imbalanced body's momentum (A2 - J2) Omega1 (eps x e1) = i (J2 - A2) Omega1 eps^,
+// fixed in the body, over I_T: (pitch, yaw) per unit (imbalance_y, imbalance_z).
+Eigen::Matrix2d imbalance_momentum_rate_map(const Rocket& rocket) {
+  const double c = (rocket.body2.transverse_inertia_kg_m2 - rocket.body2.axial_inertia_kg_m2) *
+                   rocket.spin_rate_rad_s / derive(rocket).I_T_kg_m2;
+  Eigen::Matrix2d M;
+  M << 0.0, -c,  // i eps^ = -eps_z + i eps_y
+      c, 0.0;
+  return M;
+}
 }  // namespace
 
 ExtendedModel::ExtendedModel(const Rocket& rocket, std::vector<Effect> effects) : rocket_(rocket) {
@@ -103,6 +113,23 @@ int ExtendedModel::index_of(std::string_view name) const {
   for (int i = 0; i < num_params(); ++i)
     if (params_[static_cast<std::size_t>(i)].name == name) return i;
   return -1;
+}
+
+Eigen::MatrixXd ExtendedModel::transverse_rate_map() const {
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(2, num_linear_);
+  M.leftCols<kNumParams>() = eog_transverse_rate_map(rocket_);
+  if (has_launcher_) {
+    // §5: a rigid rotation of the whole rocket: H^ gains I_T dOmega (transverse_momentum_rate
+    // of that state), the rate the launcher gave, one for one.
+    const int y = index_of("launcher_rate_y_mrad_s");
+    for (int c = 0; c < 2; ++c) {
+      Vector6 x0 = Vector6::Zero();
+      x0(c) = 1.0;
+      M.col(y + c) = transverse_momentum_rate(rocket_, x0);
+    }
+  }
+  if (has_imbalance_) M.middleCols<2>(index_of("imbalance_y_mrad")) = imbalance_momentum_rate_map(rocket_);
+  return M;
 }
 
 Eigen::VectorXd ExtendedModel::neutral_theta(const Params& base_si) const {

@@ -187,7 +187,10 @@ std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const
 py::dict mallaunch_dict(const lever::Mallaunch& m) {
   py::dict d;
   d["c_factor"] = m.c_factor;
+  d["c_factor_precession"] = m.c_factor_precession;
   d["c_factor_paper"] = m.c_factor_paper;
+  d["total_rate_mrad_s"] = m.total.total.magnitude_mrad_s;
+  d["total_sigma_mrad_s"] = m.total.total.sigma_mrad_s;
   d["rate_pitch_mrad_s"] = m.rate_pitch_mrad_s;
   d["rate_yaw_mrad_s"] = m.rate_yaw_mrad_s;
   d["sigma_pitch_mrad_s"] = m.sigma_pitch_mrad_s;
@@ -330,7 +333,10 @@ void bind_rocket(py::module_& m) {
       .def_readonly("damping_N_m_s_per_rad", &lever::Rocket::damping_N_m_s_per_rad)
       .def_readonly("thrust_N", &lever::Rocket::thrust_N)
       .def_readonly("spin_rate_rad_s", &lever::Rocket::spin_rate_rad_s)
-      .def_property_readonly("c_factor", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); })
+      .def_property_readonly("c_factor", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).momentum_c_factor(); },
+                             "C from the angular momentum at EOG: the factor the mallaunch rate applies")
+      .def_property_readonly("c_factor_precession", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); },
+                             "C as the precession mode's share of the EOG state (while the bending lasts)")
       .def("describe", &lever::describe)
       .def("__repr__", [](const lever::Rocket& r) { return fmt::format("<leverfit.Rocket '{}'>", r.name); });
 }
@@ -357,7 +363,7 @@ void bind_fit(py::module_& m) {
       .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; })
       .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
-           "the report as `lever-fit FILE --json` writes it (schema lever-fit/1), as Python objects")
+           "the report as `lever-fit FILE --json` writes it (schema lever-fit/2), as Python objects")
       .def("to_json", [](const Fit& f) { return lever::json_text(f.report); },
            "the text `lever-fit FILE --json` prints")
       .def("table", [](const Fit& f) { return lever::format_table(f.report); }, "the text `lever-fit FILE` prints")

@@ -97,7 +97,9 @@ void verdict_block(std::string& out, const DiagnoseResult& r) {
   for (const auto& c : u.causes) out += "  - " + c + "\n";
 }
 
-void diagnostics_block(std::string& out, const char* title, const ResidualDiagnostics& d) {
+// `level`: the one level of the report's residual tests (DiagnoseResult::check_level), so
+// that no line calls a test failed that the verdict counts as passed.
+void diagnostics_block(std::string& out, const char* title, const ResidualDiagnostics& d, double level) {
   out += fmt::format("{}\n", title);
   out += fmt::format("  noise (residual sigma) {:.4f} mrad; ", d.noise_mrad);
   if (d.windows.empty()) {
@@ -108,9 +110,9 @@ void diagnostics_block(std::string& out, const char* title, const ResidualDiagno
       out += fmt::format("    {:<5} {:7.2f} .. {:7.2f} ms  {:3d} samples  max |r| {:.3f} mrad\n", w.channel,
                          w.t_start_ms, w.t_end_ms, w.samples, w.max_abs_mrad);
   }
-  out += fmt::format("  whiteness: Ljung-Box Q = {:.1f} on {:.0f} lags, p = {:.3g} ({}); runs test p = {:.3g}\n",
+  out += fmt::format("  whiteness: Ljung-Box Q = {:.1f} on {:.0f} lags, p = {:.3g} ({} at {:.2g}); runs test p = {:.3g}\n",
                      d.ljung_box.statistic, d.ljung_box.dof, d.ljung_box.p_value,
-                     d.ljung_box.p_value < 0.01 ? "NOT white" : "white", d.runs.p_value);
+                     d.ljung_box.p_value < level ? "NOT white" : "white", level, d.runs.p_value);
   out += fmt::format("  trend: pitch slope p = {:.3g}, yaw slope p = {:.3g}\n", d.trend_pitch.p_value,
                      d.trend_yaw.p_value);
   for (const auto& l : d.lines)
@@ -136,15 +138,54 @@ void limits_block(std::string& out, const std::vector<DetectionLimit>& limits) {
   }
 }
 
+std::string models_text(const Headline& h) {
+  std::string s;
+  for (const ModelHeadline& m : h.models) {
+    if (!s.empty()) s += ", ";
+    s += fmt::format("{:.1f} under {}", m.total.total.magnitude_mrad_s, m.names.empty() ? "the base model" : join(m.names, " + "));
+  }
+  return s;
+}
+
+/// The headline (docs/diagnose.md §M): the total transverse rate at EOG, its sources, and the
+/// credible models it averages.
+void headline_block(std::string& out, const DiagnoseResult& r) {
+  const Headline& h = r.headline;
+  out += fmt::format("\nMallaunch rate at EOG: H_perp / I_T, every source (C = {:.5f}; docs/diagnose.md §M)\n", r.c_factor);
+  out += fmt::format("  total |omega| = {:.2f} +- {:.2f} mrad/s; vibration-induced {:.2f} +- {:.2f} mrad/s\n",
+                     h.total_rate_mrad_s, h.total_sigma_mrad_s, h.rate_mrad_s, h.rate_sigma_mrad_s);
+  for (const RateSource& src : h.sources)
+    out += fmt::format("    {:<18} ({:+.2f}, {:+.2f}) mrad/s, |.| = {:.2f} +- {:.2f}\n", src.name,
+                       src.rate.rate_mrad_s.x(), src.rate.rate_mrad_s.y(), src.rate.magnitude_mrad_s,
+                       src.rate.sigma_mrad_s);
+  if (h.models.size() > 1) {
+    out += fmt::format("  averaged over {} credible models (BIC within {:g} of the best; weights exp(-dBIC/2)):\n",
+                       h.models.size(), kCredibleBic);
+    for (const ModelHeadline& m : h.models)
+      out += fmt::format("    {:<44} BIC {:9.1f}  weight {:.3f}  total {:.2f} +- {:.2f} mrad/s\n",
+                         m.names.empty() ? std::string("base") : join(m.names, " + "), m.bic, m.weight,
+                         m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s);
+  }
+  if (!h.determined) out += fmt::format("  this record does not determine the mallaunch rate: {}\n", models_text(h));
+  if (h.incomplete_model)
+    out += "  the headline comes from an incomplete model (the verdict is unexplained): its sigma is the\n"
+           "  coloured-residual one, and a cause outside the catalog may move it further\n";
+  out += fmt::format("  goal < {:g} mrad/s: {}\n", kMallaunchGoal_mrad_s,
+                     h.total_rate_mrad_s < kMallaunchGoal_mrad_s ? "met" : "NOT met");
+}
+
 }  // namespace
 
 std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_path, const std::string& rocket_name,
                              double significance, const std::vector<DetectionLimit>& limits) {
   const ExtendedFit& base = r.steps.front().fit;
   std::string out = fmt::format("lever-fit diagnose: {} (rocket {}, {} samples)\n\n", data_path, rocket_name, base.n);
-  diagnostics_block(out, "Where the base model and the data disagree", r.base_diagnostics);
+  out += fmt::format("Levels: selection {:g} per round, split over its candidates; verdict {:g} for its {} residual "
+                     "tests together, {:.2g} each (docs/diagnose.md §V)\n\n",
+                     significance, r.verdict_significance, r.checks.size(), r.check_level());
+  diagnostics_block(out, "Where the base model and the data disagree", r.base_diagnostics, r.check_level());
 
-  out += fmt::format("\nForward selection (each round: F-test at {} / candidates, and a lower BIC)\n", significance);
+  out += "\nForward selection (each round: the F-test at the selection level / candidates, and a lower BIC)\n";
   auto candidates_table = [&](const std::vector<CandidateTest>& tests, const std::string& title) {
     if (tests.empty()) return;
     out += fmt::format("  {}\n", title);
@@ -172,8 +213,8 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
                        effect_params(r.steps[i], r));
   }
   out += "  (rms and max |r| in mrad)\n\n";
-  diagnostics_block(out, "Residuals under the final model", r.final_diagnostics);
-  out += "  verdict tests (each at the verdict level / their number):";
+  diagnostics_block(out, "Residuals under the final model", r.final_diagnostics, r.check_level());
+  out += fmt::format("  verdict tests (each at {:.2g}):", r.check_level());
   for (const auto& c : r.checks) out += fmt::format(" {} p = {:.3g}{}", c.name, c.p_value, c.rejected ? " REJECTED" : "");
   out += "\n\n";
   verdict_block(out, r);
@@ -183,17 +224,7 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
   for (int j = 0; j < kNumParams; ++j)
     out += fmt::format("  {:<22} {:>10.4f} +- {:<8.3g} {}\n", last.params[static_cast<std::size_t>(j)].name,
                        last.theta(j), last.sigma(j), last.params[static_cast<std::size_t>(j)].unit);
-  const double vib = r.vibration_rate_mrad_s.norm();
-  out += fmt::format("\nMallaunch under the final model (C = {:.4f})\n", r.c_factor);
-  out += fmt::format("  vibration-induced omega' = C (dTheta_n0, dPsi_n0) = ({:.2f}, {:.2f}) mrad/s, |omega'| = {:.2f} "
-                     "+- {:.2f} mrad/s\n",
-                     r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y(), vib, r.vibration_rate_sigma_mrad_s);
-  if (r.other_rate_mrad_s.squaredNorm() > 0) {
-    const Eigen::Vector2d total = r.vibration_rate_mrad_s + r.other_rate_mrad_s;
-    out += fmt::format("  other sources (launcher rate) ({:.2f}, {:.2f}) mrad/s; total |omega| = {:.2f} mrad/s\n",
-                       r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y(), total.norm());
-  }
-  out += fmt::format("  goal < {:g} mrad/s: {}\n", kMallaunchGoal_mrad_s, vib < kMallaunchGoal_mrad_s ? "met" : "NOT met");
+  headline_block(out, r);
   return out;
 }
 
@@ -274,16 +305,52 @@ ojson unexplained_json(const Unexplained& u) {
   return uj;
 }
 
+ojson value_sigma(double value, double sigma) { return {{"value", value}, {"sigma", sigma}}; }
+
+ojson sources_json(const std::vector<RateSource>& sources) {
+  ojson o = ojson::object();
+  for (const RateSource& s : sources)
+    o[s.name] = {{"rate_mrad_s", {s.rate.rate_mrad_s.x(), s.rate.rate_mrad_s.y()}}, {"sigma", s.rate.sigma_mrad_s}};
+  return o;
+}
+
+/// The headline (docs/diagnose.md §M; docs/json-schema.md "diagnose"): the averaged rates, their
+/// sources, and every credible model.
+ojson headline_json(const DiagnoseResult& r) {
+  const Headline& h = r.headline;
+  ojson models = ojson::array();
+  for (const ModelHeadline& m : h.models)
+    models.push_back({{"effects", m.names},
+                      {"bic", m.bic},
+                      {"weight", m.weight},
+                      {"rate_mrad_s", value_sigma(m.vibration.magnitude_mrad_s, m.vibration.sigma_mrad_s)},
+                      {"total_rate_mrad_s", value_sigma(m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s)},
+                      {"sources", sources_json(m.total.sources)},
+                      {"coloured_sigma", m.coloured}});
+  return {{"c_factor", r.c_factor},
+          {"rate_mrad_s", value_sigma(h.rate_mrad_s, h.rate_sigma_mrad_s)},
+          {"total_rate_mrad_s", value_sigma(h.total_rate_mrad_s, h.total_sigma_mrad_s)},
+          {"total_components_mrad_s", {h.total.rate_mrad_s.x(), h.total.rate_mrad_s.y()}},
+          {"sources", sources_json(h.sources)},
+          {"models", models},
+          {"determined", h.determined},
+          {"incomplete_model", h.incomplete_model},
+          {"goal_mrad_s", kMallaunchGoal_mrad_s},
+          {"exceeds_goal", h.total_rate_mrad_s > kMallaunchGoal_mrad_s}};
+}
+
 }  // namespace
 
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string& data_path,
                                       const std::string& rocket_name, double significance,
                                       const std::vector<DetectionLimit>& limits) {
   ojson j;
-  j["schema"] = "lever-fit-diagnose/1";
+  j["schema"] = "lever-fit-diagnose/2";
   j["input"] = data_path;
   j["rocket"] = rocket_name;
-  j["significance"] = significance;
+  j["significance"] = {{"selection", significance},
+                       {"verdict", r.verdict_significance},
+                       {"per_check", r.check_level()}};
   j["effects_found"] = r.effects_found;
   j["base_diagnostics"] = residual_diagnostics_json(r.base_diagnostics);
   j["steps"] = ojson::array();
@@ -296,11 +363,7 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
   j["alternatives"] = r.alternatives;
   if (!limits.empty()) j["detection_limits"] = detection_limits_json(limits);
   j["unexplained"] = r.verdict == Verdict::kUnexplained ? unexplained_json(r.unexplained) : ojson(nullptr);
-  j["mallaunch"] = {{"c_factor", r.c_factor},
-                    {"rate_mrad_s", {{"value", r.vibration_rate_mrad_s.norm()}, {"sigma", r.vibration_rate_sigma_mrad_s}}},
-                    {"components_mrad_s", {r.vibration_rate_mrad_s.x(), r.vibration_rate_mrad_s.y()}},
-                    {"other_rate_mrad_s", {r.other_rate_mrad_s.x(), r.other_rate_mrad_s.y()}},
-                    {"goal_mrad_s", kMallaunchGoal_mrad_s}};
+  j["mallaunch"] = headline_json(r);
   return j;
 }
 

@@ -41,8 +41,10 @@ std::string fingerprint(const lever::DiagnoseResult& r) {
     for (Eigen::Index i = 0; i < f.theta.size(); ++i) s += fmt::format(" {}+-{}", f.theta(i), f.sigma(i));
     for (const lever::CandidateTest& c : st.candidates) s += fmt::format(" [{} {} {}]", static_cast<int>(c.effect), c.rss, c.p_value);
   }
-  s += fmt::format("\nrates {} {} {} {} {}", r.vibration_rate_mrad_s(0), r.vibration_rate_mrad_s(1), r.other_rate_mrad_s(0),
-                   r.other_rate_mrad_s(1), r.vibration_rate_sigma_mrad_s);
+  const lever::Headline& h = r.headline;
+  s += fmt::format("\nrates {} {} {} {} {} {} {}", h.total.rate_mrad_s(0), h.total.rate_mrad_s(1), h.rate_mrad_s,
+                   h.rate_sigma_mrad_s, h.total_rate_mrad_s, h.total_sigma_mrad_s, h.determined);
+  for (const lever::ModelHeadline& m : h.models) s += fmt::format(" [{} {}]", m.bic, m.weight);
   s += fmt::format("\nlb {} {}", r.final_diagnostics.ljung_box.statistic, r.final_diagnostics.ljung_box.p_value);
   return s;
 }

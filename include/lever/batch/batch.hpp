@@ -31,7 +31,7 @@ namespace lever {
 inline constexpr int kExitSomeFailed = 5;
 
 /// Schema name of a results.jsonl line.
-inline constexpr std::string_view kBatchSchema = "lever-fit-batch/1";
+inline constexpr std::string_view kBatchSchema = "lever-fit-batch/2";
 
 // --- Runs ----------------------------------------------------------------------------------
 

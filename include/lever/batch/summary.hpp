@@ -23,6 +23,9 @@ struct SummaryFields {
   std::optional<std::size_t> pitch_samples, yaw_samples;
   std::array<std::optional<double>, kNumParams> value{}, sigma{};  ///< display units
   std::optional<double> mallaunch_rate_mrad_s, mallaunch_rate_sigma_mrad_s;
+  /// The total transverse rate at EOG (every source; diagnose's model average under --diagnose).
+  std::optional<double> total_rate_mrad_s, total_rate_sigma_mrad_s;
+  std::optional<bool> determined;  ///< diagnose only: do the credible models agree
   std::optional<bool> exceeds_goal;
   std::optional<double> misalignment_rate_mrad_s;
   std::optional<double> pitch_rms_mrad, yaw_rms_mrad, whiteness_p;

@@ -12,6 +12,7 @@
 
 #include "lever/model/effects.hpp"
 #include "lever/estimation/fit.hpp"
+#include "lever/estimation/headline.hpp"
 #include "lever/estimation/residual_tests.hpp"
 #include "lever/model/rocket.hpp"
 
@@ -48,6 +49,9 @@ struct ExtendedFit {
   double value(const std::string& name) const;
   double sigma_of(const std::string& name) const;
 };
+
+/// theta of `from` carried over by parameter name into `to`'s layout, new parameters neutral.
+Eigen::VectorXd carry_over(const ExtendedFit& from, const ExtendedModel& to);
 
 /// Fit the extended model, starting from `start` (fit units). Nonlinear parameters whose
 /// effect is new (value still neutral in start) are first located on a grid (docs §G).
@@ -146,15 +150,19 @@ struct DiagnoseResult {
   std::vector<std::string> effects_found;   ///< names, in the order added
   ResidualDiagnostics base_diagnostics, final_diagnostics;
   std::vector<CandidateTest> rejected;      ///< the last round's candidates (none significant)
-  double c_factor = 0.0;
-  /// Mallaunch under the final model: vibration-induced C (dTheta_n0, dPsi_n0), plus a
-  /// launcher rate when that effect was found ("other" sources, seed paper).
-  Eigen::Vector2d vibration_rate_mrad_s = Eigen::Vector2d::Zero();
-  Eigen::Vector2d other_rate_mrad_s = Eigen::Vector2d::Zero();
-  double vibration_rate_sigma_mrad_s = 0.0;
+  double c_factor = 0.0;  ///< C of the final model's rocket, from the momentum at EOG (mallaunch.hpp)
+  /// The mallaunch rate: every source of momentum at EOG, under every credible model, averaged
+  /// (headline.hpp, docs/diagnose.md §M).
+  Headline headline;
   /// The evidence (docs/diagnose.md §V): the residual tests of the final model decide.
   Verdict verdict = Verdict::kComplete;
   std::vector<ResidualCheck> checks;
+  double verdict_significance = 0.01;  ///< DiagnoseOptions::verdict_significance, family-wise
+  /// The level each check is taken at (verdict_significance / number of checks): the one level
+  /// every residual test of the report is judged at.
+  double check_level() const {
+    return checks.empty() ? verdict_significance : verdict_significance / static_cast<double>(checks.size());
+  }
   Unexplained unexplained;
   /// Other effect sets of the same size that explain the data as well (§L: BIC within 2).
   std::vector<std::vector<std::string>> alternatives;

@@ -109,6 +109,12 @@ class ExtendedModel {
   void design(const Eigen::VectorXd& nl, std::span<const double> pitch_t_s, std::span<const double> yaw_t_s,
               Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const;
 
+  /// The transverse angular momentum of the whole rocket at EOG over I_T, (pitch, yaw) in
+  /// mrad/s, as a linear map of theta's linear block: 2 x num_linear() (docs/diagnose.md §M).
+  /// The nonlinear parameters do not enter: the momentum at EOG is set by the state and the
+  /// inertias, not by the joint's spring and damper, the spin's drift or the lever's clock.
+  Eigen::MatrixXd transverse_rate_map() const;
+
   /// Nose angles in mrad for theta.
   void predict(const Eigen::VectorXd& theta, std::span<const double> pitch_t_s,
                std::span<const double> yaw_t_s, Eigen::VectorXd& pitch_mrad, Eigen::VectorXd& yaw_mrad) const;

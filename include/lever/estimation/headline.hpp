@@ -1,0 +1,77 @@
+#pragma once
+// The headline of a diagnosis: the mallaunch rate under every model the record finds credible,
+// each with its BIC weight, and their average with the between-model spread in its sigma
+// (issue 22; docs/diagnose.md §M "The headline under model uncertainty"). The physics of each
+// model's rate is mallaunch.hpp's: H_perp / I_T right after EOG, split by source.
+
+#include <string>
+#include <vector>
+
+#include "lever/estimation/fit.hpp"
+#include "lever/estimation/mallaunch.hpp"
+#include "lever/model/effects.hpp"
+#include "lever/model/rocket.hpp"
+
+namespace lever {
+
+struct ExtendedFit;
+struct DiagnoseResult;
+struct DiagnoseOptions;
+
+/// A model is credible when its BIC is within this of the best one's (Occam's window: a
+/// Bayes factor above e^3 = 20, "strong" evidence, Kass & Raftery 1995, is needed to drop it).
+inline constexpr double kCredibleBic = 6.0;
+
+/// One credible model's mallaunch rate.
+struct ModelHeadline {
+  std::vector<Effect> effects;     ///< catalog order; outliers are not an effect of the model
+  std::vector<std::string> names;  ///< their catalog names, "outliers" last when samples were left out
+  double bic = 0.0;
+  double weight = 0.0;             ///< exp(-dBIC / 2), normalised over the credible set
+  RateVector vibration;            ///< H_perp / I_T of the Eq. (6) state under this model
+  TransverseRate total;            ///< every source of momentum at EOG
+  bool coloured = false;           ///< the sigma is the coloured-residual (sandwich) one
+};
+
+/// The headline: what diagnose reports as the mallaunch rate.
+struct Headline {
+  std::vector<ModelHeadline> models;  ///< the credible set, lowest BIC first
+  /// The model-averaged vibration-induced rate and total rate (magnitudes): mu = sum w_i mu_i,
+  /// sigma^2 = sum w_i (sigma_i^2 + (mu_i - mu)^2).
+  double rate_mrad_s = 0.0, rate_sigma_mrad_s = 0.0;
+  double total_rate_mrad_s = 0.0, total_sigma_mrad_s = 0.0;
+  /// The averaged total as a vector and the averaged sources (a source a model lacks counts as
+  /// zero there), each with the mixture's covariance.
+  RateVector total;
+  std::vector<RateSource> sources;
+  /// False when two credible models' totals differ by more than their combined sigma.
+  bool determined = true;
+  /// The verdict is unexplained: the models are incomplete, their sigmas are the
+  /// coloured-residual ones (floored at the white ones).
+  bool incomplete_model = false;
+};
+
+/// The momentum of an extended fit at EOG: its model's transverse_rate_map over the fit's
+/// linear parameters and their covariance block (`covariance` replaces fit.covariance when
+/// given, e.g. the coloured one), split by source.
+TransverseRate transverse_rate_of(const ExtendedModel& model, const ExtendedFit& fit,
+                                  const Eigen::MatrixXd* covariance = nullptr);
+
+/// The coloured-residual covariance of an extended fit (docs/fitting.md §2, Bartlett-weighted
+/// so it is positive semi-definite), each sigma floored at the white one: (J'J)^-1 J' T J (J'J)^-1
+/// per channel, with the lags kept to the last outside the white band.
+Eigen::MatrixXd coloured_covariance(const ExtendedModel& model, const FitSamples& samples, const ExtendedFit& fit);
+
+/// Average the credible models (weights from their BICs, the window kCredibleBic) into the
+/// headline; `models` need not be sorted and may hold models outside the window (dropped).
+Headline average_headline(std::vector<ModelHeadline> models, bool incomplete_model);
+
+/// The headline of a finished diagnosis: every subset, up to the selected size, of the effects
+/// that were significant in any round of the selection is fitted to the samples the final
+/// model used (so the credible set does not depend on the order in which effects entered),
+/// scored by BIC and averaged. The base model's entry is the plain fit's own (lever-fit's
+/// weighted fit and sigma, estimation/fit.hpp) with the base extended fit's BIC, so that a
+/// record on which nothing is named reports exactly what lever-fit reports.
+Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, const DiagnoseOptions& options);
+
+}  // namespace lever

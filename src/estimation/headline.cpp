@@ -1,0 +1,276 @@
+// The headline under model uncertainty (headline.hpp; docs/diagnose.md §M).
+#include "lever/estimation/headline.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <tuple>
+
+#include <Eigen/Dense>
+
+#include "lever/errors.hpp"
+#include "lever/estimation/detection.hpp"
+#include "lever/estimation/discrepancy.hpp"
+#include "lever/estimation/stats.hpp"
+
+namespace lever {
+
+namespace {
+
+// The source of each linear column of an extended model's momentum map.
+std::vector<std::string> column_sources(const ExtendedModel& model) {
+  std::vector<std::string> out;
+  for (int c = 0; c < model.num_linear(); ++c) {
+    const int e = model.params()[static_cast<std::size_t>(c)].effect;
+    if (e < 0) {
+      out.emplace_back("vibration");
+    } else if (e == static_cast<int>(Effect::kLauncherRate) || e == static_cast<int>(Effect::kDynamicImbalance)) {
+      out.push_back(effect_info(static_cast<Effect>(e)).name);
+    } else {
+      out.emplace_back();  // a sensor bias: no momentum
+    }
+  }
+  return out;
+}
+
+const RateVector* find_source(const TransverseRate& t, const std::string& name) {
+  for (const RateSource& s : t.sources)
+    if (s.name == name) return &s.rate;
+  return nullptr;
+}
+
+// The mixture of vectors v_i (covariances C_i) with weights w_i: mean sum w v, covariance
+// sum w (C + (v - m)(v - m)').
+RateVector mixture(const std::vector<double>& w, const std::vector<RateVector>& v) {
+  Eigen::Vector2d m = Eigen::Vector2d::Zero();
+  for (std::size_t i = 0; i < v.size(); ++i) m += w[i] * v[i].rate_mrad_s;
+  Eigen::Matrix2d C = Eigen::Matrix2d::Zero();
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    const Eigen::Vector2d d = v[i].rate_mrad_s - m;
+    C += w[i] * (v[i].covariance + d * d.transpose());
+  }
+  return rate_vector(m, C);
+}
+
+// The mixture of scalar estimates (mu_i, sigma_i): the sigma^2 = sum w (s^2 + (mu - m)^2).
+std::pair<double, double> scalar_mixture(const std::vector<double>& w, const std::vector<double>& mu,
+                                         const std::vector<double>& sigma) {
+  double m = 0.0;
+  for (std::size_t i = 0; i < mu.size(); ++i) m += w[i] * mu[i];
+  double var = 0.0;
+  for (std::size_t i = 0; i < mu.size(); ++i) var += w[i] * (sigma[i] * sigma[i] + (mu[i] - m) * (mu[i] - m));
+  return {m, std::sqrt(std::max(0.0, var))};
+}
+
+std::vector<std::string> names_of(const std::vector<Effect>& effects, bool outliers) {
+  std::vector<std::string> names;
+  for (Effect e : effects) names.push_back(effect_info(e).name);
+  if (outliers) names.emplace_back("outliers");
+  return names;
+}
+
+// Every subset of `pool` with at most `size` members, the empty one first.
+std::vector<std::vector<Effect>> subsets(const std::vector<Effect>& pool, std::size_t size) {
+  std::vector<std::vector<Effect>> out = {{}};
+  for (Effect e : pool) {
+    const std::size_t n = out.size();
+    for (std::size_t i = 0; i < n; ++i) {
+      if (out[i].size() >= size) continue;
+      std::vector<Effect> s = out[i];
+      s.push_back(e);
+      std::sort(s.begin(), s.end());
+      out.push_back(std::move(s));
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+TransverseRate transverse_rate_of(const ExtendedModel& model, const ExtendedFit& fit, const Eigen::MatrixXd* covariance) {
+  const int nlin = model.num_linear();
+  const Eigen::MatrixXd& cov = covariance ? *covariance : fit.covariance;
+  return transverse_rate(model.transverse_rate_map(), fit.theta.head(nlin), cov.topLeftCorner(nlin, nlin),
+                         column_sources(model));
+}
+
+Eigen::MatrixXd coloured_covariance(const ExtendedModel& model, const FitSamples& samples, const ExtendedFit& fit) {
+  const Eigen::MatrixXd J = extended_jacobian(model, samples, fit.theta);
+  const Eigen::Index p = J.cols();
+  const Eigen::MatrixXd bread = (J.transpose() * J).completeOrthogonalDecomposition().pseudoInverse();
+  Eigen::MatrixXd middle = Eigen::MatrixXd::Zero(p, p);
+  const double dof_factor = fit.n > fit.p ? static_cast<double>(fit.n) / (fit.n - fit.p) : 1.0;
+  Eigen::Index first = 0;
+  for (const std::vector<double>* r : {&fit.pitch_residual_mrad, &fit.yaw_residual_mrad}) {
+    const auto n = static_cast<int>(r->size());
+    if (n == 0) continue;
+    // The lags kept are those up to the last outside the 95% band of a white sequence, as
+    // lever-fit's coloured covariance keeps them; Bartlett-weighted (Newey-West), so the
+    // middle term is positive semi-definite whatever the sample autocorrelation.
+    const int kmax = std::min(n - 1, std::max(1, n / 4));
+    double r0 = 0.0;
+    const std::vector<double> acf = stats::autocorrelation(*r, kmax, &r0);
+    const double band = stats::t95(0) / std::sqrt(static_cast<double>(n));
+    int K = 0;
+    for (int k = 1; k <= kmax && n >= 8; ++k)
+      if (std::abs(acf[static_cast<std::size_t>(k)]) > band) K = k;
+    std::vector<double> R(static_cast<std::size_t>(K + 1));
+    for (int k = 0; k <= K; ++k) R[static_cast<std::size_t>(k)] = (1.0 - k / (K + 1.0)) * r0 * dof_factor * acf[static_cast<std::size_t>(k)];
+    middle += stats::toeplitz_quadratic_forms(R, J.middleRows(first, n));
+    first += n;
+  }
+  Eigen::MatrixXd cov = bread * middle * bread;
+  // Never below the white sigma, keeping the coloured correlations (D C D, as lever-fit does).
+  Eigen::VectorXd d = Eigen::VectorXd::Ones(p);
+  for (Eigen::Index j = 0; j < p; ++j) {
+    const double cw = fit.covariance(j, j), cc = cov(j, j);
+    d(j) = cc > 0.0 ? std::max(1.0, std::sqrt(cw / cc)) : 1.0;
+  }
+  cov = d.asDiagonal() * cov * d.asDiagonal();
+  for (Eigen::Index j = 0; j < p; ++j) {
+    if (!(cov(j, j) > 0.0)) {
+      cov.row(j).setZero();
+      cov.col(j).setZero();
+      cov(j, j) = fit.covariance(j, j);
+    }
+  }
+  return cov;
+}
+
+Headline average_headline(std::vector<ModelHeadline> models, bool incomplete_model) {
+  Headline h;
+  h.incomplete_model = incomplete_model;
+  if (models.empty()) return h;
+  std::stable_sort(models.begin(), models.end(), [](const auto& a, const auto& b) { return a.bic < b.bic; });
+  const double best = models.front().bic;
+  std::erase_if(models, [&](const ModelHeadline& m) { return !(m.bic - best <= kCredibleBic); });
+  double sum = 0.0;
+  for (ModelHeadline& m : models) sum += (m.weight = std::exp(-0.5 * (m.bic - best)));
+  std::vector<double> w;
+  for (ModelHeadline& m : models) w.push_back(m.weight /= sum);
+
+  std::vector<double> mu, sg, tmu, tsg;
+  std::vector<RateVector> totals;
+  for (const ModelHeadline& m : models) {
+    mu.push_back(m.vibration.magnitude_mrad_s);
+    sg.push_back(m.vibration.sigma_mrad_s);
+    tmu.push_back(m.total.total.magnitude_mrad_s);
+    tsg.push_back(m.total.total.sigma_mrad_s);
+    totals.push_back(m.total.total);
+  }
+  std::tie(h.rate_mrad_s, h.rate_sigma_mrad_s) = scalar_mixture(w, mu, sg);
+  std::tie(h.total_rate_mrad_s, h.total_sigma_mrad_s) = scalar_mixture(w, tmu, tsg);
+  h.total = mixture(w, totals);
+  // Sources in the order the models first name them (vibration first: every model has it).
+  std::vector<std::string> names;
+  for (const ModelHeadline& m : models)
+    for (const RateSource& s : m.total.sources)
+      if (std::find(names.begin(), names.end(), s.name) == names.end()) names.push_back(s.name);
+  for (const std::string& name : names) {
+    std::vector<RateVector> v;
+    for (const ModelHeadline& m : models) {
+      const RateVector* s = find_source(m.total, name);
+      v.push_back(s ? *s : RateVector{});
+    }
+    h.sources.push_back({name, mixture(w, v)});
+  }
+  for (std::size_t i = 0; i < models.size(); ++i) {
+    for (std::size_t j = i + 1; j < models.size(); ++j) {
+      const double gap = std::abs(tmu[i] - tmu[j]);
+      if (gap > std::hypot(tsg[i], tsg[j])) h.determined = false;
+    }
+  }
+  h.models = std::move(models);
+  return h;
+}
+
+namespace {
+
+// The base model's entry: lever-fit's own fit of the same samples (weighted by channel, its
+// coloured sigma when its whiteness test rejects), so that diagnose and lever-fit agree when
+// nothing is named. The extended base fit when that fit fails (it reports what it can).
+ModelHeadline base_headline(const Rocket& rocket, const DiagnoseResult& result, bool incomplete) {
+  const ExtendedFit& base = result.steps.front().fit;
+  ModelHeadline m;
+  m.names = names_of({}, !result.outliers.empty());
+  try {
+    const TwoBodyModel model(rocket);
+    const FitResult f = fit(model, result.samples_used);
+    const Mallaunch ml = mallaunch(model, f.value, f.covariance);
+    m.total = ml.total;
+    m.coloured = f.coloured_headline;
+  } catch (const FitError&) {
+    const ExtendedModel model(rocket, {});
+    if (incomplete) {
+      const Eigen::MatrixXd cov = coloured_covariance(model, result.samples_used, base);
+      m.total = transverse_rate_of(model, base, &cov);
+      m.coloured = true;
+    } else {
+      m.total = transverse_rate_of(model, base);
+    }
+  }
+  m.vibration = m.total.total;
+  return m;
+}
+
+}  // namespace
+
+Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, const DiagnoseOptions& options) {
+  (void)options;
+  const bool incomplete = result.verdict == Verdict::kUnexplained;
+  const ExtendedFit& last = result.final_step().fit;
+  std::vector<Effect> chosen;
+  for (const DiagnoseStep& s : result.steps)
+    if (s.added && *s.added != Effect::kOutliers) chosen.push_back(*s.added);
+  std::sort(chosen.begin(), chosen.end());
+  std::vector<Effect> pool = chosen;
+  for (const DiagnoseStep& s : result.steps)
+    for (const CandidateTest& c : s.candidates)
+      if (c.significant && std::find(pool.begin(), pool.end(), c.effect) == pool.end()) pool.push_back(c.effect);
+  std::sort(pool.begin(), pool.end());
+
+  // The samples the final model used: every model is scored on the same data.
+  const ExtendedFit* base_on_used = nullptr;
+  for (const DiagnoseStep& s : result.steps)
+    if (s.fit.effects.empty() && s.fit.n == last.n) base_on_used = &s.fit;
+  std::vector<ModelHeadline> models;
+  for (const std::vector<Effect>& set : subsets(pool, chosen.size())) {
+    const ExtendedModel model(rocket, set);
+    ExtendedFit fitted;
+    const ExtendedFit* f = nullptr;
+    if (set == chosen) {
+      f = &last;
+    } else if (set.empty() && base_on_used) {
+      f = base_on_used;
+    } else {
+      try {
+        fitted = fit_extended(model, result.samples_used, carry_over(last, model));
+        f = &fitted;
+      } catch (const FitError&) {
+        continue;
+      }
+    }
+    ModelHeadline m;
+    if (set.empty()) {
+      m = base_headline(rocket, result, incomplete);
+    } else {
+      m.effects = set;
+      m.names = names_of(set, !result.outliers.empty());
+      if (incomplete) {
+        const Eigen::MatrixXd cov = coloured_covariance(model, result.samples_used, *f);
+        m.total = transverse_rate_of(model, *f, &cov);
+        m.coloured = true;
+      } else {
+        m.total = transverse_rate_of(model, *f);
+      }
+      const RateVector* vib = find_source(m.total, "vibration");
+      m.vibration = vib ? *vib : RateVector{};
+    }
+    m.bic = f->bic;
+    models.push_back(std::move(m));
+  }
+  return average_headline(std::move(models), incomplete);
+}
+
+}  // namespace lever
