@@ -8,6 +8,8 @@
 //   4. the final files: a fresh run that wrote every flight in path order renames the journal and
 //      the row file into place; any other run rebuilds them in path order; then the done
 //      record and the last line.
+// Also the test hook LEVER_TEST_HOLD (TestHold): tests that stop or kill a run midway wait for
+// it to hold instead of guessing how long a run takes.
 #include "lever/batch/batch.hpp"
 
 #include <fcntl.h>
@@ -18,6 +20,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <csignal>
+#include <cstdlib>
 #include <deque>
 #include <exception>
 #include <functional>
@@ -26,6 +29,7 @@
 #include <mutex>
 #include <ostream>
 #include <stdexcept>
+#include <string_view>
 #include <thread>
 
 #include <fmt/format.h>
@@ -107,6 +111,82 @@ Progress::Style progress_style(ProgressMode mode, const std::ostream& err) {
 std::string rate_text(double n, double seconds) {
   return seconds > 0.0 ? fmt::format("{:.0f} flights/s", n / seconds) : std::string("-");
 }
+
+// --- The test hook -------------------------------------------------------------------------------
+
+/// LEVER_TEST_HOLD="N:PATH" (docs/batch.md, "Test hook"): the flights 0..N-1 of the work list run;
+/// a worker given flight N or later waits, before loading it, until the file PATH exists or the
+/// run is stopped (SIGINT, SIGTERM, request); once the first N flights' lines are written to the
+/// journal and the row file and fdatasynced, PATH.held is created. So a test that waits for
+/// PATH.held finds exactly N flights done, durably, none running, and the run still going, on a
+/// machine of any speed. With N at or above the number of flights it does nothing. A relative PATH is taken in OUTDIR, so that the tasks of a job array
+/// that share one environment each have their own. Read once per process; unset, it costs a
+/// test of one bool per flight.
+struct TestHold {
+  bool on = false;
+  std::size_t after = 0;
+  std::string path;  ///< as given (relative to OUTDIR when not absolute)
+
+  static const TestHold& from_environment() {
+    static const TestHold hold = parse(std::getenv("LEVER_TEST_HOLD"));
+    return hold;
+  }
+
+  static TestHold parse(const char* value) {
+    TestHold h;
+    if (value == nullptr || *value == '\0') return h;
+    const std::string_view v(value);
+    const auto colon = v.find(':');
+    std::size_t n = 0;
+    bool digits = colon != std::string_view::npos && colon > 0 && colon + 1 < v.size();
+    for (std::size_t k = 0; digits && k < colon; ++k) {
+      digits = v[k] >= '0' && v[k] <= '9' && n < (std::size_t{1} << 40);
+      n = n * 10 + static_cast<std::size_t>(v[k] - '0');
+    }
+    if (!digits) throw UsageError(fmt::format("LEVER_TEST_HOLD: '{}' is not N:PATH (a test hook)", v));
+    h.on = true;
+    h.after = n;
+    h.path = std::string(v.substr(colon + 1));
+    return h;
+  }
+};
+
+/// One run's view of the hook: the paths resolved against OUTDIR.
+class Hold {
+ public:
+  /// Off when the work list has no flight N: a run that cannot hold never says it does.
+  Hold(const TestHold& hook, const fs::path& outdir, std::size_t flights)
+      : on_(hook.on && hook.after < flights),
+        after_(hook.after),
+        release_(on_ ? outdir / hook.path : fs::path()),  // an absolute path stays itself
+        marker_(on_ ? fs::path(release_.string() + ".held") : fs::path()) {}
+
+  /// Before flight i: false when the run was stopped while holding (the flight is not run).
+  bool pass(std::size_t i, const std::function<bool()>& stop_requested) const {
+    if (!on_ || i < after_) return true;
+    while (!stop_requested()) {
+      if (::access(release_.c_str(), F_OK) == 0) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));  // the poll of a test hook
+    }
+    return false;
+  }
+
+  /// On the main thread after each journal write, with the number of flights written so far.
+  template <class Sync>
+  void written(std::size_t flights, Sync&& sync) {
+    if (!on_ || marked_ || flights < after_) return;
+    sync();  // the N lines on disk before anyone is told
+    const Fd fd(::open(marker_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644));
+    if (!fd) throw std::runtime_error(fmt::format("{}: cannot create: {}", marker_.string(), errno_text()));
+    marked_ = true;
+  }
+
+ private:
+  bool on_;
+  std::size_t after_;
+  fs::path release_, marker_;
+  bool marked_ = false;
+};
 
 // --- 1. The work list --------------------------------------------------------------------------
 
@@ -293,6 +373,7 @@ struct FlightWork {
   const std::vector<Previous>& prev;
   Handoff& handoff;
   Counters& count;
+  const Hold& hold;
   RocketCache rockets;
 
   /// One flight: read once, reuse an unchanged earlier result, else fit.
@@ -337,7 +418,12 @@ std::thread start_driver(int jobs, FlightWork& work, const std::function<bool()>
                          std::exception_ptr& failure) {
   return std::thread([jobs, &work, stop_requested, &failure] {
     try {
-      parallel_indices(work.flights.size(), jobs, [&work](std::size_t i) { work.run(i); }, stop_requested);
+      parallel_indices(
+          work.flights.size(), jobs,
+          [&work, &stop_requested](std::size_t i) {
+            if (work.hold.pass(i, stop_requested)) work.run(i);
+          },
+          stop_requested);
     } catch (...) {
       failure = std::current_exception();
     }
@@ -378,6 +464,17 @@ class JournalWriter {
       last_sync_ = now;
     }
     for (const std::string& m : messages) print(m);
+  }
+
+  /// The flights whose lines (or reuse) have been written so far.
+  std::size_t written() const { return written_; }
+
+  /// Journal and row file on disk now (the test hook's marker waits for it).
+  void sync() {
+    if (::fdatasync(files_.journal.get()) != 0 || ::fdatasync(files_.rows.get()) != 0) {
+      throw std::runtime_error(fmt::format("{}: cannot flush: {}", (opt_.outdir / kJournalName).string(), errno_text()));
+    }
+    last_sync_ = std::chrono::steady_clock::now();
   }
 
   /// Every flight fitted by this run and written in path order: the journal is results.jsonl
@@ -431,6 +528,7 @@ class JournalWriter {
     if (i != next_) in_order_ = false;
     next_ = i + 1;
     examined_[i] = 1;
+    ++written_;
     if (fin.line.empty()) {
       loc_[i] = files_.prev[i].loc;
       waiting_.erase(it);
@@ -470,6 +568,7 @@ class JournalWriter {
   std::deque<Finished> taken_;  ///< this round's, until written
   std::vector<std::string_view> journal_parts_, row_parts_;
   std::size_t next_ = 0;  ///< the flight after the last one taken
+  std::size_t written_ = 0;  ///< flights taken (their bytes are written at the end of each round)
   bool in_order_ = true;
   WordHash hash_;          ///< of the journal as written (results.jsonl's, when renamed)
   RebuildTotals totals_;   ///< of the rows as written
@@ -478,7 +577,8 @@ class JournalWriter {
 };
 
 /// Run the flights; returns when all are done or the run was stopped.
-void process_all(const BatchOptions& opt, FlightWork& work, JournalWriter& journal, Progress& progress, int jobs) {
+void process_all(const BatchOptions& opt, FlightWork& work, JournalWriter& journal, Hold& hold, Progress& progress,
+                 int jobs) {
   const auto stop_requested = [&opt] { return g_stop_signal.load() != 0 || (opt.stop != nullptr && opt.stop->load()); };
   std::exception_ptr worker_failure, main_failure;
   std::thread driver = start_driver(jobs, work, stop_requested, worker_failure);
@@ -488,6 +588,7 @@ void process_all(const BatchOptions& opt, FlightWork& work, JournalWriter& journ
     for (bool last = false; !last;) {
       last = work.handoff.wait_and_take(lines, messages);
       journal.write(lines, messages, last);
+      hold.written(journal.written(), [&journal] { journal.sync(); });
       lines.clear();
       messages.clear();
       progress.update(work.count.done.load(), work.count.processed.load(), work.count.failed.load());
@@ -532,6 +633,7 @@ int BatchStats::exit_status() const {
 BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   const auto t0 = std::chrono::steady_clock::now();
   validate(opt);
+  const TestHold& hook = TestHold::from_environment();
   const ShardWork shard = shard_work(opt);
   const std::size_t n = shard.flights.size();
   prepare_outdir(opt.outdir);
@@ -543,10 +645,11 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   const SignalGuard signals(opt.handle_signals);
   Handoff handoff;
   Counters count;
-  FlightWork work{opt, shard.flights, files.prev, handoff, count, {}};
+  Hold hold(hook, opt.outdir, n);
+  FlightWork work{opt, shard.flights, files.prev, handoff, count, hold, {}};
   Progress progress(err, progress_style(opt.progress, err), n, "lever-fit batch", opt.progress_interval_s);
   JournalWriter journal(opt, files, n, progress);
-  process_all(opt, work, journal, progress, jobs);
+  process_all(opt, work, journal, hold, progress, jobs);
 
   BatchStats stats;
   stats.total = n;
