@@ -135,24 +135,8 @@ Archive make_archive(const std::string& name, std::size_t count, bool broken) {
   return a;
 }
 
-/// The archive that is killed midway: 4,000 small flights and, 101st in path order, a slow one
-/// that holds a one-worker run for ~2,000 small flights' time after 100 results are in the
-/// journal (its first write is at most 100 ms after the start): the signal comes long before
-/// the end, on any machine (all 4,000 small ones take ~0.3 s with one worker).
-constexpr std::size_t kBig = 4001;
-
 const Archive& archive500() {
   static const Archive a = make_archive("batch-archive-500", 500, true);
-  return a;
-}
-
-const Archive& archive_big() {
-  static const Archive a = [] {
-    Archive b = make_archive("batch-archive-big", kBig - 1, false);
-    // Between flight-0495.csv and flight-0500.csv of 2015/ ('-' sorts before '.').
-    write_text(b.dir / "2015" / "flight-0500-slow.csv", slow_flight_csv());
-    return b;
-  }();
   return a;
 }
 
@@ -220,18 +204,6 @@ const fs::path& reference500() {
   return out;
 }
 
-/// An uninterrupted run of the big archive, made once.
-const fs::path& reference_big() {
-  static const fs::path out = [] {
-    const fs::path o = scratch_dir("batch-out-ref-big");
-    const lever::BatchStats s = run_in_process(options(archive_big().dir, o, 2));
-    REQUIRE(s.total == kBig);
-    REQUIRE(s.failed == 0);
-    return o;
-  }();
-  return out;
-}
-
 bool same_files(const fs::path& a, const fs::path& b) {
   return slurp(a / "results.jsonl") == slurp(b / "results.jsonl") && slurp(a / "summary.csv") == slurp(b / "summary.csv");
 }
@@ -247,12 +219,21 @@ std::vector<std::string> leftovers(const fs::path& dir) {
   return names;
 }
 
-/// Start `lever-fit args...` in the background (stdout and stderr to files in `dir`).
-pid_t spawn_lever_fit(const std::vector<std::string>& args, const fs::path& dir) {
+/// Start `lever-fit args...` in the background (stdout and stderr to files in `dir`), with
+/// `env` ("NAME=value") added to this process's environment.
+pid_t spawn_lever_fit(const std::vector<std::string>& args, const fs::path& dir,
+                      const std::vector<std::string>& env = {}) {
   const std::string exe = std::string(LEVER_BINARY_DIR) + "/lever-fit";
   std::vector<std::string> all = {exe};
   all.insert(all.end(), args.begin(), args.end());
+  std::vector<std::string> vars = env;
+  for (char** e = environ; *e != nullptr; ++e) vars.emplace_back(*e);  // the first of a name wins
   const std::string out = (dir / "spawn.out").string(), err = (dir / "spawn.err").string();
+  std::vector<char*> argv, envp;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  for (auto& v : vars) envp.push_back(v.data());
+  envp.push_back(nullptr);
   const pid_t pid = ::fork();
   REQUIRE(pid >= 0);
   if (pid == 0) {
@@ -260,10 +241,7 @@ pid_t spawn_lever_fit(const std::vector<std::string>& args, const fs::path& dir)
     const int e = ::open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     ::dup2(o, 1);
     ::dup2(e, 2);
-    std::vector<char*> argv;
-    for (auto& a : all) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    ::execv(exe.c_str(), argv.data());
+    ::execve(exe.c_str(), argv.data(), envp.data());
     ::_exit(127);
   }
   return pid;
@@ -281,20 +259,26 @@ std::size_t journal_results(const std::string& text) {
   return n;
 }
 
-/// Wait until the journal of `out` holds at least `lines` results (or the process ended).
-void wait_for_results(pid_t pid, const fs::path& out, std::size_t lines) {
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-  while (std::chrono::steady_clock::now() < deadline) {
-    std::error_code ec;
-    const fs::path j = out / "journal.jsonl";
-    if (fs::exists(j, ec)) {
-      if (journal_results(slurp(j)) >= lines) return;
-    }
+/// The run killed midway holds (LEVER_TEST_HOLD, docs/batch.md "Test hook") after this many
+/// flights of archive500: the test waits for that event, not for a guessed time.
+constexpr std::size_t kHoldAfter = 100;
+
+std::string hold_variable(const fs::path& release) {
+  return fmt::format("LEVER_TEST_HOLD={}:{}", kHoldAfter, release.string());
+}
+
+/// Wait until the run `pid` holds: `release`.held exists. Fails if the process ends first; the
+/// bound is only there so that a broken hook fails the test instead of hanging it.
+void wait_until_held(pid_t pid, const fs::path& release) {
+  const fs::path marker = release.string() + ".held";
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::minutes(5);
+  std::error_code ec;
+  while (!fs::exists(marker, ec)) {
     int status = 0;
     REQUIRE(::waitpid(pid, &status, WNOHANG) == 0);  // still running
+    REQUIRE(std::chrono::steady_clock::now() < deadline);
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
-  FAIL("no results appeared");
 }
 
 }  // namespace
@@ -565,11 +549,15 @@ TEST_CASE("batch: lines held back behind a slow flight go out of order past the 
 }
 
 TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes them", "[batch]") {
-  const Archive& a = archive_big();
-  const fs::path& ref = reference_big();
+  const Archive& a = archive500();
+  const fs::path& ref = reference500();
   const fs::path out = scratch_dir("batch-out-sigterm");
-  const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "1"}, out.parent_path());
-  wait_for_results(pid, out, 50);
+  const fs::path release = out.parent_path() / "sigterm-release";  // never created: held until stopped
+  const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "2"}, out.parent_path(),
+                                    {hold_variable(release)});
+  wait_until_held(pid, release);
+  // Held: the first kHoldAfter flights are in the journal, on disk; none is running.
+  CHECK(journal_results(slurp(out / "journal.jsonl")) == kHoldAfter);
   REQUIRE(::kill(pid, SIGTERM) == 0);
   int status = 0;
   REQUIRE(::waitpid(pid, &status, 0) == pid);
@@ -578,10 +566,10 @@ TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes th
   REQUIRE(WIFEXITED(status));
   CHECK(WEXITSTATUS(status) == 128 + SIGTERM);
   CHECK(last_line(err).find("stopped by SIGTERM") != std::string::npos);
+  CHECK(last_line(err).find(fmt::format("{} of 500 flights done", kHoldAfter)) != std::string::npos);
 
   const std::vector<json> partial = read_jsonl(out / "results.jsonl");  // every line parses
-  CHECK(partial.size() >= 50);
-  CHECK(partial.size() < kBig);
+  CHECK(partial.size() == kHoldAfter);
   CHECK(leftovers(out).empty());  // no journal, no temporary file
   std::ifstream csv(out / "summary.csv");
   std::size_t rows = 0;
@@ -602,21 +590,23 @@ TEST_CASE("batch: SIGTERM midway leaves parseable outputs, --resume completes th
   o.resume = true;
   const lever::BatchStats s = run_in_process(o);
   CHECK(s.reused == partial.size());
-  CHECK(s.fitted == kBig - partial.size());
+  CHECK(s.fitted == 500 - partial.size());
   CHECK(same_files(ref, out));
   // --resume finished it.
   CHECK(fs::exists(out / "done.json"));
   m = run_tool("lever-fit", "merge '" + out.string() + "' -o '" + merged.string() + "'");
-  CHECK(m.exit_code == 0);
+  CHECK(m.exit_code == lever::kExitSomeFailed);  // archive500's broken flights
   CHECK(same_files(ref, merged));
 }
 
 TEST_CASE("batch: SIGKILL midway never leaves a half file, --resume uses the journal", "[batch]") {
-  const Archive& a = archive_big();
-  const fs::path& ref = reference_big();
+  const Archive& a = archive500();
+  const fs::path& ref = reference500();
   const fs::path out = scratch_dir("batch-out-sigkill");
-  const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "1"}, out.parent_path());
-  wait_for_results(pid, out, 50);
+  const fs::path release = out.parent_path() / "sigkill-release";
+  const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "2"}, out.parent_path(),
+                                    {hold_variable(release)});
+  wait_until_held(pid, release);
   REQUIRE(::kill(pid, SIGKILL) == 0);
   int status = 0;
   REQUIRE(::waitpid(pid, &status, 0) == pid);
@@ -626,15 +616,46 @@ TEST_CASE("batch: SIGKILL midway never leaves a half file, --resume uses the jou
   CHECK_FALSE(fs::exists(out / "summary.csv"));
   const std::string journal = slurp(out / "journal.jsonl");
   const std::size_t complete = journal_results(journal);
-  CHECK(complete >= 50);
+  CHECK(complete == kHoldAfter);  // what the hold had made durable, nothing torn after it
+  CHECK((!journal.empty() && journal.back() == '\n'));
 
   lever::BatchOptions o = options(a.dir, out, 2);
   o.resume = true;
   const lever::BatchStats s = run_in_process(o);
   CHECK(s.reused == complete);
-  CHECK(s.fitted == kBig - complete);
+  CHECK(s.fitted == 500 - complete);
   CHECK(same_files(ref, out));
   CHECK(leftovers(out).empty());
+}
+
+TEST_CASE("batch: the test hook holds a run after N flights until released; a relative path is in OUTDIR",
+          "[batch]") {
+  const Archive& a = archive500();
+  const fs::path out = scratch_dir("batch-out-hold");
+  const pid_t pid = spawn_lever_fit({"batch", a.dir.string(), "-o", out.string(), "--jobs", "2"}, out.parent_path(),
+                                    {fmt::format("LEVER_TEST_HOLD={}:release", kHoldAfter)});
+  wait_until_held(pid, out / "release");
+  CHECK(journal_results(slurp(out / "journal.jsonl")) == kHoldAfter);
+  std::ofstream(out / "release").close();
+  int status = 0;
+  REQUIRE(::waitpid(pid, &status, 0) == pid);
+  INFO(slurp(out.parent_path() / "spawn.err"));
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == lever::kExitSomeFailed);  // finished: archive500's broken flights
+  CHECK(same_files(reference500(), out));  // held or not, the same bytes (and renamed in place)
+  CHECK(fs::exists(out / "done.json"));
+  CHECK(leftovers(out) == std::vector<std::string>{"release", "release.held"});
+
+  // A malformed value is a bad invocation, before anything is written.
+  const fs::path bad = scratch_dir("batch-out-hold-bad");
+  const pid_t p2 = spawn_lever_fit({"batch", a.dir.string(), "-o", bad.string()}, bad.parent_path(),
+                                   {"LEVER_TEST_HOLD=many:release"});
+  REQUIRE(::waitpid(p2, &status, 0) == p2);
+  REQUIRE(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == lever::kExitUsage);
+  CHECK(slurp(bad.parent_path() / "spawn.err") ==
+        "lever-fit: LEVER_TEST_HOLD: 'many:release' is not N:PATH (a test hook)\n");
+  CHECK(fs::is_empty(bad));
 }
 
 TEST_CASE("batch: two shards merged equal the unsharded run", "[batch]") {
