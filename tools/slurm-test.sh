@@ -25,7 +25,12 @@ recipe="$repo/tools/slurm-refit.sh"
 merge_cmd='lever-fit merge refit/shard-* -o refit/all'
 shards=4        # array tasks = shards; small, so that each shard holds several flights
 stopped_task=2  # the task stopped by SIGTERM (shard 2/4 holds 14 of the first 40 files)
-stopped_window_s=8  # how long that task should run: the time there is to stop it mid-run
+copies=2        # the 40 files in the month folders and again in copy-2/: 24 flights in shard 2
+# The stopped task is held mid-run by lever-fit's test hook (docs/batch.md, "Test hook"): after
+# hold_after flights are in its journal it fits nothing more and creates refit/shard-2/hold.held,
+# which the test waits for; so the SIGTERM always finds it mid-run, on a machine of any speed.
+# The other shards' release file (refit/shard-K/hold) exists before they start: they never wait.
+hold_after=9
 wait_limit_s=150
 
 passed=0
@@ -214,19 +219,6 @@ make_archive() {  # 36 GEM 8 flights in two folders and 4 broken files
   printf '# rocket: gem8\ntime_ms,pitch_mrad,yaw_mrad\n' >"$a/2026-12/no-samples.csv"
 }
 
-# The archive is the 40 files repeated in folders copy-J/, as many times as make the stopped
-# shard (about a quarter of the archive) take stopped_window_s: diagnose's cost per flight
-# changes with the code and the machine's load; the time needed to stop a task does not.
-copies_for_window() {
-  mkdir "$tmp/calibration" && cp "$LEVER_ARCHIVE"/2026-11/flight-0[1-4].csv "$tmp/calibration/" || return 1
-  local t0="$EPOCHREALTIME"
-  lever-fit batch "$tmp/calibration" -o "$tmp/calibration-out" --jobs 1 --diagnose --progress none \
-    2>>"$debug" || return 1
-  awk -v t0="$t0" -v t1="$EPOCHREALTIME" -v w="$stopped_window_s" 'BEGIN {
-    per_flight_s = (t1 - t0) / 4
-    copies = int(w / (9 * per_flight_s)) + 1  # 9 of the 36 good flights per copy in a shard
-    printf "%d %.3f\n", (copies > 50 ? 50 : copies), per_flight_s }'
-}
 copy_archive() {  # copy_archive FOLDER K: copies 2..K of the two month folders
   local j
   (($2 >= 1)) || return 1
@@ -260,13 +252,39 @@ exit_code_is() {  # exit_code_is JOB CODE: ended by exit(CODE), not by a signal
   echo "job $1: state $(job_field "$1" JobState), ExitCode $code (want $2:0)"
   [[ "$code" == "$2:0" ]]
 }
-wait_for_results() {  # the shard's journal holds a finished flight: it is mid-run
+wait_until_held() {  # wait_until_held SHARD_DIR TASK: the hook's marker, then hold_after lines
   local deadline=$((SECONDS + wait_limit_s))
-  until [[ -s "$1/journal.jsonl" ]]; do
-    is_over "$2" && { echo "task $2 ended before it could be stopped" >>"$debug"; return 1; }
-    ((SECONDS < deadline)) || return 1
+  until [[ -e "$1/hold.held" ]]; do
+    is_over "$2" && { echo "task $2 ended before it held" >>"$debug"; return 1; }
+    ((SECONDS < deadline)) || { echo "task $2 did not hold in $wait_limit_s s" >>"$debug"; return 1; }
     sleep 0.05
   done
+  echo "journal lines while held: $(grep -c '^{' "$1/journal.jsonl")" >>"$debug"
+  [[ "$(grep -c '^{' "$1/journal.jsonl")" == "$hold_after" ]] && ! is_over "$2"
+}
+release_others() {  # the release file of every shard but the stopped one, before any task starts
+  local k
+  for k in $(seq 1 "$shards"); do
+    ((k == stopped_task)) && continue
+    mkdir -p "refit/shard-$k" && : >"refit/shard-$k/hold" || return 1
+  done
+}
+stop_held() {  # stop_held TASK SHARD_DIR: SIGTERM to the batch shell, until the stop shows
+  # A held lever-fit that gets SIGTERM writes results.jsonl at once (no flight is running).
+  # Under load slurmctld may answer "try again later" although the signal went out, and scancel
+  # would send it again 5 s later (a second TERM stops lever-fit at once): each scancel is
+  # bounded, and it is sent again only when no stop has shown in 20 s.
+  local attempt deadline
+  for attempt in 1 2 3; do
+    timeout 3 scancel --batch --signal=TERM "$1" >>"$debug" 2>&1
+    deadline=$((SECONDS + 20))
+    while ((SECONDS < deadline)); do
+      [[ -e "$2/results.jsonl" ]] || is_over "$1" && return 0
+      sleep 0.05
+    done
+    echo "no stop of $1 after SIGTERM $attempt" >>"$debug"
+  done
+  return 1
 }
 
 # --- claims -----------------------------------------------------------------------------------
@@ -282,8 +300,15 @@ docs_give_merge() {
 }
 plain_signal_misses() {  # without --batch the signal goes to job steps, and there are none
   timeout 3 scancel --signal=TERM "$1"
-  sleep 0.5  # had it arrived, the --batch TERM below would be a second one: exit 0:15, not 143
-  [[ "$(job_field "$1" JobState)" == RUNNING && ! -e "$2/done.json" ]]
+  # A claim that something does not happen needs a window: a held lever-fit that got this
+  # SIGTERM would write results.jsonl within milliseconds. One arriving later still shows: the
+  # --batch TERM would then be a second one, exit 0:15, not the 143 checked below.
+  local deadline=$((SECONDS + 2))
+  while ((SECONDS < deadline)); do
+    [[ -e "$2/results.jsonl" ]] && return 1
+    sleep 0.05
+  done
+  [[ "$(job_field "$1" JobState)" == RUNNING && ! -e "$2/results.jsonl" && ! -e "$2/done.json" ]]
 }
 one_line_naming() { cat "$1"; [[ "$(wc -l <"$1")" == 1 ]] && grep -qF "$2" "$1"; }
 is_job_id() { [[ "$1" =~ ^[0-9]+$ && "$2" =~ ^[0-9]+$ ]]; }
@@ -336,17 +361,18 @@ main() {
     exit 1
   fi
   check "36 flights and 4 broken files generated" make_archive "$LEVER_ARCHIVE"
-  local copies per_flight_s
-  read -r copies per_flight_s < <(copies_for_window)
-  check "archive: those 40 files ${copies:-?} times (diagnose ${per_flight_s:-?} s per flight here)" \
-    copy_archive "$LEVER_ARCHIVE" "${copies:-0}"
-  local files=$((40 * ${copies:-0}))
+  check "archive: those 40 files $copies times (copy-2/ ...)" copy_archive "$LEVER_ARCHIVE" "$copies"
+  local files=$((40 * copies))
 
   # The single-machine reference, in the background while Slurm works.
   lever-fit batch "$LEVER_ARCHIVE" -o single --jobs 1 --diagnose --progress none >"$tmp/log/single.log" 2>&1 &
   reference_pid=$!
 
-  array_job="$(bounded sbatch --parsable --array=1-"$shards" --cpus-per-task=1 "$recipe" --diagnose)"
+  # sbatch passes its environment to every task; the hook's relative path is in each task's
+  # OUTDIR, and only the stopped shard has no release file.
+  release_others >>"$debug" 2>&1
+  array_job="$(LEVER_TEST_HOLD="$hold_after:hold" bounded sbatch --parsable --array=1-"$shards" \
+    --cpus-per-task=1 "$recipe" --diagnose)"
   merge_job="$(bounded sbatch --parsable --dependency=afterany:"$array_job" --wrap "$merge_cmd")"
   echo "array job $array_job, merge job $merge_job" >>"$debug"
   check "array and dependent merge submitted" is_job_id "$array_job" "$merge_job"
@@ -355,17 +381,15 @@ main() {
     exit 1
   fi
   local task="${array_job}_$stopped_task" shard="refit/shard-$stopped_task"
-  check "task $stopped_task is fitting (journal written)" wait_for_results "$shard" "$task"
+  check "task $stopped_task is held mid-run ($hold_after flights in its journal)" wait_until_held "$shard" "$task"
   check "plain scancel --signal=TERM does not reach the exec'd lever-fit" plain_signal_misses "$task" "$shard"
-  # Bounded: under load slurmctld may answer "try again later" although the signal went out,
-  # and scancel would send it again 5 s later (a second TERM stops lever-fit at once).
-  timeout 3 scancel --batch --signal=TERM "$task" >>"$debug" 2>&1
+  stop_held "$task" "$shard"
   check "the whole array and the merge ended" wait_over $(seq -f "${array_job}_%g" 1 "$shards") "$merge_job"
   check "task $stopped_task stopped cleanly by SIGTERM (exit 143)" exit_code_is "$task" 143
   check "shard $stopped_task is marked unfinished (no done.json)" test ! -e "$shard/done.json"
   local kept
   kept="$(lines_of "$shard/results.jsonl")"
-  check "shard $stopped_task kept the flights done before the stop ($kept)" test "$kept" -gt 0
+  check "shard $stopped_task kept the $hold_after flights done before the stop ($kept)" test "$kept" -eq "$hold_after"
   check "the other tasks finished (exit 0 or 5, done.json)" others_complete
   check "merge after the stop refuses: exit 3" exit_code_is "$merge_job" 3
   check "merge names the unfinished shard in one line" one_line_naming "slurm-$merge_job.out" "$shard"
