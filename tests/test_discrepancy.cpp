@@ -549,3 +549,52 @@ TEST_CASE("nothing named: diagnose's headline is lever-fit's, to the last bit", 
     CHECK(d.headline.determined);
   }
 }
+
+TEST_CASE("an unexplained record's headline rests on an incomplete model: its sigma knows the leftover",
+          "[discrepancy][headline][slow]") {
+  // A vibration of the lever's mount (outside the catalog) of 0.2 mrad on 0.05 mrad noise, a
+  // random phase per record and channel: the verdict is unexplained, every model incomplete.
+  // At 17 Hz the line is well apart from the model's slow motion; at 5 Hz (1.25 cycles in the
+  // record) it looks like it, the selection names instrument effects that absorb it and move
+  // the rate, and the white sigma covers the truth on 17 of 40 records. The coloured sigma and
+  // the evidence of n / kappa samples (every subset model then counts) cover far more often.
+  struct Case {
+    double line_hz;
+    double min_within2;      // fraction of the unexplained records within 2 sigma
+    double min_gain_over_white;
+  };
+  for (const Case c : {Case{17.0, 0.9, 1.0}, Case{5.0, 0.7, 1.5}}) {
+    std::mt19937_64 rng(2207);
+    std::uniform_real_distribution<double> phase(0.0, 2.0 * std::numbers::pi);
+    int records = 0, unexplained = 0, within2 = 0, within2_white = 0;
+    SimRequest req;
+    req.rocket = rocket_preset("gem8");
+    req.truth = paper_values();
+    req.model = SimModel::kNonlinear;
+    const double truth = true_transverse_rate_mrad_s(req).norm();
+    for (std::uint64_t seed = 501; seed < 541; ++seed) {
+      const Flight f = clean_flight("gem8", seed, 2.0, false, 0.05);
+      FitSamples s = simulate(f);
+      const double ph = phase(rng), ph_yaw = phase(rng);
+      for (ChannelSamples* ch : {&s.pitch, &s.yaw})
+        for (std::size_t i = 0; i < ch->size(); ++i)
+          ch->value_mrad[i] += 0.2 * std::sin(2 * std::numbers::pi * c.line_hz * ch->t_s[i] + (ch == &s.yaw ? ph_yaw : ph));
+      const DiagnoseResult d = diagnose(rocket_preset("gem8"), s);
+      ++records;
+      if (d.verdict != Verdict::kUnexplained) continue;
+      ++unexplained;
+      CHECK(d.headline.incomplete_model);
+      CHECK(d.headline.kappa >= 1.0);
+      within2 += std::abs(d.headline.total_rate_mrad_s - truth) < 2.0 * d.headline.total_sigma_mrad_s ? 1 : 0;
+      // What the final model alone would claim with its white sigma.
+      const ExtendedFit& last = d.final_step().fit;
+      const TransverseRate white = transverse_rate_of(ExtendedModel(rocket_preset("gem8"), last.effects), last);
+      within2_white += std::abs(white.total.magnitude_mrad_s - truth) < 2.0 * white.total.sigma_mrad_s ? 1 : 0;
+    }
+    INFO(c.line_hz << " Hz: " << unexplained << " of " << records << " unexplained; within 2 sigma: " << within2
+                   << " (final model, white sigma: " << within2_white << ")");
+    CHECK(unexplained >= 35);
+    CHECK(within2 >= static_cast<int>(std::ceil(c.min_within2 * unexplained)));
+    CHECK(within2 >= c.min_gain_over_white * within2_white);
+  }
+}

@@ -143,7 +143,7 @@ TEST_CASE("the headline averages the credible models by BIC weight and adds thei
           "[mallaunch][headline]") {
   auto model = [](double bic, double total, double sigma, const char* name) {
     ModelHeadline m;
-    m.bic = bic;
+    m.bic = m.evidence_bic = bic;
     m.names = {name};
     m.total.total = rate_vector(Eigen::Vector2d(total, 0.0), Eigen::Matrix2d::Identity() * sigma * sigma);
     m.total.sources = {{"vibration", m.total.total}};

@@ -95,6 +95,44 @@ TransverseRate transverse_rate_of(const ExtendedModel& model, const ExtendedFit&
                          column_sources(model));
 }
 
+namespace {
+
+// The autocorrelation of one channel's residual and the lags kept: up to the last one outside
+// the 95% band of a white sequence (as lever-fit keeps them, docs/fitting.md §2), none below 8
+// samples.
+struct KeptLags {
+  std::vector<double> acf;
+  double r0 = 0.0;
+  int K = 0;
+};
+
+KeptLags kept_lags(const std::vector<double>& r) {
+  KeptLags out;
+  const auto n = static_cast<int>(r.size());
+  if (n < 2) return out;
+  const int kmax = std::min(n - 1, std::max(1, n / 4));
+  out.acf = stats::autocorrelation(r, kmax, &out.r0);
+  const double band = stats::t95(0) / std::sqrt(static_cast<double>(n));
+  for (int k = 1; k <= kmax && n >= 8; ++k)
+    if (std::abs(out.acf[static_cast<std::size_t>(k)]) > band) out.K = k;
+  return out;
+}
+
+}  // namespace
+
+double residual_inflation(const ExtendedFit& fit) {
+  double sum = 0.0, weight = 0.0;
+  for (const std::vector<double>* r : {&fit.pitch_residual_mrad, &fit.yaw_residual_mrad}) {
+    if (r->size() < 2) continue;
+    const KeptLags l = kept_lags(*r);
+    double kappa = 1.0;
+    for (int k = 1; k <= l.K; ++k) kappa += 2.0 * (1.0 - k / (l.K + 1.0)) * l.acf[static_cast<std::size_t>(k)];
+    sum += static_cast<double>(r->size()) * kappa;
+    weight += static_cast<double>(r->size());
+  }
+  return weight > 0.0 ? std::max(1.0, sum / weight) : 1.0;
+}
+
 Eigen::MatrixXd coloured_covariance(const ExtendedModel& model, const FitSamples& samples, const ExtendedFit& fit) {
   const Eigen::MatrixXd J = extended_jacobian(model, samples, fit.theta);
   const Eigen::Index p = J.cols();
@@ -105,18 +143,12 @@ Eigen::MatrixXd coloured_covariance(const ExtendedModel& model, const FitSamples
   for (const std::vector<double>* r : {&fit.pitch_residual_mrad, &fit.yaw_residual_mrad}) {
     const auto n = static_cast<int>(r->size());
     if (n == 0) continue;
-    // The lags kept are those up to the last outside the 95% band of a white sequence, as
-    // lever-fit's coloured covariance keeps them; Bartlett-weighted (Newey-West), so the
-    // middle term is positive semi-definite whatever the sample autocorrelation.
-    const int kmax = std::min(n - 1, std::max(1, n / 4));
-    double r0 = 0.0;
-    const std::vector<double> acf = stats::autocorrelation(*r, kmax, &r0);
-    const double band = stats::t95(0) / std::sqrt(static_cast<double>(n));
-    int K = 0;
-    for (int k = 1; k <= kmax && n >= 8; ++k)
-      if (std::abs(acf[static_cast<std::size_t>(k)]) > band) K = k;
-    std::vector<double> R(static_cast<std::size_t>(K + 1));
-    for (int k = 0; k <= K; ++k) R[static_cast<std::size_t>(k)] = (1.0 - k / (K + 1.0)) * r0 * dof_factor * acf[static_cast<std::size_t>(k)];
+    // Bartlett-weighted (Newey-West), so the middle term is positive semi-definite whatever
+    // the sample autocorrelation.
+    const KeptLags l = kept_lags(*r);
+    std::vector<double> R(static_cast<std::size_t>(l.K + 1));
+    for (int k = 0; k <= l.K; ++k)
+      R[static_cast<std::size_t>(k)] = (1.0 - k / (l.K + 1.0)) * l.r0 * dof_factor * l.acf[static_cast<std::size_t>(k)];
     middle += stats::toeplitz_quadratic_forms(R, J.middleRows(first, n));
     first += n;
   }
@@ -142,11 +174,12 @@ Headline average_headline(std::vector<ModelHeadline> models, bool incomplete_mod
   Headline h;
   h.incomplete_model = incomplete_model;
   if (models.empty()) return h;
-  std::stable_sort(models.begin(), models.end(), [](const auto& a, const auto& b) { return a.bic < b.bic; });
-  const double best = models.front().bic;
-  std::erase_if(models, [&](const ModelHeadline& m) { return !(m.bic - best <= kCredibleBic); });
+  std::stable_sort(models.begin(), models.end(),
+                   [](const auto& a, const auto& b) { return a.evidence_bic < b.evidence_bic; });
+  const double best = models.front().evidence_bic;
+  std::erase_if(models, [&](const ModelHeadline& m) { return !(m.evidence_bic - best <= kCredibleBic); });
   double sum = 0.0;
-  for (ModelHeadline& m : models) sum += (m.weight = std::exp(-0.5 * (m.bic - best)));
+  for (ModelHeadline& m : models) sum += (m.weight = std::exp(-0.5 * (m.evidence_bic - best)));
   std::vector<double> w;
   for (ModelHeadline& m : models) w.push_back(m.weight /= sum);
 
@@ -234,6 +267,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   const ExtendedFit* base_on_used = nullptr;
   for (const DiagnoseStep& s : result.steps)
     if (s.fit.effects.empty() && s.fit.n == last.n) base_on_used = &s.fit;
+  const double kappa = incomplete ? residual_inflation(last) : 1.0;
   std::vector<ModelHeadline> models;
   for (const std::vector<Effect>& set : subsets(pool, chosen.size())) {
     const ExtendedModel model(rocket, set);
@@ -268,9 +302,14 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
       m.vibration = vib ? *vib : RateVector{};
     }
     m.bic = f->bic;
+    // A coloured residual carries the evidence of fewer independent samples: n / kappa.
+    const double n_eff = f->n / kappa;
+    m.evidence_bic = incomplete ? n_eff * std::log(f->rss / f->n) + f->p * std::log(n_eff) : f->bic;
     models.push_back(std::move(m));
   }
-  return average_headline(std::move(models), incomplete);
+  Headline h = average_headline(std::move(models), incomplete);
+  h.kappa = kappa;
+  return h;
 }
 
 }  // namespace lever

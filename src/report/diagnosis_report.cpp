@@ -168,8 +168,10 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
   }
   if (!h.determined) out += fmt::format("  this record does not determine the mallaunch rate: {}\n", models_text(h));
   if (h.incomplete_model)
-    out += "  the headline comes from an incomplete model (the verdict is unexplained): its sigma is the\n"
-           "  coloured-residual one, and a cause outside the catalog may move it further\n";
+    out += fmt::format("  the headline comes from an incomplete model (the verdict is unexplained): its sigma is the\n"
+                       "  coloured-residual one, the evidence that of n / {:.1f} samples, and a cause outside the catalog\n"
+                       "  may move it further\n",
+                       h.kappa);
   out += fmt::format("  goal < {:g} mrad/s: {}\n", kMallaunchGoal_mrad_s,
                      h.total_rate_mrad_s < kMallaunchGoal_mrad_s ? "met" : "NOT met");
 }
@@ -335,6 +337,7 @@ ojson headline_json(const DiagnoseResult& r) {
           {"models", models},
           {"determined", h.determined},
           {"incomplete_model", h.incomplete_model},
+          {"kappa", h.kappa},
           {"goal_mrad_s", kMallaunchGoal_mrad_s},
           {"exceeds_goal", h.total_rate_mrad_s > kMallaunchGoal_mrad_s}};
 }

@@ -27,7 +27,10 @@ struct ModelHeadline {
   std::vector<Effect> effects;     ///< catalog order; outliers are not an effect of the model
   std::vector<std::string> names;  ///< their catalog names, "outliers" last when samples were left out
   double bic = 0.0;
-  double weight = 0.0;             ///< exp(-dBIC / 2), normalised over the credible set
+  /// The BIC the weights and the window use: `bic`, or for an unexplained record the BIC of
+  /// n / kappa effectively independent samples (kappa: the residual's variance inflation).
+  double evidence_bic = 0.0;
+  double weight = 0.0;             ///< exp(-d evidence_bic / 2), normalised over the credible set
   RateVector vibration;            ///< H_perp / I_T of the Eq. (6) state under this model
   TransverseRate total;            ///< every source of momentum at EOG
   bool coloured = false;           ///< the sigma is the coloured-residual (sandwich) one
@@ -49,7 +52,15 @@ struct Headline {
   /// The verdict is unexplained: the models are incomplete, their sigmas are the
   /// coloured-residual ones (floored at the white ones).
   bool incomplete_model = false;
+  /// The final residual's variance inflation kappa = 1 + 2 sum_k (1 - k/(K+1)) rho_k (1 when
+  /// the verdict is not unexplained): n / kappa samples carry the evidence.
+  double kappa = 1.0;
 };
+
+/// kappa of a fit's residual: 1 + 2 sum_{k=1..K} (1 - k/(K+1)) rho_k per channel, the lags K
+/// kept as the coloured covariance keeps them, averaged over the channels by their samples,
+/// never below 1.
+double residual_inflation(const ExtendedFit& fit);
 
 /// The momentum of an extended fit at EOG: its model's transverse_rate_map over the fit's
 /// linear parameters and their covariance block (`covariance` replaces fit.covariance when
