@@ -864,7 +864,7 @@ void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Stacked& st,
   ch.ljung_box_lags = lb.lags;
   ch.ljung_box_q = lb.q;
   // Keep lags up to the last one outside the 95% band of a white sequence.
-  const double band = 1.959963984540054 / std::sqrt(static_cast<double>(n));
+  const double band = stats::kNormal95 / std::sqrt(static_cast<double>(n));
   int K = 0;
   for (int k = 1; k <= kmax && n >= 8; ++k) {
     if (std::abs(ch.acf[static_cast<std::size_t>(k)]) > band) K = k;

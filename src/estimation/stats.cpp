@@ -14,7 +14,6 @@
 namespace lever::stats {
 
 namespace {
-constexpr double kNormal95 = 1.959963984540054;
 // Below this many multiply-adds the direct sums are cheaper than three FFTs (and keep the
 // short records' numbers bit for bit as they were before the FFT path existed).
 constexpr double kDirectWork = 1 << 20;

@@ -13,11 +13,17 @@
 
 namespace lever::stats {
 
+/// The two-sided 95% quantile of the standard normal, Phi^-1(0.975). Named once here because
+/// several places must agree to the last bit: t95 for known noise (dof <= 0), the graphical
+/// method's intervals and "interval_factor" in the report, and the 95% band of a white
+/// sequence's autocorrelation in the fit's choice of coloured lags.
+inline constexpr double kNormal95 = 1.959963984540054;
+
 /// Upper tail probability of a chi-square with `dof` degrees of freedom (1 for dof <= 0 or
 /// q <= 0): the regularised upper incomplete gamma function Q(dof/2, q/2).
 double chi2_sf(double q, double dof);
 
-/// Two-sided 95% quantile of Student's t (the normal 1.95996 for dof <= 0, "known noise").
+/// Two-sided 95% quantile of Student's t (kNormal95 for dof <= 0, "known noise").
 double t95(int dof);
 
 /// Autocorrelation R(k)/R(0), k = 0..kmax, of a sequence in time order, with the biased
