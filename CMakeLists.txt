@@ -154,6 +154,9 @@ set(LEVER_CORE_SOURCES
   src/estimation/plan.cpp
   src/report/flight.cpp
   src/report/report.cpp
+  src/report/report_table.cpp
+  src/report/report_json.cpp
+  src/report/residuals_csv.cpp
   src/report/plot.cpp
   src/report/diagnosis_report.cpp
   src/report/plan_report.cpp
