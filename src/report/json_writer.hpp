@@ -20,6 +20,10 @@
 #include <nlohmann/json.hpp>
 
 namespace lever::detail {
+// Internal linkage: this header is included by report_json.cpp alone, and as that file's own
+// classes (as they were) GCC inlines the writers' small members into the schema templates;
+// with external linkage json_text took 6% longer (string append/_M_replace_aux calls).
+namespace {
 
 /// Thrown by JsonText for a string that is not valid UTF-8: the caller falls back to the tree,
 /// so that dump()'s exception or replacement stays nlohmann's.
@@ -276,4 +280,5 @@ class JsonTree : public WriterComposites<JsonTree> {
   std::string key_;
 };
 
+}  // namespace
 }  // namespace lever::detail
