@@ -21,6 +21,7 @@
 
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
+#include "lever/estimation/stats.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/report/plot.hpp"
 #include "lever/report/report.hpp"
@@ -251,6 +252,42 @@ TEST_CASE("JSON text written directly: the bytes of to_json(report).dump(2) and 
   std::string line = "{\"head\":1,\"report\":";
   append_json_line(line, r);
   CHECK(line == "{\"head\":1,\"report\":" + tree_line(r));
+}
+
+TEST_CASE("JSON tree and text from the same schema: both methods, graphical alone, values", "[report][json]") {
+  // to_json (the tree writer) and json_text (the text writer) run the same schema templates;
+  // the text must be the tree's dump(2) for every shape of report, and the tree must hold what
+  // Python's as_dict has always seen.
+  for (const Method m : {Method::kGraphical, Method::kBoth}) {
+    INFO(std::string(to_string(m)));
+    const Report r = gem8_report(m);
+    const nlohmann::ordered_json j = to_json(r);
+    CHECK(j.dump(2) + "\n" == json_text(r));
+    CHECK(j.dump(-1) == json_line(r));
+    const GraphicalResult& g = *r.graphical;
+    const auto& ge = j["graphical"]["estimates"]["theta_rate_n0_mrad_s"];
+    CHECK(ge["value"].get<double>() == g.value(kThetaRateN0));
+    CHECK(ge["ci95"][1].get<double>() == g.value(kThetaRateN0) + stats::kNormal95 * g.sigma(kThetaRateN0));
+    CHECK(j["graphical"]["readings"].size() == g.readings.size());
+    CHECK(j["graphical"]["curve_terms"].is_number_integer());
+    CHECK(j["input"]["pitch_samples"].is_number_unsigned());
+    if (m == Method::kGraphical) CHECK(j["interval_factor"].get<double>() == stats::kNormal95);
+    // The primary block and the "graphical" block show the same graphical correlations.
+    if (m == Method::kGraphical) CHECK(j["correlations"] == j["graphical"]["correlations"]);
+  }
+  // Non-finite numbers: null in the tree, except the autocorrelation, kept as a float there
+  // (as it always was); the text writes null for both, as dump() does.
+  Report r = gem8_report(Method::kLeastSquares);
+  r.least_squares->chi2 = std::numeric_limits<double>::infinity();
+  r.least_squares->pitch.acf = {1.0, std::nan("")};
+  const nlohmann::ordered_json j = to_json(r);
+  CHECK(j["residuals"]["chi2"].is_null());
+  CHECK(j["residuals"]["pitch"]["acf"][1].is_number_float());
+  CHECK(j.dump(2) + "\n" == json_text(r));
+  // "description" is the last member of "rocket" in the text and in the fallback tree.
+  const std::string description = "GEM 8";
+  const nlohmann::ordered_json back = nlohmann::ordered_json::parse(json_text(r, &description));
+  CHECK(std::prev(back["rocket"].end()).key() == "description");
 }
 
 TEST_CASE("terminal table", "[report]") {
