@@ -17,6 +17,8 @@
 #include "lever/app/cli_diagnose.hpp"
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/sim/simulate.hpp"
+#include "lever/report/diagnosis_report.hpp"
+#include "lever/report/flight.hpp"
 
 using namespace lever;
 
@@ -477,4 +479,122 @@ TEST_CASE("look-alikes: on a short GEM 7 record a clock error and a stiffness er
   const ExtendedFit f = fit_extended(stiff, samples, stiff.neutral_theta(Params::Zero()));
   INFO("stiffness factor " << f.value("stiffness_factor") << " +- " << f.sigma_of("stiffness_factor"));
   CHECK(f.value("stiffness_factor") == Approx(1.02 * 1.02).margin(0.01));
+}
+
+TEST_CASE("look-alikes whose headlines differ by many sigma: the record does not determine the mallaunch rate",
+          "[discrepancy][headline]") {
+  // The short GEM 7 record of the case above with twice the paper's nose rates: the clock
+  // model reads the rates per true second, the stiffness model per file second, 2% apart
+  // (5 mrad/s on 225), while their fits are equally good (BIC within 0.2).
+  SimRequest req;
+  req.rocket = rocket_preset("gem7");
+  req.truth = paper_values();
+  req.truth(kThetaRateN0) *= 2.0;
+  req.truth(kPsiRateN0) *= 2.0;
+  req.t_end_ms = 80.0;
+  req.dt_ms = 1.0;
+  req.model = SimModel::kNonlinear;
+  req.noise_mrad = 0.05;
+  req.seed = 3;
+  req.hidden.clock_scale = 0.02;
+  const DiagnoseResult r = diagnose(req.rocket, select_samples(simulate_flight(req)));
+  const Headline& h = r.headline;
+  REQUIRE(h.models.size() >= 2);
+  const ModelHeadline* clock = nullptr;
+  const ModelHeadline* stiff = nullptr;
+  for (const ModelHeadline& m : h.models) {
+    if (m.names == std::vector<std::string>{"clock_scale"}) clock = &m;
+    if (m.names == std::vector<std::string>{"joint_stiffness"}) stiff = &m;
+  }
+  REQUIRE(clock != nullptr);
+  REQUIRE(stiff != nullptr);
+  const double gap = std::abs(clock->total.total.magnitude_mrad_s - stiff->total.total.magnitude_mrad_s);
+  const double combined = std::hypot(clock->total.total.sigma_mrad_s, stiff->total.total.sigma_mrad_s);
+  INFO("clock " << clock->total.total.magnitude_mrad_s << " +- " << clock->total.total.sigma_mrad_s << ", stiffness "
+                << stiff->total.total.magnitude_mrad_s << " +- " << stiff->total.total.sigma_mrad_s);
+  CHECK(gap > 5.0 * combined);
+  // The ratio of the two is the clock's: the stiffness model reads file seconds as true ones.
+  CHECK(stiff->total.total.magnitude_mrad_s / clock->total.total.magnitude_mrad_s == Approx(1.02).margin(0.01));
+  CHECK_FALSE(h.determined);
+  // The averaged sigma covers the spread: at least half the gap.
+  CHECK(h.total_sigma_mrad_s > 0.4 * gap);
+  const std::string text = format_diagnosis(r, "short.csv", "gem7", 0.01);
+  CHECK(text.find("this record does not determine the mallaunch rate") != std::string::npos);
+  CHECK(text.find(fmt::format("{:.1f} under clock_scale", clock->total.total.magnitude_mrad_s)) != std::string::npos);
+  CHECK(text.find(fmt::format("{:.1f} under joint_stiffness", stiff->total.total.magnitude_mrad_s)) != std::string::npos);
+  const auto j = diagnosis_json(r, "short.csv", "gem7", 0.01, {});
+  CHECK(j["mallaunch"]["determined"] == false);
+  CHECK(j["mallaunch"]["models"].size() == h.models.size());
+}
+
+TEST_CASE("nothing named: diagnose's headline is lever-fit's, to the last bit", "[discrepancy][headline]") {
+  for (const char* rocket : {"gem8", "gem7"}) {
+    SimRequest req;
+    req.rocket = rocket_preset(rocket);
+    req.rocket_ref = rocket;
+    req.truth = paper_values();
+    req.dt_ms = 2.0;
+    req.model = SimModel::kNonlinear;
+    req.noise_mrad = 0.05;
+    req.seed = 17;
+    const LeverRecord rec = simulate_flight(req);
+    const DiagnoseResult d = diagnose_flight(rec, req.rocket);
+    REQUIRE(d.effects_found.empty());
+    const Report plain = fit_flight(rec, req.rocket, rocket, FlightOptions{});
+    const Mallaunch& m = plain.mallaunch();
+    CHECK(d.headline.models.size() == 1);
+    CHECK(d.headline.total_rate_mrad_s == Approx(m.total.total.magnitude_mrad_s).epsilon(1e-9));
+    CHECK(d.headline.total_sigma_mrad_s == Approx(m.total.total.sigma_mrad_s).epsilon(1e-9));
+    CHECK(d.headline.rate_mrad_s == Approx(m.magnitude_mrad_s).epsilon(1e-9));
+    CHECK(d.headline.determined);
+  }
+}
+
+TEST_CASE("an unexplained record's headline rests on an incomplete model: its sigma knows the leftover",
+          "[discrepancy][headline][slow]") {
+  // A vibration of the lever's mount (outside the catalog) of 0.2 mrad on 0.05 mrad noise, a
+  // random phase per record and channel: the verdict is unexplained, every model incomplete.
+  // At 17 Hz the line is well apart from the model's slow motion; at 5 Hz (1.25 cycles in the
+  // record) it looks like it, the selection names instrument effects that absorb it and move
+  // the rate, and the white sigma covers the truth on 17 of 40 records. The coloured sigma and
+  // the evidence of n / kappa samples (every subset model then counts) cover far more often.
+  struct Case {
+    double line_hz;
+    double min_within2;      // fraction of the unexplained records within 2 sigma
+    double min_gain_over_white;
+  };
+  for (const Case c : {Case{17.0, 0.9, 1.0}, Case{5.0, 0.7, 1.5}}) {
+    std::mt19937_64 rng(2207);
+    std::uniform_real_distribution<double> phase(0.0, 2.0 * std::numbers::pi);
+    int records = 0, unexplained = 0, within2 = 0, within2_white = 0;
+    SimRequest req;
+    req.rocket = rocket_preset("gem8");
+    req.truth = paper_values();
+    req.model = SimModel::kNonlinear;
+    const double truth = true_transverse_rate_mrad_s(req).norm();
+    for (std::uint64_t seed = 501; seed < 541; ++seed) {
+      const Flight f = clean_flight("gem8", seed, 2.0, false, 0.05);
+      FitSamples s = simulate(f);
+      const double ph = phase(rng), ph_yaw = phase(rng);
+      for (ChannelSamples* ch : {&s.pitch, &s.yaw})
+        for (std::size_t i = 0; i < ch->size(); ++i)
+          ch->value_mrad[i] += 0.2 * std::sin(2 * std::numbers::pi * c.line_hz * ch->t_s[i] + (ch == &s.yaw ? ph_yaw : ph));
+      const DiagnoseResult d = diagnose(rocket_preset("gem8"), s);
+      ++records;
+      if (d.verdict != Verdict::kUnexplained) continue;
+      ++unexplained;
+      CHECK(d.headline.incomplete_model);
+      CHECK(d.headline.kappa >= 1.0);
+      within2 += std::abs(d.headline.total_rate_mrad_s - truth) < 2.0 * d.headline.total_sigma_mrad_s ? 1 : 0;
+      // What the final model alone would claim with its white sigma.
+      const ExtendedFit& last = d.final_step().fit;
+      const TransverseRate white = transverse_rate_of(ExtendedModel(rocket_preset("gem8"), last.effects), last);
+      within2_white += std::abs(white.total.magnitude_mrad_s - truth) < 2.0 * white.total.sigma_mrad_s ? 1 : 0;
+    }
+    INFO(c.line_hz << " Hz: " << unexplained << " of " << records << " unexplained; within 2 sigma: " << within2
+                   << " (final model, white sigma: " << within2_white << ")");
+    CHECK(unexplained >= 35);
+    CHECK(within2 >= static_cast<int>(std::ceil(c.min_within2 * unexplained)));
+    CHECK(within2 >= c.min_gain_over_white * within2_white);
+  }
 }
