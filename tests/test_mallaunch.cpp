@@ -48,7 +48,7 @@ std::vector<Params> random_states(std::uint64_t seed, int n) {
 
 }  // namespace
 
-TEST_CASE("the vibration-induced rate is the nonlinear simulation's H_perp / I_T at EOG; the modal C is 0.25% high",
+TEST_CASE("the vibration-induced rate is the nonlinear simulation's H_perp / I_T at EOG, the modal C is 0.25% high",
           "[mallaunch]") {
   for (const char* name : {"gem8", "gem7"}) {
     const Rocket rocket = rocket_preset(name);

@@ -155,11 +155,11 @@ TEST_CASE("the misalignment rate map is remembered per rocket, never served stal
   }
 }
 
-TEST_CASE("JSON report: schema lever-fit/1 with the documented keys", "[report][json]") {
+TEST_CASE("JSON report: schema lever-fit/2 with the documented keys", "[report][json]") {
   const Report r = gem8_report(Method::kBoth);
   const nlohmann::ordered_json j = to_json(r);
   CHECK(j.begin().key() == "schema");
-  CHECK(j["schema"] == "lever-fit/1");
+  CHECK(j["schema"] == "lever-fit/2");
   CHECK(j["input"]["path"] == "lever.csv");
   CHECK(j["rocket"]["name"] == "GEM 8");
   CHECK(j["method"] == "both");
@@ -307,7 +307,7 @@ TEST_CASE("JSON tree and text from the same schema: both methods, graphical alon
 TEST_CASE("terminal table", "[report]") {
   const std::string t = format_table(gem8_report(Method::kBoth));
   for (const char* s : {"Theta_n0", "alpha_z", "95% interval", "Ljung-Box", "noise mrad", "Correlations",
-                        "Comparison", "C = 0.2760", "k1 = 1.2154", "I_T = 99.499", "EXCEEDS", "misalignment alone"}) {
+                        "Comparison", "C = 0.27529", "0.27598", "k1 = 1.2154", "I_T = 99.499", "EXCEEDS", "misalignment alone"}) {
     INFO(s);
     CHECK(t.find(s) != std::string::npos);
   }

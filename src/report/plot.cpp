@@ -204,7 +204,7 @@ std::array<std::string, 3> titles_of(const Report& report) {
       report.least_squares ? "Least squares" : "Graphical method", v(0), sg(0), v(1), sg(1), v(2), sg(2), v(3), sg(3));
   const std::string subtitle2 = fmt::format(
       "#ga#dy#u = {:.2f} ± {:.2f} mrad    #ga#dz#u = {:.2f} ± {:.2f} mrad    "
-      "vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)| = {:.1f} ± {:.1f} mrad/s  (C = {:.4f})",
+      "vibration-induced mallaunch rate |#gw′| = |H#dperp#u|/I#dT#u at EOG = {:.1f} ± {:.1f} mrad/s  (C = {:.4f})",
       v(4), sg(4), v(5), sg(5), m.magnitude_mrad_s, m.sigma_mrad_s, m.c_factor);
 
   return {title, subtitle1, subtitle2};

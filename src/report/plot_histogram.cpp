@@ -98,7 +98,7 @@ void write_mallaunch_histogram(const std::filesystem::path& file, const std::vec
   draw_goal(pl, goal, xmax, ymax);
   pl.plcol0(1);
   pl.plschr(0.0, 0.8);
-  pl.pllab("vibration-induced mallaunch rate |#gw′| = C |(d#gH#dn0#u/dt, d#gQ#dn0#u/dt)|  (mrad/s)", "flights", "");
+  pl.pllab("vibration-induced mallaunch rate |#gw′| = |H#dperp#u|/I#dT#u at EOG  (mrad/s)", "flights", "");
   pl.plschr(0.0, 1.0);
   pl.plmtex("t", 3.2, 0.5, 0.5, fmt::format("Mallaunch rates of a batch — {}", title).c_str());
   pl.plschr(0.0, 0.7);

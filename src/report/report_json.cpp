@@ -1,4 +1,4 @@
-// The JSON of a report, schema "lever-fit/1" (docs/json-schema.md), written once: each part of
+// The JSON of a report, schema "lever-fit/2" (docs/json-schema.md), written once: each part of
 // the schema is one function template over a writer (json_writer.hpp), and both outputs come
 // from the same templates:
 //   to_json                  JsonTree, the nlohmann tree (Python's as_dict)
@@ -144,6 +144,7 @@ template <class W>
 void write_mallaunch(W& w, const Mallaunch& m) {
   w.begin_object();
   w.key("c_factor").number(m.c_factor);
+  w.key("c_factor_precession").number(m.c_factor_precession);
   w.key("c_factor_paper_formula").number(m.c_factor_paper);
   w.key("rate_mrad_s");
   write_value_sigma(w, m.magnitude_mrad_s, m.sigma_mrad_s);
@@ -151,6 +152,19 @@ void write_mallaunch(W& w, const Mallaunch& m) {
   write_value_sigma(w, m.rate_pitch_mrad_s, m.sigma_pitch_mrad_s);
   w.key("yaw_rate_mrad_s");
   write_value_sigma(w, m.rate_yaw_mrad_s, m.sigma_yaw_mrad_s);
+  w.key("total_rate_mrad_s");
+  write_value_sigma(w, m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s);
+  w.key("sources").begin_object();
+  for (const RateSource& s : m.total.sources) {
+    w.key(s.name).begin_object();
+    w.key("rate_mrad_s").begin_array();
+    w.number(s.rate.rate_mrad_s.x());
+    w.number(s.rate.rate_mrad_s.y());
+    w.end_array();
+    w.key("sigma").number(s.rate.sigma_mrad_s);
+    w.end_object();
+  }
+  w.end_object();
   w.key("goal_mrad_s").number(m.goal_mrad_s);
   w.key("exceeds_goal").boolean(m.magnitude_mrad_s > m.goal_mrad_s);
   w.key("misalignment_rate_mrad_s");
@@ -323,7 +337,7 @@ void write_report(W& w, const Report& report, const std::string* rocket_descript
   std::optional<GraphicalExtras> extras;
   if (report.graphical) extras = graphical_extras(report);
   w.begin_object();
-  w.key("schema").string("lever-fit/1");
+  w.key("schema").string("lever-fit/2");
   w.key("input");
   write_input(w, report);
   w.key("rocket");

@@ -188,9 +188,11 @@ void table_mallaunch(std::string& out, const Report& report) {
   const Rocket& rocket = model.rocket();
   const DerivedQuantities q = derive(rocket);
   auto it = std::back_inserter(out);
-  out += "Mallaunch rate due to vibration: omega' = C (dTheta_n0, dPsi_n0)\n";
-  fmt::format_to(it, "  C = {:.4f} (precession share of the EOG state; the paper's printed formula gives {:.4f})\n",
-                 model.c_factor(), model.c_factor_paper_formula());
+  out += "Mallaunch rate due to vibration: omega' = H_perp / I_T at EOG = C (dTheta_n0, dPsi_n0) + the angles' share\n";
+  fmt::format_to(it,
+                 "  C = {:.5f} (momentum at EOG; the precession share while the bending lasts is {:.5f}, the paper's "
+                 "printed formula gives {:.4f})\n",
+                 model.momentum_c_factor(), model.c_factor(), model.c_factor_paper_formula());
   fmt::format_to(it, "  inputs: k1 = {:.4f}, k2 = {:.4f}, I_T = {:.3f} kg m^2, I_A = {:.4f} kg m^2, spin {:.2f} rad/s "
                  "({:.2f} Hz)\n",
                  q.k1, q.k2, q.I_T_kg_m2, q.I_A_kg_m2, rocket.spin_rate_rad_s,
