@@ -628,7 +628,7 @@ TEST_CASE("batch: SIGKILL midway never leaves a half file, --resume uses the jou
   CHECK(leftovers(out).empty());
 }
 
-TEST_CASE("batch: the test hook holds a run after N flights until released; a relative path is in OUTDIR",
+TEST_CASE("batch: the test hook holds a run after N flights until released, and a relative path is in OUTDIR",
           "[batch]") {
   const Archive& a = archive500();
   const fs::path out = scratch_dir("batch-out-hold");
