@@ -81,6 +81,7 @@ struct CoverageCase {
   double magnitude = std::numeric_limits<double>::quiet_NaN();
   double limit = std::numeric_limits<double>::quiet_NaN();  ///< detection limit, same unit
   bool capped = false;  ///< 10 x limit is above coverage_ceiling: the size was drawn below it
+  int redraws = 0;      ///< flight conditions drawn again because the limit was above the ceiling
   std::string unit;
 };
 
@@ -190,6 +191,7 @@ double coverage_ceiling(Effect e) {
 /// its detection limit (detection.hpp, for this record's sampling and noise, against the base
 /// model at the true parameters) to 10 times it (at most coverage_ceiling), in a random
 /// direction or sign (a factor below 1 only where it stays above the search range's floor).
+/// Where the limit itself is above the ceiling, the flight conditions are drawn again.
 CoverageCase make_coverage_case(const std::string& kind, const std::string& rocket, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
@@ -210,26 +212,41 @@ CoverageCase make_coverage_case(const std::string& kind, const std::string& rock
   req.flight = kind + "-" + std::to_string(seed);
   req.model = SimModel::kNonlinear;
   req.seed = seed;
-  const Eigen::Vector2d angles(uniform(-1.0, 1.0), uniform(-1.0, 1.0));  // mrad
-  const Eigen::Vector2d rates = uniform(50.0, 500.0) * direction();      // mrad/s
-  const Eigen::Vector2d alpha = uniform(0.0, 5.0) * direction();         // mrad
-  req.truth << angles.x() * 1e-3, angles.y() * 1e-3, rates.x() * 1e-3, rates.y() * 1e-3, alpha.x() * 1e-3,
-      alpha.y() * 1e-3;
-  if (kind == kHighRateKind) {
-    req.dt_ms = 1000.0 / uniform(1000.0, 5000.0);
-    req.t_end_ms = 500.0;
-    req.noise_mrad = 0.05;
-    c.jitter = false;
-  } else {
-    req.dt_ms = uniform(1.0, 2.5);
-    req.t_end_ms = uniform(200.0, 300.0);
-    req.noise_mrad = uniform(0.02, 0.1);
-    c.jitter = unit(rng) < 1.0 / 3.0 && kind != "outliers";  // outliers: none thinned away
-  }
-  if (kind == kCleanKind || kind == kHighRateKind) return c;
-
   const std::optional<Effect> effect = effect_from_name(kind);
-  if (!effect) throw std::invalid_argument("coverage matrix: no such effect " + kind);
+  if (!effect && kind != kCleanKind && kind != kHighRateKind)
+    throw std::invalid_argument("coverage matrix: no such kind " + kind);
+  // Flight conditions, drawn again (at most 20 times) while the effect's detection limit is
+  // above its ceiling: there it cannot be put in at a detectable size.
+  for (;; ++c.redraws) {
+    const Eigen::Vector2d angles(uniform(-1.0, 1.0), uniform(-1.0, 1.0));  // mrad
+    const Eigen::Vector2d rates = uniform(50.0, 500.0) * direction();      // mrad/s
+    const Eigen::Vector2d alpha = uniform(0.0, 5.0) * direction();         // mrad
+    req.truth << angles.x() * 1e-3, angles.y() * 1e-3, rates.x() * 1e-3, rates.y() * 1e-3, alpha.x() * 1e-3,
+        alpha.y() * 1e-3;
+    if (kind == kHighRateKind) {
+      req.dt_ms = 1000.0 / uniform(1000.0, 5000.0);
+      req.t_end_ms = 500.0;
+      req.noise_mrad = 0.05;
+      c.jitter = false;
+    } else {
+      req.dt_ms = uniform(1.0, 2.5);
+      req.t_end_ms = uniform(200.0, 300.0);
+      req.noise_mrad = uniform(0.02, 0.1);
+      c.jitter = unit(rng) < 1.0 / 3.0 && kind != "outliers";  // outliers: none thinned away
+    }
+    if (!effect || *effect == Effect::kOutliers) break;
+    const ExtendedModel base(req.rocket, {});
+    const DetectionContext context{{}, base.neutral_theta(req.truth)};
+    const std::vector<DetectionLimit> lim =
+        detection_limits(req.rocket, nominal_sampling(c), context, req.noise_mrad, {*effect}, {});
+    c.limit = lim.at(0).value;
+    c.unit = lim.at(0).unit;
+    if (std::isfinite(c.limit) && c.limit > 0.0 && c.limit <= coverage_ceiling(*effect)) break;
+    if (c.redraws == 19)
+      throw std::runtime_error("coverage matrix: no detectable size of " + kind + " in 20 draws for " + req.flight);
+  }
+  if (!effect) return c;
+
   HiddenEffects& h = req.hidden;
   if (*effect == Effect::kOutliers) {
     c.magnitude = uniform(10.0, 30.0);
@@ -238,19 +255,10 @@ CoverageCase make_coverage_case(const std::string& kind, const std::string& rock
     h.outlier_mrad = c.magnitude * req.noise_mrad;
     return c;
   }
-  const ExtendedModel base(req.rocket, {});
-  const DetectionContext context{{}, base.neutral_theta(req.truth)};
-  const std::vector<DetectionLimit> lim =
-      detection_limits(req.rocket, nominal_sampling(c), context, req.noise_mrad, {*effect}, {});
-  c.limit = lim.at(0).value;
-  c.unit = lim.at(0).unit;
-  if (!std::isfinite(c.limit) || !(c.limit > 0.0))
-    throw std::runtime_error("coverage matrix: no finite detection limit of " + kind + " for " + req.flight);
   // Log-uniform over [limit, 10 limit], within what the tool searches and the simulation
-  // takes (coverage_ceiling): capped sizes are drawn from [min(limit, cap), min(10 limit, cap)].
+  // takes (coverage_ceiling): capped sizes are drawn from [limit, cap].
   const double cap = coverage_ceiling(*effect);
-  const double lo = std::min(c.limit, cap), hi = std::min(10.0 * c.limit, cap);
-  const double m = lo * std::pow(hi / lo, unit(rng));
+  const double m = c.limit * std::pow(std::min(10.0 * c.limit, cap) / c.limit, unit(rng));
   c.magnitude = m;
   c.capped = 10.0 * c.limit > cap;
   switch (*effect) {
