@@ -34,9 +34,10 @@ namespace {
                "coverage_matrix: %s\n"
                "usage: coverage_matrix [--records N] [--clean N] [--high-rate N] [--seed S] [--effects a,b]\n"
                "                       [--jobs J] [--records-out FILE] [--limits] | --case KIND:ROCKET:SEED\n"
-               "  --records N   records per effect x rocket (default 20)\n"
-               "  --clean N     clean records, split between the rockets (default 100)\n"
-               "  --high-rate N clean 1-5 kHz 500 ms records, split between the rockets (default 20)\n"
+               "  --records N   records per effect x rocket (default 60)\n"
+               "  --clean N     clean records, split between the rockets (default 200)\n"
+               "  --high-rate N clean 1-5 kHz 500 ms records, split between the rockets (default 80)\n"
+               "  --seed S      the matrix's seed (default 22); the defaults are the [coverage] test's\n"
                "  --effects L   comma-separated kinds: catalog effects, clean, clean-highrate (default all)\n"
                "  --jobs J      threads (default: hardware threads); the output does not depend on it\n"
                "  --limits      print each record's conditions, detection limit and effect size only\n",

@@ -287,12 +287,17 @@ CoverageCase make_coverage_case(const std::string& kind, const std::string& rock
 }
 
 /// Which records the matrix holds: every effect x both rockets x `per_cell`, `clean` clean
-/// records and `high_rate` long high-rate clean ones (each split between the rockets).
+/// records and `high_rate` long high-rate clean ones (each split between the rockets). The
+/// defaults are the acceptance case's (tests/test_coverage.cpp). The issue asks for at least
+/// 20 per effect x rocket; at 40 records a group a calibrated sigma would still miss one of
+/// the thresholds (2 sigma >= 90%, 3 sigma >= 97%, 1 sigma in 50-85%) with probability ~5%,
+/// and with 14 groups some group would fail half the time. At 120 a group (60 per effect x
+/// rocket) it is 0.4% a group, 5% for the 14; about 200 s of CPU here.
 struct CoverageConfig {
-  int per_cell = 20;
-  int clean = 100;
-  int high_rate = 20;
-  std::uint64_t seed = 1;
+  int per_cell = 60;
+  int clean = 200;
+  int high_rate = 80;
+  std::uint64_t seed = 22;
   std::vector<std::string> kinds;  ///< empty: every catalog effect and both clean kinds
 };
 

@@ -1,0 +1,145 @@
+// The coverage acceptance of issue 22 (tests/support/coverage_matrix.hpp; the table printed by
+// tests/bench/coverage_matrix.cpp): the total transverse rate at EOG that diagnose reports lies
+// within 1, 2, 3 of its sigmas of the truth as often as a calibrated sigma does, per effect and
+// overall, and on clean records it is the plain fit's. The truth is the nonlinear simulation's
+// own H_perp / I_T at true EOG (true_transverse_rate_mrad_s), never a value of the fit; the
+// thresholds are the issue's.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "lever/estimation/discrepancy.hpp"
+#include "lever/sim/simulate.hpp"
+
+using namespace lever;
+
+#include "support/coverage_matrix.hpp"
+
+namespace {
+
+std::string describe(const std::string& what, const CoverageStats& s) {
+  return fmt::format("{}: n {}, within 1 sigma {}/{} ({:.0f}%), 2 sigma {} ({:.0f}%), 3 sigma {} ({:.0f}%), median |z| "
+                     "{:.2f}, worst z {:+.2f} (seed {}), no rate {}",
+                     what, s.n, s.within1, s.n, 100 * s.frac1(), s.within2, 100 * s.frac2(), s.within3,
+                     100 * s.frac3(), s.median_abs_z, s.worst_z, s.worst_seed, s.failed);
+}
+
+}  // namespace
+
+TEST_CASE("the harness: every record is its seed's, sized from its detection limit to 10x, the same in any subset",
+          "[coverage]") {
+  CoverageConfig all;
+  all.per_cell = 2;
+  all.clean = 2;
+  all.high_rate = 2;
+  CoverageConfig some = all;
+  some.kinds = {"launcher_rate", kHighRateKind};
+  const std::vector<CaseSpec> a = coverage_specs(all), b = coverage_specs(some);
+  REQUIRE(a.size() == 12 * 4 + 4);
+  REQUIRE(b.size() == 6);
+  for (const CaseSpec& s : b) {
+    bool found = false;
+    for (const CaseSpec& t : a) found = found || (t.kind == s.kind && t.rocket == s.rocket && t.seed == s.seed);
+    CHECK(found);
+  }
+  for (const EffectInfo& e : effect_catalog()) {
+    const CoverageCase c = make_coverage_case(e.name, "gem8", 1234);
+    const CoverageCase d = make_coverage_case(e.name, "gem8", 1234);
+    INFO(e.name);
+    CHECK(c.request.truth == d.request.truth);
+    CHECK(c.magnitude == d.magnitude);
+    CHECK(c.request.model == SimModel::kNonlinear);
+    CHECK(c.request.hidden.any() != c.request.hidden.instrument());  // exactly one kind of hidden effect
+    if (e.effect == Effect::kOutliers) {
+      CHECK(c.request.hidden.outlier_count >= 1);
+      CHECK(c.request.hidden.outlier_mrad >= 10 * c.request.noise_mrad);
+      CHECK(c.request.hidden.outlier_mrad <= 30 * c.request.noise_mrad);
+    } else {
+      const double cap = coverage_ceiling(e.effect);
+      CHECK(c.limit <= cap);
+      CHECK(c.magnitude >= c.limit);
+      CHECK(c.magnitude <= std::min(10 * c.limit, cap));
+      CHECK(c.capped == (10 * c.limit > cap));
+    }
+    if (e.effect == Effect::kChannelGain)
+      CHECK(c.request.hidden.channel_gain.sum() == Approx(2.0).epsilon(1e-12));  // common gain 1
+  }
+  const CoverageCase h = make_coverage_case(kHighRateKind, "gem7", 99);
+  CHECK(h.request.t_end_ms == 500.0);
+  CHECK(h.request.dt_ms >= 0.2);
+  CHECK(h.request.dt_ms <= 1.0);
+  CHECK(!h.request.hidden.any());
+  CHECK(!h.request.hidden.instrument());
+}
+
+// Hidden until diagnose's headline passes (issue 22): run with `lever_tests "[coverage]"` or
+// build/coverage_matrix for the whole table.
+TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as calibrated, per effect and overall",
+          "[.coverage][slow]") {
+  // The defaults (coverage_matrix.hpp, CoverageConfig: why so many): 60 records per effect x
+  // rocket, 200 clean, 80 high-rate clean, seed 22; build/coverage_matrix prints this table.
+  const CoverageConfig cfg;
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::vector<CoverageOutcome> out =
+      run_coverage(coverage_specs(cfg), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  WARN(fmt::format("{} records in {:.0f} s", out.size(),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()));
+
+  const CoverageStats overall = coverage_stats(out, [](const CoverageOutcome&) { return true; }, false);
+  {
+    INFO(describe("overall", overall));
+    CHECK(overall.n == static_cast<int>(out.size()));
+    CHECK(overall.frac1() >= 0.60);
+    CHECK(overall.frac1() <= 0.76);
+    CHECK(overall.frac2() >= 0.90);
+    CHECK(overall.frac3() >= 0.97);
+  }
+  for (const std::string& kind : all_kinds()) {
+    const CoverageStats s = coverage_stats(out, [&](const CoverageOutcome& o) { return o.c.kind == kind; }, false);
+    INFO(describe(kind, s));
+    CHECK(s.n >= 20);
+    CHECK(s.frac1() >= 0.50);
+    CHECK(s.frac1() <= 0.85);
+    CHECK(s.frac2() >= 0.90);
+    CHECK(s.frac3() >= 0.97);
+  }
+
+  // The plain fit's headline on the clean records, short and long (issue 22: "make the
+  // coverage hold on long records too").
+  for (const std::string& kind : {kCleanKind, kHighRateKind}) {
+    const CoverageStats s = coverage_stats(out, [&](const CoverageOutcome& o) { return o.c.kind == kind; }, true);
+    INFO(describe("plain fit, " + kind, s));
+    CHECK(s.n >= 20);
+    CHECK(s.frac1() >= 0.50);
+    CHECK(s.frac1() <= 0.85);
+    CHECK(s.frac2() >= 0.90);
+    CHECK(s.frac3() >= 0.97);
+  }
+
+  // Clean records: where diagnose names nothing its total is the plain fit's rate, and its
+  // sigma is not inflated.
+  int clean = 0, nothing = 0;
+  for (const CoverageOutcome& o : out) {
+    if (o.c.kind != kCleanKind && o.c.kind != kHighRateKind) continue;
+    ++clean;
+    INFO(fmt::format("{} {} seed {}: diagnose {} +- {} ({}), plain fit {} +- {} ({})", o.c.kind, o.c.rocket, o.c.seed,
+                     o.diagnose.magnitude, o.diagnose.sigma, o.diagnose_error, o.fit.magnitude, o.fit.sigma,
+                     o.fit_error));
+    CHECK(o.diagnose_error.empty());
+    CHECK(o.fit_error.empty());
+    if (!o.effects_found.empty() || !o.diagnose_error.empty() || !o.fit_error.empty()) continue;
+    ++nothing;
+    CHECK(std::abs(o.diagnose.magnitude - o.fit.magnitude) <= 1e-9 * o.fit.magnitude);
+    CHECK(o.diagnose.sigma >= 0.9 * o.fit.sigma);
+    CHECK(o.diagnose.sigma <= 1.1 * o.fit.sigma);
+  }
+  CHECK(clean == cfg.clean + cfg.high_rate);
+  CHECK(nothing >= clean / 2);  // the comparison ran on most clean records, not on none
+}
