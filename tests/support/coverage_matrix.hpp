@@ -50,22 +50,23 @@ struct Reported {
   double sigma = std::numeric_limits<double>::quiet_NaN();
 };
 
-/// What `lever-fit diagnose` reports as the total transverse rate at EOG.
-Reported reported_by_diagnose(const DiagnoseResult& d) {
+/// What `lever-fit diagnose` reports as the total transverse rate at EOG: the headline, every
+/// source of momentum, averaged over the credible models (headline.hpp).
+inline Reported reported_by_diagnose(const DiagnoseResult& d) {
   Reported r;
-  r.rate = d.vibration_rate_mrad_s + d.other_rate_mrad_s;
-  r.magnitude = r.rate.norm();
-  r.sigma = d.vibration_rate_sigma_mrad_s;
+  r.rate = d.headline.total.rate_mrad_s;
+  r.magnitude = d.headline.total_rate_mrad_s;
+  r.sigma = d.headline.total_sigma_mrad_s;
   return r;
 }
 
 /// What plain `lever-fit` reports as the total transverse rate at EOG.
-Reported reported_by_fit(const Report& report) {
-  const Mallaunch& m = report.mallaunch();
+inline Reported reported_by_fit(const Report& report) {
+  const RateVector& t = report.mallaunch().total.total;
   Reported r;
-  r.rate = Eigen::Vector2d(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s);
-  r.magnitude = m.magnitude_mrad_s;
-  r.sigma = m.sigma_mrad_s;
+  r.rate = t.rate_mrad_s;
+  r.magnitude = t.magnitude_mrad_s;
+  r.sigma = t.sigma_mrad_s;
   return r;
 }
 
