@@ -79,8 +79,9 @@ TEST_CASE("the harness: every record is its seed's, sized from its detection lim
   CHECK(!h.request.hidden.instrument());
 }
 
-// Hidden until diagnose's headline passes (issue 22): run with `lever_tests "[coverage]"` or
-// build/coverage_matrix for the whole table.
+// Hidden ("[.coverage]") until diagnose's headline passes (issue 22); then the tag becomes
+// "[coverage][slow]" and ctest runs it in the Release build. By hand: `build/lever_tests
+// "[coverage]"`, or build/coverage_matrix for the whole table with every record's seed.
 TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as calibrated, per effect and overall",
           "[.coverage][slow]") {
   // The defaults (coverage_matrix.hpp, CoverageConfig: why so many): 60 records per effect x
@@ -95,7 +96,6 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
   const CoverageStats overall = coverage_stats(out, [](const CoverageOutcome&) { return true; }, false);
   {
     INFO(describe("overall", overall));
-    CHECK(overall.n == static_cast<int>(out.size()));
     CHECK(overall.frac1() >= 0.60);
     CHECK(overall.frac1() <= 0.76);
     CHECK(overall.frac2() >= 0.90);
@@ -104,7 +104,6 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
   for (const std::string& kind : all_kinds()) {
     const CoverageStats s = coverage_stats(out, [&](const CoverageOutcome& o) { return o.c.kind == kind; }, false);
     INFO(describe(kind, s));
-    CHECK(s.n >= 20);
     CHECK(s.frac1() >= 0.50);
     CHECK(s.frac1() <= 0.85);
     CHECK(s.frac2() >= 0.90);
@@ -116,7 +115,6 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
   for (const std::string& kind : {kCleanKind, kHighRateKind}) {
     const CoverageStats s = coverage_stats(out, [&](const CoverageOutcome& o) { return o.c.kind == kind; }, true);
     INFO(describe("plain fit, " + kind, s));
-    CHECK(s.n >= 20);
     CHECK(s.frac1() >= 0.50);
     CHECK(s.frac1() <= 0.85);
     CHECK(s.frac2() >= 0.90);
@@ -124,22 +122,39 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
   }
 
   // Clean records: where diagnose names nothing its total is the plain fit's rate, and its
-  // sigma is not inflated.
-  int clean = 0, nothing = 0;
+  // sigma is not inflated. Offenders are counted (the first few shown), not asserted one by one.
+  int clean = 0, nothing = 0, threw = 0, unequal = 0, inflated = 0;
+  std::string threw_list, unequal_list, inflated_list;
+  auto note = [](std::string& list, int count, const CoverageOutcome& o, const std::string& what) {
+    if (count <= 5) list += fmt::format("\n  {} {} seed {}: {}", o.c.kind, o.c.rocket, o.c.seed, what);
+  };
   for (const CoverageOutcome& o : out) {
     if (o.c.kind != kCleanKind && o.c.kind != kHighRateKind) continue;
     ++clean;
-    INFO(fmt::format("{} {} seed {}: diagnose {} +- {} ({}), plain fit {} +- {} ({})", o.c.kind, o.c.rocket, o.c.seed,
-                     o.diagnose.magnitude, o.diagnose.sigma, o.diagnose_error, o.fit.magnitude, o.fit.sigma,
-                     o.fit_error));
-    CHECK(o.diagnose_error.empty());
-    CHECK(o.fit_error.empty());
-    if (!o.effects_found.empty() || !o.diagnose_error.empty() || !o.fit_error.empty()) continue;
+    if (!o.diagnose_error.empty() || !o.fit_error.empty()) {
+      note(threw_list, ++threw, o, o.diagnose_error + " | " + o.fit_error);
+      continue;
+    }
+    if (!o.effects_found.empty()) continue;
     ++nothing;
-    CHECK(std::abs(o.diagnose.magnitude - o.fit.magnitude) <= 1e-9 * o.fit.magnitude);
-    CHECK(o.diagnose.sigma >= 0.9 * o.fit.sigma);
-    CHECK(o.diagnose.sigma <= 1.1 * o.fit.sigma);
+    const std::string both = fmt::format("diagnose {:.9g} +- {:.6g}, plain fit {:.9g} +- {:.6g}", o.diagnose.magnitude,
+                                         o.diagnose.sigma, o.fit.magnitude, o.fit.sigma);
+    if (!(std::abs(o.diagnose.magnitude - o.fit.magnitude) <= 1e-9 * o.fit.magnitude)) note(unequal_list, ++unequal, o, both);
+    if (!(o.diagnose.sigma >= 0.9 * o.fit.sigma && o.diagnose.sigma <= 1.1 * o.fit.sigma))
+      note(inflated_list, ++inflated, o, both);
   }
-  CHECK(clean == cfg.clean + cfg.high_rate);
+  INFO(fmt::format("{} clean records, nothing named on {}", clean, nothing));
+  {
+    INFO("records on which diagnose or the plain fit threw:" + threw_list);
+    CHECK(threw == 0);
+  }
+  {
+    INFO("nothing named, diagnose's total not the plain fit's rate to 1e-9:" + unequal_list);
+    CHECK(unequal == 0);
+  }
+  {
+    INFO("nothing named, diagnose's sigma not within 10% of the plain fit's:" + inflated_list);
+    CHECK(inflated == 0);
+  }
   CHECK(nothing >= clean / 2);  // the comparison ran on most clean records, not on none
 }

@@ -84,11 +84,12 @@ std::string record_line(const CoverageOutcome& o) {
                                                      : "error: " + o.diagnose_error;
   return fmt::format(
       "{} {} {} magnitude {:.6g} {}{} limit {:.6g}{} truth {:.6f} diagnose {:.6f} +- {:.6f} z {:+.3f} fit {:.6f} +- "
-      "{:.6f} z {:+.3f} found {} verdict {}{}\n",
+      "{:.6f} z {:+.3f} found {} verdict {} models {}{}{}\n",
       o.c.kind, o.c.rocket, o.c.seed, o.c.magnitude, o.c.unit.empty() ? "-" : o.c.unit, o.c.capped ? " (capped)" : "",
       o.c.limit, o.c.redraws ? fmt::format(" (conditions drawn {} times)", o.c.redraws + 1) : "", o.truth,
       o.diagnose.magnitude, o.diagnose.sigma, o.z_diagnose, o.fit.magnitude, o.fit.sigma, o.z_fit, found,
-      o.verdict.empty() ? "-" : o.verdict, o.fit_error.empty() ? "" : " fit-error: " + o.fit_error);
+      o.verdict.empty() ? "-" : o.verdict, o.credible_models, o.determined ? "" : " undetermined",
+      o.fit_error.empty() ? "" : " fit-error: " + o.fit_error);
 }
 
 }  // namespace

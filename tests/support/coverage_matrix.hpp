@@ -36,7 +36,8 @@
 #include "lever/sim/simulate.hpp"
 
 namespace lever {
-namespace {  // each including program gets its own copy (one test or tool per binary)
+namespace {  // each including program gets its own copy (one test or tool per binary); inline: a
+             // program may use only part of it
 
 /// The two record kinds without a hidden effect (names that are not catalog effects).
 inline const std::string kCleanKind = "clean";
@@ -96,6 +97,8 @@ struct CoverageOutcome {
   double z_fit = std::numeric_limits<double>::quiet_NaN();
   std::vector<std::string> effects_found;
   std::string verdict;
+  int credible_models = 0;  ///< diagnose's credible set (headline.hpp)
+  bool determined = true;   ///< diagnose: the credible models agree within their sigmas
   std::string diagnose_error, fit_error;  ///< the exception's message when one threw
 };
 
@@ -105,7 +108,7 @@ struct KeepMasks {
   std::vector<bool> pitch, yaw;
 };
 
-KeepMasks keep_masks(std::uint64_t seed, std::size_t count) {
+inline KeepMasks keep_masks(std::uint64_t seed, std::size_t count) {
   std::mt19937_64 rng(seed * 7919 + 17);
   std::bernoulli_distribution keep(0.7);
   KeepMasks m;
@@ -116,14 +119,14 @@ KeepMasks keep_masks(std::uint64_t seed, std::size_t count) {
   return m;
 }
 
-std::size_t sample_count(const SimRequest& r) {
+inline std::size_t sample_count(const SimRequest& r) {
   return static_cast<std::size_t>(std::floor(r.t_end_ms / r.dt_ms + 1e-9)) + 1;  // as simulate_flight
 }
 
-std::size_t sample_index(double t_ms, double dt_ms) { return static_cast<std::size_t>(std::lround(t_ms / dt_ms)); }
+inline std::size_t sample_index(double t_ms, double dt_ms) { return static_cast<std::size_t>(std::lround(t_ms / dt_ms)); }
 
 /// The record as the lever writes it (simulate_flight), thinned when the case has jitter.
-LeverRecord coverage_record(const CoverageCase& c) {
+inline LeverRecord coverage_record(const CoverageCase& c) {
   LeverRecord rec = simulate_flight(c.request);
   if (!c.jitter) return rec;
   const KeepMasks masks = keep_masks(c.seed, sample_count(c.request));
@@ -143,7 +146,7 @@ LeverRecord coverage_record(const CoverageCase& c) {
 
 /// The record's nominal sampling (every file instant, thinned by the jitter masks), values zero:
 /// what the detection limit is computed for before the effect's size is chosen.
-FitSamples nominal_sampling(const CoverageCase& c) {
+inline FitSamples nominal_sampling(const CoverageCase& c) {
   const std::size_t n = sample_count(c.request);
   const KeepMasks masks = keep_masks(c.seed, n);
   std::vector<double> tp, ty;
@@ -156,7 +159,7 @@ FitSamples nominal_sampling(const CoverageCase& c) {
 }
 
 /// Deterministic, well-mixed seed of a record from the matrix seed and its place (splitmix64).
-std::uint64_t mix_seed(std::uint64_t x) {
+inline std::uint64_t mix_seed(std::uint64_t x) {
   x += 0x9e3779b97f4a7c15ULL;
   x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
   x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
@@ -170,7 +173,7 @@ std::uint64_t mix_seed(std::uint64_t x) {
 /// takes: a channel gain must stay positive, a skew below 1000 mrad): channel gain difference
 /// 0.2, axis skew 200 mrad, dynamic imbalance 50 mrad. Some detection limits exceed 1/10 of it
 /// (axis skew 20-350 mrad, channel gain 0.01-0.15, GEM 7's imbalance 10-25 mrad).
-double coverage_ceiling(Effect e) {
+inline double coverage_ceiling(Effect e) {
   switch (e) {
     case Effect::kSpinRateDrift: return 300.0;
     case Effect::kJointStiffness: return 0.6;
@@ -193,7 +196,7 @@ double coverage_ceiling(Effect e) {
 /// model at the true parameters) to 10 times it (at most coverage_ceiling), in a random
 /// direction or sign (a factor below 1 only where it stays above the search range's floor).
 /// Where the limit itself is above the ceiling, the flight conditions are drawn again.
-CoverageCase make_coverage_case(const std::string& kind, const std::string& rocket, std::uint64_t seed) {
+inline CoverageCase make_coverage_case(const std::string& kind, const std::string& rocket, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   auto uniform = [&](double a, double b) { return a + (b - a) * unit(rng); };
@@ -307,7 +310,7 @@ struct CaseSpec {
   std::uint64_t seed = 0;
 };
 
-std::vector<std::string> all_kinds() {
+inline std::vector<std::string> all_kinds() {
   std::vector<std::string> k;
   for (const EffectInfo& e : effect_catalog()) k.push_back(e.name);
   k.push_back(kCleanKind);
@@ -317,7 +320,7 @@ std::vector<std::string> all_kinds() {
 
 /// The records of the matrix, in print order: kinds in catalog order then clean, high-rate;
 /// within a kind gem7 then gem8 (alternating for the clean kinds' total).
-std::vector<CaseSpec> coverage_specs(const CoverageConfig& cfg) {
+inline std::vector<CaseSpec> coverage_specs(const CoverageConfig& cfg) {
   const std::vector<std::string> every = all_kinds();
   std::vector<CaseSpec> v;
   for (std::size_t k = 0; k < every.size(); ++k) {
@@ -339,10 +342,10 @@ std::vector<CaseSpec> coverage_specs(const CoverageConfig& cfg) {
   return v;
 }
 
-double z_of(const Reported& r, double truth) { return (r.magnitude - truth) / r.sigma; }
+inline double z_of(const Reported& r, double truth) { return (r.magnitude - truth) / r.sigma; }
 
 /// Simulate one record, take the truth, run diagnose and the plain fit on it.
-CoverageOutcome run_coverage_case(const CaseSpec& spec) {
+inline CoverageOutcome run_coverage_case(const CaseSpec& spec) {
   CoverageOutcome o;
   o.c = make_coverage_case(spec.kind, spec.rocket, spec.seed);
   const LeverRecord record = coverage_record(o.c);
@@ -355,6 +358,8 @@ CoverageOutcome run_coverage_case(const CaseSpec& spec) {
     o.z_diagnose = z_of(o.diagnose, o.truth);
     o.effects_found = d.effects_found;
     o.verdict = verdict_name(d.verdict);
+    o.credible_models = static_cast<int>(d.headline.models.size());
+    o.determined = d.headline.determined;
   } catch (const std::exception& e) {
     o.diagnose_error = e.what();
   }
@@ -368,7 +373,7 @@ CoverageOutcome run_coverage_case(const CaseSpec& spec) {
 }
 
 /// Every record of `specs` on `jobs` threads; the outcomes in the order of specs.
-std::vector<CoverageOutcome> run_coverage(const std::vector<CaseSpec>& specs, int jobs) {
+inline std::vector<CoverageOutcome> run_coverage(const std::vector<CaseSpec>& specs, int jobs) {
   std::vector<CoverageOutcome> out(specs.size());
   std::vector<std::exception_ptr> errors(specs.size());
   std::atomic<std::size_t> next{0};
