@@ -33,7 +33,7 @@ std::string describe(const std::string& what, const CoverageStats& s) {
 
 }  // namespace
 
-TEST_CASE("the harness: every record is its seed's, sized from its detection limit to 10x, the same in any subset",
+TEST_CASE("coverage matrix harness: every record is its seed's, sized from its detection limit to 10x, the same in any subset",
           "[coverage]") {
   CoverageConfig all;
   all.per_cell = 2;
