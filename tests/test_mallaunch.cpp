@@ -48,7 +48,7 @@ std::vector<Params> random_states(std::uint64_t seed, int n) {
 
 }  // namespace
 
-TEST_CASE("the vibration-induced rate is the nonlinear simulation's H_perp / I_T at EOG; the modal C is 0.25% high",
+TEST_CASE("the vibration-induced rate is the nonlinear simulation's H_perp / I_T at EOG, the modal C is 0.25% high",
           "[mallaunch]") {
   for (const char* name : {"gem8", "gem7"}) {
     const Rocket rocket = rocket_preset(name);
@@ -143,7 +143,7 @@ TEST_CASE("the headline averages the credible models by BIC weight and adds thei
           "[mallaunch][headline]") {
   auto model = [](double bic, double total, double sigma, const char* name) {
     ModelHeadline m;
-    m.bic = bic;
+    m.bic = m.evidence_bic = bic;
     m.names = {name};
     m.total.total = rate_vector(Eigen::Vector2d(total, 0.0), Eigen::Matrix2d::Identity() * sigma * sigma);
     m.total.sources = {{"vibration", m.total.total}};
