@@ -449,11 +449,9 @@ TEST_CASE("a gain or a rotation common to both channels is absorbed exactly by t
   CHECK(std::hypot(r.theta(4), r.theta(5)) == Approx(1e3 * std::hypot(req.truth(4), req.truth(5))).epsilon(1e-6));
 }
 
-TEST_CASE("look-alikes: on a short GEM 7 record a clock error and a stiffness error are both named",
-          "[discrepancy]") {
-  // 80 ms of GEM 7 (spin 7.5 Hz): a 2% fast clock moves the spin phase by 0.012 cycle, unseen
-  // in the noise, and the bending phase by 0.2 cycle, which a stiffness (1 + e)^2 times the
-  // file's does as well (bending frequency ~ sqrt(k), docs/diagnose.md §L).
+namespace {
+// 80 ms of GEM 7 at 1 kHz, 0.05 mrad noise, a 2% fast clock (the look-alike cases below).
+SimRequest short_gem7_clock_record() {
   SimRequest req;
   req.rocket = rocket_preset("gem7");
   req.truth = paper_values();
@@ -463,6 +461,16 @@ TEST_CASE("look-alikes: on a short GEM 7 record a clock error and a stiffness er
   req.noise_mrad = 0.05;
   req.seed = 3;
   req.hidden.clock_scale = 0.02;
+  return req;
+}
+}  // namespace
+
+TEST_CASE("look-alikes: on a short GEM 7 record a clock error and a stiffness error are both named",
+          "[discrepancy]") {
+  // 80 ms of GEM 7 (spin 7.5 Hz): a 2% fast clock moves the spin phase by 0.012 cycle, unseen
+  // in the noise, and the bending phase by 0.2 cycle, which a stiffness (1 + e)^2 times the
+  // file's does as well (bending frequency ~ sqrt(k), docs/diagnose.md §L).
+  const SimRequest req = short_gem7_clock_record();
   const FitSamples samples = select_samples(simulate_flight(req));
   const DiagnoseResult r = diagnose(req.rocket, samples);
   std::vector<std::vector<std::string>> explanations = r.alternatives;
@@ -486,17 +494,9 @@ TEST_CASE("look-alikes whose headlines differ by many sigma: the record does not
   // The short GEM 7 record of the case above with twice the paper's nose rates: the clock
   // model reads the rates per true second, the stiffness model per file second, 2% apart
   // (5 mrad/s on 225), while their fits are equally good (BIC within 0.2).
-  SimRequest req;
-  req.rocket = rocket_preset("gem7");
-  req.truth = paper_values();
+  SimRequest req = short_gem7_clock_record();
   req.truth(kThetaRateN0) *= 2.0;
   req.truth(kPsiRateN0) *= 2.0;
-  req.t_end_ms = 80.0;
-  req.dt_ms = 1.0;
-  req.model = SimModel::kNonlinear;
-  req.noise_mrad = 0.05;
-  req.seed = 3;
-  req.hidden.clock_scale = 0.02;
   const DiagnoseResult r = diagnose(req.rocket, select_samples(simulate_flight(req)));
   const Headline& h = r.headline;
   REQUIRE(h.models.size() >= 2);
