@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <stdexcept>
 #include <tuple>
 
 #include <Eigen/Dense>
@@ -222,7 +223,8 @@ namespace {
 
 // The base model's entry: lever-fit's own fit of the same samples (weighted by channel, its
 // coloured sigma when its whiteness test rejects), so that diagnose and lever-fit agree when
-// nothing is named. The extended base fit when that fit fails (it reports what it can).
+// nothing is named. The extended base fit when that fit fails or refuses the samples (after
+// outliers are left out a channel may hold too few for lever-fit's identifiability rule).
 ModelHeadline base_headline(const Rocket& rocket, const DiagnoseResult& result, bool incomplete) {
   const ExtendedFit& base = result.steps.front().fit;
   ModelHeadline m;
@@ -233,7 +235,7 @@ ModelHeadline base_headline(const Rocket& rocket, const DiagnoseResult& result, 
     const Mallaunch ml = mallaunch(model, f.value, f.covariance);
     m.total = ml.total;
     m.coloured = f.coloured_headline;
-  } catch (const FitError&) {
+  } catch (const std::runtime_error&) {  // FitError, or the sample check's InputError / ModelError
     const ExtendedModel model(rocket, {});
     if (incomplete) {
       const Eigen::MatrixXd cov = coloured_covariance(model, result.samples_used, base);
