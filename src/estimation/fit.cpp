@@ -849,6 +849,23 @@ bool positive_semidefinite(const Eigen::MatrixXd& c) {
   return eig.eigenvalues().minCoeff() >= -1e-12;
 }
 
+/// The nearest positive semi-definite matrix in the correlation scale: negative eigenvalues of
+/// the correlation matrix clipped to zero, the scales put back. The Bartlett-weighted sandwich is
+/// PSD in exact arithmetic, but with a bread of condition ~1e12 (samples microseconds apart, the
+/// numeric fuzzer's finding crash-6aa7b87c) rounding leaves eigenvalues near -1e-6.
+Eigen::MatrixXd clipped_to_psd(const Eigen::MatrixXd& c) {
+  const Eigen::Index p = c.rows();
+  Eigen::VectorXd d(p);
+  for (Eigen::Index a = 0; a < p; ++a) d(a) = c(a, a) > 0.0 ? std::sqrt(c(a, a)) : 0.0;
+  Eigen::MatrixXd corr = c;
+  for (Eigen::Index a = 0; a < p; ++a)
+    for (Eigen::Index b = 0; b < p; ++b) corr(a, b) = d(a) > 0.0 && d(b) > 0.0 ? c(a, b) / (d(a) * d(b)) : 0.0;
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (corr + corr.transpose()));
+  const Eigen::VectorXd lambda = eig.eigenvalues().cwiseMax(0.0);
+  corr = eig.eigenvectors() * lambda.asDiagonal() * eig.eigenvectors().transpose();
+  return d.asDiagonal() * corr * d.asDiagonal();
+}
+
 /// Whiteness statistic and coloured-residual lags of one channel, and its share of the
 /// sandwich's middle term sum_i sum_j J_i' R(|i-j|) J_j (§2), as J' (T J) with T the banded
 /// Toeplitz matrix of the kept lags: O(n K) or O(n log n), never n x n.
@@ -940,6 +957,7 @@ void residual_statistics(const FitState& s, const PassResult& pass, const FitOpt
       // Toeplitz sequences, and so is their Schur product (Newey-West). docs/fitting.md §2.
       cf = sandwich(bread_free, coloured_middle(true));
       bartlett_weighted = true;
+      if (!positive_semidefinite(cf)) cf = clipped_to_psd(cf);  // rounding only (see clipped_to_psd)
     }
     for (int a = 0; a < nf; ++a) {
       for (int b = 0; b < nf; ++b) res.cov_coloured(s.free[static_cast<std::size_t>(a)], s.free[static_cast<std::size_t>(b)]) = cf(a, b);

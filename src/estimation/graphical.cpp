@@ -146,7 +146,11 @@ void solve_readings(const Eigen::VectorXd& r, const Eigen::MatrixXd& M, const Ei
     throw FitError(fmt::format("graphical method: the readings cannot separate {}", fmt::join(involved, ", ")));
   }
   const Eigen::VectorXd pf = scale.asDiagonal() * svd.solve(wr);
-  const Eigen::MatrixXd cov_f = (Wm.transpose() * Wm).inverse();
+  // (Wm' Wm)^-1 from the SVD already at hand, S V diag(1/s^2) V' S: symmetric by construction
+  // (a general inverse of the normal matrix is not, at condition ~1e17: the numeric fuzzer's
+  // crash-f015f023, readings from samples 1 us apart).
+  const Eigen::MatrixXd VS = scale.asDiagonal() * svd.matrixV();
+  const Eigen::MatrixXd cov_f = VS * sv.cwiseAbs2().cwiseInverse().asDiagonal() * VS.transpose();
   for (Eigen::Index a = 0; a < nf; ++a) {
     const int ja = free[static_cast<std::size_t>(a)];
     res.value(ja) = pf(a);
