@@ -26,6 +26,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lever/batch/batch.hpp"
+#include "lever/batch/files.hpp"
 #include "lever/batch/summary.hpp"
 #include "lever/error_status.hpp"
 #include "lever/app/cli_fit.hpp"
@@ -70,20 +71,27 @@ std::string flight_csv(int i, bool with_rocket = true) {
   return text;
 }
 
-/// A flight with 100,001 samples per channel: ~2,000 times the work of a GEM 8-size one.
-std::string slow_flight_csv() {
+/// A GEM 8-size flight named to come first in path order.
+std::string first_flight_csv() {
   lever::SimRequest req;
   req.rocket = lever::rocket_preset("gem8");
   req.rocket_ref = "gem8";
-  req.flight = "slow";
+  req.flight = "first";
   req.truth << 1e-3, -1e-3, 0.2, -0.1, 1e-3, 0.0;
   req.t_end_ms = 250.0;
-  req.dt_ms = 0.0025;
+  req.dt_ms = 2.5;
   req.noise_mrad = 0.1;
   req.seed = 7;
   std::ostringstream out;
   lever::write_lever_csv(out, lever::simulate_flight(req));
   return out.str();
+}
+
+/// True once FILE holds a complete line (absent or empty: false).
+bool journal_has_a_line(const fs::path& file) {
+  std::ifstream in(file);
+  std::string line;
+  return std::getline(in, line) && !in.eof();
 }
 
 void write_text(const fs::path& p, const std::string& text) {
@@ -534,13 +542,20 @@ TEST_CASE("batch: --resume after a complete run does no work and changes nothing
 TEST_CASE("batch: lines held back behind a slow flight go out of order past the limit, rebuilt files equal renamed ones",
           "[batch]") {
   const Archive a = make_archive("batch-archive-held", 300, false);
-  write_text(a.dir / "0000-slow.csv", slow_flight_csv());  // first in path order
+  write_text(a.dir / "0000-first.csv", first_flight_csv());  // first in path order
   const fs::path in_order = scratch_dir("batch-out-held-jobs1"), held = scratch_dir("batch-out-held-jobs2");
   const lever::BatchStats s1 = run_in_process(options(a.dir, in_order, 1));
   CHECK(s1.ok == 301);
   CHECK(s1.in_place);
   lever::BatchOptions o = options(a.dir, held, 2);
-  o.max_held_lines = 8;  // the other worker finishes the 300 small flights while the slow one runs
+  o.max_held_lines = 8;
+  // Flight 0 is slow by decree, not by size: it starts only once the journal holds a line,
+  // which (flight 0 being the first in path order) can only be one written out of order.
+  o.before_flight = [&held](std::size_t i) {
+    while (i == 0 && !journal_has_a_line(held / lever::kJournalName)) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));  // the poll of an event
+    }
+  };
   const lever::BatchStats s2 = run_in_process(o);
   CHECK(s2.ok == 301);
   CHECK_FALSE(s2.in_place);

@@ -421,6 +421,7 @@ std::thread start_driver(int jobs, FlightWork& work, const std::function<bool()>
       parallel_indices(
           work.flights.size(), jobs,
           [&work, &stop_requested](std::size_t i) {
+            if (work.opt.before_flight) work.opt.before_flight(i);
             if (work.hold.pass(i, stop_requested)) work.run(i);
           },
           stop_requested);

@@ -18,6 +18,7 @@
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <iosfwd>
 #include <string>
 #include <string_view>
@@ -58,6 +59,9 @@ struct BatchOptions {
   /// that (or after a second) they go to the journal out of order and the final files are
   /// rebuilt instead of renamed into place. Bounds the memory of a run (tests set it small).
   std::size_t max_held_lines = 4096;
+  /// Called on the worker with the flight's index before the flight is read (tests: a flight
+  /// that waits for an event, so that an ordering is forced on a machine of any speed).
+  std::function<void(std::size_t)> before_flight;
 };
 
 struct BatchStats {
