@@ -33,14 +33,15 @@ namespace {
   std::fprintf(stderr,
                "coverage_matrix: %s\n"
                "usage: coverage_matrix [--records N] [--clean N] [--high-rate N] [--seed S] [--effects a,b]\n"
-               "                       [--jobs J] [--records-out FILE] [--limits] | --case KIND:ROCKET:SEED\n"
+               "                       [--jobs J] [--records-out FILE] [--limits] | --case KIND:ROCKET:SEED [--write-record F]\n"
                "  --records N   records per effect x rocket (default 60)\n"
                "  --clean N     clean records, split between the rockets (default 200)\n"
                "  --high-rate N clean 1-5 kHz 500 ms records, split between the rockets (default 80)\n"
                "  --seed S      the matrix's seed (default 22); the defaults are the [coverage] test's\n"
                "  --effects L   comma-separated kinds: catalog effects, clean, clean-highrate (default all)\n"
                "  --jobs J      threads (default: hardware threads); the output does not depend on it\n"
-               "  --limits      print each record's conditions, detection limit and effect size only\n",
+               "  --limits      print each record's conditions, detection limit and effect size only\n"
+               "  --write-record F  with --case: also write the record as lever-csv to F\n",
                why.c_str());
   std::exit(2);
 }
@@ -97,7 +98,7 @@ std::string record_line(const CoverageOutcome& o) {
 int main(int argc, char** argv) {
   CoverageConfig cfg;
   int jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  std::string records_out, one_case;
+  std::string records_out, one_case, record_out;
   bool limits_only = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -120,6 +121,7 @@ int main(int argc, char** argv) {
     else if (a == "--effects") cfg.kinds = split(value(), ',');
     else if (a == "--records-out") records_out = value();
     else if (a == "--case") one_case = value();
+    else if (a == "--write-record") record_out = value();
     else if (a == "--limits") limits_only = true;
     else if (a == "--help" || a == "-h") usage("the coverage matrix of the reported mallaunch rate");
     else usage("unknown argument " + a);
@@ -131,7 +133,13 @@ int main(int argc, char** argv) {
   if (!one_case.empty()) {
     const std::vector<std::string> p = split(one_case, ':');
     if (p.size() != 3 || (p[1] != "gem7" && p[1] != "gem8")) usage("--case KIND:ROCKET:SEED");
-    const CoverageOutcome o = run_coverage_case({p[0], p[1], std::strtoull(p[2].c_str(), nullptr, 10)});
+    const CaseSpec spec{p[0], p[1], std::strtoull(p[2].c_str(), nullptr, 10)};
+    if (!record_out.empty()) {  // the record itself, for lever-fit and diagnose by hand
+      std::ofstream out(record_out);
+      write_lever_csv(out, coverage_record(make_coverage_case(spec.kind, spec.rocket, spec.seed)));
+      if (!out) usage("--write-record: cannot write " + record_out);
+    }
+    const CoverageOutcome o = run_coverage_case(spec);
     std::fputs(record_line(o).c_str(), stdout);
     return 0;
   }
