@@ -292,7 +292,7 @@ if(LEVER_BUILD_PYTHON AND NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
   # NO_EXTRAS: no LTO (slow with GCC, and the static libraries are not LTO objects).
   pybind11_add_module(leverfit NO_EXTRAS src/python/leverfit_module.cpp src/python/record_from_arrays.cpp)
   # diagnose's JSON and table views live in the app layer; the module links it, so it must
-  # be position independent like the core.
+  # be position independent like the core (set for the installed library too).
   set_target_properties(lever_app PROPERTIES POSITION_INDEPENDENT_CODE ON)
   target_link_libraries(leverfit PRIVATE lever_app lever_core lever_warnings)
   set_target_properties(leverfit PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)
@@ -308,8 +308,12 @@ if(LEVER_BUILD_PYTHON AND NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
       ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;LEVER_BINARY_DIR=${PROJECT_BINARY_DIR};MPLBACKEND=Agg")
   endif()
 endif()
-# `cmake --install build [--prefix DIR]`: the command-line tools (and the module above).
+# `cmake --install build [--prefix DIR]`: the command-line tools (and the module above), and,
+# outside the sanitizer and fuzz builds, the C++ package: headers, liblever.so, CMake config.
 install(TARGETS lever-fit lever-sim RUNTIME DESTINATION bin)
+if(NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
+  include(cmake/lever-install.cmake)
+endif()
 
 if(LEVER_FUZZ)
   set(LEVER_FUZZ_APP_TARGETS fuzz_manifest)
