@@ -8,6 +8,7 @@ packages=(
   libceres-dev libeigen3-dev libfmt-dev catch2 libcli11-dev libtomlplusplus-dev
   nlohmann-json3-dev libboost-dev libtbb-dev libplplot-dev plplot-driver-cairo libbenchmark-dev
   valgrind python3-dev python3-pybind11 python3-numpy python3-pytest python3-matplotlib
+  python3-venv python3-setuptools python3-wheel python3-build
 )
 
 is_installed() {

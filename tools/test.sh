@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# The project's whole test run (README): Release build + ctest, the Slurm recipe on a private
-# Slurm (tools/slurm-test.sh, as root), valgrind memcheck of the Release binaries
-# (tools/memcheck.sh), then ASan/UBSan build + ctest, then a time-boxed libFuzzer run of every
-# fuzz target (tools/fuzz.sh). Exits non-zero on any failure.
+# The project's whole test run (README): Release build + ctest, the installed Python and C++
+# packages (tools/package-test.sh), the Slurm recipe on a private Slurm (tools/slurm-test.sh,
+# as root), valgrind memcheck of the Release binaries (tools/memcheck.sh), then ASan/UBSan
+# build + ctest, then a time-boxed libFuzzer run of every fuzz target (tools/fuzz.sh). Exits
+# non-zero on any failure.
 #   tools/test.sh            everything (LEVER_FUZZ_SECONDS=N sets the total fuzz time, 0 skips it)
 #   tools/test.sh --quick    only the Release build and its ctest
 set -euo pipefail
@@ -12,7 +13,7 @@ for arg in "$@"; do
   case "$arg" in
     --quick) quick=true ;;
     -h | --help)
-      sed -n '2,5p' "$0"
+      sed -n '2,7p' "$0"
       exit 0
       ;;
     *)
@@ -47,6 +48,9 @@ ctest --test-dir build --output-on-failure -j2
 if $quick; then
   exit 0
 fi
+
+step "packages: the leverfit wheel in a fresh venv + pytest, cmake --install + examples/cpp (tools/package-test.sh)"
+bash tools/package-test.sh build
 
 step "Slurm: the job-array recipe on a private single-node Slurm (tools/slurm-test.sh)"
 bash tools/slurm-test.sh build
