@@ -13,7 +13,7 @@ for arg in "$@"; do
   case "$arg" in
     --quick) quick=true ;;
     -h | --help)
-      sed -n '2,7p' "$0"
+      sed -n '2,8p' "$0"
       exit 0
       ;;
     *)
