@@ -35,6 +35,9 @@ echo "package-test: ${wheels[0]##*/} ($(stat -c %s "${wheels[0]}") bytes)"
   "$scratch/venv/bin/python" -m pytest -q -p no:cacheprovider "$root/tests/python")
 
 echo "package-test: cmake --install and examples/cpp"
+# What the install takes (no-ops after the full build of test.sh).
+cmake --build "$build" --target lever_shared lever-fit lever-sim leverfit >"$scratch/build.log" 2>&1 ||
+  { cat "$scratch/build.log" >&2; exit 1; }
 cmake --install "$build" --prefix "$scratch/prefix" >"$scratch/install.log"
 cmake -S examples/cpp -B "$scratch/example" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_PREFIX_PATH="$scratch/prefix" >"$scratch/example.log" 2>&1 || { cat "$scratch/example.log" >&2; exit 1; }
@@ -45,8 +48,8 @@ echo "$got"
 want="$("$scratch/prefix/bin/lever-fit" datasets/gem8/lever.csv --json | "$python" -c '
 import json, sys
 r = json.load(sys.stdin)["mallaunch"]["rate_mrad_s"]
-print(f"|omega'"'"'| = {r["value"]:.1f} +- {r["sigma"]:.1f} mrad/s")')"
-if [[ "$got" != *"$want"* ]]; then
+print("= %.1f +- %.1f mrad/s" % (r["value"], r["sigma"]))')"
+if [[ "$got" != *"mallaunch |omega'| $want "* ]]; then
   echo "package-test: examples/cpp printed '$got', lever-fit --json says '$want'" >&2
   exit 1
 fi
