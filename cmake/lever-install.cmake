@@ -28,9 +28,7 @@ target_link_libraries(lever_shared
 # with its own Ceres gets no clash. No undefined symbol may be left for the consumer to supply.
 target_link_options(lever_shared PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
 
-install(TARGETS lever_shared EXPORT lever-targets
-  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
-  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS lever_shared EXPORT lever-targets LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 # Public headers only: detail/ holds the layers' private headers, which no public header
 # includes (they pull in toml++, Boost.Odeint and fmt).
 install(DIRECTORY include/lever DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}

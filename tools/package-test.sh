@@ -34,11 +34,17 @@ echo "package-test: ${wheels[0]##*/} ($(stat -c %s "${wheels[0]}") bytes)"
 (cd "$scratch" && env -u PYTHONPATH LEVERFIT_INSTALLED=1 LEVER_BINARY_DIR="$build" MPLBACKEND=Agg \
   "$scratch/venv/bin/python" -m pytest -q -p no:cacheprovider "$root/tests/python")
 
-echo "package-test: cmake --install and examples/cpp"
+echo "package-test: cmake --install and examples/cpp (at $SECONDS s)"
 # What the install takes (no-ops after the full build of test.sh).
 cmake --build "$build" --target lever_shared lever-fit lever-sim leverfit >"$scratch/build.log" 2>&1 ||
   { cat "$scratch/build.log" >&2; exit 1; }
 cmake --install "$build" --prefix "$scratch/prefix" >"$scratch/install.log"
+# Every installed header stands on its own with what the config provides (Eigen, nlohmann_json):
+# none includes a private detail/ header, which is not installed.
+(cd "$scratch/prefix/include" && find lever -name '*.hpp' | sort | sed 's/.*/#include "&"/') >"$scratch/headers.cpp"
+c++ -std=c++20 -fsyntax-only -Wall -Wextra -Wpedantic -Werror -I"$scratch/prefix/include" \
+  $(pkg-config --cflags eigen3) "$scratch/headers.cpp"
+echo "package-test: $(grep -c include "$scratch/headers.cpp") installed headers compile"
 cmake -S examples/cpp -B "$scratch/example" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_PREFIX_PATH="$scratch/prefix" >"$scratch/example.log" 2>&1 || { cat "$scratch/example.log" >&2; exit 1; }
 cmake --build "$scratch/example" >>"$scratch/example.log" 2>&1 || { cat "$scratch/example.log" >&2; exit 1; }
@@ -53,4 +59,4 @@ if [[ "$got" != *"mallaunch |omega'| $want "* ]]; then
   echo "package-test: examples/cpp printed '$got', lever-fit --json says '$want'" >&2
   exit 1
 fi
-echo "package-test: both packages work"
+echo "package-test: both packages work ($SECONDS s)"
