@@ -42,8 +42,9 @@ cmake --install "$build" --prefix "$scratch/prefix" >"$scratch/install.log"
 # Every installed header stands on its own with what the config provides (Eigen, nlohmann_json):
 # none includes a private detail/ header, which is not installed.
 (cd "$scratch/prefix/include" && find lever -name '*.hpp' | sort | sed 's/.*/#include "&"/') >"$scratch/headers.cpp"
+read -ra eigen_flags <<<"$(pkg-config --cflags eigen3)"
 c++ -std=c++20 -fsyntax-only -Wall -Wextra -Wpedantic -Werror -I"$scratch/prefix/include" \
-  $(pkg-config --cflags eigen3) "$scratch/headers.cpp"
+  "${eigen_flags[@]}" "$scratch/headers.cpp"
 echo "package-test: $(grep -c include "$scratch/headers.cpp") installed headers compile"
 cmake -S examples/cpp -B "$scratch/example" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_PREFIX_PATH="$scratch/prefix" >"$scratch/example.log" 2>&1 || { cat "$scratch/example.log" >&2; exit 1; }
