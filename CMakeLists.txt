@@ -166,6 +166,10 @@ set(LEVER_CORE_SOURCES
   src/report/plot_histogram.cpp
   src/report/plot_session.cpp
   src/report/plot_draw.cpp
+  src/report/html_page.cpp
+  src/report/html_fit.cpp
+  src/report/html_diagnose.cpp
+  src/report/html_plan.cpp
   src/sim/simulate.cpp
 )
 # The batch layer (work list, one flight, journal and rebuild, runs, merge; threads: std::thread).
@@ -179,6 +183,7 @@ set(LEVER_BATCH_SOURCES
   src/batch/parallel.cpp
   src/batch/run.cpp
   src/batch/merge.cpp
+  src/batch/archive_page.cpp
 )
 # The front ends: the command-line glue (the only user of CLI11).
 set(LEVER_APP_SOURCES
@@ -197,6 +202,8 @@ target_link_libraries(lever_core
 # toml++ header-only (its default without TOML_HEADER_ONLY=0): no libtomlplusplus.so to load.
 target_include_directories(lever_core PRIVATE $<TARGET_PROPERTY:tomlplusplus::tomlplusplus,INTERFACE_INCLUDE_DIRECTORIES>)
 target_compile_definitions(lever_core PRIVATE LEVER_PLPLOT_SONAME="${LEVER_PLPLOT_SONAME}")
+# The version a page names as its maker (report/html.hpp).
+set_property(SOURCE src/report/html_page.cpp APPEND PROPERTY COMPILE_DEFINITIONS LEVER_VERSION="${PROJECT_VERSION}")
 set_target_properties(lever_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_library(lever_batch STATIC ${LEVER_BATCH_SOURCES})
@@ -260,6 +267,17 @@ if(LEVER_BUILD_TESTS)
                          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   else()
     catch_discover_tests(lever_tests EXTRA_ARGS --warn NoTests WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  endif()
+  # The HTML pages opened in headless Chromium (tools/browser_check.py, docs/html.md): Release
+  # only, the sanitizers add nothing to what a browser sees of a page.
+  if(NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
+    find_program(LEVER_CHROMIUM chromium)
+    if(LEVER_CHROMIUM AND EXISTS /usr/bin/python3)
+      add_test(NAME browser_check COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/browser_check.py ${PROJECT_BINARY_DIR})
+      set_tests_properties(browser_check PROPERTIES WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} TIMEOUT 600)
+    else()
+      message(STATUS "No chromium: the browser check of the HTML pages is not registered (tools/setup-deps.sh)")
+    endif()
   endif()
   # --warn NoTests: a case whose name ctest cannot pass whole (a ';' splits it, CMake's list
   # separator) matches nothing and would pass without running; with it, it fails instead.

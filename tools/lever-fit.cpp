@@ -67,6 +67,9 @@ int main(int argc, char** argv) {
                  "write residuals (data minus model) to FILE.csv: time_ms,pitch_residual_mrad,yaw_residual_mrad");
   app.add_option("--plot", cmd.plot_path,
                  "write a figure (data, model curves, residual panels) to FILE.png or FILE.svg");
+  app.add_option("--html", cmd.html_path,
+                 "write the report as one self-contained HTML page to FILE (header, estimates, mallaunch rate, "
+                 "warnings, the figure inline; docs/html.md)");
   app.add_flag("--print-rocket", cmd.print_rocket,
                "print the rocket's inputs, derived quantities, modes and C factor (with --rocket and no data file: "
                "only that)");

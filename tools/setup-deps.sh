@@ -8,6 +8,9 @@ packages=(
   libceres-dev libeigen3-dev libfmt-dev catch2 libcli11-dev libtomlplusplus-dev
   nlohmann-json3-dev libboost-dev libtbb-dev libplplot-dev plplot-driver-cairo libbenchmark-dev
   valgrind python3-dev python3-pybind11 python3-numpy python3-pytest python3-matplotlib
+  # the browser check of the HTML pages (tools/browser_check.py): headless Chromium, and PIL
+  # to read its screenshots
+  chromium python3-pil
 )
 
 is_installed() {

@@ -10,6 +10,7 @@
 
 #include "lever/app/cli_fit.hpp"
 #include "lever/error_status.hpp"
+#include "lever/io/atomic_file.hpp"
 #include "lever/report/plot_session.hpp"
 
 namespace lever {
@@ -77,6 +78,16 @@ std::vector<double> parse_number_list(const std::string& text, std::size_t count
 void check_plot_flag(const std::string& path, std::string_view flag) {
   if (!plot_format_supported(path))
     throw UsageError(fmt::format("{}: {}: unsupported format (use a .png or .svg file name)", flag, path));
+}
+
+void write_html_flag(const std::string& path, const std::function<std::string()>& make, std::string_view flag) {
+  try {
+    write_file_atomically(path, make());
+  } catch (const std::runtime_error& e) {  // the figure (PLplot) or the file
+    throw UsageError(fmt::format("{}: {}", flag, e.what()));
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(fmt::format("{}: {}", flag, e.what()));
+  }
 }
 
 }  // namespace lever

@@ -11,9 +11,11 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include "lever/batch/archive_page.hpp"
 #include "lever/batch/batch.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/exit_status.hpp"
+#include "lever/error_status.hpp"
 #include "lever/errors.hpp"
 #include "lever/estimation/mallaunch.hpp"
 
@@ -43,6 +45,19 @@ std::optional<int> parse(CLI::App& app, int argc, char** argv, std::ostream& out
   return std::nullopt;
 }
 
+/// The archive page of a finished run (--html), after results.jsonl is complete: its failure
+/// is the run's (status 2, naming the flag), a stopped run writes none.
+void archive_page(const std::filesystem::path& outdir, const ArchivePageOptions& page, const BatchStats& stats) {
+  if (page.page.empty() || stats.stopped) return;
+  try {
+    write_archive_page(outdir, page);
+  } catch (const InputError&) {
+    throw;  // a malformed results.jsonl: status 3, as merge reports it
+  } catch (const std::runtime_error& e) {
+    throw UsageError(fmt::format("--html: {}", e.what()));
+  }
+}
+
 /// The body's exit status, or the one error map's (app/exit_status.hpp) when it throws.
 int guarded(std::ostream& err, const std::function<int()>& body) {
   try {
@@ -63,7 +78,8 @@ int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& er
   app.footer(kExitText);
   app.get_formatter()->column_width(30);
   BatchOptions o;
-  std::string outdir, shard, plot, progress = "auto";
+  ArchivePageOptions page;
+  std::string outdir, shard, plot, html, progress = "auto";
   app.add_option("INPUT", o.inputs,
                  "folders (searched recursively for *.csv), manifest CSVs (header path,rocket[,flight]; paths relative "
                  "to the manifest) or single flight files")
@@ -84,6 +100,11 @@ int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& er
                  fmt::format("draw the distribution of mallaunch rates against the {:g} mrad/s goal to FILE.png or "
                              "FILE.svg",
                              kMallaunchGoal_mrad_s));
+  app.add_option("--html", html,
+                 "write the archive page to FILE: counts, the rate histogram, every flight in a sortable table "
+                 "(failures with their error); docs/html.md");
+  app.add_flag("--html-per-flight", page.per_flight,
+               "with --html: also one fit page per good flight in FILE's folder, <FILE stem>-flights/, linked");
   app.add_option("--progress", progress, "auto (a bar on a terminal, else plain lines), bar, lines or none")
       ->check(CLI::IsMember({"auto", "bar", "lines", "none"}));
   app.add_option("--progress-interval", o.progress_interval_s, "seconds between plain progress lines (default 10)")
@@ -97,7 +118,12 @@ int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& er
                  : progress == "lines" ? ProgressMode::kLines
                  : progress == "none"  ? ProgressMode::kNone
                                        : ProgressMode::kAuto;
-    return run_batch(o, err).exit_status();
+    if (page.per_flight && html.empty()) throw UsageError("--html-per-flight needs --html FILE");
+    page.page = html;
+    page.rocket = o.rocket;
+    const BatchStats stats = run_batch(o, err);
+    archive_page(o.outdir, page, stats);
+    return stats.exit_status();
   });
 }
 

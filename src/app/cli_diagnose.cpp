@@ -14,6 +14,7 @@
 #include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
 #include "lever/estimation/detection.hpp"
+#include "lever/report/html.hpp"
 #include "lever/report/plot_session.hpp"
 #include "lever/io/lever_csv.hpp"
 
@@ -44,7 +45,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   CLI::App app{"lever-fit diagnose: fit the base two-body model, locate where model and data disagree, name the\n"
                "missing physical effect from the catalog, add it and show the gap shrink (docs/diagnose.md).",
                "lever-fit diagnose"};
-  std::string data_path, rocket_flag, plot_path, effects_text;
+  std::string data_path, rocket_flag, plot_path, html_path, effects_text;
   bool json = false, drop_before_eog = false;
   double significance = 0.01;
   int max_effects = 3;
@@ -53,6 +54,8 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   app.add_option("--rocket", rocket_flag, "rocket preset (gem7, gem8) or rocket TOML; default: the CSV's '# rocket:'");
   app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/1)");
   app.add_option("--plot", plot_path, "before/after figure: FILE.png or FILE.svg");
+  app.add_option("--html", html_path,
+                 "write the diagnosis as one self-contained HTML page to FILE (verdict, steps, the figure; docs/html.md)");
   app.add_option("--effects", effects_text, "candidate effects, comma-separated (default all: " + effect_names() + ")");
   app.add_option("--significance", significance, "test level of each selection round (0 < level < 1)")
       ->capture_default_str();
@@ -79,6 +82,11 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
       } catch (const std::exception& e) {
         throw UsageError(fmt::format("--plot: {}", e.what()));
       }
+    }
+    if (!html_path.empty()) {
+      write_html_flag(html_path, [&] {
+        return diagnosis_html(result, rocket, select_samples(record), data_path, significance, limits);
+      });
     }
     out << text;
     out.flush();

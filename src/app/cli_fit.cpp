@@ -19,6 +19,7 @@
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/report/html.hpp"
 #include "lever/report/plot.hpp"
 #include "lever/report/report.hpp"
 #include "lever/report/report_json.hpp"
@@ -143,6 +144,7 @@ void write_file_views(const FitCommand& cmd, const Report& report) {
       usage_error(fmt::format("--plot: {}", e.what()));
     }
   }
+  if (!cmd.html_path.empty()) write_html_flag(cmd.html_path, [&] { return fit_html(report); });
 }
 
 int run(const FitCommand& cmd, std::ostream& out) {

@@ -16,6 +16,7 @@
 #include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/report/html.hpp"
 
 namespace lever {
 
@@ -52,7 +53,7 @@ int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err
                "(Cramer-Rao), their correlations and the detection limit of every catalog effect for a proposed\n"
                "optical-lever sampling, before the flight (docs/plan.md).",
                "lever-fit plan"};
-  std::string rocket_flag = "gem8", times_path, eog_text, alpha_text, plot_path, effect_name = "joint_stiffness";
+  std::string rocket_flag = "gem8", times_path, eog_text, alpha_text, plot_path, html_path, effect_name = "joint_stiffness";
   std::vector<std::string> sweep_texts;
   double rate = 0, t_end = 0, noise = 0.1, target = 0, significance = 0.01;
   bool pitch_only = false, yaw_only = false, json = false;
@@ -71,6 +72,8 @@ int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err
   auto* o_alpha = app.add_option("--alpha-mrad", alpha_text, "assumed thrust misalignment y,z [mrad]");
   app.add_flag("--json", json, "print the plan as JSON (schema lever-fit-plan/1)");
   app.add_option("--plot", plot_path, "figure of the sweep curves with the target line: FILE.png or FILE.svg");
+  app.add_option("--html", html_path,
+                 "write the plan as one self-contained HTML page to FILE (sigmas, limits, the sweep and its figure)");
   app.add_option("--sweep", sweep_texts, "rate=LO:HI[:N] or t_end=LO:HI[:N], log-spaced (default 12 points); repeatable")
       ->expected(1)
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
@@ -124,6 +127,7 @@ int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err
         throw UsageError(fmt::format("--plot: {}", e.what()));
       }
     }
+    if (!html_path.empty()) write_html_flag(html_path, [&] { return plan_html(plan); });
     out << text;
     out.flush();
     return kExitOk;

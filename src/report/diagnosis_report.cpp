@@ -97,6 +97,19 @@ void verdict_block(std::string& out, const DiagnoseResult& r) {
   for (const auto& c : u.causes) out += "  - " + c + "\n";
 }
 
+/// What is left of an unexplained record, in words ("a line at 246.7 Hz in pitch and yaw").
+std::vector<std::string> leftover_parts(const Unexplained& u) {
+  std::vector<std::string> parts;
+  for (const auto& l : u.lines)
+    parts.push_back(fmt::format("a line at {:.1f} Hz in {}{}", l.frequency_hz, join(l.channels, " and "),
+                                l.model_frequency ? " (at " + l.relation + ")" : std::string()));
+  for (const auto& t : u.trends) parts.push_back(fmt::format("a trend in {}", t.channel));
+  if (!u.outliers.empty()) parts.push_back(fmt::format("{} outlier(s)", u.outliers.size()));
+  for (const auto& w : u.windows)
+    parts.push_back(fmt::format("{} beyond 3 sigma at {:.1f}..{:.1f} ms", w.channel, w.t_start_ms, w.t_end_ms));
+  return parts;
+}
+
 // `level`: the one level of the report's residual tests (DiagnoseResult::check_level), so
 // that no line calls a test failed that the verdict counts as passed.
 void diagnostics_block(std::string& out, const char* title, const ResidualDiagnostics& d, double level) {
@@ -177,6 +190,22 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
 }
 
 }  // namespace
+
+std::string verdict_sentence(const DiagnoseResult& r) {
+  const std::string names = join(r.effects_found, " + ");
+  std::string alts;
+  for (const auto& a : r.alternatives) alts += ", or equally " + join(a, " + ");
+  const double noise = r.final_step().fit.noise_mrad;
+  if (r.verdict == Verdict::kComplete)
+    return fmt::format("complete: no missing effect; the residual passes every test (noise {:.4f} mrad)", noise);
+  if (r.verdict == Verdict::kExplained)
+    return fmt::format("explained by {}{}; the residual then passes every test (noise {:.4f} mrad)", names, alts,
+                       noise);
+  const std::vector<std::string> parts = leftover_parts(r.unexplained);
+  std::string s = "unexplained: " + (parts.empty() ? std::string("the residual is not noise") : join(parts, ", "));
+  s += names.empty() ? std::string("; no catalog effect is significant") : "; named " + names + alts;
+  return s + "; the final residual fails: " + join(r.unexplained.failed_checks, ", ");
+}
 
 std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_path, const std::string& rocket_name,
                              double significance, const std::vector<DetectionLimit>& limits) {

@@ -16,19 +16,7 @@
 namespace lever {
 
 namespace {
-// Palette (cmap0): index -> colour.
-enum Colour : PLINT { kBackground = 0, kInk = 1, kData = 2, kLsq = 3, kGraphical = 4, kGrid = 5, kBand = 6, kResid = 7 };
-
-constexpr std::array<PlotColour, 8> kPalette = {{{255, 255, 255},
-                                                 {40, 40, 40},
-                                                 {30, 30, 30},
-                                                 {200, 40, 40},
-                                                 {230, 140, 20},
-                                                 {215, 215, 215},
-                                                 {228, 233, 242},
-                                                 {30, 90, 190}}};
-
-using plot::Range;
+using namespace plot;  // the one style of the fit and diagnose figures (plot_draw.hpp)
 
 Range padded(const std::vector<double>& a, const std::vector<double>& b, double frac, double min_span) {
   double lo = 1e300, hi = -1e300;
@@ -47,74 +35,23 @@ Range padded(const std::vector<double>& a, const std::vector<double>& b, double 
   return {lo, hi};
 }
 
-void frame(double x0, double x1, double y0, double y1, Range xr, Range yr, bool xlabels) {
-  const PlplotApi& pl = plplot();
-  pl.plwidth(0.6);
-  pl.pllsty(1);
-  plot::axes(pl, {x0, x1, y0, y1}, xr, yr, "g", "g", kGrid);
-  pl.plcol0(kInk);
-  pl.plwidth(1.0);
-  pl.plbox(xlabels ? "bcnst" : "bcst", 0.0, 0, "bcnstv", 0.0, 0);
-}
-
-void points(const std::vector<double>& x, const std::vector<double>& y, Colour c, double scale) {
-  const PlplotApi& pl = plplot();
-  pl.plssym(0.0, scale);
-  plot::series_points(pl, x, y, c, 17);  // filled circle
-}
-
-void curve(const std::vector<double>& x, const std::vector<double>& y, Colour c, double width, PLINT style) {
-  plot::series_line(plplot(), x, y, c, style, width);
-}
-
 /// Light band |y| <= s behind a residual panel, and the zero line.
-void noise_band(Range xr, double s) {
-  const PlplotApi& pl = plplot();
+void noise_band(const PlplotApi& pl, Range xr, double s) {
   if (s > 0.0) {
     PLFLT bx[4] = {xr.lo, xr.hi, xr.hi, xr.lo};
     PLFLT by[4] = {-s, -s, s, s};
     pl.plcol0(kBand);
     pl.plfill(4, bx, by);
   }
-  PLFLT zx[2] = {xr.lo, xr.hi};
-  PLFLT zy[2] = {0.0, 0.0};
-  pl.plcol0(kInk);
-  pl.plwidth(0.8);
-  pl.plline(2, zx, zy);
-  pl.plwidth(1.0);
+  series_line(pl, {xr.lo, xr.hi}, {0.0, 0.0}, kInk, 1, 0.8);
 }
 
-void legend(bool with_graphical, bool with_lsq) {
-  const PlplotApi& pl = plplot();
-  // Fixed-size arrays: at most three entries (data, least squares, graphical).
-  std::array<PLINT, 3> opt{}, lc{}, ls{}, sc{}, sn{}, tc{}, bcol{}, bpat{};
-  std::array<PLFLT, 3> lw{}, ss{}, bsc{}, blw{};
-  std::array<PLCHAR_VECTOR, 3> text{}, sym{};
-  PLINT n = 0;
-  auto add = [&](PLINT kind, PLCHAR_VECTOR t, Colour c, PLINT style, PLFLT width, PLINT nsym, PLCHAR_VECTOR s) {
-    const auto k = static_cast<std::size_t>(n++);
-    opt[k] = kind;
-    text[k] = t;
-    lc[k] = c;
-    ls[k] = style;
-    lw[k] = width;
-    sc[k] = c;
-    ss[k] = 1.1;
-    sn[k] = nsym;
-    sym[k] = s;
-    tc[k] = kInk;
-  };
-  add(PL_LEGEND_SYMBOL, "optical lever data", kData, 1, 1.0, 1, "#(850)");  // Hershey filled circle
-  if (with_lsq) add(PL_LEGEND_LINE, "two-body model, least squares", kLsq, 1, 2.5, 0, "");
-  if (with_graphical) add(PL_LEGEND_LINE, "two-body model, graphical method", kGraphical, 2, 2.5, 0, "");
-  PLFLT w = 0.0, h = 0.0;
-  pl.plvpor(0.0, 1.0, 0.0, 1.0);
-  pl.plwind(0.0, 1.0, 0.0, 1.0);
-  pl.plwidth(1.0);
-  pl.pllegend(&w, &h, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX | PL_LEGEND_ROW_MAJOR,
-           PL_POSITION_TOP | PL_POSITION_INSIDE, 0.0, 0.105, 0.04, kBackground, kGrid, 1, 1, n, n, opt.data(), 1.0,
-           0.5, 2.0, 0.0, tc.data(), text.data(), bcol.data(), bpat.data(), bsc.data(), blw.data(), lc.data(),
-           ls.data(), lw.data(), sc.data(), ss.data(), sn.data(), sym.data());
+std::vector<LegendEntry> legend_of(bool with_graphical, bool with_lsq, const SampleLook& look) {
+  std::vector<LegendEntry> e;
+  e.push_back({"optical lever data", kData, !look.line, 1, 0.5});
+  if (with_lsq) e.push_back({"two-body model, least squares", kModel});
+  if (with_graphical) e.push_back({"two-body model, graphical method", kAltModel, false, 2});
+  return e;
 }
 /// Model curves of both estimates on a fine grid over the record, time in ms after EOG.
 struct Curves {
@@ -210,36 +147,37 @@ std::array<std::string, 3> titles_of(const Report& report) {
   return {title, subtitle1, subtitle2};
 }
 
-/// The angle panel and the residual panel of one channel in columns x0..x1.
-void draw_channel(const Panel& p, int c, double x0, double x1, const Range& xr, const Curves& curves, double text_scale) {
-  const PlplotApi& pl = plplot();
+/// The angle panel and the residual panel of one channel in columns x0..x1: the samples
+/// first, the model curves on top (at any density the model stays visible).
+void draw_channel(const PlplotApi& pl, const Panel& p, int c, double x0, double x1, const Range& xr,
+                  const Curves& curves, const SampleLook& look) {
   // Angle panel.
   std::vector<double> all = p.y;
   all.insert(all.end(), p.lsq->begin(), p.lsq->end());
   const Range yr = padded(all, *p.gr, 0.06, 0.5);
-  frame(x0, x1, 0.36, 0.80, xr, yr, false);
+  frame(pl, {x0, x1, 0.36, 0.80}, xr, yr, false);
   pl.plmtex("l", 4.2, 0.5, 0.5, p.label);
   pl.plschr(0.0, 0.8);
   pl.plmtex("t", 0.7, 0.0, 0.0, c == 0 ? "Pitch" : "Yaw");
-  pl.plschr(0.0, text_scale);
-  if (!p.gr->empty()) curve(curves.t_ms, *p.gr, kGraphical, 2.2, 2);
-  if (!p.lsq->empty()) curve(curves.t_ms, *p.lsq, kLsq, 2.2, 1);
-  points(p.t, p.y, kData, 1.2);
+  pl.plschr(0.0, kTextScale);
+  samples(pl, p.t, p.y, kData, look);
+  if (!p.gr->empty()) series_line(pl, curves.t_ms, *p.gr, kAltModel, 2, 2.2);
+  if (!p.lsq->empty()) series_line(pl, curves.t_ms, *p.lsq, kModel, 1, 2.2);
   // Residual panel.
   double rmax = 3.0 * p.sigma;
   for (double r : p.r) rmax = std::max(rmax, std::abs(r));
   const Range rr{-1.15 * rmax, 1.15 * rmax};
-  frame(x0, x1, 0.09, 0.31, xr, rr, true);
-  noise_band(xr, p.sigma);
+  frame(pl, {x0, x1, 0.09, 0.31}, xr, rr, true);
+  noise_band(pl, xr, p.sigma);
   pl.plcol0(kInk);
   pl.plbox("bcst", 0.0, 0, "bcnstv", 0.0, 0);
-  points(p.t, p.r, kResid, 1.0);
+  samples(pl, p.t, p.r, kResidual, look);
   pl.plcol0(kInk);
   pl.plmtex("l", 4.2, 0.5, 0.5, "residual (mrad)");
   pl.plmtex("b", 2.8, 0.5, 0.5, "time after end-of-guidance (ms)");
   pl.plschr(0.0, 0.55);
   pl.plmtex("t", 0.6, 1.0, 1.0, fmt::format("data − model;  band ±1#gs = ±{:.3f} mrad", p.sigma).c_str());
-  pl.plschr(0.0, text_scale);
+  pl.plschr(0.0, kTextScale);
 }
 
 }  // namespace
@@ -250,28 +188,17 @@ void write_plot(const std::filesystem::path& path, const Report& report, const P
   const std::array<Panel, 2> panels = panels_of(report, curves);
   const std::array<std::string, 3> titles = titles_of(report);
 
-  PlotSession session(path, options.width_px, options.height_px, kPalette);
+  PlotSession session(path, options.width_px, options.height_px, kStylePalette);
   const PlplotApi& pl = session.pl();
   pl.plfont(1);
-  constexpr double kText = 0.62;  // character scale of labels
-  pl.plschr(0.0, kText);
-  // Title block: title, two lines of estimates, legend row.
-  pl.plvpor(0.0, 1.0, 0.865, 1.0);
-  pl.plwind(0.0, 1.0, 0.0, 1.0);
-  pl.plcol0(kInk);
-  pl.plschr(0.0, 0.95);
-  pl.plptex(0.5, 0.83, 1.0, 0.0, 0.5, titles[0].c_str());
-  pl.plschr(0.0, 0.6);
-  pl.plptex(0.5, 0.58, 1.0, 0.0, 0.5, titles[1].c_str());
-  pl.plptex(0.5, 0.41, 1.0, 0.0, 0.5, titles[2].c_str());
-  pl.plschr(0.0, kText);
-
+  header(pl, titles[0], {titles[1], titles[2]}, 0.865);
+  const SampleLook look = sample_look(std::max(panels[0].t.size(), panels[1].t.size()));
   const Range xr{-0.02 * curves.t_end_ms, curves.t_end_ms * 1.02};
   const double col_x[2][2] = {{0.075, 0.485}, {0.575, 0.985}};
   for (int c = 0; c < 2; ++c) {
-    draw_channel(panels[static_cast<std::size_t>(c)], c, col_x[c][0], col_x[c][1], xr, curves, kText);
+    draw_channel(pl, panels[static_cast<std::size_t>(c)], c, col_x[c][0], col_x[c][1], xr, curves, look);
   }
-  legend(report.graphical.has_value(), report.least_squares.has_value());
+  legend(pl, legend_of(report.graphical.has_value(), report.least_squares.has_value(), look), 0.895);
   session.finish();
 }
 

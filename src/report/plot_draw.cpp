@@ -47,3 +47,130 @@ void series_points(const PlplotApi& pl, const std::vector<double>& x, const std:
 }
 
 }  // namespace lever::plot
+
+namespace lever::plot {
+
+const std::array<PlotColour, 11> kStylePalette = {{{255, 255, 255},
+                                                   {40, 40, 40},
+                                                   {60, 60, 60},
+                                                   {200, 40, 40},
+                                                   {230, 140, 20},
+                                                   {215, 215, 215},
+                                                   {228, 233, 242},
+                                                   {30, 90, 190},
+                                                   {140, 140, 140},
+                                                   {170, 0, 170},
+                                                   {60, 130, 60}}};
+
+void header(const PlplotApi& pl, const std::string& title, const std::vector<std::string>& lines, double y0) {
+  pl.plvpor(0.0, 1.0, y0, 1.0);
+  pl.plwind(0.0, 1.0, 0.0, 1.0);
+  pl.plcol0(kInk);
+  pl.plschr(0.0, 0.95);
+  pl.plptex(0.5, 0.83, 1.0, 0.0, 0.5, title.c_str());
+  pl.plschr(0.0, 0.6);
+  double y = 0.58;
+  for (const std::string& line : lines) {
+    pl.plptex(0.5, y, 1.0, 0.0, 0.5, line.c_str());
+    y -= 0.17;
+  }
+  pl.plschr(0.0, kTextScale);
+}
+
+void frame(const PlplotApi& pl, const Viewport& v, Range x, Range y, bool xlabels) {
+  pl.plwidth(0.6);
+  pl.pllsty(1);
+  axes(pl, v, x, y, "g", "g", kGrid);
+  pl.plcol0(kInk);
+  pl.plwidth(1.0);
+  pl.plbox(xlabels ? "bcnst" : "bcst", 0.0, 0, "bcnstv", 0.0, 0);
+}
+
+SampleLook sample_look(std::size_t n) {
+  SampleLook look;
+  if (n >= kLineFrom) {
+    look.line = true;
+    return look;
+  }
+  // Full-size markers up to 120 samples a panel, then shrinking with the spacing of the
+  // points (1/sqrt(n) keeps the inked area about constant), never below a quarter.
+  look.marker_scale = n <= 120 ? 1.1 : std::max(0.25, 1.1 * std::sqrt(120.0 / static_cast<double>(n)));
+  return look;
+}
+
+void decimate(const std::vector<double>& x, const std::vector<double>& y, std::size_t buckets,
+              std::vector<double>& xo, std::vector<double>& yo) {
+  const std::size_t n = std::min(x.size(), y.size());
+  xo.clear();
+  yo.clear();
+  if (n <= 2 * buckets || buckets == 0 || !(x[n - 1] > x[0])) {
+    xo.assign(x.begin(), x.begin() + static_cast<std::ptrdiff_t>(n));
+    yo.assign(y.begin(), y.begin() + static_cast<std::ptrdiff_t>(n));
+    return;
+  }
+  const double width = (x[n - 1] - x[0]) / static_cast<double>(buckets);
+  std::size_t i = 0;
+  while (i < n) {
+    const auto b = static_cast<std::size_t>((x[i] - x[0]) / width);
+    std::size_t lo = i, hi = i, j = i;
+    for (; j < n && static_cast<std::size_t>((x[j] - x[0]) / width) == b; ++j) {
+      if (y[j] < y[lo]) lo = j;
+      if (y[j] > y[hi]) hi = j;
+    }
+    const std::size_t first = std::min(lo, hi), second = std::max(lo, hi);
+    xo.push_back(x[first]);
+    yo.push_back(y[first]);
+    if (second != first) {
+      xo.push_back(x[second]);
+      yo.push_back(y[second]);
+    }
+    i = j;
+  }
+}
+
+void samples(const PlplotApi& pl, const std::vector<double>& x, const std::vector<double>& y, PLINT colour,
+             const SampleLook& look) {
+  if (look.line) {
+    std::vector<double> xd, yd;
+    decimate(x, y, 1200, xd, yd);  // ~2400 vertices: finer than the panel's pixels
+    series_line(pl, xd, yd, colour, 1, 0.5);
+    return;
+  }
+  pl.plssym(0.0, look.marker_scale);
+  series_points(pl, x, y, colour, 17);  // filled circle
+  pl.plssym(0.0, 1.0);
+}
+
+void vline(const PlplotApi& pl, double x, Range y, PLINT colour, PLINT style, double width) {
+  series_line(pl, {x, x}, {y.lo, y.hi}, colour, style, width);
+}
+
+void legend(const PlplotApi& pl, const std::vector<LegendEntry>& entries, double y_top) {
+  const std::size_t n = entries.size();
+  std::vector<PLINT> opt(n), lc(n), ls(n), sc(n), sn(n), tc(n), bcol(n), bpat(n);
+  std::vector<PLFLT> lw(n), ss(n), bsc(n), blw(n);
+  std::vector<PLCHAR_VECTOR> text(n), sym(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const LegendEntry& e = entries[k];
+    opt[k] = e.marker ? PL_LEGEND_SYMBOL : PL_LEGEND_LINE;
+    text[k] = e.text.c_str();
+    lc[k] = sc[k] = e.colour;
+    ls[k] = e.style;
+    lw[k] = e.width;
+    ss[k] = 1.1;
+    sn[k] = e.marker ? 1 : 0;
+    sym[k] = e.marker ? "#(850)" : "";  // Hershey filled circle
+    tc[k] = kInk;
+  }
+  PLFLT w = 0.0, h = 0.0;
+  pl.plvpor(0.0, 1.0, 0.0, 1.0);
+  pl.plwind(0.0, 1.0, 0.0, 1.0);
+  pl.plwidth(1.0);
+  pl.pllegend(&w, &h, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX | PL_LEGEND_ROW_MAJOR,
+              PL_POSITION_TOP | PL_POSITION_INSIDE, 0.0, 1.0 - y_top, 0.04, kBackground, kGrid, 1, 1,
+              static_cast<PLINT>(n), static_cast<PLINT>(n), opt.data(), 1.0, 0.5, 2.0, 0.0, tc.data(), text.data(),
+              bcol.data(), bpat.data(), bsc.data(), blw.data(), lc.data(), ls.data(), lw.data(), sc.data(), ss.data(),
+              sn.data(), sym.data());
+}
+
+}  // namespace lever::plot

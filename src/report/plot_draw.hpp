@@ -1,10 +1,16 @@
 #pragma once
 // Drawing helpers shared by the figures of src/report (private): axis ranges, a framed panel,
-// lines and points, all through the PLplot table of the one PlotSession (plplot_api.hpp).
+// lines and points, all through the PLplot table of the one PlotSession (plplot_api.hpp), and
+// the one look of the fit and diagnose figures (palette, header, legend, samples at any
+// density).
 
+#include <array>
+#include <cstddef>
 #include <initializer_list>
+#include <string>
 #include <vector>
 
+#include "lever/report/plot_session.hpp"
 #include "plplot_api.hpp"
 
 namespace lever::plot {
@@ -32,5 +38,68 @@ void series_line(const PlplotApi& pl, const std::vector<double>& x, const std::v
 /// Symbols `symbol` (PLplot code, e.g. 17 filled circle) at the points, in `colour`.
 void series_points(const PlplotApi& pl, const std::vector<double>& x, const std::vector<double>& y, PLINT colour,
                    PLINT symbol);
+
+// --- The one style of the fit and diagnose figures -----------------------------------------
+
+/// cmap0 of the fit and diagnose figures: what each colour means is the same in both.
+enum StyleColour : PLINT {
+  kBackground = 0,
+  kInk = 1,
+  kData = 2,        ///< measured samples
+  kModel = 3,       ///< the primary model (least squares; diagnose's final model)
+  kAltModel = 4,    ///< the graphical method's curve
+  kGrid = 5,
+  kBand = 6,        ///< +-1 sigma noise band
+  kResidual = 7,    ///< residual of the primary model
+  kBase = 8,        ///< diagnose's base model and its residual
+  kLeftover = 9,    ///< an unexplained line
+  kModelLine = 10,  ///< a model frequency
+};
+extern const std::array<PlotColour, 11> kStylePalette;
+
+/// Character scale of axis labels and ticks.
+inline constexpr double kTextScale = 0.62;
+
+/// The title block over the top of the page (y from `y0` to 1): the title, then each line
+/// smaller, centred. Leaves the character scale at kTextScale.
+void header(const PlplotApi& pl, const std::string& title, const std::vector<std::string>& lines, double y0);
+
+/// A frame with a light grid and labelled axes (`xlabels`: numbers under the x axis).
+void frame(const PlplotApi& pl, const Viewport& v, Range x, Range y, bool xlabels);
+
+/// How measured samples are drawn at a density: markers that shrink as samples grow, and
+/// past kLineFrom samples a thin line through a decimated copy (only what is drawn is
+/// decimated: the fit always uses every sample).
+struct SampleLook {
+  bool line = false;
+  double marker_scale = 1.0;  ///< plssym scale of the markers
+};
+inline constexpr std::size_t kLineFrom = 1500;
+SampleLook sample_look(std::size_t n);
+
+/// At most 2 x buckets points of (x, y), x ascending: per bucket of equal x width the first
+/// sample's minimum and maximum in time order, so that a thin line keeps the envelope and
+/// every spike of the full series. Fewer points than 2 x buckets come back as they are.
+void decimate(const std::vector<double>& x, const std::vector<double>& y, std::size_t buckets,
+              std::vector<double>& xo, std::vector<double>& yo);
+
+/// The samples in the look of sample_look(n_panel): markers (filled circles) or a thin line.
+void samples(const PlplotApi& pl, const std::vector<double>& x, const std::vector<double>& y, PLINT colour,
+             const SampleLook& look);
+
+/// A vertical line at x over the current window's y range.
+void vline(const PlplotApi& pl, double x, Range y, PLINT colour, PLINT style, double width);
+
+/// One legend entry: a line (style, width) or a marker.
+struct LegendEntry {
+  std::string text;
+  PLINT colour;
+  bool marker = false;
+  PLINT style = 1;
+  double width = 2.5;
+};
+
+/// The legend row under the header, framed, at page height `y_top` (0..1, top edge).
+void legend(const PlplotApi& pl, const std::vector<LegendEntry>& entries, double y_top);
 
 }  // namespace lever::plot

@@ -33,6 +33,7 @@ struct FitCommand {
   bool json = false;                     ///< --json
   std::string residuals_path;            ///< --residuals FILE.csv
   std::string plot_path;                 ///< --plot FILE.svg|FILE.png
+  std::string html_path;                 ///< --html FILE (report/html.hpp)
   bool print_rocket = false;             ///< --print-rocket
 };
 

@@ -20,6 +20,11 @@ std::string format_diagnosis(const DiagnoseResult& result, const std::string& da
                              const std::string& rocket_name, double significance,
                              const std::vector<DetectionLimit>& limits = {});
 
+/// The verdict in one sentence, the headline of the page and of the figure: "complete: ...",
+/// "explained by ...", or "unexplained: a line at 246.7 Hz in pitch and yaw; ...; the final
+/// residual fails: lines, noise" (what is left, then the tests it fails).
+std::string verdict_sentence(const DiagnoseResult& result);
+
 /// The same as JSON, schema "lever-fit-diagnose/1" (docs/diagnose.md, section JSON).
 /// With `limits`, a `detection_limits` object (detection_limits_json).
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& result, const std::string& data_path,
