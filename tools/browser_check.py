@@ -145,7 +145,8 @@ def open_in_browser(page, work):
 def not_blank(shot, box, checks, name):
     img = Image.open(shot).convert("L")
     x, y, w, h = (int(round(v)) for v in box)
-    checks.check(w > 200 and h > 100 and y + h <= img.height, f"{name}: figure box {box} inside the screenshot")
+    if not checks.check(w > 200 and h > 100 and y + h <= img.height, f"{name}: figure box {box} inside the screenshot"):
+        return 0.0
     region = img.crop((x, y, x + w, min(y + h, img.height)))
     spread = ImageStat.Stat(region).stddev[0]
     inked = sum(region.histogram()[:200]) / max(1, region.width * region.height)

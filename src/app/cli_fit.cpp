@@ -1,5 +1,6 @@
 // The lever-fit command (cli_fit.hpp).
 #include "lever/app/cli_fit.hpp"
+#include "lever/app/cli_args.hpp"
 #include "lever/app/cli_diagnose.hpp"
 #include "lever/app/cli_plan.hpp"
 #include "lever/batch/batch.hpp"

@@ -105,8 +105,7 @@ std::vector<std::string> leftover_parts(const Unexplained& u) {
                                 l.model_frequency ? " (at " + l.relation + ")" : std::string()));
   for (const auto& t : u.trends) parts.push_back(fmt::format("a trend in {}", t.channel));
   if (!u.outliers.empty()) parts.push_back(fmt::format("{} outlier(s)", u.outliers.size()));
-  for (const auto& w : u.windows)
-    parts.push_back(fmt::format("{} beyond 3 sigma at {:.1f}..{:.1f} ms", w.channel, w.t_start_ms, w.t_end_ms));
+  if (!u.windows.empty()) parts.push_back(fmt::format("{} stretch(es) beyond 3 sigma", u.windows.size()));
   return parts;
 }
 

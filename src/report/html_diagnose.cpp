@@ -88,15 +88,22 @@ void unexplained_block(std::string& out, const DiagnoseResult& r) {
     }
     out += "</table>\n";
   }
+  // A strong line leaves hundreds of short stretches beyond 3 sigma: the first few, then their count
+  // (the JSON has every one).
+  constexpr std::size_t kListed = 8;
   out += "<ul>\n";
-  for (const auto& o : u.outliers)
-    fmt::format_to(it, "<li>outlier {} at {:.2f} ms: residual {:+.3f} mrad, {:.1f} σ</li>\n", escape(o.channel),
-                   o.time_ms, o.residual_mrad, o.size_sigma);
+  for (std::size_t i = 0; i < u.outliers.size() && i < kListed; ++i)
+    fmt::format_to(it, "<li>outlier {} at {:.2f} ms: residual {:+.3f} mrad, {:.1f} σ</li>\n", escape(u.outliers[i].channel),
+                   u.outliers[i].time_ms, u.outliers[i].residual_mrad, u.outliers[i].size_sigma);
+  if (u.outliers.size() > kListed) fmt::format_to(it, "<li>… and {} more outliers</li>\n", u.outliers.size() - kListed);
   for (const auto& t : u.trends)
     fmt::format_to(it, "<li>trend in {}: {:+.4g} mrad/s (p = {:.2g})</li>\n", escape(t.channel), t.slope_mrad_s, t.p_value);
-  for (const auto& w : u.windows)
+  for (std::size_t i = 0; i < u.windows.size() && i < kListed; ++i)
     fmt::format_to(it, "<li>{} beyond 3σ from {:.2f} to {:.2f} ms ({} samples, max |r| {:.3f} mrad)</li>\n",
-                   escape(w.channel), w.t_start_ms, w.t_end_ms, w.samples, w.max_abs_mrad);
+                   escape(u.windows[i].channel), u.windows[i].t_start_ms, u.windows[i].t_end_ms, u.windows[i].samples,
+                   u.windows[i].max_abs_mrad);
+  if (u.windows.size() > kListed)
+    fmt::format_to(it, "<li>… and {} more stretches beyond 3σ</li>\n", u.windows.size() - kListed);
   out += "</ul>\n<p>Plausible causes outside the catalog:</p>\n<ul>\n";
   for (const auto& c : u.causes) out += "<li>" + escape(c) + "</li>\n";
   out += "</ul>\n";
@@ -169,6 +176,10 @@ std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const 
                  escape(data_path), escape(rocket.name), r.steps.front().fit.n, significance, r.verdict_significance,
                  r.checks.size(), r.check_level(), escape(html::generator()));
   headline_block(body, r);
+  body += "<h2>Residuals before and after</h2>\n";
+  body += html::figure([&](const std::filesystem::path& p) { write_diagnosis_plot(p, rocket, record, r); }, "diagnose",
+                       "Data with the base and final models, the residuals of both, and the residual spectrum before and "
+                       "after with every unexplained line and model frequency marked.");
   steps_table(body, r);
   body += "<h2>Look-alikes</h2>\n";
   if (r.alternatives.empty()) {
@@ -189,10 +200,6 @@ std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const 
     body += "<p class=\"small\">90% power at the selection's level (docs/plan.md)</p>\n";
     body += html::limits_table(limits, "detection_limits");
   }
-  body += "<h2>Residuals before and after</h2>\n";
-  body += html::figure([&](const std::filesystem::path& p) { write_diagnosis_plot(p, rocket, record, r); }, "diagnose",
-                       "Data with the base and final models, the residuals of both, and the residual spectrum before and "
-                       "after with every unexplained line and model frequency marked.");
   return html::page("lever-fit diagnose: " + data_path, body);
 }
 

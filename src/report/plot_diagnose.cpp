@@ -112,9 +112,12 @@ void draw_spectrum(const PlplotApi& pl, const Viewport& v, const Spectrum& sp, c
   pl.plmtex("l", 4.2, 0.5, 0.5, "residual power");
   pl.plmtex("b", 2.8, 0.5, 0.5, "frequency (Hz)");
   pl.plschr(0.0, 0.55);
+  double last_label = -1e300;  // lines closer than 3% of the axis share the first one's label
   for (const auto& [name, hz] : model_lines(rocket)) {
     if (hz < x.lo || hz > x.hi) continue;
     vline(pl, hz, y, kModelLine, 3, 0.8);
+    if (hz - last_label < 0.03 * (x.hi - x.lo)) continue;
+    last_label = hz;
     pl.plcol0(kModelLine);
     pl.plptex(hz, y.hi * 0.97, 0.0, -1.0, 0.0, fmt::format(" {} {:.1f} Hz", name, hz).c_str());
   }
@@ -122,7 +125,7 @@ void draw_spectrum(const PlplotApi& pl, const Viewport& v, const Spectrum& sp, c
     for (const LeftoverLine& l : result.unexplained.lines) {
       vline(pl, l.frequency_hz, y, kLeftover, 2, 1.6);
       pl.plcol0(kLeftover);
-      pl.plptex(l.frequency_hz, y.hi * 0.55, 0.0, -1.0, 0.0, fmt::format(" unexplained {:.1f} Hz", l.frequency_hz).c_str());
+      pl.plptex(l.frequency_hz, y.hi * 0.9, 1.0, 0.0, 0.0, fmt::format("  unexplained {:.1f} Hz", l.frequency_hz).c_str());
     }
   }
   pl.plschr(0.0, kTextScale);
@@ -173,7 +176,9 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
       "{:.1f} mrad/s",
       base.pitch_rms_mrad, last.pitch_rms_mrad, base.yaw_rms_mrad, last.yaw_rms_mrad,
       result.headline.total_rate_mrad_s, result.headline.total_sigma_mrad_s);
-  header(pl, title, {"Verdict: " + verdict_sentence(result), rates}, 0.865);
+  std::string verdict = "Verdict: " + verdict_sentence(result);
+  if (verdict.size() > 170) verdict = verdict.substr(0, 167) + "...";  // the page width; the page has it whole
+  header(pl, title, {verdict, rates}, 0.865);
   const SampleLook look = sample_look(std::max(tp.size(), ty.size()));
   const Viewport panels[4] = {
       {0.075, 0.485, 0.58, 0.80}, {0.575, 0.985, 0.58, 0.80}, {0.075, 0.485, 0.38, 0.53}, {0.575, 0.985, 0.38, 0.53}};
