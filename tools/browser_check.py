@@ -38,7 +38,10 @@ PROBE = """<script>addEventListener('load',function(){var b=document.body;
 b.setAttribute('data-probe-load-ms',String(performance.now()));
 var f=[];document.querySelectorAll('figure svg').forEach(function(s){var r=s.getBoundingClientRect();
 f.push([r.left+window.scrollX,r.top+window.scrollY,r.width,r.height]);});
-b.setAttribute('data-probe-figures',JSON.stringify(f));});</script>"""
+b.setAttribute('data-probe-figures',JSON.stringify(f));
+var t=document.querySelector('table.sortable');if(t){t.tHead.rows[0].cells[5].click();
+b.setAttribute('data-probe-sorted',JSON.stringify(Array.prototype.map.call(t.tBodies[0].rows,
+function(r){return r.cells[5].dataset.sort;})));}});</script>"""
 
 
 class Checks:
@@ -236,7 +239,7 @@ def main():
     # 2. A diagnose whose verdict is unexplained: a 246.7 Hz line no catalog effect makes.
     clean, lined = os.path.join(work, "clean.csv"), os.path.join(work, "line.csv")
     run([sim, "--rocket", "gem8", "--dt-ms", "1", "--t-end-ms", "250", "--noise-mrad", "0.05", "--seed", "7",
-         "-o", clean])
+         "--pitch-rate0-mrad-s", "-387", "--yaw-rate0-mrad-s", "128.5", "-o", clean])
     add_line(clean, lined, 246.7, 0.3)
     page = os.path.join(work, "diagnose.html")
     doc = json.loads(run([fit, "diagnose", lined, "--rocket", "gem8", "--noise-mrad", "0.05", "--json",
@@ -274,19 +277,26 @@ def main():
     checks.check(len(results) == 100 and len(failed) == 1, f"batch: 100 flights, 1 failed ({len(results)}, {len(failed)})")
     dom, _ = check_page("batch", page, doc, ["count.flights", "count.failed", "results.0.report.mallaunch.rate_mrad_s.value",
                                              "results.98.report.mallaunch.rate_mrad_s.value"], checks, work, report)
+    m = re.search(r'data-probe-sorted="([^"]*)"', dom)
+    col = json.loads(m.group(1).replace("&quot;", '"')) if m else []
+    numbers = [float(v) for v in col if v]
+    checks.check(len(col) == 100 and numbers == sorted(numbers) and all(v == "" for v in col[len(numbers):]),
+                 "batch: a click on the rate column sorts the rows by it (failed flight last)")
     for r in failed:
         err = r["error"].replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
         checks.check(err in dom, f"batch: the failed flight's error '{r['error']}' on the page")
     links = re.findall(r'href="(batch-flights/[^"]+)"', dom)
     checks.check(len(links) == 99, f"batch: 99 links to per-flight pages ({len(links)})")
-    if links:
-        flight_page = os.path.join(work, links[0])
+    first_links = [l for l in links if os.path.basename(l).startswith("0001-")]  # rows are sorted by now
+    if checks.check(len(first_links) == 1, "batch: the first flight's page is linked"):
+        flight_page = os.path.join(work, first_links[0])
         first = results[0]["report"]
         check_page("batch flight 1", flight_page, first, ["mallaunch.rate_mrad_s.value"], checks, work, report)
 
     # 5. A 100,000-sample record: decimated drawing, every sample fitted.
     big = os.path.join(work, "big.csv")
-    run([sim, "--rocket", "gem8", "--dt-ms", "0.0025", "--t-end-ms", "249.9975", "--noise-mrad", "0.1", "-o", big])
+    run([sim, "--rocket", "gem8", "--dt-ms", "0.0025", "--t-end-ms", "249.9975", "--noise-mrad", "0.1",
+         "--pitch-rate0-mrad-s", "-387", "--yaw-rate0-mrad-s", "128.5", "-o", big])
     page = os.path.join(work, "big.html")
     doc = json.loads(run([fit, big, "--json", "--html", page]).stdout)
     checks.check(doc["input"]["pitch_samples"] == 100000, f"big: {doc['input']['pitch_samples']} samples per channel")

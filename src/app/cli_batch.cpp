@@ -146,12 +146,16 @@ int run_merge_command(int argc, char** argv, std::ostream& out, std::ostream& er
   app.add_flag("--allow-partial", o.allow_partial,
                "merge unfinished or missing shards too; every missing flight is listed on standard error (exit 5)");
   app.add_option("--summary-plot", plot, "histogram of mallaunch rates to FILE.png or FILE.svg");
+  ArchivePageOptions page;
+  app.add_option("--html", page.page, "the archive page of the merged results to FILE (as batch --html)");
   if (const auto status = parse(app, argc, argv, out, err)) return *status;
   return guarded(err, [&] {
     o.dirs.assign(dirs.begin(), dirs.end());
     o.outdir = outdir;
     o.summary_plot = plot;
-    return run_merge(o, err).exit_status();
+    const BatchStats stats = run_merge(o, err);
+    archive_page(o.outdir, page, stats);
+    return stats.exit_status();
   });
 }
 

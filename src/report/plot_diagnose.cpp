@@ -31,7 +31,7 @@ struct Curves {
 Curves model_curves(const Rocket& rocket, const ExtendedFit& fit, double t0_s, double t1_s) {
   Curves c;
   std::vector<double> t_s;
-  const int n = 1500;
+  const int n = 800;  // finer than the panel's pixels
   for (int i = 0; i <= n; ++i) t_s.push_back(t0_s + (t1_s - t0_s) * i / n);
   const ExtendedModel model(rocket, fit.effects);
   Eigen::VectorXd p, y;
@@ -99,6 +99,7 @@ std::vector<std::pair<std::string, double>> model_lines(const Rocket& rocket) {
   const double spin_hz = rocket.spin_rate_rad_s / (2.0 * std::numbers::pi);
   out.emplace_back("spin", spin_hz);
   out.emplace_back("2 x spin", 2.0 * spin_hz);
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
   return out;
 }
 
@@ -177,7 +178,7 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
       base.pitch_rms_mrad, last.pitch_rms_mrad, base.yaw_rms_mrad, last.yaw_rms_mrad,
       result.headline.total_rate_mrad_s, result.headline.total_sigma_mrad_s);
   std::string verdict = "Verdict: " + verdict_sentence(result);
-  if (verdict.size() > 170) verdict = verdict.substr(0, 167) + "...";  // the page width; the page has it whole
+  if (verdict.size() > 140) verdict = verdict.substr(0, 137) + "...";  // the page width; the page has it whole
   header(pl, title, {verdict, rates}, 0.865);
   const SampleLook look = sample_look(std::max(tp.size(), ty.size()));
   const Viewport panels[4] = {
@@ -194,7 +195,8 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
     pl.plmtex("t", 0.7, 0.0, 0.0, ch == 0 ? "Pitch" : "Yaw");
     pl.plschr(0.0, kTextScale);
     plot::samples(pl, t, data, kData, look);
-    series_line(pl, cb.t_ms, mb, kBase, 2, 2.0);
+    // Solid, not dashed: PLplot dashes a curve in short strokes, each a path of the SVG.
+    series_line(pl, cb.t_ms, mb, kBase, 1, 2.0);
     series_line(pl, cf.t_ms, mf, kModel, 1, 2.2);
 
     const std::vector<double>& rb = ch == 0 ? base.pitch_residual_mrad : base.yaw_residual_mrad;
@@ -214,8 +216,8 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
   }
   draw_spectrum(pl, {0.075, 0.985, 0.07, 0.27}, sp, rocket, result);
   legend(pl,
-         {{"optical lever data", kData, !look.line, 1, 0.5},
-          {"base two-body model", kBase, false, 2},
+         {{"data", kData, !look.line, 1, 0.5},
+          {"base model", kBase},
           {"final model", kModel},
           {"unexplained line", kLeftover, false, 2, 1.6},
           {"model frequency", kModelLine, false, 3, 0.8}},

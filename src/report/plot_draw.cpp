@@ -136,9 +136,16 @@ void samples(const PlplotApi& pl, const std::vector<double>& x, const std::vecto
     series_line(pl, xd, yd, colour, 1, 0.5);
     return;
   }
-  pl.plssym(0.0, look.marker_scale);
-  series_points(pl, x, y, colour, 17);  // filled circle
-  pl.plssym(0.0, 1.0);
+  // A filled circle as a text glyph: the SVG defines it once and places it per sample (about
+  // 60 bytes a marker), where a Hershey symbol is a dozen stroked paths (about 2 kB).
+  const std::size_t n = std::min(x.size(), y.size());
+  if (n == 0) return;
+  PLFLT def = 0.0, scale = 0.0;
+  pl.plgchr(&def, &scale);
+  pl.plschr(0.0, 0.45 * look.marker_scale);
+  pl.plcol0(colour);
+  pl.plstring(static_cast<PLINT>(n), x.data(), y.data(), "●");
+  pl.plschr(0.0, scale / (def > 0 ? def : 1.0));
 }
 
 void vline(const PlplotApi& pl, double x, Range y, PLINT colour, PLINT style, double width) {

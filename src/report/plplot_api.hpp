@@ -28,6 +28,7 @@ namespace lever {
   X(plend1, "c_plend1")               \
   X(plfill, "c_plfill")               \
   X(plfont, "c_plfont")               \
+  X(plgchr, "c_plgchr")               \
   X(plgDevs, "plgDevs")               \
   X(plgstrm, "c_plgstrm")             \
   X(plinit, "c_plinit")               \
@@ -48,6 +49,7 @@ namespace lever {
   X(plsfnam, "c_plsfnam")             \
   X(plspage, "c_plspage")             \
   X(plssym, "c_plssym")               \
+  X(plstring, "c_plstring")           \
   X(plsstrm, "c_plsstrm")             \
   X(plvpor, "c_plvpor")               \
   X(plwidth, "c_plwidth")             \
