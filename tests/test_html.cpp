@@ -168,7 +168,7 @@ TEST_CASE("a 100,000-sample record: every sample fitted, the page under 2 MB", "
   CHECK(page.find("<svg") != std::string::npos);
 }
 
-TEST_CASE("lever-fit --html, diagnose --html, plan --html write their pages; a bad path is status 2 naming the flag",
+TEST_CASE("lever-fit --html, diagnose --html, plan --html write their pages, a bad path is status 2 naming the flag",
           "[html][cli]") {
   const auto dir = scratch_dir("html-cli");
   const std::string fit_page = (dir / "fit.html").string();

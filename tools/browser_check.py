@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Opens every kind of lever-fit HTML page in headless Chromium (docs/html.md, "Checked in a
 browser"): a fit, a diagnose with an `unexplained` verdict, a plan sweep, a 100-flight batch
-with one failed flight (and one of its per-flight pages), and the page of a 100,000-sample
-record. For each page:
+with one failed flight (its first per-flight page is read for its numbers only: a fit page
+like the first), and the page of a 100,000-sample record. For each page:
 
 - the browser logs no console message (an error, a failed load, a script exception);
 - every number the page marks with data-json equals the number at that key of the command's
@@ -160,12 +160,13 @@ def not_blank(shot, box, checks, name):
     return spread
 
 
-def check_page(name, page, doc, headline, checks, work, report):
+def check_page(name, page, doc, headline, checks, work, report, browser=True):
+    """With browser=False only the page's own text is read (a kind of page opened already)."""
     size = os.path.getsize(page)
-    dom, console, shot, seconds = open_in_browser(page, work)
-    checks.check(not console, f"{name}: console messages: {console[:3]}")
     with open(page, encoding="utf-8") as f:
         source = f.read()
+    dom, console, shot, seconds = open_in_browser(page, work) if browser else (source, [], None, 0.0)
+    checks.check(not console, f"{name}: console messages: {console[:3]}")
     parser = NumberParser()
     parser.feed(dom)
     checks.check(not parser.external, f"{name}: external references {parser.external[:3]}")
@@ -192,7 +193,7 @@ def check_page(name, page, doc, headline, checks, work, report):
     m = re.search(r'data-probe-figures="([^"]*)"', dom)
     boxes = json.loads(m.group(1).replace("&quot;", '"')) if m else []
     load = re.search(r'data-probe-load-ms="([^"]*)"', dom)
-    checks.check(load is not None, f"{name}: the page finished loading")
+    checks.check(load is not None or not browser, f"{name}: the page finished loading")
     for i, box in enumerate(boxes):
         not_blank(shot, box, checks, f"{name} figure {i + 1}")
     report.append(f"{name:<16} {size / 1e6:6.3f} MB  {len(parser.numbers):4d} numbers checked  {len(boxes)} figure(s)  "
@@ -291,7 +292,9 @@ def main():
     if checks.check(len(first_links) == 1, "batch: the first flight's page is linked"):
         flight_page = os.path.join(work, first_links[0])
         first = results[0]["report"]
-        check_page("batch flight 1", flight_page, first, ["mallaunch.rate_mrad_s.value"], checks, work, report)
+        # A fit page like the one opened above: its numbers are checked against the batch's result.
+        check_page("batch flight 1", flight_page, first, ["mallaunch.rate_mrad_s.value"], checks, work, report,
+                   browser=False)
 
     # 5. A 100,000-sample record: decimated drawing, every sample fitted.
     big = os.path.join(work, "big.csv")
