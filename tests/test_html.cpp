@@ -3,18 +3,17 @@
 // 100,000-sample record's page stays under 2 MB with every sample fitted, and the commands'
 // --html flags write the pages (the batch page with its failed flight's error). What a browser
 // makes of the pages is tools/browser_check.py (ctest browser_check).
-#include <catch2/catch.hpp>
+#include <fmt/format.h>
 
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <regex>
 #include <string>
 #include <vector>
-
-#include <fmt/format.h>
-#include <nlohmann/json.hpp>
 
 #include "lever/estimation/fit.hpp"
 #include "lever/io/lever_csv.hpp"
@@ -105,6 +104,7 @@ TEST_CASE("fit page: self-contained, one inline SVG figure with ids of its own, 
   const Report r = report_of(select_samples(read_lever_csv(gem8_csv())), "lever.csv");
   const std::string page = fit_html(r);
   CHECK(page.rfind("<!DOCTYPE html>", 0) == 0);
+  CHECK(fit_html(r) == page);  // the same bytes every run
   CHECK(page.find("@page{size:A4") != std::string::npos);
   CHECK(page.find("<?xml") == std::string::npos);
   std::size_t svgs = 0;
@@ -132,9 +132,11 @@ TEST_CASE("html building blocks: escaping, marked numbers, inlined SVG ids", "[h
   CHECK(svg.rfind("<svg", 0) == 0);
   CHECK(svg.find("width=") == std::string::npos);
   CHECK(svg.find("viewBox=\"0 0 1600 1000\"") != std::string::npos);
-  CHECK(svg.find("id=\"f2-glyph0-1\"") != std::string::npos);
-  CHECK(svg.find("href=\"#f2-glyph0-1\"") != std::string::npos);
-  CHECK(svg.find("url(#f2-clip1)") != std::string::npos);
+  // Ids renumbered in order of first appearance, references with them.
+  CHECK(svg.find("id=\"f2-1\"") != std::string::npos);
+  CHECK(svg.find("id=\"f2-2\"") != std::string::npos);
+  CHECK(svg.find("href=\"#f2-1\"") != std::string::npos);
+  CHECK(svg.find("url(#f2-2)") != std::string::npos);
   CHECK(svg.find("\"#glyph") == std::string::npos);
 }
 
@@ -197,8 +199,7 @@ TEST_CASE("batch --html: every flight in a sortable table, the failed one with i
   const auto dir = scratch_dir("html-batch");
   const auto archive = dir / "archive";
   std::filesystem::create_directories(archive);
-  for (int i = 0; i < 3; ++i)
-    std::filesystem::copy_file(gem8_csv(), archive / fmt::format("f{}.csv", i));
+  for (int i = 0; i < 3; ++i) std::filesystem::copy_file(gem8_csv(), archive / fmt::format("f{}.csv", i));
   // The copies name their rocket relative to the shipped folder: --rocket gives it.
   lever::test::CommandResult run;
   {
@@ -235,8 +236,8 @@ TEST_CASE("batch --html: every flight in a sortable table, the failed one with i
   CHECK(links == 3);
   CHECK(std::filesystem::exists(dir / "archive-flights" / "0001-f0.html"));
 
-  const auto usage = run_tool("lever-fit", "batch " + archive.string() + " -o " + (dir / "out2").string() +
-                                               " --html-per-flight");
+  const auto usage =
+      run_tool("lever-fit", "batch " + archive.string() + " -o " + (dir / "out2").string() + " --html-per-flight");
   CHECK(usage.exit_code == 2);
   CHECK(usage.err.find("--html-per-flight") != std::string::npos);
 }

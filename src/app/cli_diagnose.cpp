@@ -55,7 +55,8 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/1)");
   app.add_option("--plot", plot_path, "before/after figure: FILE.png or FILE.svg");
   app.add_option("--html", html_path,
-                 "write the diagnosis as one self-contained HTML page to FILE (verdict, steps, the figure; docs/html.md)");
+                 "write the diagnosis as one self-contained HTML page to FILE (verdict, steps, the figure; "
+                 "docs/html.md)");
   app.add_option("--effects", effects_text, "candidate effects, comma-separated (default all: " + effect_names() + ")");
   app.add_option("--significance", significance, "test level of each selection round (0 < level < 1)")
       ->capture_default_str();

@@ -53,7 +53,8 @@ int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err
                "(Cramer-Rao), their correlations and the detection limit of every catalog effect for a proposed\n"
                "optical-lever sampling, before the flight (docs/plan.md).",
                "lever-fit plan"};
-  std::string rocket_flag = "gem8", times_path, eog_text, alpha_text, plot_path, html_path, effect_name = "joint_stiffness";
+  std::string rocket_flag = "gem8", times_path, eog_text, alpha_text, plot_path, html_path;
+  std::string effect_name = "joint_stiffness";
   std::vector<std::string> sweep_texts;
   double rate = 0, t_end = 0, noise = 0.1, target = 0, significance = 0.01;
   bool pitch_only = false, yaw_only = false, json = false;

@@ -1,16 +1,16 @@
 // The archive page of a batch (archive_page.hpp): a view of OUTDIR/results.jsonl.
 #include "lever/batch/archive_page.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <fmt/format.h>
-#include <nlohmann/json.hpp>
 
 #include "lever/batch/summary.hpp"
 #include "lever/errors.hpp"
@@ -57,22 +57,25 @@ std::vector<Flight> read_results(const fs::path& file) {
 
 std::string cell(const std::optional<double>& v, const char* spec, const std::string& key) {
   if (!v) return "<td class=\"n\" data-sort=\"\"></td>";
-  return fmt::format("<td class=\"n\" data-sort=\"{}\">{}</td>", *v, number(*v, fmt::format(fmt::runtime(spec), *v), key));
+  return fmt::format("<td class=\"n\" data-sort=\"{}\">{}</td>", *v,
+                     number(*v, fmt::format(fmt::runtime(spec), *v), key));
 }
 
 std::string percentile(std::vector<double> v, double q) {
   if (v.empty()) return "–";
   std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(std::min<double>(static_cast<double>(v.size() - 1), std::floor(q * static_cast<double>(v.size() - 1) + 0.5)));
+  const auto i = static_cast<std::size_t>(
+      std::min<double>(static_cast<double>(v.size() - 1), std::floor(q * static_cast<double>(v.size() - 1) + 0.5)));
   return fmt::format("{:.1f}", v[i]);
 }
 
 void table(std::string& out, const std::vector<Flight>& flights) {
   auto it = std::back_inserter(out);
-  out += "<table class=\"sortable\" id=\"flights\">\n<thead><tr><th>path</th><th>flight</th><th>status</th>"
-         "<th>rocket</th><th class=\"n\">samples</th><th class=\"n\">|ω′| mrad/s</th><th class=\"n\">1σ</th>"
-         "<th class=\"n\">total mrad/s</th><th>goal</th><th class=\"n\">pitch RMS mrad</th>"
-         "<th class=\"n\">yaw RMS mrad</th><th class=\"n\">warnings</th><th>error</th></tr></thead>\n<tbody>\n";
+  out +=
+      "<table class=\"sortable\" id=\"flights\">\n<thead><tr><th>path</th><th>flight</th><th>status</th>"
+      "<th>rocket</th><th class=\"n\">samples</th><th class=\"n\">|ω′| mrad/s</th><th class=\"n\">1σ</th>"
+      "<th class=\"n\">total mrad/s</th><th>goal</th><th class=\"n\">pitch RMS mrad</th>"
+      "<th class=\"n\">yaw RMS mrad</th><th class=\"n\">warnings</th><th>error</th></tr></thead>\n<tbody>\n";
   for (std::size_t i = 0; i < flights.size(); ++i) {
     const SummaryFields& r = flights[i].row;
     const std::string k = fmt::format("results.{}.report.", i);
@@ -81,13 +84,15 @@ void table(std::string& out, const std::vector<Flight>& flights) {
                                  ? escape(r.path)
                                  : fmt::format("<a href=\"{}\">{}</a>", escape(flights[i].page), escape(r.path));
     const std::size_t samples = r.pitch_samples.value_or(0) + r.yaw_samples.value_or(0);
-    fmt::format_to(it, "<tr class=\"{}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"n\">{}</td>", ok ? "ok" : "failed",
-                   path, escape(r.flight), escape(r.status), escape(r.rocket), ok ? std::to_string(samples) : "");
+    fmt::format_to(it, "<tr class=\"{}\"><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"n\">{}</td>",
+                   ok ? "ok" : "failed", path, escape(r.flight), escape(r.status), escape(r.rocket),
+                   ok ? std::to_string(samples) : "");
     out += cell(r.mallaunch_rate_mrad_s, "{:.1f}", k + "mallaunch.rate_mrad_s.value");
     out += cell(r.mallaunch_rate_sigma_mrad_s, "{:.1f}", k + "mallaunch.rate_mrad_s.sigma");
     out += cell(r.total_rate_mrad_s, "{:.1f}", k + "mallaunch.total_rate_mrad_s.value");
-    out += r.exceeds_goal ? (*r.exceeds_goal ? "<td class=\"exceeds\">exceeds</td>" : "<td class=\"within\">within</td>")
-                          : "<td></td>";
+    out += r.exceeds_goal
+               ? (*r.exceeds_goal ? "<td class=\"exceeds\">exceeds</td>" : "<td class=\"within\">within</td>")
+               : "<td></td>";
     out += cell(r.pitch_rms_mrad, "{:.4f}", k + "residuals.pitch_rms_mrad");
     out += cell(r.yaw_rms_mrad, "{:.4f}", k + "residuals.yaw_rms_mrad");
     fmt::format_to(it, "<td class=\"n\">{}</td><td class=\"error\">{}</td></tr>\n",
@@ -147,22 +152,24 @@ ArchivePageStats write_archive_page(const fs::path& outdir, const ArchivePageOpt
       std::count_if(rates.begin(), rates.end(), [](double r) { return r > kMallaunchGoal_mrad_s; }));
   std::string body = fmt::format("<h1>lever-fit batch: {} flights, {} failed</h1>\n", stats.flights, stats.failed);
   auto it = std::back_inserter(body);
-  fmt::format_to(it,
-                 "<dl class=\"meta\"><dt>results</dt><dd>{}</dd><dt>flights</dt><dd><span data-json=\"count.flights\" "
-                 "data-value=\"{}\">{}</span></dd><dt>fitted</dt><dd><span data-json=\"count.ok\" data-value=\"{}\">{}</span>"
-                 "</dd><dt>failed</dt><dd><span data-json=\"count.failed\" data-value=\"{}\">{}</span></dd>"
-                 "<dt>above the {:g} mrad/s goal</dt><dd>{} of {}</dd><dt>|ω′| median, 90th percentile, max</dt>"
-                 "<dd>{}, {}, {} mrad/s</dd><dt>made by</dt><dd>{} (results schema lever-fit-batch/2)</dd></dl>\n",
-                 escape((outdir / "results.jsonl").string()), stats.flights, stats.flights, stats.flights - stats.failed,
-                 stats.flights - stats.failed, stats.failed, stats.failed, kMallaunchGoal_mrad_s, exceeding, rates.size(),
-                 percentile(rates, 0.5), percentile(rates, 0.9), percentile(rates, 1.0), escape(html::generator()));
+  fmt::format_to(
+      it,
+      "<dl class=\"meta\"><dt>results</dt><dd>{}</dd><dt>flights</dt><dd><span data-json=\"count.flights\" "
+      "data-value=\"{}\">{}</span></dd><dt>fitted</dt><dd><span data-json=\"count.ok\" data-value=\"{}\">{}</span>"
+      "</dd><dt>failed</dt><dd><span data-json=\"count.failed\" data-value=\"{}\">{}</span></dd>"
+      "<dt>above the {:g} mrad/s goal</dt><dd>{} of {}</dd><dt>|ω′| median, 90th percentile, max</dt>"
+      "<dd>{}, {}, {} mrad/s</dd><dt>made by</dt><dd>{} (results schema lever-fit-batch/2)</dd></dl>\n",
+      escape((outdir / "results.jsonl").string()), stats.flights, stats.flights, stats.flights - stats.failed,
+      stats.flights - stats.failed, stats.failed, stats.failed, kMallaunchGoal_mrad_s, exceeding, rates.size(),
+      percentile(rates, 0.5), percentile(rates, 0.9), percentile(rates, 1.0), escape(html::generator()));
   if (!rates.empty()) {
     body += "<h2>Mallaunch rate of the fitted flights</h2>\n";
     body += html::figure(
         [&](const fs::path& p) {
           write_mallaunch_histogram(p, rates, fmt::format("{} flights ({} failed)", stats.flights, stats.failed));
         },
-        "histogram", "The distribution of the vibration-induced mallaunch rate against the goal (bars beyond it in red).");
+        "histogram",
+        "The distribution of the vibration-induced mallaunch rate against the goal (bars beyond it in red).");
   }
   body += "<h2>Every flight</h2>\n<p class=\"small\">Click a column heading to sort by it.</p>\n";
   table(body, flights);

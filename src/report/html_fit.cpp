@@ -1,12 +1,12 @@
 // The page of a fit (report/html.hpp, docs/html.md): the views of one Report, with the
 // numbers of its --json view shown with the rounding of its table (report_table.cpp).
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <iterator>
 #include <string>
 #include <vector>
-
-#include <fmt/format.h>
 
 #include "lever/estimation/stats.hpp"
 #include "lever/model/rocket.hpp"
@@ -19,8 +19,8 @@ namespace {
 using html::escape;
 using html::number;
 
-const std::array<const char*, kNumParams> kSymbols = {"Θ<sub>n0</sub>", "Ψ<sub>n0</sub>", "dΘ<sub>n0</sub>/dt",
-                                                      "dΨ<sub>n0</sub>/dt", "α<sub>y</sub>", "α<sub>z</sub>"};
+const std::array<const char*, kNumParams> kSymbols = {"Θ<sub>n0</sub>",     "Ψ<sub>n0</sub>", "dΘ<sub>n0</sub>/dt",
+                                                      "dΨ<sub>n0</sub>/dt", "α<sub>y</sub>",  "α<sub>z</sub>"};
 
 /// The JSON key of parameter j ("theta_n0_mrad", report_json.cpp).
 std::string json_key(int j) {
@@ -77,20 +77,22 @@ void mallaunch_block(std::string& out, const Mallaunch& m, const std::string& ke
   auto it = std::back_inserter(out);
   fmt::format_to(it, "<h2>Mallaunch rate{}</h2>\n", label);
   headline(out, m, key);
-  out += "<table>\n<tr><th>source</th><th class=\"n\">ω′<sub>20</sub> (pitch) mrad/s</th><th class=\"n\">ω′<sub>30</sub> "
-         "(yaw) mrad/s</th><th class=\"n\">|.| ± 1σ mrad/s</th></tr>\n";
+  out +=
+      "<table>\n<tr><th>source</th><th class=\"n\">ω′<sub>20</sub> (pitch) mrad/s</th><th class=\"n\">ω′<sub>30</sub> "
+      "(yaw) mrad/s</th><th class=\"n\">|.| ± 1σ mrad/s</th></tr>\n";
   for (std::size_t i = 0; i < m.total.sources.size(); ++i) {
     const RateSource& s = m.total.sources[i];
     const std::string k = key + ".sources." + s.name;
-    fmt::format_to(it, "<tr><td>{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{:.1f} ± {}</td></tr>\n",
-                   escape(s.name),
-                   number(s.rate.rate_mrad_s.x(), fmt::format("{:.1f}", s.rate.rate_mrad_s.x()), k + ".rate_mrad_s.0"),
-                   number(s.rate.rate_mrad_s.y(), fmt::format("{:.1f}", s.rate.rate_mrad_s.y()), k + ".rate_mrad_s.1"),
-                   s.rate.magnitude_mrad_s,
-                   number(s.rate.sigma_mrad_s, fmt::format("{:.1f}", s.rate.sigma_mrad_s), k + ".sigma"));
+    fmt::format_to(
+        it, "<tr><td>{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{:.1f} ± {}</td></tr>\n",
+        escape(s.name),
+        number(s.rate.rate_mrad_s.x(), fmt::format("{:.1f}", s.rate.rate_mrad_s.x()), k + ".rate_mrad_s.0"),
+        number(s.rate.rate_mrad_s.y(), fmt::format("{:.1f}", s.rate.rate_mrad_s.y()), k + ".rate_mrad_s.1"),
+        s.rate.magnitude_mrad_s, number(s.rate.sigma_mrad_s, fmt::format("{:.1f}", s.rate.sigma_mrad_s), k + ".sigma"));
   }
-  fmt::format_to(it, "<tr><td><b>total</b></td><td class=\"n\">{:.1f} ± {:.1f}</td><td class=\"n\">{:.1f} ± {:.1f}</td>"
-                     "<td class=\"n\">{} ± {:.1f}</td></tr>\n</table>\n",
+  fmt::format_to(it,
+                 "<tr><td><b>total</b></td><td class=\"n\">{:.1f} ± {:.1f}</td><td class=\"n\">{:.1f} ± {:.1f}</td>"
+                 "<td class=\"n\">{} ± {:.1f}</td></tr>\n</table>\n",
                  m.rate_pitch_mrad_s, m.sigma_pitch_mrad_s, m.rate_yaw_mrad_s, m.sigma_yaw_mrad_s,
                  number(m.total.total.magnitude_mrad_s, fmt::format("{:.1f}", m.total.total.magnitude_mrad_s),
                         key + ".total_rate_mrad_s.value"),
@@ -99,18 +101,20 @@ void mallaunch_block(std::string& out, const Mallaunch& m, const std::string& ke
                  "<p class=\"small\">C<sub>H</sub> = {:.5f} (momentum at EOG; precession share {:.5f}, the paper's "
                  "printed formula {:.4f}). For context, the misalignment alone: mean rate {:.1f} ± {:.1f} mrad/s "
                  "(pitch {:+.1f}, yaw {:+.1f}).</p>\n",
-                 m.c_factor, m.c_factor_precession, m.c_factor_paper, m.misalignment_mrad_s, m.misalignment_sigma_mrad_s,
-                 m.misalignment_pitch_mrad_s, m.misalignment_yaw_mrad_s);
+                 m.c_factor, m.c_factor_precession, m.c_factor_paper, m.misalignment_mrad_s,
+                 m.misalignment_sigma_mrad_s, m.misalignment_pitch_mrad_s, m.misalignment_yaw_mrad_s);
 }
 
 /// The estimates table; `prefix` is the JSON path of its "estimates" object.
-void estimates_table(std::string& out, const Params& value, const Params& sigma, const std::array<bool, kNumParams>& fixed,
-                     double factor, const std::string& prefix, const std::string& title) {
+void estimates_table(std::string& out, const Params& value, const Params& sigma,
+                     const std::array<bool, kNumParams>& fixed, double factor, const std::string& prefix,
+                     const std::string& title) {
   auto it = std::back_inserter(out);
   fmt::format_to(it, "<h2>{}</h2>\n", escape(title));
   fmt::format_to(it, "<p class=\"small\">95% interval = estimate ± {:.3f} σ</p>\n", factor);
-  out += "<table>\n<tr><th>symbol</th><th>name</th><th>unit</th><th class=\"n\">estimate</th><th class=\"n\">1σ</th>"
-         "<th class=\"n\">95% interval</th></tr>\n";
+  out +=
+      "<table>\n<tr><th>symbol</th><th>name</th><th>unit</th><th class=\"n\">estimate</th><th class=\"n\">1σ</th>"
+      "<th class=\"n\">95% interval</th></tr>\n";
   for (int j = 0; j < kNumParams; ++j) {
     const auto js = static_cast<std::size_t>(j);
     const std::string k = prefix + "." + json_key(j);
@@ -132,8 +136,10 @@ void estimates_table(std::string& out, const Params& value, const Params& sigma,
 
 void residuals_table(std::string& out, const FitResult& f) {
   auto it = std::back_inserter(out);
-  out += "<h2>Residuals (data minus model)</h2>\n<table>\n<tr><th>channel</th><th class=\"n\">samples</th>"
-         "<th class=\"n\">RMS mrad</th><th class=\"n\">noise mrad</th><th>source</th><th class=\"n\">Ljung-Box Q</th></tr>\n";
+  out +=
+      "<h2>Residuals (data minus model)</h2>\n<table>\n<tr><th>channel</th><th class=\"n\">samples</th>"
+      "<th class=\"n\">RMS mrad</th><th class=\"n\">noise mrad</th><th>source</th><th class=\"n\">Ljung-Box "
+      "Q</th></tr>\n";
   for (const auto* ch : {&f.pitch, &f.yaw}) {
     const std::string name = ch == &f.pitch ? "pitch" : "yaw";
     if (ch->n == 0) {
@@ -143,16 +149,18 @@ void residuals_table(std::string& out, const FitResult& f) {
     fmt::format_to(it,
                    "<tr><td>{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td>{}</td>"
                    "<td class=\"n\">{:.2f}</td></tr>\n",
-                   name, ch->n, number(ch->rms_mrad, fmt::format("{:.4f}", ch->rms_mrad), "residuals." + name + ".rms_mrad"),
+                   name, ch->n,
+                   number(ch->rms_mrad, fmt::format("{:.4f}", ch->rms_mrad), "residuals." + name + ".rms_mrad"),
                    number(ch->noise_mrad, fmt::format("{:.4f}", ch->noise_mrad), "residuals." + name + ".noise_mrad"),
                    to_string(ch->noise_source), ch->ljung_box_q);
   }
   out += "</table>\n";
-  fmt::format_to(it,
-                 "<p class=\"small\">χ² = {:.2f} for {} dof (variance factor {:.3f}); whiteness: Ljung-Box Q = {:.2f} on {} "
-                 "lags, p = {:.3f}, residuals {}; headline σ: {}</p>\n",
-                 f.chi2, f.dof, f.variance_factor, f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p,
-                 f.coloured_headline ? "NOT white" : "white", escape(f.sigma_basis()));
+  fmt::format_to(
+      it,
+      "<p class=\"small\">χ² = {:.2f} for {} dof (variance factor {:.3f}); whiteness: Ljung-Box Q = {:.2f} on {} "
+      "lags, p = {:.3f}, residuals {}; headline σ: {}</p>\n",
+      f.chi2, f.dof, f.variance_factor, f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p,
+      f.coloured_headline ? "NOT white" : "white", escape(f.sigma_basis()));
 }
 
 }  // namespace
@@ -160,7 +168,8 @@ void residuals_table(std::string& out, const FitResult& f) {
 std::string fit_html(const Report& report) {
   const ReportContext& c = report.context;
   const std::string rocket = report.model->rocket().name;
-  const std::string title = fmt::format("{} — {}{}", rocket, c.input_path, c.flight.empty() ? "" : " (flight " + c.flight + ")");
+  const std::string title =
+      fmt::format("{} — {}{}", rocket, c.input_path, c.flight.empty() ? "" : " (flight " + c.flight + ")");
   std::string body = fmt::format("<h1>lever-fit report: {}</h1>\n", escape(title));
   headline(body, report.mallaunch(), "mallaunch");
   provenance(body, report);
@@ -190,9 +199,10 @@ std::string fit_html(const Report& report) {
     body += "</ul>\n";
   }
   body += "<h2>Data, model and residuals</h2>\n";
-  body += html::figure([&](const std::filesystem::path& p) { write_plot(p, report); }, "fit",
-                       "Nose pitch and yaw after end-of-guidance with the fitted two-body model (top) and the residuals "
-                       "with the ±1σ noise band (bottom), per channel.");
+  body +=
+      html::figure([&](const std::filesystem::path& p) { write_plot(p, report); }, "fit",
+                   "Nose pitch and yaw after end-of-guidance with the fitted two-body model (top) and the residuals "
+                   "with the ±1σ noise band (bottom), per channel.");
   return html::page("lever-fit: " + title, body);
 }
 

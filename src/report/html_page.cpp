@@ -1,7 +1,9 @@
 // The building blocks of every HTML page (report/html.hpp): escaping, headline numbers, the
 // document with its print CSS and sort script, and figures inlined as SVG.
+#include <fmt/format.h>
 #include <unistd.h>
 
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <fstream>
@@ -10,8 +12,7 @@
 #include <stdexcept>
 #include <string>
 #include <system_error>
-
-#include <fmt/format.h>
+#include <unordered_map>
 
 #include "lever/report/html.hpp"
 
@@ -65,17 +66,37 @@ std::string slurp(const std::filesystem::path& path) {
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
-/// Replaces every `from` by `to` in s.
-void replace_all(std::string& s, std::string_view from, std::string_view to) {
+/// Every id of an SVG and every reference to one (href="#X", url(#X)) renamed PREFIX-1,
+/// PREFIX-2, ... in order of first appearance: unique within the page, and the same bytes
+/// however many figures cairo drew before in this process (its glyph and surface counters
+/// are process-wide).
+std::string renumber_ids(const std::string& svg, std::string_view prefix) {
+  static constexpr std::array<std::string_view, 3> kOpen = {"id=\"", "href=\"#", "url(#"};
+  std::unordered_map<std::string, std::size_t> names;
   std::string out;
-  out.reserve(s.size() + s.size() / 16);
+  out.reserve(svg.size());
   std::size_t pos = 0;
-  for (std::size_t hit; (hit = s.find(from, pos)) != std::string::npos; pos = hit + from.size()) {
-    out.append(s, pos, hit - pos);
-    out += to;
+  while (pos < svg.size()) {
+    std::size_t hit = std::string::npos;
+    std::string_view open;
+    for (std::string_view o : kOpen) {
+      const std::size_t h = svg.find(o, pos);
+      if (h < hit) {
+        hit = h;
+        open = o;
+      }
+    }
+    if (hit == std::string::npos) break;
+    const std::size_t name_start = hit + open.size();
+    const std::size_t name_end = svg.find_first_of("\")", name_start);
+    if (name_end == std::string::npos) break;
+    const auto [it, added] = names.try_emplace(svg.substr(name_start, name_end - name_start), names.size() + 1);
+    out.append(svg, pos, name_start - pos);
+    out += fmt::format("{}-{}", prefix, it->second);
+    pos = name_end;
   }
-  out.append(s, pos, std::string::npos);
-  s = std::move(out);
+  out.append(svg, pos, std::string::npos);
+  return out;
 }
 
 }  // namespace
@@ -85,12 +106,23 @@ std::string escape(std::string_view text) {
   out.reserve(text.size());
   for (char c : text) {
     switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      case '\'':
+        out += "&#39;";
+        break;
+      default:
+        out += c;
     }
   }
   return out;
@@ -127,19 +159,15 @@ std::string inline_svg(std::string svg, std::string_view id) {
     tag.erase(a, e + 1 - a);
   }
   svg.replace(0, tag_end, tag + " role=\"img\"");
-  const std::string p(id);
-  replace_all(svg, "id=\"", "id=\"" + p + "-");
-  replace_all(svg, "href=\"#", "href=\"#" + p + "-");
-  replace_all(svg, "url(#", "url(#" + p + "-");
-  return svg;
+  return renumber_ids(svg, id);
 }
 
 std::string figure(const std::function<void(const std::filesystem::path&)>& draw, std::string_view id,
                    std::string_view caption) {
   static std::atomic<unsigned> counter{0};
   std::error_code ec;
-  const std::filesystem::path tmp = std::filesystem::temp_directory_path(ec) /
-                                    fmt::format("lever-fit-{}-{}-{}.svg", ::getpid(), id, counter++);
+  const std::filesystem::path tmp =
+      std::filesystem::temp_directory_path(ec) / fmt::format("lever-fit-{}-{}-{}.svg", ::getpid(), id, counter++);
   std::string svg;
   try {
     draw(tmp);

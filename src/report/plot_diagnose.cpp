@@ -126,7 +126,8 @@ void draw_spectrum(const PlplotApi& pl, const Viewport& v, const Spectrum& sp, c
     for (const LeftoverLine& l : result.unexplained.lines) {
       vline(pl, l.frequency_hz, y, kLeftover, 2, 1.6);
       pl.plcol0(kLeftover);
-      pl.plptex(l.frequency_hz, y.hi * 0.9, 1.0, 0.0, 0.0, fmt::format("  unexplained {:.1f} Hz", l.frequency_hz).c_str());
+      pl.plptex(l.frequency_hz, y.hi * 0.9, 1.0, 0.0, 0.0,
+                fmt::format("  unexplained {:.1f} Hz", l.frequency_hz).c_str());
     }
   }
   pl.plschr(0.0, kTextScale);
@@ -175,8 +176,8 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
   const std::string rates = fmt::format(
       "residual rms pitch {:.3f} → {:.3f} mrad, yaw {:.3f} → {:.3f} mrad;  mallaunch rate at EOG |#gw| = {:.1f} ± "
       "{:.1f} mrad/s",
-      base.pitch_rms_mrad, last.pitch_rms_mrad, base.yaw_rms_mrad, last.yaw_rms_mrad,
-      result.headline.total_rate_mrad_s, result.headline.total_sigma_mrad_s);
+      base.pitch_rms_mrad, last.pitch_rms_mrad, base.yaw_rms_mrad, last.yaw_rms_mrad, result.headline.total_rate_mrad_s,
+      result.headline.total_sigma_mrad_s);
   std::string verdict = "Verdict: " + verdict_sentence(result);
   if (verdict.size() > 140) verdict = verdict.substr(0, 137) + "...";  // the page width; the page has it whole
   header(pl, title, {verdict, rates}, 0.865);
