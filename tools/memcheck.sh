@@ -56,6 +56,8 @@ for f in tests/fuzz/degenerate/*.csv; do
   memcheck "$(basename "$f")" "$build/lever-fit" "$f"
 done
 memcheck gem8-diagnose "$build/lever-fit" diagnose datasets/gem8/lever.csv --json
+# The page (docs/html.md): the report's views, the figure drawn to SVG and inlined.
+memcheck gem8-fit-html "$build/lever-fit" datasets/gem8/lever.csv --html "$scratch/gem8.html"
 
 flights="$scratch/flights"
 mkdir -p "$flights"
