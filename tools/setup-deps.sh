@@ -9,6 +9,9 @@ packages=(
   nlohmann-json3-dev libboost-dev libtbb-dev libplplot-dev plplot-driver-cairo libbenchmark-dev
   valgrind python3-dev python3-pybind11 python3-numpy python3-pytest python3-matplotlib
   python3-venv python3-setuptools python3-wheel python3-build
+  # the browser check of the HTML pages (tools/browser_check.py): headless Chromium, and PIL
+  # to read its screenshots
+  chromium python3-pil
 )
 
 is_installed() {
