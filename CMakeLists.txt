@@ -134,6 +134,7 @@ set(LEVER_CORE_SOURCES
   src/common/errors.cpp
   src/common/error_status.cpp
   src/model/rocket.cpp
+  src/model/rocket_factors.cpp
   src/model/two_body.cpp
   src/model/nonlinear_sim.cpp
   src/model/beam_modes.cpp
@@ -153,6 +154,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/mallaunch.cpp
   src/estimation/headline.cpp
   src/estimation/plan.cpp
+  src/estimation/tolerance.cpp
   src/report/flight.cpp
   src/report/report.cpp
   src/report/report_table.cpp

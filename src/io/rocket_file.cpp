@@ -18,6 +18,7 @@
 #include "lever/io/detail/toml_input.hpp"
 #include "lever/errors.hpp"
 #include "lever/model/rocket.hpp"
+#include "lever/model/rocket_factors.hpp"
 
 namespace lever {
 namespace {
@@ -99,6 +100,13 @@ std::optional<Problem> first_problem(const Rocket& r) {
   if (r.spin_rate_rad_s == 0.0)
     return Problem{"flight.spin_rate_rad_s",
                    "flight.spin_rate_rad_s must be nonzero: the closed-form model is for spinning rockets"};
+  for (std::size_t i = 0; i < r.tolerance.size(); ++i) {
+    const double t = r.tolerance[i];
+    if (!(std::isfinite(t) && t >= 0.0 && t < 1.0)) {
+      const std::string key = "tolerance." + rocket_factor_names()[i];
+      return Problem{key, fmt::format("{} must be a relative 1-sigma in [0, 1) (got {})", key, t)};
+    }
+  }
   return std::nullopt;
 }
 
@@ -200,6 +208,48 @@ RigidBody read_body(TomlReader& reader, const std::string& name) {
   return b;
 }
 
+/// The optional [tolerance] table: relative 1-sigma per rocket factor (rocket_factors.hpp).
+/// Unlike the rest of the file, an unknown key here is refused: a misspelt tolerance that is
+/// silently ignored would make the reported sigma(rocket) too small.
+void read_tolerances(const toml::table& root, const std::string& source, Rocket& r) {
+  const toml::node* node = root.get("tolerance");
+  if (node == nullptr) return;
+  const auto at = [](const toml::node& n) {
+    return std::pair{static_cast<int>(n.source().begin.line), static_cast<int>(n.source().begin.column)};
+  };
+  const toml::table* t = node->as_table();
+  if (t == nullptr) {
+    const auto [line, column] = at(*node);
+    throw InputError(source, line, column, fmt::format("tolerance must be a table (got {})", type_name(node->type())));
+  }
+  for (const auto& [key, value] : *t) {
+    const auto [line, column] = std::pair{static_cast<int>(key.source().begin.line),
+                                          static_cast<int>(key.source().begin.column)};
+    const int i = rocket_factor_index(key.str());
+    if (i < 0) {
+      throw InputError(source, line, column,
+                       fmt::format("tolerance.{} is not a rocket factor (factors: {})", key.str(),
+                                   fmt::join(rocket_factor_names(), ", ")));
+    }
+    double v = 0.0;
+    if (const auto* n = value.as_integer()) {
+      v = static_cast<double>(n->get());
+    } else if (const auto* f = value.as_floating_point()) {
+      v = f->get();
+    } else {
+      throw InputError(source, line, column,
+                       fmt::format("tolerance.{} must be a number (got {})", key.str(), type_name(value.type())));
+    }
+    // A relative 1-sigma of 100% or more leaves the property's sign undetermined: no
+    // linearised propagation means anything there.
+    if (!(std::isfinite(v) && v >= 0.0 && v < 1.0)) {
+      throw InputError(source, line, column,
+                       fmt::format("tolerance.{} must be a relative 1-sigma in [0, 1) (got {})", key.str(), v));
+    }
+    r.tolerance[static_cast<std::size_t>(i)] = v;
+  }
+}
+
 }  // namespace
 
 namespace {
@@ -266,6 +316,7 @@ Rocket parse_rocket_toml_uncached(std::string_view text, const std::string& sour
   const toml::table& flight = reader.table("flight");
   r.thrust_N = reader.number(flight, "flight", "thrust_N");
   r.spin_rate_rad_s = reader.number(flight, "flight", "spin_rate_rad_s");
+  read_tolerances(root, source, r);
 
   if (auto problem = first_problem(r)) {
     const auto [line, column] = reader.where(problem->key);

@@ -69,13 +69,14 @@ void add_body(Fnv1a& h, const RigidBody& body) {
 
 std::uint64_t rocket_fingerprint(const Rocket& rocket) {
   // Same guard as add_body: a new Rocket member stops this from compiling.
-  const auto& [name, body1, body2, stiffness, damping, thrust, spin] = rocket;
+  const auto& [name, body1, body2, stiffness, damping, thrust, spin, tolerance] = rocket;
   Fnv1a h;
   h.add(static_cast<std::uint64_t>(name.size()));  // length first: "ab"+"c" != "a"+"bc"
   h.add(std::string_view(name));
   add_body(h, body1);
   add_body(h, body2);
   for (const double v : {stiffness, damping, thrust, spin}) h.add(v);
+  for (const double v : tolerance) h.add(v);
   return h.value();
 }
 

@@ -120,8 +120,15 @@ Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel>
   } catch (const FitError& e) {
     throw FitError(fmt::format("{}: fit failed: {}", record.source, e.what()));
   }
-  return make_report(context_of(record, std::move(rocket_source), options), std::move(model), std::move(samples),
-                     std::move(least_squares), std::move(graphical_result));
+  Report report = make_report(context_of(record, std::move(rocket_source), options), model, std::move(samples),
+                              std::move(least_squares), std::move(graphical_result));
+  if (report.least_squares) {
+    // Refits only for the factors with a tolerance: a rocket without any costs nothing here.
+    report.rocket_uncertainty = propagate_tolerances(*model, report.samples, options.fit, *report.least_squares,
+                                                     *report.least_squares_mallaunch);
+    for (const auto& w : report.rocket_uncertainty->warnings) report.warnings.push_back(w);
+  }
+  return report;
 }
 
 FlightInput read_flight(const std::filesystem::path& csv_path, const std::string& rocket, const ReadOptions& options) {

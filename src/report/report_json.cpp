@@ -330,6 +330,43 @@ void write_graphical(W& w, const GraphicalResult& g, const GraphicalExtras& x, c
   w.end_object();
 }
 
+/// The "rocket_uncertainty" object: the three sigmas of each estimate and of |omega'|, and
+/// each toleranced factor's share (docs/tolerances.md).
+template <class W>
+void write_rocket_uncertainty(W& w, const RocketUncertainty& u) {
+  w.begin_object();
+  w.key("rate_mrad_s").begin_object();
+  w.key("sigma_data").number(u.rate_sigma_data_mrad_s);
+  w.key("sigma_rocket").number(u.rate_sigma_rocket_mrad_s);
+  w.key("sigma_combined").number(u.rate_sigma_combined_mrad_s);
+  w.end_object();
+  w.key("estimates").begin_object();
+  for (int j = 0; j < kNumParams; ++j) {
+    w.key(json_keys()[static_cast<std::size_t>(j)]).begin_object();
+    w.key("sigma_data").number(u.sigma_data(j));
+    w.key("sigma_rocket").number(u.sigma_rocket(j));
+    w.key("sigma_combined").number(u.sigma_combined(j));
+    w.end_object();
+  }
+  w.end_object();
+  if (u.dominant.empty()) {
+    w.key("dominant").null();
+  } else {
+    w.key("dominant").string(u.dominant);
+  }
+  w.key("factors").begin_array();
+  for (const FactorEffect& e : u.factors) {
+    w.begin_object();
+    w.key("name").string(e.name);
+    w.key("tolerance").number(e.tolerance);
+    w.key("rate_sigma_mrad_s").number(e.rate_sigma_mrad_s);
+    w.key("d_rate_d_factor_mrad_s").number(e.d_magnitude_mrad_s);
+    w.end_object();
+  }
+  w.end_array();
+  w.end_object();
+}
+
 /// The whole report object (no trailing newline); "description" ends the "rocket" object
 /// when given (lever-fit --json --print-rocket).
 template <class W>
@@ -350,6 +387,10 @@ void write_report(W& w, const Report& report, const std::string* rocket_descript
   }
   w.key("mallaunch");
   write_mallaunch(w, report.mallaunch());
+  if (report.rocket_uncertainty) {
+    w.key("rocket_uncertainty");
+    write_rocket_uncertainty(w, *report.rocket_uncertainty);
+  }
   if (report.graphical) {
     w.key("graphical");
     write_graphical(w, *report.graphical, *extras, *report.graphical_mallaunch);

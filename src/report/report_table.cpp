@@ -205,6 +205,26 @@ void table_mallaunch(std::string& out, const Report& report) {
   }
 }
 
+/// The rocket's tolerances in the sigmas: shown only when the rocket file gave some.
+void table_rocket_uncertainty(std::string& out, const RocketUncertainty& u) {
+  if (u.factors.empty()) return;
+  auto it = std::back_inserter(out);
+  out += "\nRocket tolerances (relative 1-sigma of the rocket file, linearised; docs/tolerances.md)\n";
+  fmt::format_to(it, "  |omega'| sigma: data {:.2f}, rocket {:.2f}, combined {:.2f} mrad/s; dominant: {}\n",
+                 u.rate_sigma_data_mrad_s, u.rate_sigma_rocket_mrad_s, u.rate_sigma_combined_mrad_s, u.dominant);
+  fmt::format_to(it, "  {:<26} {:>10} {:>16} {:>14}\n", "factor", "tolerance", "d|omega'|/dF", "share mrad/s");
+  for (const FactorEffect& e : u.factors) {
+    fmt::format_to(it, "  {:<26} {:>9.2f}% {:>16.1f} {:>14.2f}\n", e.name, 100.0 * e.tolerance, e.d_magnitude_mrad_s,
+                   e.rate_sigma_mrad_s);
+  }
+  fmt::format_to(it, "  {:<26} {:>12} {:>12} {:>12}\n", "estimate sigma", "data", "rocket", "combined");
+  for (int j = 0; j < kNumParams; ++j) {
+    const auto js = static_cast<std::size_t>(j);
+    fmt::format_to(it, "  {:<26} {:>12} {:>12} {:>12}\n", param_names()[js] + " (" + param_units()[js] + ")",
+                   fmt_sigma(u.sigma_data(j), j), fmt_sigma(u.sigma_rocket(j), j), fmt_sigma(u.sigma_combined(j), j));
+  }
+}
+
 }  // namespace
 
 std::string format_table(const Report& report) {
@@ -218,6 +238,7 @@ std::string format_table(const Report& report) {
   }
   if (report.graphical) table_graphical(out, report);
   table_mallaunch(out, report);
+  if (report.rocket_uncertainty) table_rocket_uncertainty(out, *report.rocket_uncertainty);
   if (!report.warnings.empty()) {
     out += "\nWarnings\n";
     for (const auto& w : report.warnings) fmt::format_to(std::back_inserter(out), "  - {}\n", w);

@@ -5,6 +5,7 @@
 //   P --r1--> C1 --l1--> R --r2--> C2 --l2--> Q
 // P is the aft launcher support (thrust acts there), R the joint, Q the forward support.
 
+#include <array>
 #include <filesystem>
 #include <string>
 #include <string_view>
@@ -21,6 +22,9 @@ struct RigidBody {
   double radius_m = 0.0;
 };
 
+/// Number of named rocket factors (model/rocket_factors.hpp).
+inline constexpr int kNumRocketFactors = 14;
+
 struct Rocket {
   std::string name;
   RigidBody body1;  ///< aft body (motor)
@@ -29,6 +33,9 @@ struct Rocket {
   double damping_N_m_s_per_rad = 0.0;   ///< c
   double thrust_N = 0.0;                ///< F_T
   double spin_rate_rad_s = 0.0;         ///< Omega_1
+  /// Relative 1-sigma of each property, in rocket_factor_names() order (0: taken as exact);
+  /// the rocket file's optional [tolerance] table (docs/tolerances.md).
+  std::array<double, kNumRocketFactors> tolerance{};
 };
 
 /// The derived quantities of formats.md section 2 (the seed paper's symbols).

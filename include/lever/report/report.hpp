@@ -12,6 +12,7 @@
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
 #include "lever/estimation/mallaunch.hpp"
+#include "lever/estimation/tolerance.hpp"
 #include "lever/model/two_body.hpp"
 
 namespace lever {
@@ -45,6 +46,9 @@ struct Report {
   /// The mallaunch physics of each estimate, computed once by make_report.
   std::optional<Mallaunch> least_squares_mallaunch;
   std::optional<Mallaunch> graphical_mallaunch;
+  /// The rocket's tolerances propagated into the least-squares estimate (fit_flight; empty
+  /// for the graphical method alone): sigma(data), sigma(rocket), combined, the dominant factor.
+  std::optional<RocketUncertainty> rocket_uncertainty;
   std::vector<std::string> warnings;  ///< all warnings (input, fit, graphical, goal)
 
   /// The primary estimate (least squares when present, else graphical).

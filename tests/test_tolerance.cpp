@@ -1,0 +1,165 @@
+// Rocket tolerances (docs/tolerances.md): the rocket file's [tolerance] table, and their
+// linearised propagation into the estimates and the mallaunch rate, checked against a Monte
+// Carlo over the rocket that refits the same record with each drawn rocket.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "lever/errors.hpp"
+#include "lever/estimation/tolerance.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/model/rocket_factors.hpp"
+#include "lever/report/flight.hpp"
+
+using namespace lever;
+
+namespace {
+
+const std::string kGem8Toml = R"(name = "GEM 8"
+[body1]
+mass_kg = 50.51
+axial_inertia_kg_m2 = 0.227
+transverse_inertia_kg_m2 = 14.837
+r_m = 0.9376
+l_m = 0.9376
+radius_m = 0.095
+[body2]
+mass_kg = 64.35
+axial_inertia_kg_m2 = 0.194
+transverse_inertia_kg_m2 = 5.088
+r_m = 0.7393
+l_m = -0.3354
+radius_m = 0.095
+[joint]
+stiffness_N_m_per_rad = 1.491e6
+damping_N_m_s_per_rad = 13.56
+[flight]
+thrust_N = 46720.0
+spin_rate_rad_s = 188.4956
+)";
+
+std::string error_of(const std::string& text) {
+  try {
+    (void)parse_rocket_toml(text, "r.toml");
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+/// GEM 8 with the tolerances of the acceptance check: 5% joint stiffness, 2% on each inertia.
+Rocket toleranced_gem8() {
+  Rocket r = rocket_preset("gem8");
+  r.tolerance[static_cast<std::size_t>(rocket_factor_index("joint_stiffness"))] = 0.05;
+  for (const char* name : {"body1_axial_inertia", "body1_transverse_inertia", "body2_axial_inertia",
+                           "body2_transverse_inertia"}) {
+    r.tolerance[static_cast<std::size_t>(rocket_factor_index(name))] = 0.02;
+  }
+  return r;
+}
+
+}  // namespace
+
+TEST_CASE("rocket factors name every model property and scale only theirs", "[tolerance]") {
+  const Rocket r = rocket_preset("gem8");
+  REQUIRE(rocket_factor_names().size() == static_cast<std::size_t>(kNumRocketFactors));
+  REQUIRE(rocket_factor_index("joint_stiffness") >= 0);
+  REQUIRE(rocket_factor_index("radius") == -1);
+  const Rocket k = scale_rocket_factor(r, rocket_factor_index("joint_stiffness"), 1.01);
+  CHECK(k.stiffness_N_m_per_rad == Approx(1.01 * 1.491e6).epsilon(1e-15));
+  CHECK(k.damping_N_m_s_per_rad == r.damping_N_m_s_per_rad);
+  const Rocket j2 = scale_rocket_factor(r, rocket_factor_index("body2_transverse_inertia"), 0.98);
+  CHECK(j2.body2.transverse_inertia_kg_m2 == Approx(0.98 * 5.088));
+  CHECK(j2.body1.transverse_inertia_kg_m2 == r.body1.transverse_inertia_kg_m2);
+  // Each factor moves exactly one number of the rocket.
+  for (int i = 0; i < kNumRocketFactors; ++i) {
+    const Rocket s = scale_rocket_factor(r, i, 2.0);
+    int changed = 0;
+    for (int k2 = 0; k2 < kNumRocketFactors; ++k2) changed += rocket_factor_value(s, k2) != rocket_factor_value(r, k2);
+    CHECK(changed == 1);
+    CHECK(rocket_factor_value(s, i) == 2.0 * rocket_factor_value(r, i));
+  }
+}
+
+TEST_CASE("the rocket file's [tolerance] table is optional and checked key by key", "[tolerance]") {
+  const Rocket plain = parse_rocket_toml(kGem8Toml, "plain.toml");
+  CHECK_FALSE(has_tolerances(plain));
+  const Rocket tol = parse_rocket_toml(kGem8Toml + "[tolerance]\njoint_stiffness = 0.05\nbody1_mass = 0.01\n", "t.toml");
+  CHECK(tol.tolerance[static_cast<std::size_t>(rocket_factor_index("joint_stiffness"))] == 0.05);
+  CHECK(tol.tolerance[static_cast<std::size_t>(rocket_factor_index("body1_mass"))] == 0.01);
+  CHECK(tol.tolerance[static_cast<std::size_t>(rocket_factor_index("joint_damping"))] == 0.0);
+  CHECK(tol.stiffness_N_m_per_rad == plain.stiffness_N_m_per_rad);
+
+  const std::string typo = error_of(kGem8Toml + "[tolerance]\njoint_stifness = 0.05\n");
+  CHECK(typo.find("r.toml:23:") != std::string::npos);
+  CHECK(typo.find("tolerance.joint_stifness is not a rocket factor") != std::string::npos);
+  CHECK(error_of(kGem8Toml + "[tolerance]\nthrust = -0.1\n").find("[0, 1)") != std::string::npos);
+  CHECK(error_of(kGem8Toml + "[tolerance]\nthrust = 1.5\n").find("r.toml:23:") != std::string::npos);
+  CHECK(error_of(kGem8Toml + "[tolerance]\nthrust = \"5%\"\n").find("must be a number") != std::string::npos);
+  CHECK(error_of(kGem8Toml + "tolerance = 3\n").find("tolerance must be a table") != std::string::npos);
+  CHECK(error_of(kGem8Toml + "[tolerance]\nspin_rate = nan\n").find("[0, 1)") != std::string::npos);
+}
+
+TEST_CASE("without tolerances sigma(rocket) is zero and the combined sigma is the data's", "[tolerance]") {
+  const Report r = fit_flight_file(LEVER_SOURCE_DIR "/datasets/gem8/lever.csv", "gem8", {});
+  REQUIRE(r.rocket_uncertainty);
+  CHECK(r.rocket_uncertainty->factors.empty());
+  CHECK(r.rocket_uncertainty->dominant.empty());
+  CHECK(r.rocket_uncertainty->rate_sigma_rocket_mrad_s == 0.0);
+  CHECK(r.rocket_uncertainty->rate_sigma_combined_mrad_s == r.mallaunch().sigma_mrad_s);
+  for (int j = 0; j < kNumParams; ++j) CHECK(r.rocket_uncertainty->sigma_combined(j) == r.sigma()(j));
+}
+
+TEST_CASE("linearised sigma(rocket) agrees with a 2000-draw Monte Carlo over GEM 8's tolerances", "[tolerance]") {
+  // 5% joint stiffness and 2% on the four inertias: each draw is a rocket, and the same record
+  // is refitted with it (same weights). The spread of |omega'| and of the rates over the draws
+  // is sigma(rocket) without any linearisation; it must agree with the propagation within 10%
+  // (the Monte Carlo's own standard error at 2000 draws is 1.6%).
+  const LeverRecord record = read_lever_csv(LEVER_SOURCE_DIR "/datasets/gem8/lever.csv");
+  const Rocket rocket = toleranced_gem8();
+  const Report report = fit_flight(record, rocket, "gem8+tolerances", {});
+  REQUIRE(report.rocket_uncertainty);
+  const RocketUncertainty& u = *report.rocket_uncertainty;
+  REQUIRE(u.factors.size() == 5);
+  CHECK(u.dominant == "joint_stiffness");
+  CHECK(u.rate_sigma_rocket_mrad_s > 0.1);
+  CHECK(u.rate_sigma_combined_mrad_s == Approx(std::hypot(u.rate_sigma_data_mrad_s, u.rate_sigma_rocket_mrad_s)));
+
+  FitOptions fixed_weights;
+  fixed_weights.pitch_noise_mrad = report.least_squares->pitch.noise_mrad;
+  fixed_weights.yaw_noise_mrad = report.least_squares->yaw.noise_mrad;
+  const FitSamples samples = select_samples(record);
+  std::mt19937_64 rng(20261223);
+  std::normal_distribution<double> z(0.0, 1.0);
+  const int draws = 2000;
+  double sum = 0.0, sum2 = 0.0;
+  Params psum = Params::Zero(), psum2 = Params::Zero();
+  for (int d = 0; d < draws; ++d) {
+    Rocket drawn = rocket;
+    for (int i = 0; i < kNumRocketFactors; ++i) {
+      const double tol = rocket.tolerance[static_cast<std::size_t>(i)];
+      if (tol > 0.0) drawn = scale_rocket_factor(drawn, i, 1.0 + tol * z(rng));
+    }
+    const TwoBodyModel model(drawn);
+    const FitResult f = fit(model, samples, fixed_weights);
+    const double rate = mallaunch(model, f.value, f.covariance, Eigen::Matrix2d::Zero()).magnitude_mrad_s;
+    sum += rate;
+    sum2 += rate * rate;
+    psum += f.value;
+    psum2 += f.value.cwiseProduct(f.value);
+  }
+  const double mean = sum / draws;
+  const double mc_sigma = std::sqrt((sum2 - draws * mean * mean) / (draws - 1));
+  INFO("Monte Carlo sigma(|omega'|) " << mc_sigma << " mrad/s, linearised " << u.rate_sigma_rocket_mrad_s);
+  CHECK(u.rate_sigma_rocket_mrad_s == Approx(mc_sigma).epsilon(0.10));
+  for (const int j : {static_cast<int>(kThetaRateN0), static_cast<int>(kPsiRateN0)}) {
+    const double pm = psum(j) / draws;
+    const double ps = std::sqrt((psum2(j) - draws * pm * pm) / (draws - 1));
+    INFO(param_names()[static_cast<std::size_t>(j)] << ": Monte Carlo " << ps << ", linearised " << u.sigma_rocket(j));
+    CHECK(u.sigma_rocket(j) == Approx(ps).epsilon(0.10));
+  }
+}
