@@ -4,6 +4,8 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -13,7 +15,9 @@
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/rocket_factors.hpp"
+#include "lever/estimation/plan.hpp"
 #include "lever/report/flight.hpp"
+#include "lever/report/report_json.hpp"
 
 using namespace lever;
 
@@ -162,4 +166,52 @@ TEST_CASE("linearised sigma(rocket) agrees with a 2000-draw Monte Carlo over GEM
     INFO(param_names()[static_cast<std::size_t>(j)] << ": Monte Carlo " << ps << ", linearised " << u.sigma_rocket(j));
     CHECK(u.sigma_rocket(j) == Approx(ps).epsilon(0.10));
   }
+}
+
+TEST_CASE("plan propagates the tolerances as a flight's fit does", "[tolerance][plan]") {
+  // Planned at the shipped record's instants and at the state its fit found, the noise-free
+  // record's sigma(rocket) must be the one the flight's own fit reports (its residuals only
+  // add a second-order term).
+  const LeverRecord record = read_lever_csv(LEVER_SOURCE_DIR "/datasets/gem8/lever.csv");
+  const Report flight = fit_flight(record, toleranced_gem8(), "gem8+tolerances", {});
+  PlanRequest request;
+  request.rocket = toleranced_gem8();
+  request.rocket_name = "gem8";
+  std::vector<double> pitch_ms, yaw_ms;
+  plan_instants(record, pitch_ms, yaw_ms);
+  request.pitch_times_ms = pitch_ms;
+  request.yaw_times_ms = yaw_ms;
+  request.noise_mrad = 0.1;
+  request.eog_display = flight.value();
+  const PlanResult plan = make_plan(request);
+  REQUIRE(plan.point.rocket_uncertainty);
+  const RocketUncertainty& u = *plan.point.rocket_uncertainty;
+  CHECK(u.dominant == flight.rocket_uncertainty->dominant);
+  CHECK(u.rate_sigma_rocket_mrad_s == Approx(flight.rocket_uncertainty->rate_sigma_rocket_mrad_s).epsilon(0.05));
+  CHECK(u.rate_sigma_data_mrad_s == plan.point.mallaunch_sigma_mrad_s);
+  CHECK(u.rate_sigma_combined_mrad_s > u.rate_sigma_rocket_mrad_s);
+
+  request.rocket = rocket_preset("gem8");
+  CHECK_FALSE(make_plan(request).point.rocket_uncertainty);
+}
+
+TEST_CASE("lever-fit --json carries the three sigmas and the dominant factor", "[tolerance][cli]") {
+  const std::string toml = std::string(LEVER_BINARY_DIR) + "/test-tolerance-gem8.toml";
+  {
+    std::ofstream out(toml);
+    out << kGem8Toml << "[tolerance]\njoint_stiffness = 0.05\nbody2_transverse_inertia = 0.02\n";
+  }
+  const Report r = fit_flight_file(LEVER_SOURCE_DIR "/datasets/gem8/lever.csv", toml, {});
+  const nlohmann::ordered_json j = to_json(r);
+  REQUIRE(j.contains("rocket_uncertainty"));
+  const auto& ru = j["rocket_uncertainty"];
+  CHECK(ru["dominant"] == r.rocket_uncertainty->dominant);
+  CHECK(ru["factors"].size() == 2);
+  const double data = ru["rate_mrad_s"]["sigma_data"], rocket = ru["rate_mrad_s"]["sigma_rocket"],
+               combined = ru["rate_mrad_s"]["sigma_combined"];
+  CHECK(data == j["mallaunch"]["rate_mrad_s"]["sigma"].get<double>());
+  CHECK(rocket > 0.0);
+  CHECK(combined == Approx(std::sqrt(data * data + rocket * rocket)));
+  CHECK(json_text(r, nullptr) == j.dump(2) + "\n");  // both writers agree on the new object
+  std::filesystem::remove(toml);
 }

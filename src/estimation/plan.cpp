@@ -10,6 +10,7 @@
 #include "lever/errors.hpp"
 #include "lever/estimation/mallaunch.hpp"
 #include "lever/model/effects.hpp"
+#include "lever/model/rocket_factors.hpp"
 
 namespace lever {
 
@@ -85,6 +86,35 @@ PlanPoint evaluate(const PlanRequest& r, const TwoBodyModel& model, std::optiona
   return p;
 }
 
+/// The rocket's tolerances at the planned point: the noise-free record of the assumed state is
+/// fitted (weights of the planned noise), then refitted with each toleranced factor moved,
+/// exactly as a flight's fit_flight does with its data.
+RocketUncertainty plan_rocket_uncertainty(const PlanRequest& r, const TwoBodyModel& model, const PlanPoint& p) {
+  FitSamples samples = plan_samples(r, r.rate_hz, r.t_end_ms);
+  std::vector<double> pitch, yaw;
+  model_curves(model, r.eog_display, samples.pitch.t_s, pitch, yaw);
+  samples.pitch.value_mrad = pitch;
+  model_curves(model, r.eog_display, samples.yaw.t_s, pitch, yaw);
+  samples.yaw.value_mrad = yaw;
+  FitOptions options;
+  options.pitch_noise_mrad = r.noise_mrad;
+  options.yaw_noise_mrad = r.noise_mrad;
+  // The base "fit" of a noise-free record is the assumed state itself, with the planned
+  // Cramer-Rao covariance (a real fit of zero residuals would only add rounding).
+  FitResult base;
+  base.value = r.eog_display;
+  base.covariance = p.covariance;
+  base.sigma = p.sigma;
+  base.pitch.noise_mrad = r.noise_mrad;
+  base.yaw.noise_mrad = r.noise_mrad;
+  RocketUncertainty u = propagate_tolerances(model, samples, options, base, mallaunch(model, base.value, p.covariance));
+  u.sigma_data = p.sigma;
+  u.rate_sigma_data_mrad_s = p.mallaunch_sigma_mrad_s;
+  for (int j = 0; j < kNumParams; ++j) u.sigma_combined(j) = std::hypot(u.sigma_data(j), u.sigma_rocket(j));
+  u.rate_sigma_combined_mrad_s = std::hypot(u.rate_sigma_data_mrad_s, u.rate_sigma_rocket_mrad_s);
+  return u;
+}
+
 std::vector<double> log_points(const PlanSweep& s) {
   std::vector<double> v;
   for (int i = 0; i < s.points; ++i) v.push_back(s.lo * std::pow(s.hi / s.lo, i / double(s.points - 1)));
@@ -153,6 +183,13 @@ PlanResult make_plan(const PlanRequest& given) {
   std::vector<Effect> all;
   for (const EffectInfo& e : effect_catalog()) all.push_back(e.effect);
   out.point = evaluate(request, model, request.rate_hz, request.t_end_ms, all);
+  if (has_tolerances(request.rocket)) {
+    try {
+      out.point.rocket_uncertainty = plan_rocket_uncertainty(request, model, out.point);
+    } catch (const FitError& e) {
+      throw ModelError(fmt::format("plan: {}", e.what()));
+    }
+  }
   for (const PlanSweep& s : request.sweeps) {
     std::vector<PlanSweepRow> rows;
     for (double v : log_points(s)) rows.push_back(sweep_row(request, model, s.quantity, v));

@@ -24,6 +24,7 @@
 #include "lever/estimation/graphical.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
+#include "lever/model/rocket_factors.hpp"
 #include "lever/model/two_body.hpp"
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
@@ -337,6 +338,16 @@ void bind_rocket(py::module_& m) {
                              "C from the angular momentum at EOG: the factor the mallaunch rate applies")
       .def_property_readonly("c_factor_precession", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); },
                              "C as the precession mode's share of the EOG state (while the bending lasts)")
+      .def_property_readonly("tolerances",
+                             [](const lever::Rocket& r) {
+                               py::dict d;
+                               for (int i = 0; i < lever::kNumRocketFactors; ++i) {
+                                 const double t = r.tolerance[static_cast<std::size_t>(i)];
+                                 if (t > 0.0) d[py::str(lever::rocket_factor_names()[static_cast<std::size_t>(i)])] = t;
+                               }
+                               return d;
+                             },
+                             "the [tolerance] table: relative 1-sigma per rocket factor (only those given)")
       .def("describe", &lever::describe)
       .def("__repr__", [](const lever::Rocket& r) { return fmt::format("<leverfit.Rocket '{}'>", r.name); });
 }
@@ -360,6 +371,13 @@ void bind_fit(py::module_& m) {
         return channel_dict(f.report.samples.yaw, f.report.least_squares ? &f.report.least_squares->yaw : nullptr);
       })
       .def_property_readonly("mallaunch", [](const Fit& f) { return mallaunch_dict(f.report.mallaunch()); })
+      .def_property_readonly("rocket_uncertainty",
+                             [](const Fit& f) -> py::object {
+                               const auto j = lever::to_json(f.report);
+                               if (!j.contains("rocket_uncertainty")) return py::none();
+                               return to_python(j["rocket_uncertainty"]);
+                             },
+                             "sigma(data), sigma(rocket), combined and the dominant factor (as_dict()'s)")
       .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; })
       .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },

@@ -59,6 +59,15 @@ std::string format_plan(const PlanResult& plan) {
                      "mallaunch_rate_mrad_s", p.mallaunch_sigma_mrad_s, p.mallaunch_mrad_s, p.c_factor);
   out += fmt::format("  {:<22} {:>10}          the 10 mrad/s goal is resolved at 3 sigma: {})\n", "", "",
                      3.0 * p.mallaunch_sigma_mrad_s < kMallaunchGoal_mrad_s ? "yes" : "no");
+  if (p.rocket_uncertainty) {
+    const RocketUncertainty& u = *p.rocket_uncertainty;
+    out += fmt::format("\nWith the rocket file's tolerances (linearised, docs/tolerances.md): sigma(|omega'|) data {:.4g}, "
+                       "rocket {:.4g}, combined {:.4g} mrad/s; dominant: {}\n",
+                       u.rate_sigma_data_mrad_s, u.rate_sigma_rocket_mrad_s, u.rate_sigma_combined_mrad_s, u.dominant);
+    for (const FactorEffect& e : u.factors)
+      out += fmt::format("  {:<26} tolerance {:>6.2f}%  share {:>8.4g} mrad/s\n", e.name, 100.0 * e.tolerance,
+                         e.rate_sigma_mrad_s);
+  }
   out += "\nCorrelations\n  ";
   for (int j = 0; j < kNumParams; ++j) out += fmt::format("{:>14}", param_names()[static_cast<std::size_t>(j)]);
   out += "\n";
@@ -131,6 +140,18 @@ nlohmann::ordered_json plan_json(const PlanResult& plan) {
   sigma["mallaunch_rate_mrad_s"] = p.mallaunch_sigma_mrad_s;
   j["eog"] = eog;
   j["sigma"] = sigma;
+  if (p.rocket_uncertainty) {
+    const RocketUncertainty& u = *p.rocket_uncertainty;
+    json factors = json::array();
+    for (const FactorEffect& e : u.factors)
+      factors.push_back({{"name", e.name}, {"tolerance", e.tolerance}, {"rate_sigma_mrad_s", e.rate_sigma_mrad_s}});
+    j["rocket_uncertainty"] = {{"rate_mrad_s",
+                                {{"sigma_data", u.rate_sigma_data_mrad_s},
+                                 {"sigma_rocket", u.rate_sigma_rocket_mrad_s},
+                                 {"sigma_combined", u.rate_sigma_combined_mrad_s}}},
+                               {"dominant", u.dominant},
+                               {"factors", factors}};
+  }
   json corr = json::array();
   for (int a = 0; a < kNumParams; ++a) {
     json row = json::array();

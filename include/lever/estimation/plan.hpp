@@ -11,6 +11,7 @@
 
 #include "lever/estimation/detection.hpp"
 #include "lever/estimation/fit.hpp"
+#include "lever/estimation/tolerance.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
 
@@ -58,6 +59,9 @@ struct PlanPoint {
   double mallaunch_sigma_mrad_s = 0.0;
   double c_factor = 0.0;
   std::vector<DetectionLimit> limits;     ///< every catalog effect
+  /// The rocket file's tolerances propagated at the assumed state (the planned point only, not
+  /// the sweep rows; empty when the rocket has none). sigma(data) is the Cramer-Rao one.
+  std::optional<RocketUncertainty> rocket_uncertainty;
 };
 
 struct PlanSweepRow {
