@@ -143,6 +143,7 @@ set(LEVER_CORE_SOURCES
   src/io/toml_input.cpp
   src/io/toml_guard.cpp
   src/io/rocket_file.cpp
+  src/io/rocket_writer.cpp
   src/io/lever_csv.cpp
   src/io/atomic_file.cpp
   src/estimation/fit.cpp
@@ -189,6 +190,7 @@ set(LEVER_APP_SOURCES
   src/app/cli_batch.cpp
   src/app/cli_diagnose.cpp
   src/app/cli_plan.cpp
+  src/app/cli_pool.cpp
   src/app/exit_status.cpp
 )
 add_library(lever_core STATIC ${LEVER_CORE_SOURCES})
@@ -206,13 +208,26 @@ target_link_libraries(lever_batch
   PUBLIC lever_core
   PRIVATE lever_warnings Threads::Threads)
 
+# The pool layer (after batch): one Ceres problem over an archive for the shared rocket factors.
+set(LEVER_POOL_SOURCES
+  src/pool/pool_problem.cpp
+  src/pool/pool.cpp
+  src/pool/pool_archive.cpp
+  src/pool/pool_report.cpp
+)
+add_library(lever_pool STATIC ${LEVER_POOL_SOURCES})
+target_link_libraries(lever_pool
+  PUBLIC lever_batch lever_core
+  PRIVATE lever_warnings lever_ceres)
+set_target_properties(lever_pool PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
 add_library(lever_app STATIC ${LEVER_APP_SOURCES})
 target_link_libraries(lever_app
-  PUBLIC lever_batch lever_core
+  PUBLIC lever_pool lever_batch lever_core
   PRIVATE lever_warnings CLI11::CLI11 Threads::Threads Boost::headers)
 # Old name kept for the tests and benchmarks that link "everything".
 add_library(lever INTERFACE)
-target_link_libraries(lever INTERFACE lever_app lever_batch lever_core)
+target_link_libraries(lever INTERFACE lever_app lever_pool lever_batch lever_core)
 
 # One executable per user-facing job; each only parses arguments and calls the library.
 file(GLOB LEVER_TOOLS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tools/*.cpp)

@@ -2,6 +2,7 @@
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/cli_diagnose.hpp"
 #include "lever/app/cli_plan.hpp"
+#include "lever/app/cli_pool.hpp"
 #include "lever/batch/batch.hpp"
 
 #include <array>
@@ -171,11 +172,12 @@ int not_yet_available(int, char** argv, std::ostream&, std::ostream& err) {
 }
 
 // The subcommand hook: fill in `run` when a subcommand is implemented.
-constexpr std::array<Subcommand, 4> kSubcommands = {{
+constexpr std::array<Subcommand, 5> kSubcommands = {{
     {"diagnose", "find where model and data disagree and name the missing effect", run_diagnose_command},
     {"batch", "fit many records and tabulate the results", run_batch_command},
     {"merge", "join the outputs of batch shards (lever-fit merge OUTDIR... -o OUT)", run_merge_command},
     {"plan", "predicted uncertainty and detection limits of a proposed sampling", run_plan_command},
+    {"pool", "one problem over an archive for the rocket factors its flights share", run_pool_command},
 }};
 
 }  // namespace

@@ -26,6 +26,8 @@
 #include "lever/model/rocket.hpp"
 #include "lever/model/rocket_factors.hpp"
 #include "lever/model/two_body.hpp"
+#include "lever/pool/pool.hpp"
+#include "lever/pool/pool_report.hpp"
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
 #include "lever/report/report.hpp"
@@ -306,6 +308,31 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
   return out;
 }
 
+/// leverfit.pool: the archive pooled as `lever-fit pool` pools it; the pool.json object.
+py::object pool(const std::vector<std::filesystem::path>& files, const std::vector<std::string>& share,
+                const py::object& rocket, std::optional<double> t_max_ms, bool priors) {
+  lever::PoolOptions options;
+  for (const std::string& name : share) {
+    const int i = lever::rocket_factor_index(name);
+    if (i < 0) {
+      throw ModelError(fmt::format("share: '{}' is not a rocket factor (factors: {})", name,
+                                   fmt::join(lever::rocket_factor_names(), ", ")));
+    }
+    options.share.push_back(i);
+  }
+  options.t_max_ms = t_max_ms;
+  options.priors = priors;
+  std::vector<std::string> inputs;
+  for (const auto& f : files) inputs.push_back(f.string());
+  const std::string flag = rocket.is_none() ? std::string() : py::str(rocket).cast<std::string>();
+  lever::PoolResult result;
+  {
+    py::gil_scoped_release release;  // a large archive takes seconds
+    result = lever::pool_archive(inputs, flag, options);
+  }
+  return to_python(lever::pool_json(result));
+}
+
 // The library's errors with the CLI's messages; InputError is also a ValueError.
 void bind_errors(py::module_& m) {
   static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
@@ -420,6 +447,10 @@ void bind_functions(py::module_& m) {
         py::arg("alpha_z_mrad") = 0.0, py::arg("t_end_ms") = 250.0, py::arg("dt_ms") = 1.0,
         py::arg("model") = "closed-form", py::arg("noise_mrad") = 0.0, py::arg("seed") = 1,
         py::arg("flight") = "simulated", "A synthetic flight as lever-sim makes it, as arrays fit() takes.");
+  m.def("pool", &pool, py::arg("files"), py::kw_only(), py::arg("share"), py::arg("rocket") = py::none(),
+        py::arg("t_max_ms") = py::none(), py::arg("priors") = true,
+        "Pool the flights (folders, manifests or files, as batch walks them) for the shared rocket factors, as "
+        "`lever-fit pool` does; returns the pool.json object.");
 }
 
 }  // namespace

@@ -1,0 +1,94 @@
+#pragma once
+// `lever-fit pool`: one least-squares problem over the flights of one rocket type, for the
+// rocket factors they share (docs/pool.md). Each flight keeps its six EOG parameters; the
+// shared factors (model/rocket_factors.hpp, e.g. joint_stiffness) are common to all and are
+// eliminated last by Ceres' Schur-complement solver. The rocket file's tolerances enter as
+// prior terms. Per-flight own estimates give a homogeneity test that names the odd flights.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "lever/estimation/fit.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/model/rocket.hpp"
+
+namespace lever {
+
+/// One flight of a pool: its path (as given or walked) and record.
+struct PoolInput {
+  std::string path;
+  LeverRecord record;
+};
+
+struct PoolOptions {
+  std::vector<int> share;             ///< rocket factor indices (rocket_factor_index), no repeats
+  FitOptions fit;                     ///< fixed parameters and channel noise of the per-flight fits
+  std::optional<double> t_max_ms;     ///< fit window of every flight
+  bool priors = true;                 ///< the rocket's tolerances of the shared factors as priors
+  double flag_level = 0.01;           ///< family-wise level of naming a flight (Bonferroni over flights)
+  int max_outer = 8;                  ///< relinearisations of the influence functions
+  int threads = 1;                    ///< Ceres threads (the result is the same for any count)
+};
+
+/// A flight's part of the pooled result.
+struct PoolFlight {
+  std::string path;
+  int samples = 0;
+  double pitch_noise_mrad = 0.0, yaw_noise_mrad = 0.0;  ///< the weights (its own first fit)
+  Params nominal = Params::Zero();      ///< its estimate with the rocket file's values
+  Params pooled = Params::Zero();       ///< its estimate in the pooled problem
+  double nominal_rate_mrad_s = 0.0;     ///< |omega'| with the file's rocket
+  double pooled_rate_mrad_s = 0.0;      ///< |omega'| with the pooled rocket
+  double rms_mrad = 0.0;                ///< weighted residual RMS in the pooled problem
+  Eigen::VectorXd own;                  ///< the shared factors from this flight alone
+  Eigen::VectorXd own_sigma;
+  double chi2 = 0.0;                    ///< (own - mean)' S_i (own - mean), K dof
+  bool odd = false;                     ///< named by the homogeneity test
+};
+
+struct PoolShared {
+  std::string name;           ///< factor name, e.g. "joint_stiffness"
+  double value = 1.0;         ///< factor on the rocket file's value (1.01 = 1% more)
+  double sigma = 0.0;
+  double prior_sigma = 0.0;   ///< the rocket file's tolerance used as prior (0: none)
+};
+
+struct PoolResult {
+  Rocket rocket;                         ///< the rocket file's rocket
+  std::string rocket_source;
+  std::vector<PoolShared> shared;
+  Eigen::MatrixXd covariance;            ///< of the shared factors
+  Eigen::MatrixXd correlation;
+  std::vector<PoolFlight> flights;       ///< the pooled flights, in input order
+  std::vector<std::pair<std::string, std::string>> failed;  ///< path, one-line error
+  double homogeneity_chi2 = 0.0;
+  int homogeneity_dof = 0;
+  double homogeneity_p = 1.0;
+  double flag_chi2 = 0.0;                ///< a flight is named above this chi2 (K dof)
+  std::vector<std::string> odd_flights;  ///< paths of the named flights, in input order
+  int outer_iterations = 0;
+  int solver_iterations = 0;             ///< Ceres iterations, all passes
+  std::string linear_solver;             ///< the Ceres linear solver used
+
+  /// The rocket with the pooled factors applied and their sigmas as its tolerances (the other
+  /// tolerances kept): what --write-rocket writes.
+  Rocket pooled_rocket() const;
+};
+
+/// Pool the flights. Flights whose record or first fit fails are recorded in `failed` and
+/// left out. Throws ModelError for a share list that makes no sense (empty, repeated, unknown
+/// index) and FitError when fewer flights than shared factors remain or the solve fails.
+PoolResult pool_flights(const std::vector<PoolInput>& flights, const Rocket& rocket, const std::string& rocket_source,
+                        const PoolOptions& options);
+
+/// The archive as batch walks it (INPUT folders, manifests, files: collect_flights), every
+/// flight read, then pool_flights. One rocket for all: `rocket` (a preset or a path) when not
+/// empty, else the one the flights name; two different ones throw ModelError naming a flight of
+/// each. Unreadable files go to `failed` (before the flights whose fit failed); none readable
+/// throws InputError.
+PoolResult pool_archive(const std::vector<std::string>& inputs, const std::string& rocket, const PoolOptions& options);
+
+}  // namespace lever

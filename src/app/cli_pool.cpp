@@ -1,0 +1,127 @@
+// `lever-fit pool DIR|FILE... --share F[,F...] -o OUT`: argument parsing and the files
+// (docs/pool.md). The archive is walked as batch walks it (collect_flights).
+#include "lever/app/cli_pool.hpp"
+
+#include <exception>
+#include <filesystem>
+#include <ostream>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "lever/app/cli_fit.hpp"
+#include "lever/app/exit_status.hpp"
+#include "lever/error_status.hpp"
+#include "lever/errors.hpp"
+#include "lever/io/atomic_file.hpp"
+#include "lever/io/rocket_writer.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/model/rocket_factors.hpp"
+#include "lever/pool/pool.hpp"
+#include "lever/pool/pool_report.hpp"
+
+namespace lever {
+
+namespace {
+
+std::vector<int> parse_share(const std::string& text) {
+  std::vector<int> out;
+  std::stringstream in(text);
+  for (std::string name; std::getline(in, name, ',');) {
+    const int i = rocket_factor_index(name);
+    if (i < 0) {
+      throw UsageError(fmt::format("--share: '{}' is not a rocket factor (factors: {})", name,
+                                   fmt::join(rocket_factor_names(), ", ")));
+    }
+    for (const int j : out)
+      if (j == i) throw UsageError(fmt::format("--share: '{}' is given twice", name));
+    out.push_back(i);
+  }
+  if (out.empty()) throw UsageError("--share: no factor given");
+  return out;
+}
+
+int run(const std::vector<std::string>& inputs, const std::string& share, const std::string& outdir,
+        const std::string& rocket_flag, const std::string& write_rocket, const PoolOptions& given, std::ostream& out,
+        std::ostream& err) {
+  PoolOptions options = given;
+  options.share = parse_share(share);
+  const PoolResult result = pool_archive(inputs, rocket_flag, options);
+  std::error_code ec;
+  std::filesystem::create_directories(outdir, ec);
+  if (ec) throw UsageError(fmt::format("-o: cannot create {}: {}", outdir, ec.message()));
+  write_file_atomically(std::filesystem::path(outdir) / "pool.json", pool_json(result).dump(2) + "\n");
+  write_file_atomically(std::filesystem::path(outdir) / "flights.csv", pool_csv(result));
+  if (!write_rocket.empty()) {
+    const std::string note = fmt::format(
+        "written by lever-fit pool from {} flights: the shared factors applied to {}, their sigmas as tolerances",
+        result.flights.size(), result.rocket_source);
+    write_file_atomically(write_rocket, rocket_toml(result.pooled_rocket(), note));
+  }
+  out << format_pool(result);
+  for (const auto& [path, error] : result.failed) print_error(err, error);
+  if (!result.failed.empty()) {
+    err << fmt::format("lever-fit pool: {} of {} flights failed and were left out\n", result.failed.size(),
+                       result.failed.size() + result.flights.size());
+    return 5;
+  }
+  return 0;
+}
+
+}  // namespace
+
+int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err) {
+  CLI::App app{
+      "lever-fit pool: one least-squares problem over an archive of one rocket type for the rocket factors its\n"
+      "flights share (e.g. the joint stiffness): each flight's six EOG parameters plus the shared factors, solved\n"
+      "by Ceres' Schur-complement solver; a homogeneity test names the flights that disagree (docs/pool.md).",
+      "lever-fit pool"};
+  app.footer(
+      "Outputs: OUTDIR/pool.json (shared factors with sigma and correlation, homogeneity), OUTDIR/flights.csv.\n"
+      "Exit status: 0 done; 5 done, some flights unreadable or not fitted (left out); 2 bad invocation (unknown\n"
+      "--share factor, two rockets without --rocket); 3 bad rocket file; 4 fewer flights than shared factors or\n"
+      "the solve failed.");
+  app.get_formatter()->column_width(30);
+  std::vector<std::string> inputs;
+  std::string share, outdir, rocket, write_rocket;
+  PoolOptions options;
+  double t_max = 0.0;
+  bool no_priors = false;
+  app.add_option("INPUT", inputs, "folders (searched for *.csv), manifest CSVs or flight files, as for batch")->required();
+  app.add_option("--share", share,
+                 fmt::format("comma-separated rocket factors common to all flights ({})", fmt::join(rocket_factor_names(), ", ")))
+      ->required();
+  app.add_option("-o,--output", outdir, "output folder (created): pool.json, flights.csv")->required();
+  app.add_option("--rocket", rocket, "rocket of every flight: preset or rocket v1 TOML; default: the flights' own");
+  app.add_option("--write-rocket", write_rocket, "write the rocket with the pooled factors (sigmas as tolerances) to FILE");
+  const CLI::Option* o_tmax = app.add_option("--t-max-ms", t_max, "fit window of every flight [ms after EOG]");
+  app.add_flag("--no-priors", no_priors, "ignore the rocket file's tolerances of the shared factors as priors");
+  app.add_option("--flag-level", options.flag_level, "family-wise level of naming a disagreeing flight (default 0.01)")
+      ->check(CLI::Range(1e-12, 0.5));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) {
+      out << app.help();
+      return 0;
+    }
+    print_error(err, fmt::format("{} (see lever-fit pool --help)", e.what()));
+    return 2;
+  }
+  try {
+    if (o_tmax->count() > 0) {
+      if (!(t_max > 0.0)) throw UsageError(fmt::format("--t-max-ms: must be positive (got {})", t_max));
+      options.t_max_ms = t_max;
+    }
+    options.priors = !no_priors;
+    return run(inputs, share, outdir, rocket, write_rocket, options, out, err);
+  } catch (...) {
+    return report_current_exception(err);
+  }
+}
+
+}  // namespace lever

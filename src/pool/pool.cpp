@@ -1,0 +1,256 @@
+// The pool of flights (pool.hpp): first fits, the relinearised Ceres solves, the shared
+// factors' covariance and the homogeneity test (docs/pool.md).
+#include "lever/pool/pool.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include <Eigen/Cholesky>
+#include <fmt/format.h>
+
+#include "lever/errors.hpp"
+#include "lever/estimation/mallaunch.hpp"
+#include "lever/estimation/stats.hpp"
+#include "lever/model/rocket_factors.hpp"
+#include "lever/model/two_body.hpp"
+#include "pool_detail.hpp"
+
+namespace lever {
+
+using pool_detail::FlightData;
+using pool_detail::Linearisation;
+
+namespace {
+
+void check_share(const std::vector<int>& share) {
+  if (share.empty()) throw ModelError("pool: no shared factor (--share)");
+  std::set<int> seen;
+  for (const int i : share) {
+    if (i < 0 || i >= kNumRocketFactors) throw ModelError(fmt::format("pool: factor index {} is not a rocket factor", i));
+    if (!seen.insert(i).second)
+      throw ModelError(fmt::format("pool: {} is shared twice", rocket_factor_names()[static_cast<std::size_t>(i)]));
+  }
+}
+
+/// The flight's first fit with the file's rocket: its weights and starting point.
+FlightData first_fit(const TwoBodyModel& model, const LeverRecord& record, const PoolOptions& o, PoolFlight& out) {
+  FlightData d;
+  d.samples = select_samples(record, o.t_max_ms);
+  const FitResult f = fit(model, d.samples, o.fit);
+  const auto n = static_cast<Eigen::Index>(d.samples.size());
+  d.y.resize(n);
+  d.w.resize(n);
+  Eigen::Index row = 0;
+  for (const auto* ch : {&d.samples.pitch, &d.samples.yaw}) {
+    const double noise = ch == &d.samples.pitch ? f.pitch.noise_mrad : f.yaw.noise_mrad;
+    for (const double v : ch->value_mrad) {
+      d.y(row) = v;
+      d.w(row) = 1.0 / noise;
+      ++row;
+    }
+  }
+  d.p = f.value;
+  out.samples = static_cast<int>(n);
+  out.pitch_noise_mrad = f.pitch.noise_mrad;
+  out.yaw_noise_mrad = f.yaw.noise_mrad;
+  out.nominal = f.value;
+  out.nominal_rate_mrad_s = mallaunch(model, f.value, Matrix6::Zero(), Eigen::Matrix2d::Zero()).magnitude_mrad_s;
+  return d;
+}
+
+/// A flight's share of the reduced (Schur) system of the shared factors at its current p:
+/// S_i (K x K) and the reduced gradient g_i, so that F_i = F + S_i^-1 g_i is the Gauss-Newton
+/// estimate of the factors from this flight alone (docs/pool.md §3).
+struct Reduced {
+  Eigen::MatrixXd S;
+  Eigen::VectorXd g;
+  double rss = 0.0;  ///< weighted residual sum of squares
+};
+
+Reduced reduce(const FlightData& d, const Linearisation& lin, const std::array<bool, kNumParams>& fixed) {
+  const auto K = static_cast<Eigen::Index>(lin.B.size());
+  std::vector<int> free;
+  for (int j = 0; j < kNumParams; ++j)
+    if (!fixed[static_cast<std::size_t>(j)]) free.push_back(j);
+  const Eigen::Index n = d.y.size();
+  Eigen::MatrixXd jp(n, static_cast<Eigen::Index>(free.size()));
+  for (std::size_t c = 0; c < free.size(); ++c) jp.col(static_cast<Eigen::Index>(c)) = d.w.cwiseProduct(lin.A0.col(free[c]));
+  Eigen::MatrixXd jf(n, K);
+  for (Eigen::Index k = 0; k < K; ++k) jf.col(k) = d.w.cwiseProduct(lin.B[static_cast<std::size_t>(k)] * d.p);
+  const Eigen::VectorXd r = d.w.cwiseProduct(d.y - lin.A0 * d.p);  // data minus model, whitened
+  const Eigen::LDLT<Eigen::MatrixXd> npp(jp.transpose() * jp);
+  const Eigen::MatrixXd x = npp.solve(jp.transpose() * jf);
+  Reduced out;
+  out.S = jf.transpose() * jf - (jp.transpose() * jf).transpose() * x;
+  out.g = jf.transpose() * r - x.transpose() * (jp.transpose() * r);
+  out.rss = r.squaredNorm();
+  return out;
+}
+
+/// The chi2 value exceeded with probability `tail` at `dof` degrees of freedom (bisection on
+/// chi2_sf, which decreases in q).
+double chi2_quantile_upper(double tail, double dof) {
+  double lo = 0.0, hi = 10.0 * dof + 100.0;
+  while (stats::chi2_sf(hi, dof) > tail) hi *= 2.0;
+  for (int it = 0; it < 200 && hi - lo > 1e-10 * hi; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (stats::chi2_sf(mid, dof) > tail ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+/// The factors from one flight alone, iterated (Gauss-Newton, relinearised at each step) from
+/// the one-step estimate: a flight far from the pool (5% stiffer) is beyond one linear step.
+void refine_own(const Rocket& rocket, const std::vector<int>& share, FlightData d, const std::array<bool, kNumParams>& fixed,
+                Eigen::VectorXd& own, Eigen::MatrixXd& S) {
+  for (int it = 0; it < 6; ++it) {
+    const std::vector<FlightData> one{d};
+    const std::vector<Linearisation> lin = pool_detail::linearise(rocket, share, own, one);
+    // Joint step in p and F for this flight alone: p first via the Schur complement.
+    const Reduced red = reduce(d, lin[0], fixed);
+    const Eigen::LDLT<Eigen::MatrixXd> s(red.S);
+    if (s.info() != Eigen::Success) return;
+    const Eigen::VectorXd df = s.solve(red.g);
+    own += df;
+    // The parameters that fit best at the new factors (linear in p).
+    const std::vector<Linearisation> lin2 = pool_detail::linearise(rocket, share, own, one);
+    std::vector<int> free;
+    for (int j = 0; j < kNumParams; ++j)
+      if (!fixed[static_cast<std::size_t>(j)]) free.push_back(j);
+    Eigen::MatrixXd a(d.y.size(), static_cast<Eigen::Index>(free.size()));
+    for (std::size_t c = 0; c < free.size(); ++c)
+      a.col(static_cast<Eigen::Index>(c)) = d.w.cwiseProduct(lin2[0].A0.col(free[c]));
+    const Eigen::VectorXd rhs = d.w.cwiseProduct(d.y - lin2[0].A0 * d.p);
+    const Eigen::VectorXd dp = (a.transpose() * a).ldlt().solve(a.transpose() * rhs);
+    for (std::size_t c = 0; c < free.size(); ++c) d.p(free[c]) += dp(static_cast<Eigen::Index>(c));
+    S = reduce(d, lin2[0], fixed).S;
+    if (df.cwiseAbs().maxCoeff() < 1e-9) return;
+  }
+}
+
+}  // namespace
+
+Rocket PoolResult::pooled_rocket() const {
+  Rocket r = rocket;
+  for (const PoolShared& s : shared) {
+    const int i = rocket_factor_index(s.name);
+    r = scale_rocket_factor(r, i, s.value);
+    r.tolerance[static_cast<std::size_t>(i)] = s.sigma / s.value;
+  }
+  return r;
+}
+
+PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rocket, const std::string& rocket_source,
+                        const PoolOptions& o) {
+  check_share(o.share);
+  const auto K = static_cast<Eigen::Index>(o.share.size());
+  PoolResult out;
+  out.rocket = rocket;
+  out.rocket_source = rocket_source;
+  out.linear_solver = "DENSE_SCHUR (flights eliminated first)";
+
+  const TwoBodyModel nominal(rocket);
+  std::vector<FlightData> data;
+  for (const PoolInput& in : inputs) {
+    PoolFlight f;
+    f.path = in.path;
+    try {
+      data.push_back(first_fit(nominal, in.record, o, f));
+      out.flights.push_back(std::move(f));
+    } catch (const std::runtime_error& e) {  // FitError, InputError, ModelError of one flight
+      std::string message = e.what();
+      if (message.rfind(in.path, 0) != 0) message = in.path + ": " + message;
+      out.failed.emplace_back(in.path, message);
+    }
+  }
+  if (static_cast<Eigen::Index>(data.size()) < K) {
+    throw FitError(fmt::format("pool: {} usable flight(s) cannot determine {} shared factor(s): need at least as many "
+                               "flights as shared factors",
+                               data.size(), K));
+  }
+  Eigen::VectorXd prior = Eigen::VectorXd::Zero(K);
+  for (Eigen::Index k = 0; k < K; ++k) {
+    out.shared.push_back({rocket_factor_names()[static_cast<std::size_t>(o.share[static_cast<std::size_t>(k)])], 1.0, 0.0, 0.0});
+    if (o.priors) prior(k) = rocket.tolerance[static_cast<std::size_t>(o.share[static_cast<std::size_t>(k)])];
+    out.shared.back().prior_sigma = prior(k);
+  }
+
+  // Relinearise the influence functions at the new factors until they stop moving: the
+  // linearised problem is exact at its reference point, so the fixed point is the solution.
+  Eigen::VectorXd f = Eigen::VectorXd::Ones(K);
+  std::vector<Linearisation> lin;
+  for (int outer = 0; outer < o.max_outer; ++outer) {
+    lin = pool_detail::linearise(rocket, o.share, f, data);
+    const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, o.fit.fixed, o.threads,
+                                                               out.solver_iterations);
+    const double step = (next - f).cwiseAbs().maxCoeff();
+    f = next;
+    out.outer_iterations = outer + 1;
+    if (step < 1e-10) break;
+  }
+  lin = pool_detail::linearise(rocket, o.share, f, data);
+
+  // The shared factors' covariance: the inverse of the reduced system Ceres solved, sum_i S_i
+  // plus the priors' information, at the solution.
+  Eigen::MatrixXd info = Eigen::MatrixXd::Zero(K, K);
+  std::vector<Reduced> reduced;
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    reduced.push_back(reduce(data[i], lin[i], o.fit.fixed));
+    info += reduced.back().S;
+  }
+  Eigen::MatrixXd info_prior = info;
+  for (Eigen::Index k = 0; k < K; ++k)
+    if (prior(k) > 0.0) info_prior(k, k) += 1.0 / (prior(k) * prior(k));
+  out.covariance = info_prior.ldlt().solve(Eigen::MatrixXd::Identity(K, K));
+  out.correlation = Eigen::MatrixXd::Identity(K, K);
+  for (Eigen::Index a = 0; a < K; ++a) {
+    out.shared[static_cast<std::size_t>(a)].value = f(a);
+    out.shared[static_cast<std::size_t>(a)].sigma = std::sqrt(out.covariance(a, a));
+    for (Eigen::Index b = 0; b < K; ++b)
+      if (a != b) out.correlation(a, b) = out.covariance(a, b) / std::sqrt(out.covariance(a, a) * out.covariance(b, b));
+  }
+
+  // Homogeneity: each flight's own factors against their information-weighted mean.
+  const Rocket pooled = pool_detail::rocket_at(rocket, o.share, f);
+  const TwoBodyModel pooled_model(pooled);
+  std::vector<Eigen::VectorXd> own(data.size());
+  std::vector<Eigen::MatrixXd> own_info(data.size());
+  const double suspicious = chi2_quantile_upper(0.05, static_cast<double>(K));
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    const Reduced& r = reduced[i];
+    own[i] = f + r.S.ldlt().solve(r.g);
+    own_info[i] = r.S;
+    const Eigen::VectorXd d = own[i] - f;
+    if (d.dot(r.S * d) > suspicious) refine_own(rocket, o.share, data[i], o.fit.fixed, own[i], own_info[i]);
+  }
+  Eigen::VectorXd weighted = Eigen::VectorXd::Zero(K);
+  Eigen::MatrixXd info_own = Eigen::MatrixXd::Zero(K, K);
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    weighted += own_info[i] * own[i];
+    info_own += own_info[i];
+  }
+  const Eigen::VectorXd mean = info_own.ldlt().solve(weighted);
+  const auto n = static_cast<double>(data.size());
+  out.flag_chi2 = chi2_quantile_upper(o.flag_level / n, static_cast<double>(K));
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    PoolFlight& pf = out.flights[i];
+    const Eigen::VectorXd d = own[i] - mean;
+    pf.chi2 = d.dot(own_info[i] * d);
+    pf.own = own[i];
+    const Eigen::MatrixXd own_cov = own_info[i].ldlt().solve(Eigen::MatrixXd::Identity(K, K));
+    pf.own_sigma = own_cov.diagonal().cwiseSqrt();
+    pf.odd = pf.chi2 > out.flag_chi2;
+    if (pf.odd) out.odd_flights.push_back(pf.path);
+    out.homogeneity_chi2 += pf.chi2;
+    pf.pooled = data[i].p;
+    pf.rms_mrad = std::sqrt(reduced[i].rss / static_cast<double>(data[i].y.size()));
+    pf.pooled_rate_mrad_s =
+        mallaunch(pooled_model, data[i].p, Matrix6::Zero(), Eigen::Matrix2d::Zero()).magnitude_mrad_s;
+  }
+  out.homogeneity_dof = static_cast<int>(K) * (static_cast<int>(data.size()) - 1);
+  out.homogeneity_p = out.homogeneity_dof > 0 ? stats::chi2_sf(out.homogeneity_chi2, out.homogeneity_dof) : 1.0;
+  return out;
+}
+
+}  // namespace lever

@@ -1,0 +1,48 @@
+#pragma once
+// Private to src/pool: the per-flight data of a pool and its linearisation in the shared
+// factors, shared by the Ceres problem (pool_problem.cpp) and the statistics (pool.cpp).
+
+#include <array>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "lever/estimation/fit.hpp"
+#include "lever/model/rocket.hpp"
+
+namespace lever::pool_detail {
+
+/// A flight as the pooled problem sees it: stacked samples (pitch rows then yaw rows, as
+/// stacked_influence), their weights 1/sigma, and its current parameters (display units).
+struct FlightData {
+  FitSamples samples;
+  Eigen::VectorXd y;  ///< mrad
+  Eigen::VectorXd w;  ///< 1/mrad
+  Params p = Params::Zero();
+};
+
+/// The influence functions of one flight at the reference factors f_ref, A0, and their
+/// derivatives B_k = dA/dF_k (central differences of the closed form, docs/pool.md §2):
+/// the model of the flight is (A0 + sum_k (F_k - f_ref_k) B_k) p to first order in F.
+struct Linearisation {
+  Eigen::MatrixXd A0;
+  std::vector<Eigen::MatrixXd> B;
+};
+
+/// The relative step of the central differences in the factors.
+inline constexpr double kFactorStep = 1e-5;
+
+/// The rocket file's rocket with the shared factors `share` set to `factors`.
+Rocket rocket_at(const Rocket& rocket, const std::vector<int>& share, const Eigen::VectorXd& factors);
+
+/// The linearisation of every flight at `factors` (1 + 2K models, each shared by all flights).
+std::vector<Linearisation> linearise(const Rocket& rocket, const std::vector<int>& share, const Eigen::VectorXd& factors,
+                                     const std::vector<FlightData>& flights);
+
+/// One Ceres solve of the linearised pooled problem (DENSE_SCHUR, flights eliminated first):
+/// updates every flight's p and returns the new factors; `iterations` gets Ceres' count.
+Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::vector<Linearisation>& lin,
+                                 const Eigen::VectorXd& f_ref, const Eigen::VectorXd& prior_sigma,
+                                 const std::array<bool, kNumParams>& fixed, int threads, int& iterations);
+
+}  // namespace lever::pool_detail

@@ -1,0 +1,98 @@
+// Views of a pool (pool_report.hpp).
+#include "lever/pool/pool_report.hpp"
+
+#include <fmt/format.h>
+
+namespace lever {
+
+namespace {
+
+std::string csv_cell(const std::string& s) {
+  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+  std::string out = "\"";
+  for (const char c : s) out += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return out + "\"";
+}
+
+}  // namespace
+
+nlohmann::ordered_json pool_json(const PoolResult& r) {
+  using json = nlohmann::ordered_json;
+  json j;
+  j["schema"] = "lever-fit-pool/1";
+  j["rocket"] = {{"name", r.rocket.name}, {"source", r.rocket_source}};
+  j["flights_pooled"] = r.flights.size();
+  j["flights_failed"] = r.failed.size();
+  json shared = json::object();
+  std::vector<std::string> names;
+  for (const PoolShared& s : r.shared) {
+    shared[s.name] = {{"value", s.value}, {"sigma", s.sigma}, {"prior_sigma", s.prior_sigma}};
+    names.push_back(s.name);
+  }
+  j["shared"] = shared;
+  json matrix = json::array();
+  for (Eigen::Index a = 0; a < r.correlation.rows(); ++a) {
+    json row = json::array();
+    for (Eigen::Index b = 0; b < r.correlation.cols(); ++b) row.push_back(r.correlation(a, b));
+    matrix.push_back(row);
+  }
+  j["correlation"] = {{"names", names}, {"matrix", matrix}};
+  j["homogeneity"] = {{"chi2", r.homogeneity_chi2},     {"dof", r.homogeneity_dof},
+                      {"p_value", r.homogeneity_p},     {"flag_chi2", r.flag_chi2},
+                      {"flights", r.odd_flights}};
+  j["solver"] = {{"linear_solver", r.linear_solver},
+                 {"outer_iterations", r.outer_iterations},
+                 {"iterations", r.solver_iterations}};
+  json failed = json::array();
+  for (const auto& [path, error] : r.failed) failed.push_back({{"path", path}, {"error", error}});
+  j["failed"] = failed;
+  return j;
+}
+
+std::string pool_csv(const PoolResult& r) {
+  std::string out = "path,samples,pitch_noise_mrad,yaw_noise_mrad,rms_whitened";
+  for (const PoolShared& s : r.shared) out += fmt::format(",{0}_own,{0}_own_sigma", s.name);
+  out += ",chi2,odd,nominal_rate_mrad_s,pooled_rate_mrad_s,error\n";
+  for (const PoolFlight& f : r.flights) {
+    out += fmt::format("{},{},{},{},{}", csv_cell(f.path), f.samples, f.pitch_noise_mrad, f.yaw_noise_mrad, f.rms_mrad);
+    for (Eigen::Index k = 0; k < f.own.size(); ++k) out += fmt::format(",{},{}", f.own(k), f.own_sigma(k));
+    out += fmt::format(",{},{},{},{},\n", f.chi2, f.odd ? 1 : 0, f.nominal_rate_mrad_s, f.pooled_rate_mrad_s);
+  }
+  for (const auto& [path, error] : r.failed) {
+    out += csv_cell(path) + ",,,,";
+    for (std::size_t k = 0; k < r.shared.size(); ++k) out += ",,";
+    out += ",,,," + csv_cell(error) + "\n";
+  }
+  return out;
+}
+
+std::string format_pool(const PoolResult& r) {
+  std::string out = fmt::format("lever-fit pool: {} flights of {} ({}), {} failed\n", r.flights.size(), r.rocket.name,
+                                r.rocket_source, r.failed.size());
+  out += fmt::format("  solver: Ceres {}, {} relinearisation(s), {} iterations\n\n", r.linear_solver, r.outer_iterations,
+                     r.solver_iterations);
+  out += "Shared factors (on the rocket file's values)\n";
+  for (const PoolShared& s : r.shared) {
+    out += fmt::format("  {:<26} {:.6f} +- {:.6f}", s.name, s.value, s.sigma);
+    if (s.prior_sigma > 0.0) out += fmt::format("   (prior 1 +- {:g})", s.prior_sigma);
+    out += "\n";
+  }
+  if (r.shared.size() > 1) {
+    out += "  correlation\n";
+    for (Eigen::Index a = 0; a < r.correlation.rows(); ++a) {
+      out += "   ";
+      for (Eigen::Index b = 0; b < r.correlation.cols(); ++b) out += fmt::format(" {:8.4f}", r.correlation(a, b));
+      out += "\n";
+    }
+  }
+  out += fmt::format("\nHomogeneity: chi2 = {:.1f} on {} dof, p = {:.3g}: {}\n", r.homogeneity_chi2, r.homogeneity_dof,
+                     r.homogeneity_p, r.homogeneity_p < 0.01 ? "the flights DISAGREE on the shared value" : "consistent");
+  if (!r.odd_flights.empty()) {
+    out += fmt::format("  {} flight(s) disagree (chi2 > {:.1f}, family-wise 1%):\n", r.odd_flights.size(), r.flag_chi2);
+    for (const std::string& p : r.odd_flights) out += "    " + p + "\n";
+  }
+  for (const auto& [path, error] : r.failed) out += fmt::format("  skipped: {}\n", error);
+  return out;
+}
+
+}  // namespace lever

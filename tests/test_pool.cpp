@@ -1,0 +1,262 @@
+// lever-fit pool (docs/pool.md): simulated archives (the nonlinear simulation at random flight
+// conditions, GEM 8's shipped instants and 0.1 mrad noise) with a known common rocket factor,
+// pooled; the pooled factor must find it, its sigma shrink as 1/sqrt(N), the homogeneity test
+// must name the flights of another rocket, and the written rocket must refit better.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "lever/errors.hpp"
+#include "lever/io/lever_csv.hpp"
+#include "lever/io/rocket_writer.hpp"
+#include "lever/model/nonlinear_sim.hpp"
+#include "lever/model/rocket.hpp"
+#include "lever/model/rocket_factors.hpp"
+#include "lever/model/two_body.hpp"
+#include "lever/pool/pool.hpp"
+#include "lever/pool/pool_report.hpp"
+#include "lever/report/flight.hpp"
+#include "lever/sim/simulate.hpp"
+#include "support/run_command.hpp"
+
+using namespace lever;
+
+namespace {
+
+struct SimArchive {
+  std::vector<PoolInput> flights;
+  std::vector<double> true_rate_mrad_s;  ///< |H_perp| / I_T of the simulation at EOG
+  std::vector<bool> odd;
+};
+
+/// A random EOG state (SI): nose angles up to 1 mrad, rates 50-500 mrad/s in any direction,
+/// misalignment up to 5 mrad.
+Params random_state(std::mt19937_64& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0), rate(0.05, 0.5), phase(0.0, 2.0 * 3.141592653589793);
+  const double r = rate(rng), ph = phase(rng);
+  Params p;
+  p << 1e-3 * u(rng), 1e-3 * u(rng), r * std::cos(ph), r * std::sin(ph), 5e-3 * u(rng), 5e-3 * u(rng);
+  return p;
+}
+
+/// N flights of `nominal` whose factor `factor_name` is `factor` (or `odd_factor` for a share
+/// `odd_fraction` of them, every 1/odd_fraction-th flight), simulated by the nonlinear model at
+/// the shipped record's instants (closed_form: the closed form, for the quick cases).
+SimArchive simulate_archive(const Rocket& nominal, const std::string& factor_name, int n, double factor,
+                            std::uint64_t seed, double odd_fraction = 0.0, double odd_factor = 1.0,
+                            bool closed_form = false) {
+  const LeverRecord shipped = read_lever_csv(LEVER_SOURCE_DIR "/datasets/gem8/lever.csv");
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, 0.1);
+  const int index = rocket_factor_index(factor_name);
+  const int every = odd_fraction > 0.0 ? static_cast<int>(std::lround(1.0 / odd_fraction)) : 0;
+  SimArchive a;
+  for (int i = 0; i < n; ++i) {
+    const bool odd = every > 0 && i % every == every - 1;
+    const Rocket truth = scale_rocket_factor(nominal, index, odd ? odd_factor : factor);
+    const Params p = random_state(rng);
+    LeverRecord rec;
+    rec.source = "sim/flight-" + std::to_string(1000 + i) + ".csv";
+    rec.flight = rec.source;
+    for (const auto* ch : {&shipped.pitch, &shipped.yaw}) {
+      std::vector<double> t_s;
+      for (const double t : ch->time_ms) t_s.push_back(1e-3 * t);
+      Channel& out = ch == &shipped.pitch ? rec.pitch : rec.yaw;
+      out.time_ms = ch->time_ms;
+      std::vector<double> pitch, yaw;
+      if (closed_form) {
+        model_curves(TwoBodyModel(truth), 1e3 * p, t_s, pitch, yaw);
+      } else {
+        for (const NonlinearSample& s : simulate_nonlinear(truth, p, t_s)) {
+          pitch.push_back(1e3 * s.pitch_rad);
+          yaw.push_back(1e3 * s.yaw_rad);
+        }
+      }
+      const std::vector<double>& v = ch == &shipped.pitch ? pitch : yaw;
+      for (std::size_t k = 0; k < v.size(); ++k) {
+        out.value_mrad.push_back(v[k] + noise(rng));
+        out.line.push_back(static_cast<int>(k) + 1);
+      }
+    }
+    SimRequest req;
+    req.rocket = truth;
+    req.truth = p;
+    req.model = SimModel::kNonlinear;
+    a.true_rate_mrad_s.push_back(true_transverse_rate_mrad_s(req).norm());
+    a.flights.push_back({rec.source, std::move(rec)});
+    a.odd.push_back(odd);
+  }
+  return a;
+}
+
+PoolOptions share(const std::string& name) {
+  PoolOptions o;
+  o.share = {rocket_factor_index(name)};
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("pool finds a common stiffness factor of a small closed-form archive", "[pool]") {
+  // Quick and sanitizer-friendly: 12 closed-form flights, 2% stiffer than the file says.
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 12, 1.02, 7, 0.0, 1.0, true);
+  const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
+  REQUIRE(r.shared.size() == 1);
+  REQUIRE(r.failed.empty());
+  INFO("pooled " << r.shared[0].value << " +- " << r.shared[0].sigma);
+  CHECK(std::abs(r.shared[0].value - 1.02) < 3.0 * r.shared[0].sigma);
+  CHECK(r.shared[0].sigma < 0.002);
+  CHECK(r.homogeneity_p > 0.001);
+  CHECK(r.odd_flights.empty());
+  CHECK(r.linear_solver.find("SCHUR") != std::string::npos);
+  // pool.json carries the keys.
+  const auto j = pool_json(r);
+  CHECK(j["shared"]["joint_stiffness"]["value"].get<double>() == r.shared[0].value);
+  CHECK(j["homogeneity"].contains("p_value"));
+  CHECK(j["homogeneity"]["flights"].is_array());
+
+  // The written rocket reads back to the pooled values, with the sigma as its tolerance.
+  const Rocket written = parse_rocket_toml(rocket_toml(r.pooled_rocket(), "test"), "pooled.toml");
+  CHECK(written.stiffness_N_m_per_rad == Approx(1.491e6 * r.shared[0].value).epsilon(1e-15));
+  CHECK(written.tolerance[static_cast<std::size_t>(rocket_factor_index("joint_stiffness"))] ==
+        Approx(r.shared[0].sigma / r.shared[0].value).epsilon(1e-15));
+  CHECK(written.damping_N_m_s_per_rad == gem8.damping_N_m_s_per_rad);
+}
+
+TEST_CASE("pool refuses fewer flights than shared factors and repeated or unknown factors", "[pool]") {
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 1, 1.0, 3, 0.0, 1.0, true);
+  PoolOptions two;
+  two.share = {rocket_factor_index("joint_stiffness"), rocket_factor_index("joint_damping")};
+  CHECK_THROWS_AS(pool_flights(a.flights, gem8, "gem8", two), FitError);
+  PoolOptions twice;
+  twice.share = {rocket_factor_index("joint_stiffness"), rocket_factor_index("joint_stiffness")};
+  CHECK_THROWS_AS(pool_flights(a.flights, gem8, "gem8", twice), ModelError);
+  PoolOptions none;
+  CHECK_THROWS_AS(pool_flights(a.flights, gem8, "gem8", none), ModelError);
+}
+
+TEST_CASE("lever-fit pool: outputs, skipped files and one-line errors", "[pool][cli]") {
+  const auto dir = test::scratch_dir("pool-cli");
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 6, 1.01, 11, 0.0, 1.0, true);
+  std::filesystem::create_directories(dir / "archive");
+  for (const PoolInput& f : a.flights) {
+    LeverRecord rec = f.record;
+    rec.rocket_ref = "gem8";
+    std::ofstream out(dir / "archive" / std::filesystem::path(f.path).filename());
+    write_lever_csv(out, rec);
+  }
+  {
+    std::ofstream bad(dir / "archive" / "broken.csv");
+    bad << "time_ms,pitch_mrad\n0,abc\n";
+  }
+  const std::string archive = (dir / "archive").string();
+  const auto ok = test::run_tool("lever-fit", "pool " + archive + " --share joint_stiffness -o " + (dir / "out").string() +
+                                                  " --write-rocket " + (dir / "pooled.toml").string());
+  CHECK(ok.exit_code == 5);  // the broken file is reported and left out
+  CHECK(ok.out.find("joint_stiffness") != std::string::npos);
+  CHECK(ok.err.find("broken.csv") != std::string::npos);
+  CHECK(std::filesystem::exists(dir / "out" / "pool.json"));
+  CHECK(std::filesystem::exists(dir / "out" / "flights.csv"));
+  const Rocket written = load_rocket_file(dir / "pooled.toml");
+  CHECK(written.stiffness_N_m_per_rad > gem8.stiffness_N_m_per_rad);
+
+  const auto unknown = test::run_tool("lever-fit", "pool " + archive + " --share joint_stifness -o " + (dir / "o2").string());
+  CHECK(unknown.exit_code == 2);
+  CHECK(unknown.err.find("'joint_stifness' is not a rocket factor") != std::string::npos);
+  CHECK(std::count(unknown.err.begin(), unknown.err.end(), '\n') == 1);
+
+  {
+    LeverRecord rec = a.flights[0].record;
+    rec.rocket_ref = "gem7";
+    std::ofstream out(dir / "archive" / "other-rocket.csv");
+    write_lever_csv(out, rec);
+  }
+  const auto two = test::run_tool("lever-fit", "pool " + archive + " --share joint_stiffness -o " + (dir / "o3").string());
+  CHECK(two.exit_code == 2);
+  CHECK(two.err.find("two different rockets") != std::string::npos);
+  CHECK(std::count(two.err.begin(), two.err.end(), '\n') == 1);
+
+  const auto few = test::run_tool("lever-fit", "pool " + (dir / "archive" / "flight-1000.csv").string() +
+                                                   " --share joint_stiffness,joint_damping -o " + (dir / "o4").string());
+  CHECK(few.exit_code == 4);
+  CHECK(few.err.find("need at least as many flights as shared factors") != std::string::npos);
+  CHECK(std::count(few.err.begin(), few.err.end(), '\n') == 1);
+}
+
+TEST_CASE("pooled GEM 8 stiffness 1.003 at N = 25, 100, 400: within 3 sigma, sigma ~ 1/sqrt(N)", "[pool][slow]") {
+  const Rocket gem8 = rocket_preset("gem8");
+  std::vector<double> sigma;
+  for (const int n : {25, 100, 400}) {
+    const SimArchive a = simulate_archive(gem8, "joint_stiffness", n, 1.003, 100 + static_cast<std::uint64_t>(n));
+    const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
+    const PoolShared& s = r.shared[0];
+    INFO("N = " << n << ": " << s.value << " +- " << s.sigma << ", homogeneity p " << r.homogeneity_p);
+    CHECK(std::abs(s.value - 1.003) < 3.0 * s.sigma);
+    CHECK(r.homogeneity_p > 0.001);
+    sigma.push_back(s.sigma);
+  }
+  CHECK(sigma[0] / sigma[1] == Approx(2.0).epsilon(0.20));
+  CHECK(sigma[1] / sigma[2] == Approx(2.0).epsilon(0.20));
+}
+
+TEST_CASE("pooled GEM 7 damping 1.003 at N = 25, 100, 400: within 3 sigma, sigma ~ 1/sqrt(N)", "[pool][slow]") {
+  const Rocket gem7 = rocket_preset("gem7");
+  std::vector<double> sigma;
+  for (const int n : {25, 100, 400}) {
+    const SimArchive a = simulate_archive(gem7, "joint_damping", n, 1.003, 700 + static_cast<std::uint64_t>(n));
+    const PoolResult r = pool_flights(a.flights, gem7, "gem7", share("joint_damping"));
+    const PoolShared& s = r.shared[0];
+    INFO("N = " << n << ": " << s.value << " +- " << s.sigma);
+    CHECK(std::abs(s.value - 1.003) < 3.0 * s.sigma);
+    sigma.push_back(s.sigma);
+  }
+  CHECK(sigma[0] / sigma[1] == Approx(2.0).epsilon(0.20));
+  CHECK(sigma[1] / sigma[2] == Approx(2.0).epsilon(0.20));
+}
+
+TEST_CASE("10% of the flights 5% stiffer: homogeneity rejects and names them", "[pool][slow]") {
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 100, 1.00, 55, 0.10, 1.05);
+  const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
+  INFO("chi2 " << r.homogeneity_chi2 << " on " << r.homogeneity_dof << ", p " << r.homogeneity_p << ", named "
+               << r.odd_flights.size());
+  CHECK(r.homogeneity_p < 0.01);
+  int odd = 0, named = 0, wrongly = 0;
+  for (std::size_t i = 0; i < a.flights.size(); ++i) {
+    odd += a.odd[i];
+    named += a.odd[i] && r.flights[i].odd;
+    wrongly += !a.odd[i] && r.flights[i].odd;
+  }
+  REQUIRE(odd == 10);
+  CHECK(named >= 8);
+  CHECK(wrongly <= 2);
+}
+
+TEST_CASE("refitting with the written rocket gives smaller mallaunch-rate errors than the nominal one", "[pool][slow]") {
+  // A 2% common stiffness error: large enough that its bias in |omega'| stands out of the
+  // per-flight noise in an RMS over 100 flights (at 0.3% the bias is ~0.1 mrad/s against 2.8).
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 100, 1.02, 77);
+  const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
+  const Rocket written = parse_rocket_toml(rocket_toml(r.pooled_rocket()), "pooled.toml");
+  double nominal2 = 0.0, pooled2 = 0.0;
+  for (std::size_t i = 0; i < a.flights.size(); ++i) {
+    const double truth = a.true_rate_mrad_s[i];
+    const double e0 = fit_flight(a.flights[i].record, gem8, "gem8", {}).mallaunch().magnitude_mrad_s - truth;
+    const double e1 = fit_flight(a.flights[i].record, written, "pooled.toml", {}).mallaunch().magnitude_mrad_s - truth;
+    nominal2 += e0 * e0;
+    pooled2 += e1 * e1;
+  }
+  const double n = static_cast<double>(a.flights.size());
+  INFO("RMS rate error: nominal " << std::sqrt(nominal2 / n) << ", written rocket " << std::sqrt(pooled2 / n));
+  CHECK(pooled2 < nominal2);
+}
