@@ -150,6 +150,8 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
   out.rocket_source = rocket_source;
   out.linear_solver = "DENSE_SCHUR (flights eliminated first)";
 
+  std::array<bool, kNumParams> held{};
+  for (int j = 0; j < kNumParams; ++j) held[static_cast<std::size_t>(j)] = o.fit.fixed[static_cast<std::size_t>(j)].has_value();
   const TwoBodyModel nominal(rocket);
   std::vector<FlightData> data;
   for (const PoolInput& in : inputs) {
@@ -182,7 +184,7 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
   std::vector<Linearisation> lin;
   for (int outer = 0; outer < o.max_outer; ++outer) {
     lin = pool_detail::linearise(rocket, o.share, f, data);
-    const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, o.fit.fixed, o.threads,
+    const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, held, o.threads,
                                                                out.solver_iterations);
     const double step = (next - f).cwiseAbs().maxCoeff();
     f = next;
@@ -196,7 +198,7 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
   Eigen::MatrixXd info = Eigen::MatrixXd::Zero(K, K);
   std::vector<Reduced> reduced;
   for (std::size_t i = 0; i < data.size(); ++i) {
-    reduced.push_back(reduce(data[i], lin[i], o.fit.fixed));
+    reduced.push_back(reduce(data[i], lin[i], held));
     info += reduced.back().S;
   }
   Eigen::MatrixXd info_prior = info;
@@ -222,7 +224,7 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
     own[i] = f + r.S.ldlt().solve(r.g);
     own_info[i] = r.S;
     const Eigen::VectorXd d = own[i] - f;
-    if (d.dot(r.S * d) > suspicious) refine_own(rocket, o.share, data[i], o.fit.fixed, own[i], own_info[i]);
+    if (d.dot(r.S * d) > suspicious) refine_own(rocket, o.share, data[i], held, own[i], own_info[i]);
   }
   Eigen::VectorXd weighted = Eigen::VectorXd::Zero(K);
   Eigen::MatrixXd info_own = Eigen::MatrixXd::Zero(K, K);
