@@ -13,6 +13,10 @@ namespace lever {
 
 namespace {
 
+/// The relative step of the central differences: the tangent at the file's value (the model is
+/// smooth in every factor; the truncation error, O(step^2), is far below the fits' rounding).
+constexpr double kStep = 1e-4;
+
 /// The fit and its vibration rate with the rocket's factor i at (1 + step).
 struct Moved {
   Params value;
@@ -52,16 +56,17 @@ RocketUncertainty propagate_tolerances(const TwoBodyModel& model, const FitSampl
     e.factor = i;
     e.name = rocket_factor_names()[static_cast<std::size_t>(i)];
     e.tolerance = tol;
+    Moved up{}, down{};
     try {
-      const Moved up = refit(model, i, kToleranceStep, samples, fixed_weights, base, rate_map);
-      const Moved down = refit(model, i, -kToleranceStep, samples, fixed_weights, base, rate_map);
-      e.d_value = (up.value - down.value) / (2.0 * kToleranceStep);
-      e.d_rate_mrad_s = (up.rate - down.rate) / (2.0 * kToleranceStep);
-      e.d_magnitude_mrad_s = (up.magnitude - down.magnitude) / (2.0 * kToleranceStep);
+      up = refit(model, i, kStep, samples, fixed_weights, base, rate_map);
+      down = refit(model, i, -kStep, samples, fixed_weights, base, rate_map);
     } catch (const std::runtime_error& err) {  // FitError, ModelError
       u.warnings.push_back(fmt::format("rocket tolerance of {} not propagated: {}", e.name, err.what()));
       continue;
     }
+    e.d_value = (up.value - down.value) / (2.0 * kStep);
+    e.d_rate_mrad_s = (up.rate - down.rate) / (2.0 * kStep);
+    e.d_magnitude_mrad_s = (up.magnitude - down.magnitude) / (2.0 * kStep);
     e.rate_sigma_mrad_s = std::abs(e.d_magnitude_mrad_s) * tol;
     u.covariance += (tol * tol) * e.d_value * e.d_value.transpose();
     rate_variance += e.rate_sigma_mrad_s * e.rate_sigma_mrad_s;

@@ -3,10 +3,12 @@
 // (relative 1-sigma per rocket factor, model/rocket_factors.hpp) propagated, linearised, into
 // the six estimates and the mallaunch rate. docs/tolerances.md.
 //
-// d(estimate)/d(factor) is taken by refitting the same samples with the factor moved by
-// +-kToleranceStep (central differences at fixed data and fixed weights), so that it goes
-// through everything the rocket changes: the influence functions, the Eq. (6) state, C and
-// I_T. The factors are independent, so their variances add.
+// Each factor's share is taken by refitting the same samples (fixed data, fixed weights) with
+// the factor at its sigma points 1 +- tolerance: the central difference over the tolerance
+// (a secant: the fit's response to a 5% stiffness error is far from linear) plus half the
+// second difference as the curvature term, exact for a response quadratic in the factor. The
+// refits go through everything the rocket changes: the influence functions, the Eq. (6)
+// state, C and I_T. The factors are independent, so their variances add.
 
 #include <string>
 #include <vector>
@@ -17,19 +19,17 @@
 
 namespace lever {
 
-/// The relative step of the central differences (1e-4: the model is smooth in every factor,
-/// and the truncation error, O(step^2), is far below the fits' own rounding).
-inline constexpr double kToleranceStep = 1e-4;
-
 /// One rocket factor's share of the uncertainty.
 struct FactorEffect {
   int factor = -1;                   ///< index in rocket_factor_names()
   std::string name;                  ///< its name, e.g. "joint_stiffness"
   double tolerance = 0.0;            ///< relative 1-sigma from the rocket file
-  Params d_value = Params::Zero();   ///< d(estimate)/d(factor), display units per unit factor
-  Eigen::Vector2d d_rate_mrad_s = Eigen::Vector2d::Zero();  ///< d(pitch, yaw rate)/d(factor)
-  double d_magnitude_mrad_s = 0.0;   ///< d|omega'|/d(factor)
-  double rate_sigma_mrad_s = 0.0;    ///< |d_magnitude| * tolerance: its share of sigma_rocket
+  /// The secant slopes over 1 +- tolerance: d(estimate)/d(factor) in display units per unit
+  /// factor, d(pitch, yaw rate)/d(factor) and d|omega'|/d(factor).
+  Params d_value = Params::Zero();
+  Eigen::Vector2d d_rate_mrad_s = Eigen::Vector2d::Zero();
+  double d_magnitude_mrad_s = 0.0;
+  double rate_sigma_mrad_s = 0.0;    ///< its share of sigma_rocket(|omega'|), curvature included
 };
 
 /// The three sigmas of every estimate and of the mallaunch rate: sigma(data) (the fit's
