@@ -3,12 +3,12 @@
 // (relative 1-sigma per rocket factor, model/rocket_factors.hpp) propagated, linearised, into
 // the six estimates and the mallaunch rate. docs/tolerances.md.
 //
-// Each factor's share is taken by refitting the same samples (fixed data, fixed weights) with
-// the factor at its sigma points 1 +- tolerance: the central difference over the tolerance
-// (a secant: the fit's response to a 5% stiffness error is far from linear) plus half the
-// second difference as the curvature term, exact for a response quadratic in the factor. The
-// refits go through everything the rocket changes: the influence functions, the Eq. (6)
-// state, C and I_T. The factors are independent, so their variances add.
+// d(estimate)/d(factor) is taken by refitting the same samples (fixed data, fixed weights) with
+// the factor at 1 +- 1e-4 (central differences), so that it goes through everything the rocket
+// changes: the influence functions, the Eq. (6) state, C and I_T. The factors are independent,
+// so their variances add. Linearised: the fit's response to the stiffness and the transverse
+// inertias (the bending frequency) is curved on the scale of a 1% tolerance for records of
+// many bending cycles, where a Monte Carlo over the rocket gives more (docs/tolerances.md).
 
 #include <string>
 #include <vector>
@@ -24,12 +24,12 @@ struct FactorEffect {
   int factor = -1;                   ///< index in rocket_factor_names()
   std::string name;                  ///< its name, e.g. "joint_stiffness"
   double tolerance = 0.0;            ///< relative 1-sigma from the rocket file
-  /// The secant slopes over 1 +- tolerance: d(estimate)/d(factor) in display units per unit
-  /// factor, d(pitch, yaw rate)/d(factor) and d|omega'|/d(factor).
+  /// The slopes at the file's value: d(estimate)/d(factor) in display units per unit factor,
+  /// d(pitch, yaw rate)/d(factor) and d|omega'|/d(factor).
   Params d_value = Params::Zero();
   Eigen::Vector2d d_rate_mrad_s = Eigen::Vector2d::Zero();
   double d_magnitude_mrad_s = 0.0;
-  double rate_sigma_mrad_s = 0.0;    ///< its share of sigma_rocket(|omega'|), curvature included
+  double rate_sigma_mrad_s = 0.0;    ///< |d_magnitude| * tolerance: its share of sigma_rocket
 };
 
 /// The three sigmas of every estimate and of the mallaunch rate: sigma(data) (the fit's
