@@ -219,7 +219,8 @@ add_library(lever_pool STATIC ${LEVER_POOL_SOURCES})
 target_link_libraries(lever_pool
   PUBLIC lever_batch lever_core
   PRIVATE lever_warnings lever_ceres)
-set_target_properties(lever_pool PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# The Python module links the pool (leverfit.pool), and with it batch's archive walk.
+set_target_properties(lever_pool lever_batch PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 add_library(lever_app STATIC ${LEVER_APP_SOURCES})
 target_link_libraries(lever_app
