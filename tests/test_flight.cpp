@@ -19,6 +19,7 @@
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/rocket_fingerprint.hpp"
+#include "lever/estimation/tolerance.hpp"
 #include "lever/report/flight.hpp"
 #include "lever/report/report.hpp"
 
@@ -52,7 +53,13 @@ Report composed_by_hand(const LeverRecord& record, const Rocket& rocket, Method 
   ctx.fixed = options.fixed;
   ctx.pitch_noise_mrad = options.pitch_noise_mrad;
   ctx.yaw_noise_mrad = options.yaw_noise_mrad;
-  return make_report(ctx, model, samples, lsq, gr);
+  Report r = make_report(ctx, model, samples, lsq, gr);
+  // The rocket's tolerances (none for the preset: sigma(rocket) 0), least squares only.
+  if (r.least_squares) {
+    r.rocket_uncertainty =
+        propagate_tolerances(*r.model, r.samples, options, *r.least_squares, *r.least_squares_mallaunch);
+  }
+  return r;
 }
 
 /// The misalignment's mean-rate map by a second formulation: the closed-form slope
