@@ -141,17 +141,11 @@ Rocket PoolResult::pooled_rocket() const {
   return r;
 }
 
-PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rocket, const std::string& rocket_source,
-                        const PoolOptions& o) {
-  check_share(o.share);
-  const auto K = static_cast<Eigen::Index>(o.share.size());
-  PoolResult out;
-  out.rocket = rocket;
-  out.rocket_source = rocket_source;
-  out.linear_solver = "DENSE_SCHUR (flights eliminated first)";
+namespace {
 
-  std::array<bool, kNumParams> held{};
-  for (int j = 0; j < kNumParams; ++j) held[static_cast<std::size_t>(j)] = o.fit.fixed[static_cast<std::size_t>(j)].has_value();
+/// The first fit of every flight; the ones that fail go to out.failed.
+std::vector<FlightData> first_fits(const std::vector<PoolInput>& inputs, const Rocket& rocket, const PoolOptions& o,
+                                   PoolResult& out) {
   const TwoBodyModel nominal(rocket);
   std::vector<FlightData> data;
   for (const PoolInput& in : inputs) {
@@ -166,24 +160,21 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
       out.failed.emplace_back(in.path, message);
     }
   }
-  if (static_cast<Eigen::Index>(data.size()) < K) {
+  if (data.size() < o.share.size()) {
     throw FitError(fmt::format("pool: {} usable flight(s) cannot determine {} shared factor(s): need at least as many "
                                "flights as shared factors",
-                               data.size(), K));
+                               data.size(), o.share.size()));
   }
-  Eigen::VectorXd prior = Eigen::VectorXd::Zero(K);
-  for (Eigen::Index k = 0; k < K; ++k) {
-    out.shared.push_back({rocket_factor_names()[static_cast<std::size_t>(o.share[static_cast<std::size_t>(k)])], 1.0, 0.0, 0.0});
-    if (o.priors) prior(k) = rocket.tolerance[static_cast<std::size_t>(o.share[static_cast<std::size_t>(k)])];
-    out.shared.back().prior_sigma = prior(k);
-  }
+  return data;
+}
 
-  // Relinearise the influence functions at the new factors until they stop moving: the
-  // linearised problem is exact at its reference point, so the fixed point is the solution.
-  Eigen::VectorXd f = Eigen::VectorXd::Ones(K);
-  std::vector<Linearisation> lin;
+/// Relinearise the influence functions at the new factors until they stop moving: the
+/// linearised problem is exact at its reference point, so the fixed point is the solution.
+Eigen::VectorXd solve_shared(const Rocket& rocket, const PoolOptions& o, std::vector<FlightData>& data,
+                             const Eigen::VectorXd& prior, const std::array<bool, kNumParams>& held, PoolResult& out) {
+  Eigen::VectorXd f = Eigen::VectorXd::Ones(prior.size());
   for (int outer = 0; outer < o.max_outer; ++outer) {
-    lin = pool_detail::linearise(rocket, o.share, f, data);
+    const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data);
     const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, held, o.threads,
                                                                out.solver_iterations);
     const double step = (next - f).cwiseAbs().maxCoeff();
@@ -191,20 +182,19 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
     out.outer_iterations = outer + 1;
     if (step < 1e-10) break;
   }
-  lin = pool_detail::linearise(rocket, o.share, f, data);
+  return f;
+}
 
-  // The shared factors' covariance: the inverse of the reduced system Ceres solved, sum_i S_i
-  // plus the priors' information, at the solution.
+/// The shared factors' covariance: the inverse of the reduced system Ceres solved, sum_i S_i
+/// plus the priors' information, at the solution.
+void shared_covariance(const std::vector<Reduced>& reduced, const Eigen::VectorXd& prior, const Eigen::VectorXd& f,
+                       PoolResult& out) {
+  const Eigen::Index K = f.size();
   Eigen::MatrixXd info = Eigen::MatrixXd::Zero(K, K);
-  std::vector<Reduced> reduced;
-  for (std::size_t i = 0; i < data.size(); ++i) {
-    reduced.push_back(reduce(data[i], lin[i], held));
-    info += reduced.back().S;
-  }
-  Eigen::MatrixXd info_prior = info;
+  for (const Reduced& r : reduced) info += r.S;
   for (Eigen::Index k = 0; k < K; ++k)
-    if (prior(k) > 0.0) info_prior(k, k) += 1.0 / (prior(k) * prior(k));
-  out.covariance = info_prior.ldlt().solve(Eigen::MatrixXd::Identity(K, K));
+    if (prior(k) > 0.0) info(k, k) += 1.0 / (prior(k) * prior(k));
+  out.covariance = info.ldlt().solve(Eigen::MatrixXd::Identity(K, K));
   out.correlation = Eigen::MatrixXd::Identity(K, K);
   for (Eigen::Index a = 0; a < K; ++a) {
     out.shared[static_cast<std::size_t>(a)].value = f(a);
@@ -212,36 +202,37 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
     for (Eigen::Index b = 0; b < K; ++b)
       if (a != b) out.correlation(a, b) = out.covariance(a, b) / std::sqrt(out.covariance(a, a) * out.covariance(b, b));
   }
+}
 
-  // Homogeneity: each flight's own factors against their information-weighted mean.
-  const Rocket pooled = pool_detail::rocket_at(rocket, o.share, f);
-  const TwoBodyModel pooled_model(pooled);
+/// Homogeneity: each flight's own factors against their information-weighted mean; the
+/// flights' rows of the result.
+void homogeneity(const Rocket& rocket, const PoolOptions& o, const std::vector<FlightData>& data,
+                 const std::vector<Reduced>& reduced, const Eigen::VectorXd& f,
+                 const std::array<bool, kNumParams>& held, PoolResult& out) {
+  const Eigen::Index K = f.size();
+  const TwoBodyModel pooled_model(pool_detail::rocket_at(rocket, o.share, f));
   std::vector<Eigen::VectorXd> own(data.size());
   std::vector<Eigen::MatrixXd> own_info(data.size());
   const double suspicious = chi2_quantile_upper(0.05, static_cast<double>(K));
+  Eigen::VectorXd weighted = Eigen::VectorXd::Zero(K);
+  Eigen::MatrixXd info_own = Eigen::MatrixXd::Zero(K, K);
   for (std::size_t i = 0; i < data.size(); ++i) {
     const Reduced& r = reduced[i];
     own[i] = f + r.S.ldlt().solve(r.g);
     own_info[i] = r.S;
     const Eigen::VectorXd d = own[i] - f;
     if (d.dot(r.S * d) > suspicious) refine_own(rocket, o.share, data[i], held, own[i], own_info[i]);
-  }
-  Eigen::VectorXd weighted = Eigen::VectorXd::Zero(K);
-  Eigen::MatrixXd info_own = Eigen::MatrixXd::Zero(K, K);
-  for (std::size_t i = 0; i < data.size(); ++i) {
     weighted += own_info[i] * own[i];
     info_own += own_info[i];
   }
   const Eigen::VectorXd mean = info_own.ldlt().solve(weighted);
-  const auto n = static_cast<double>(data.size());
-  out.flag_chi2 = chi2_quantile_upper(o.flag_level / n, static_cast<double>(K));
+  out.flag_chi2 = chi2_quantile_upper(o.flag_level / static_cast<double>(data.size()), static_cast<double>(K));
   for (std::size_t i = 0; i < data.size(); ++i) {
     PoolFlight& pf = out.flights[i];
     const Eigen::VectorXd d = own[i] - mean;
     pf.chi2 = d.dot(own_info[i] * d);
     pf.own = own[i];
-    const Eigen::MatrixXd own_cov = own_info[i].ldlt().solve(Eigen::MatrixXd::Identity(K, K));
-    pf.own_sigma = own_cov.diagonal().cwiseSqrt();
+    pf.own_sigma = own_info[i].ldlt().solve(Eigen::MatrixXd::Identity(K, K)).diagonal().cwiseSqrt();
     pf.odd = pf.chi2 > out.flag_chi2;
     if (pf.odd) out.odd_flights.push_back(pf.path);
     out.homogeneity_chi2 += pf.chi2;
@@ -252,6 +243,34 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
   }
   out.homogeneity_dof = static_cast<int>(K) * (static_cast<int>(data.size()) - 1);
   out.homogeneity_p = out.homogeneity_dof > 0 ? stats::chi2_sf(out.homogeneity_chi2, out.homogeneity_dof) : 1.0;
+}
+
+}  // namespace
+
+PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rocket, const std::string& rocket_source,
+                        const PoolOptions& o) {
+  check_share(o.share);
+  const auto K = static_cast<Eigen::Index>(o.share.size());
+  PoolResult out;
+  out.rocket = rocket;
+  out.rocket_source = rocket_source;
+  out.linear_solver = "DENSE_SCHUR (flights eliminated first)";
+  std::array<bool, kNumParams> held{};
+  for (int j = 0; j < kNumParams; ++j) held[static_cast<std::size_t>(j)] = o.fit.fixed[static_cast<std::size_t>(j)].has_value();
+
+  std::vector<FlightData> data = first_fits(inputs, rocket, o, out);
+  Eigen::VectorXd prior = Eigen::VectorXd::Zero(K);
+  for (Eigen::Index k = 0; k < K; ++k) {
+    const auto factor = static_cast<std::size_t>(o.share[static_cast<std::size_t>(k)]);
+    if (o.priors) prior(k) = rocket.tolerance[factor];
+    out.shared.push_back({rocket_factor_names()[factor], 1.0, 0.0, prior(k)});
+  }
+  const Eigen::VectorXd f = solve_shared(rocket, o, data, prior, held, out);
+  const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data);
+  std::vector<Reduced> reduced;
+  for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held));
+  shared_covariance(reduced, prior, f, out);
+  homogeneity(rocket, o, data, reduced, f, held, out);
   return out;
 }
 
