@@ -130,6 +130,23 @@ TEST_CASE("pool finds a common stiffness factor of a small closed-form archive",
   CHECK(written.damping_N_m_s_per_rad == gem8.damping_N_m_s_per_rad);
 }
 
+TEST_CASE("a tolerance enters as a prior: the informations add", "[pool]") {
+  // The prior is one more quadratic term, (F - 1)^2 / s^2: the pooled information is the data's
+  // plus 1/s^2, whatever the data (checked against the pool without the prior).
+  Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_damping", 8, 1.0, 21, 0.0, 1.0, true);
+  const PoolOptions o = share("joint_damping");
+  const double free_sigma = pool_flights(a.flights, gem8, "gem8", o).shared[0].sigma;
+  gem8.tolerance[static_cast<std::size_t>(rocket_factor_index("joint_damping"))] = 0.05;
+  const PoolResult with = pool_flights(a.flights, gem8, "gem8", o);
+  CHECK(with.shared[0].prior_sigma == 0.05);
+  CHECK(1.0 / (with.shared[0].sigma * with.shared[0].sigma) ==
+        Approx(1.0 / (free_sigma * free_sigma) + 1.0 / (0.05 * 0.05)).epsilon(0.01));
+  PoolOptions no_prior = o;
+  no_prior.priors = false;
+  CHECK(pool_flights(a.flights, gem8, "gem8", no_prior).shared[0].sigma == Approx(free_sigma).epsilon(1e-9));
+}
+
 TEST_CASE("pool refuses fewer flights than shared factors and repeated or unknown factors", "[pool]") {
   const Rocket gem8 = rocket_preset("gem8");
   const SimArchive a = simulate_archive(gem8, "joint_stiffness", 1, 1.0, 3, 0.0, 1.0, true);
