@@ -30,7 +30,7 @@ struct PoolOptions {
   bool priors = true;                 ///< the rocket's tolerances of the shared factors as priors
   double flag_level = 0.01;           ///< family-wise level of naming a flight (Bonferroni over flights)
   int max_outer = 8;                  ///< relinearisations of the influence functions
-  int threads = 1;                    ///< Ceres threads (the result is the same for any count)
+  int threads = 1;                    ///< Ceres threads; 1 (the command) gives the same bytes every run
 };
 
 /// A flight's part of the pooled result.
