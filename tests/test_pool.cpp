@@ -147,6 +147,24 @@ TEST_CASE("a tolerance enters as a prior: the informations add", "[pool]") {
   CHECK(pool_flights(a.flights, gem8, "gem8", no_prior).shared[0].sigma == Approx(free_sigma).epsilon(1e-9));
 }
 
+TEST_CASE("a robust loss per sample keeps outliers out of the pooled factor", "[pool]") {
+  // 12 closed-form flights 2% stiffer; in each, three samples displaced by 3 mrad (30 sigma).
+  const Rocket gem8 = rocket_preset("gem8");
+  SimArchive a = simulate_archive(gem8, "joint_stiffness", 12, 1.02, 9, 0.0, 1.0, true);
+  for (PoolInput& f : a.flights) {
+    for (const std::size_t k : {3u, 9u, 15u}) f.record.pitch.value_mrad[k] += 3.0;
+  }
+  const PoolResult plain = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
+  PoolOptions robust = share("joint_stiffness");
+  robust.fit.loss = parse_loss("huber:0.3");
+  const PoolResult r = pool_flights(a.flights, gem8, "gem8", robust);
+  INFO("squared " << plain.shared[0].value << " +- " << plain.shared[0].sigma << ", huber " << r.shared[0].value
+                  << " +- " << r.shared[0].sigma);
+  CHECK(std::abs(r.shared[0].value - 1.02) < 3.0 * r.shared[0].sigma);
+  CHECK(std::abs(r.shared[0].value - 1.02) < std::abs(plain.shared[0].value - 1.02));
+  CHECK(r.shared[0].sigma < plain.shared[0].sigma);
+}
+
 TEST_CASE("pool refuses fewer flights than shared factors and repeated or unknown factors", "[pool]") {
   const Rocket gem8 = rocket_preset("gem8");
   const SimArchive a = simulate_archive(gem8, "joint_stiffness", 1, 1.0, 3, 0.0, 1.0, true);

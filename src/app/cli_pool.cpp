@@ -17,6 +17,7 @@
 #include "lever/app/exit_status.hpp"
 #include "lever/error_status.hpp"
 #include "lever/errors.hpp"
+#include "lever/estimation/fit.hpp"
 #include "lever/io/atomic_file.hpp"
 #include "lever/io/rocket_writer.hpp"
 #include "lever/model/rocket.hpp"
@@ -87,7 +88,7 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
       "the solve failed.");
   app.get_formatter()->column_width(30);
   std::vector<std::string> inputs;
-  std::string share, outdir, rocket, write_rocket;
+  std::string share, outdir, rocket, write_rocket, loss;
   PoolOptions options;
   double t_max = 0.0;
   bool no_priors = false;
@@ -99,6 +100,9 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
   app.add_option("--rocket", rocket, "rocket of every flight: preset or rocket v1 TOML; default: the flights' own");
   app.add_option("--write-rocket", write_rocket, "write the rocket with the pooled factors (sigmas as tolerances) to FILE");
   const CLI::Option* o_tmax = app.add_option("--t-max-ms", t_max, "fit window of every flight [ms after EOG]");
+  app.add_option("--loss", loss,
+                 "robust loss per sample, in every flight's first fit and in the pooled problem: huber:S or cauchy:S "
+                 "(S in mrad); default none");
   app.add_flag("--no-priors", no_priors, "ignore the rocket file's tolerances of the shared factors as priors");
   app.add_option("--flag-level", options.flag_level, "family-wise level of naming a disagreeing flight (default 0.01)")
       ->check(CLI::Range(1e-12, 0.5));
@@ -118,6 +122,13 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
       options.t_max_ms = t_max;
     }
     options.priors = !no_priors;
+    if (!loss.empty()) {
+      try {
+        options.fit.loss = parse_loss(loss);
+      } catch (const std::invalid_argument& e) {
+        throw UsageError(fmt::format("--loss: {}", e.what()));
+      }
+    }
     return run(inputs, share, outdir, rocket, write_rocket, options, out, err);
   } catch (...) {
     return report_current_exception(err);

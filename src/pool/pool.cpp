@@ -68,17 +68,20 @@ struct Reduced {
   double rss = 0.0;  ///< weighted residual sum of squares
 };
 
-Reduced reduce(const FlightData& d, const Linearisation& lin, const std::array<bool, kNumParams>& fixed) {
+Reduced reduce(const FlightData& d, const Linearisation& lin, const std::array<bool, kNumParams>& fixed,
+               const LossSpec& loss = {}) {
   const auto K = static_cast<Eigen::Index>(lin.B.size());
   std::vector<int> free;
   for (int j = 0; j < kNumParams; ++j)
     if (!fixed[static_cast<std::size_t>(j)]) free.push_back(j);
   const Eigen::Index n = d.y.size();
+  // Under a robust loss each row is scaled by sqrt(rho'), as Ceres' Corrector does.
+  const Eigen::VectorXd w = d.w.cwiseProduct(pool_detail::robust_row_factors(d, lin, loss));
   Eigen::MatrixXd jp(n, static_cast<Eigen::Index>(free.size()));
-  for (std::size_t c = 0; c < free.size(); ++c) jp.col(static_cast<Eigen::Index>(c)) = d.w.cwiseProduct(lin.A0.col(free[c]));
+  for (std::size_t c = 0; c < free.size(); ++c) jp.col(static_cast<Eigen::Index>(c)) = w.cwiseProduct(lin.A0.col(free[c]));
   Eigen::MatrixXd jf(n, K);
-  for (Eigen::Index k = 0; k < K; ++k) jf.col(k) = d.w.cwiseProduct(lin.B[static_cast<std::size_t>(k)] * d.p);
-  const Eigen::VectorXd r = d.w.cwiseProduct(d.y - lin.A0 * d.p);  // data minus model, whitened
+  for (Eigen::Index k = 0; k < K; ++k) jf.col(k) = w.cwiseProduct(lin.B[static_cast<std::size_t>(k)] * d.p);
+  const Eigen::VectorXd r = w.cwiseProduct(d.y - lin.A0 * d.p);  // data minus model, whitened
   const Eigen::LDLT<Eigen::MatrixXd> npp(jp.transpose() * jp);
   const Eigen::MatrixXd x = npp.solve(jp.transpose() * jf);
   Reduced out;
@@ -175,7 +178,7 @@ Eigen::VectorXd solve_shared(const Rocket& rocket, const PoolOptions& o, std::ve
   Eigen::VectorXd f = Eigen::VectorXd::Ones(prior.size());
   for (int outer = 0; outer < o.max_outer; ++outer) {
     const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data);
-    const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, held, o.threads,
+    const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, held, o.fit.loss, o.threads,
                                                                out.solver_iterations);
     const double step = (next - f).cwiseAbs().maxCoeff();
     f = next;
@@ -268,7 +271,7 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
   const Eigen::VectorXd f = solve_shared(rocket, o, data, prior, held, out);
   const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data);
   std::vector<Reduced> reduced;
-  for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held));
+  for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held, o.fit.loss));
   shared_covariance(reduced, prior, f, out);
   homogeneity(rocket, o, data, reduced, f, held, out);
   return out;

@@ -40,9 +40,17 @@ std::vector<Linearisation> linearise(const Rocket& rocket, const std::vector<int
                                      const std::vector<FlightData>& flights);
 
 /// One Ceres solve of the linearised pooled problem (DENSE_SCHUR, flights eliminated first):
-/// updates every flight's p and returns the new factors; `iterations` gets Ceres' count.
+/// updates every flight's p and returns the new factors; `iterations` gets Ceres' count. With a
+/// robust loss each sample is its own residual block (the loss acts per sample, as in a fit);
+/// without, each flight is one block.
 Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::vector<Linearisation>& lin,
                                  const Eigen::VectorXd& f_ref, const Eigen::VectorXd& prior_sigma,
-                                 const std::array<bool, kNumParams>& fixed, int threads, int& iterations);
+                                 const std::array<bool, kNumParams>& fixed, const LossSpec& loss, int threads,
+                                 int& iterations);
+
+/// sqrt(rho'(r^2)) of each sample at the flight's current p (1 for the squared loss): the
+/// factor Ceres' covariance applies to the Jacobian's rows under a robust loss (the curvature
+/// term dropped, as in the single fit, docs/fitting.md §2).
+Eigen::VectorXd robust_row_factors(const FlightData& flight, const Linearisation& lin, const LossSpec& loss);
 
 }  // namespace lever::pool_detail

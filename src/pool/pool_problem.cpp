@@ -2,6 +2,7 @@
 // with two parameter blocks, the flight's six EOG parameters and the shared factors; prior
 // terms from the tolerances; DENSE_SCHUR with the flights in the first elimination group, so
 // that Ceres reduces the problem to the K x K system of the shared factors.
+#include <cmath>
 #include <memory>
 
 #include <ceres/ceres.h>
@@ -79,6 +80,47 @@ class FlightCost final : public ceres::CostFunction {
   const Eigen::VectorXd& f_ref_;
 };
 
+/// One sample of a flight: r = w (a p - y), a = A0 row + sum_k (F_k - f_ref_k) B_k row.
+class RowCost final : public ceres::CostFunction {
+ public:
+  RowCost(const FlightData& d, const Linearisation& lin, const Eigen::VectorXd& f_ref, Eigen::Index row)
+      : d_(d), lin_(lin), f_ref_(f_ref), row_(row) {
+    set_num_residuals(1);
+    mutable_parameter_block_sizes()->push_back(kNumParams);
+    mutable_parameter_block_sizes()->push_back(static_cast<int>(f_ref.size()));
+  }
+  bool Evaluate(double const* const* x, double* residual, double** jacobian) const override {
+    const Eigen::Map<const Params> p(x[0]);
+    const auto K = f_ref_.size();
+    Eigen::Matrix<double, 1, kNumParams> a = lin_.A0.row(row_);
+    for (Eigen::Index k = 0; k < K; ++k) a += (x[1][k] - f_ref_(k)) * lin_.B[static_cast<std::size_t>(k)].row(row_);
+    const double w = d_.w(row_);
+    residual[0] = w * (a.dot(p) - d_.y(row_));
+    if (jacobian == nullptr) return true;
+    if (jacobian[0] != nullptr)
+      for (int j = 0; j < kNumParams; ++j) jacobian[0][j] = w * a(j);
+    if (jacobian[1] != nullptr)
+      for (Eigen::Index k = 0; k < K; ++k) jacobian[1][k] = w * lin_.B[static_cast<std::size_t>(k)].row(row_).dot(p);
+    return true;
+  }
+
+ private:
+  const FlightData& d_;
+  const Linearisation& lin_;
+  const Eigen::VectorXd& f_ref_;
+  Eigen::Index row_;
+};
+
+/// The loss of one sample with weight w: the scale S mrad in whitened units (S w).
+ceres::LossFunction* make_loss(const LossSpec& spec, double w) {
+  switch (spec.kind) {
+    case LossKind::kHuber: return new ceres::HuberLoss(spec.scale_mrad * w);
+    case LossKind::kCauchy: return new ceres::CauchyLoss(spec.scale_mrad * w);
+    case LossKind::kSquared: break;
+  }
+  return nullptr;
+}
+
 /// (F_k - 1) / s_k for the factors with a tolerance s_k > 0 (0 otherwise).
 class PriorCost final : public ceres::CostFunction {
  public:
@@ -106,7 +148,8 @@ class PriorCost final : public ceres::CostFunction {
 
 Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::vector<Linearisation>& lin,
                                  const Eigen::VectorXd& f_ref, const Eigen::VectorXd& prior_sigma,
-                                 const std::array<bool, kNumParams>& fixed, int threads, int& iterations) {
+                                 const std::array<bool, kNumParams>& fixed, const LossSpec& loss, int threads,
+                                 int& iterations) {
   ceres::Problem::Options problem_options;
   problem_options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem problem(problem_options);
@@ -117,7 +160,14 @@ Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::ve
   auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
   for (std::size_t i = 0; i < flights.size(); ++i) {
     double* p = flights[i].p.data();
-    problem.AddResidualBlock(new FlightCost(flights[i], lin[i], f_ref), nullptr, p, f.data());
+    if (loss.kind == LossKind::kSquared) {
+      problem.AddResidualBlock(new FlightCost(flights[i], lin[i], f_ref), nullptr, p, f.data());
+    } else {
+      for (Eigen::Index row = 0; row < flights[i].y.size(); ++row) {
+        problem.AddResidualBlock(new RowCost(flights[i], lin[i], f_ref, row), make_loss(loss, flights[i].w(row)), p,
+                                 f.data());
+      }
+    }
     if (!held.empty()) problem.SetManifold(p, new ceres::SubsetManifold(kNumParams, held));
     ordering->AddElementToGroup(p, 0);  // the flights: eliminated first
   }
@@ -138,6 +188,19 @@ Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::ve
   iterations += static_cast<int>(summary.iterations.size());
   if (!summary.IsSolutionUsable()) throw FitError("pool: the pooled solve failed: " + summary.message);
   return f;
+}
+
+Eigen::VectorXd robust_row_factors(const FlightData& d, const Linearisation& lin, const LossSpec& loss) {
+  Eigen::VectorXd out = Eigen::VectorXd::Ones(d.y.size());
+  if (loss.kind == LossKind::kSquared) return out;
+  const Eigen::VectorXd r = d.w.cwiseProduct(lin.A0 * d.p - d.y);
+  for (Eigen::Index i = 0; i < r.size(); ++i) {
+    const std::unique_ptr<ceres::LossFunction> rho(make_loss(loss, d.w(i)));
+    double v[3];
+    rho->Evaluate(r(i) * r(i), v);
+    out(i) = std::sqrt(v[1]);
+  }
+  return out;
 }
 
 }  // namespace lever::pool_detail
