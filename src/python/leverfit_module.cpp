@@ -310,8 +310,16 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
 
 /// leverfit.pool: the archive pooled as `lever-fit pool` pools it; the pool.json object.
 py::object pool(const std::vector<std::filesystem::path>& files, const std::vector<std::string>& share,
-                const py::object& rocket, std::optional<double> t_max_ms, bool priors) {
+                const py::object& rocket, std::optional<double> t_max_ms, bool priors,
+                const std::optional<std::string>& loss) {
   lever::PoolOptions options;
+  if (loss) {
+    try {
+      options.fit.loss = lever::parse_loss(*loss);
+    } catch (const std::invalid_argument& e) {
+      throw ModelError(fmt::format("loss: {}", e.what()));
+    }
+  }
   for (const std::string& name : share) {
     const int i = lever::rocket_factor_index(name);
     if (i < 0) {
@@ -448,7 +456,7 @@ void bind_functions(py::module_& m) {
         py::arg("model") = "closed-form", py::arg("noise_mrad") = 0.0, py::arg("seed") = 1,
         py::arg("flight") = "simulated", "A synthetic flight as lever-sim makes it, as arrays fit() takes.");
   m.def("pool", &pool, py::arg("files"), py::kw_only(), py::arg("share"), py::arg("rocket") = py::none(),
-        py::arg("t_max_ms") = py::none(), py::arg("priors") = true,
+        py::arg("t_max_ms") = py::none(), py::arg("priors") = true, py::arg("loss") = py::none(),
         "Pool the flights (folders, manifests or files, as batch walks them) for the shared rocket factors, as "
         "`lever-fit pool` does; returns the pool.json object.");
 }

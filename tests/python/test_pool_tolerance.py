@@ -68,3 +68,12 @@ def test_fit_carries_the_three_sigmas(root, tmp_path):
     # Without tolerances the rocket adds nothing.
     plain = leverfit.fit(root / GEM8).rocket_uncertainty
     assert plain["rate_mrad_s"]["sigma_rocket"] == 0 and plain["dominant"] is None
+
+
+def test_pool_loss_is_the_cli_loss(archive, cli, tmp_path):
+    status, _, err = cli("pool", archive, "--share", "joint_stiffness", "--loss", "huber:0.3", "-o", tmp_path / "out")
+    assert status == 0, err
+    expected = json.loads((tmp_path / "out" / "pool.json").read_text())
+    assert leverfit.pool([archive], share=["joint_stiffness"], loss="huber:0.3") == expected
+    status, _, err = cli("pool", archive, "--share", "joint_stiffness", "--loss", "bogus", "-o", tmp_path / "o2")
+    assert status == 2 and err.count("\n") == 1 and "--loss" in err
