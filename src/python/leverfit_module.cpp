@@ -24,7 +24,10 @@
 #include "lever/estimation/graphical.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
+#include "lever/model/rocket_factors.hpp"
 #include "lever/model/two_body.hpp"
+#include "lever/pool/pool.hpp"
+#include "lever/pool/pool_report.hpp"
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
 #include "lever/report/report.hpp"
@@ -305,6 +308,39 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
   return out;
 }
 
+/// leverfit.pool: the archive pooled as `lever-fit pool` pools it; the pool.json object.
+py::object pool(const std::vector<std::filesystem::path>& files, const std::vector<std::string>& share,
+                const py::object& rocket, std::optional<double> t_max_ms, bool priors,
+                const std::optional<std::string>& loss) {
+  lever::PoolOptions options;
+  if (loss) {
+    try {
+      options.fit.loss = lever::parse_loss(*loss);
+    } catch (const std::invalid_argument& e) {
+      throw ModelError(fmt::format("loss: {}", e.what()));
+    }
+  }
+  for (const std::string& name : share) {
+    const int i = lever::rocket_factor_index(name);
+    if (i < 0) {
+      throw ModelError(fmt::format("share: '{}' is not a rocket factor (factors: {})", name,
+                                   fmt::join(lever::rocket_factor_names(), ", ")));
+    }
+    options.share.push_back(i);
+  }
+  options.t_max_ms = t_max_ms;
+  options.priors = priors;
+  std::vector<std::string> inputs;
+  for (const auto& f : files) inputs.push_back(f.string());
+  const std::string flag = rocket.is_none() ? std::string() : py::str(rocket).cast<std::string>();
+  lever::PoolResult result;
+  {
+    py::gil_scoped_release release;  // a large archive takes seconds
+    result = lever::pool_archive(inputs, flag, options);
+  }
+  return to_python(lever::pool_json(result));
+}
+
 // The library's errors with the CLI's messages; InputError is also a ValueError.
 void bind_errors(py::module_& m) {
   static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
@@ -337,6 +373,16 @@ void bind_rocket(py::module_& m) {
                              "C from the angular momentum at EOG: the factor the mallaunch rate applies")
       .def_property_readonly("c_factor_precession", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); },
                              "C as the precession mode's share of the EOG state (while the bending lasts)")
+      .def_property_readonly("tolerances",
+                             [](const lever::Rocket& r) {
+                               py::dict d;
+                               for (int i = 0; i < lever::kNumRocketFactors; ++i) {
+                                 const double t = r.tolerance[static_cast<std::size_t>(i)];
+                                 if (t > 0.0) d[py::str(lever::rocket_factor_names()[static_cast<std::size_t>(i)])] = t;
+                               }
+                               return d;
+                             },
+                             "the [tolerance] table: relative 1-sigma per rocket factor (only those given)")
       .def("describe", &lever::describe)
       .def("__repr__", [](const lever::Rocket& r) { return fmt::format("<leverfit.Rocket '{}'>", r.name); });
 }
@@ -360,6 +406,13 @@ void bind_fit(py::module_& m) {
         return channel_dict(f.report.samples.yaw, f.report.least_squares ? &f.report.least_squares->yaw : nullptr);
       })
       .def_property_readonly("mallaunch", [](const Fit& f) { return mallaunch_dict(f.report.mallaunch()); })
+      .def_property_readonly("rocket_uncertainty",
+                             [](const Fit& f) -> py::object {
+                               const auto j = lever::to_json(f.report);
+                               if (!j.contains("rocket_uncertainty")) return py::none();
+                               return to_python(j["rocket_uncertainty"]);
+                             },
+                             "sigma(data), sigma(rocket), combined and the dominant factor (as_dict()'s)")
       .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; })
       .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
@@ -402,6 +455,10 @@ void bind_functions(py::module_& m) {
         py::arg("alpha_z_mrad") = 0.0, py::arg("t_end_ms") = 250.0, py::arg("dt_ms") = 1.0,
         py::arg("model") = "closed-form", py::arg("noise_mrad") = 0.0, py::arg("seed") = 1,
         py::arg("flight") = "simulated", "A synthetic flight as lever-sim makes it, as arrays fit() takes.");
+  m.def("pool", &pool, py::arg("files"), py::kw_only(), py::arg("share"), py::arg("rocket") = py::none(),
+        py::arg("t_max_ms") = py::none(), py::arg("priors") = true, py::arg("loss") = py::none(),
+        "Pool the flights (folders, manifests or files, as batch walks them) for the shared rocket factors, as "
+        "`lever-fit pool` does; returns the pool.json object.");
 }
 
 }  // namespace
