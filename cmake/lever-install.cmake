@@ -3,17 +3,18 @@
 # the prefix, so that a consumer writes
 #   find_package(lever CONFIG REQUIRED)
 #   target_link_libraries(app PRIVATE lever::lever)
-# (examples/cpp/). The library is linked from the objects of lever_core, lever_batch and
-# lever_app that the build has compiled anyway (position independent), so it costs one link.
+# (examples/cpp/). The library is linked from the objects of lever_core, lever_batch, lever_pool
+# and lever_app that the build has compiled anyway (position independent), so it costs one link.
 # Ceres, toml++, CLI11, Boost and PLplot stay private: Ceres' archive is linked in with its
 # symbols hidden (--exclude-libs), no public header includes the others. The public headers
 # need Eigen and nlohmann_json, which the config finds (cmake/lever-config.cmake.in).
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
-set_target_properties(lever_batch lever_app PROPERTIES POSITION_INDEPENDENT_CODE ON)
+set_target_properties(lever_batch lever_pool lever_app PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_library(lever_shared SHARED
-  $<TARGET_OBJECTS:lever_core> $<TARGET_OBJECTS:lever_batch> $<TARGET_OBJECTS:lever_app>)
+  $<TARGET_OBJECTS:lever_core> $<TARGET_OBJECTS:lever_batch> $<TARGET_OBJECTS:lever_pool>
+  $<TARGET_OBJECTS:lever_app>)
 add_library(lever::lever ALIAS lever_shared)
 set_target_properties(lever_shared PROPERTIES
   OUTPUT_NAME lever EXPORT_NAME lever
