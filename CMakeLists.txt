@@ -152,6 +152,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/detection.cpp
   src/estimation/mallaunch.cpp
   src/estimation/headline.cpp
+  src/estimation/linearisation.cpp
   src/estimation/plan.cpp
   src/report/flight.cpp
   src/report/report.cpp

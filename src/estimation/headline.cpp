@@ -13,6 +13,7 @@
 #include "lever/errors.hpp"
 #include "lever/estimation/detection.hpp"
 #include "lever/estimation/discrepancy.hpp"
+#include "lever/estimation/linearisation.hpp"
 #include "lever/estimation/stats.hpp"
 
 namespace lever {
@@ -270,6 +271,19 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   for (const DiagnoseStep& s : result.steps)
     if (s.fit.effects.empty() && s.fit.n == last.n) base_on_used = &s.fit;
   const double kappa = incomplete ? residual_inflation(last) : 1.0;
+  // Large motion (docs/diagnose.md §M): when the closed form's own error at the selected
+  // model's estimate could move a BIC, every model is scored against the nonlinear simulation.
+  // A record on which nothing is named keeps lever-fit's own fit, bit for bit.
+  double defect_chi2 = 0.0;
+  if (!chosen.empty()) {
+    try {
+      defect_chi2 = linearisation_defect(ExtendedModel(rocket, chosen), last.theta, result.samples_used)
+                        .chi2(last.noise_mrad);
+    } catch (const std::runtime_error&) {  // ModelError: samples the simulation refuses
+      defect_chi2 = 0.0;
+    }
+  }
+  const bool correct = defect_chi2 > kLargeMotionChi2;
   std::vector<ModelHeadline> models;
   for (const std::vector<Effect>& set : subsets(pool, chosen.size())) {
     const ExtendedModel model(rocket, set);
@@ -287,8 +301,16 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
         continue;
       }
     }
+    if (correct) {
+      try {
+        fitted = defect_corrected_fit(model, *f, result.samples_used);
+        f = &fitted;
+      } catch (const std::runtime_error&) {
+        continue;
+      }
+    }
     ModelHeadline m;
-    if (set.empty()) {
+    if (set.empty() && !correct) {
       m = base_headline(rocket, result, incomplete);
     } else {
       m.effects = set;
@@ -311,6 +333,8 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   }
   Headline h = average_headline(std::move(models), incomplete);
   h.kappa = kappa;
+  h.large_motion_chi2 = defect_chi2;
+  h.large_motion_corrected = correct;
   return h;
 }
 

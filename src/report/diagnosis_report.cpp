@@ -172,6 +172,10 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
                        "  coloured-residual one, the evidence that of n / {:.1f} samples, and a cause outside the catalog\n"
                        "  may move it further\n",
                        h.kappa);
+  if (h.large_motion_corrected)
+    out += fmt::format("  large motion: the closed form is off by chi-square {:.1f} at this estimate; every model above\n"
+                       "  is fitted to the data less the nonlinear simulation's departure from it\n",
+                       h.large_motion_chi2);
   out += fmt::format("  goal < {:g} mrad/s: {}\n", kMallaunchGoal_mrad_s,
                      h.total_rate_mrad_s < kMallaunchGoal_mrad_s ? "met" : "NOT met");
 }
@@ -338,6 +342,8 @@ ojson headline_json(const DiagnoseResult& r) {
           {"determined", h.determined},
           {"incomplete_model", h.incomplete_model},
           {"kappa", h.kappa},
+          {"large_motion_chi2", h.large_motion_chi2},
+          {"large_motion_corrected", h.large_motion_corrected},
           {"goal_mrad_s", kMallaunchGoal_mrad_s},
           {"exceeds_goal", h.total_rate_mrad_s > kMallaunchGoal_mrad_s}};
 }

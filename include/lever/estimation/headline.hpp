@@ -55,7 +55,17 @@ struct Headline {
   /// The final residual's variance inflation kappa = 1 + 2 sum_k (1 - k/(K+1)) rho_k (1 when
   /// the verdict is not unexplained): n / kappa samples carry the evidence.
   double kappa = 1.0;
+  /// The closed form's error at the selected model's estimate, as a chi-square in units of its
+  /// noise (linearisation.hpp; 0 when nothing is named). Above kLargeMotionChi2 every model's
+  /// fit, BIC and rate are the defect-corrected ones.
+  double large_motion_chi2 = 0.0;
+  bool large_motion_corrected = false;
 };
+
+/// The defect chi-square above which the credible models are scored against the nonlinear
+/// simulation (docs/diagnose.md §M "Large motion"): the closed form's error could then move a
+/// BIC by more than 1, a sixth of the window.
+inline constexpr double kLargeMotionChi2 = 1.0;
 
 /// kappa of a fit's residual: 1 + 2 sum_{k=1..K} (1 - k/(K+1)) rho_k per channel, the lags K
 /// kept as the coloured covariance keeps them, averaged over the channels by their samples,

@@ -1,0 +1,84 @@
+// The closed form's error at large motion and the defect-corrected fit (linearisation.hpp;
+// docs/diagnose.md §M, "Large motion").
+#include "lever/estimation/linearisation.hpp"
+
+#include "lever/model/nonlinear_sim.hpp"
+#include "lever/model/rocket.hpp"
+
+namespace lever {
+
+namespace {
+
+bool is_instrument(int effect) {
+  return effect == static_cast<int>(Effect::kSensorBias) || effect == static_cast<int>(Effect::kEogTimeOffset) ||
+         effect >= static_cast<int>(Effect::kClockScale);
+}
+
+FitSamples less(const FitSamples& samples, const LinearisationDefect& d) {
+  FitSamples out = samples;
+  for (std::size_t i = 0; i < out.pitch.value_mrad.size(); ++i) out.pitch.value_mrad[i] -= d.pitch_mrad[i];
+  for (std::size_t i = 0; i < out.yaw.value_mrad.size(); ++i) out.yaw.value_mrad[i] -= d.yaw_mrad[i];
+  return out;
+}
+
+}  // namespace
+
+double LinearisationDefect::chi2(double noise_mrad) const {
+  if (!(noise_mrad > 0.0)) return 0.0;
+  double sum = 0.0;
+  for (const std::vector<double>* v : {&pitch_mrad, &yaw_mrad})
+    for (double x : *v) sum += x * x;
+  return sum / (noise_mrad * noise_mrad);
+}
+
+LinearisationDefect linearisation_defect(const ExtendedModel& model, const Eigen::VectorXd& theta,
+                                         const FitSamples& samples) {
+  Eigen::VectorXd physical = theta;
+  for (int i = 0; i < model.num_params(); ++i) {
+    const ExtendedParamInfo& info = model.params()[static_cast<std::size_t>(i)];
+    if (info.effect >= 0 && is_instrument(info.effect)) physical(i) = info.neutral;
+  }
+  Eigen::VectorXd closed_pitch, closed_yaw;
+  model.predict(physical, samples.pitch.t_s, samples.yaw.t_s, closed_pitch, closed_yaw);
+
+  const auto value = [&](const char* name, double neutral) {
+    const int i = model.index_of(name);
+    return i < 0 ? neutral : physical(i);
+  };
+  // The same physics as lever-sim's hidden effects (sim/simulate.cpp), in fit units.
+  Rocket rocket = model.rocket();
+  rocket.stiffness_N_m_per_rad *= value("stiffness_factor", 1.0);
+  rocket.damping_N_m_s_per_rad *= value("damping_factor", 1.0);
+  NonlinearOptions o;
+  o.spin_torque_N_m = derive(rocket).I_A_kg_m2 * value("spin_accel_rad_s2", 0.0);  // Eq. (2)
+  o.launcher_rate_rad_s = 1e-3 * Eigen::Vector2d(value("launcher_rate_y_mrad_s", 0.0), value("launcher_rate_z_mrad_s", 0.0));
+  o.imbalance_rad = 1e-3 * Eigen::Vector2d(value("imbalance_y_mrad", 0.0), value("imbalance_z_mrad", 0.0));
+  o.aero_k_N_m_per_rad_s2 = value("aero_k_N_m_per_rad_s2", 0.0);
+  // 1e-9 relative: the defect is wanted to ~1e-5 of angles of ~10 mrad, not to the 1e-11 the
+  // simulation's conservation tests need.
+  o.rel_tol = 1e-9;
+  o.abs_tol = 1e-11;
+  const Params p = 1e-3 * physical.head<kNumParams>();  // mrad, mrad/s -> rad, rad/s
+
+  LinearisationDefect d;
+  const std::vector<NonlinearSample> pitch = simulate_nonlinear(rocket, p, samples.pitch.t_s, o);
+  const std::vector<NonlinearSample> yaw = simulate_nonlinear(rocket, p, samples.yaw.t_s, o);
+  d.pitch_mrad.reserve(pitch.size());
+  d.yaw_mrad.reserve(yaw.size());
+  for (std::size_t i = 0; i < pitch.size(); ++i)
+    d.pitch_mrad.push_back(1e3 * pitch[i].pitch_rad - closed_pitch(static_cast<Eigen::Index>(i)));
+  for (std::size_t i = 0; i < yaw.size(); ++i)
+    d.yaw_mrad.push_back(1e3 * yaw[i].yaw_rad - closed_yaw(static_cast<Eigen::Index>(i)));
+  return d;
+}
+
+ExtendedFit defect_corrected_fit(const ExtendedModel& model, const ExtendedFit& start, const FitSamples& samples,
+                                 int rounds) {
+  ExtendedFit f = start;
+  for (int round = 0; round < rounds; ++round) {
+    f = fit_extended(model, less(samples, linearisation_defect(model, f.theta, samples)), f.theta);
+  }
+  return f;
+}
+
+}  // namespace lever
