@@ -84,13 +84,12 @@ TEST_CASE("coverage matrix harness: every record is its seed's, sized from its d
 // "[coverage]"`, or build/coverage_matrix for the whole table with every record's seed.
 namespace {
 
-// The cells of issue 22's acceptance this build does not meet (closing note of session 7):
-// dynamic_imbalance on GEM 7 within 2 and 3 sigma (sensor_bias wins the slowly spinning rocket's
-// look-alike and carries no momentum) and the long 1-5 kHz clean records within 2 sigma (the
-// linear model's own error there makes diagnose name axis_skew or channel_gain). Their 1-sigma
-// band is asserted below with the rest; the full thresholds stay in the hidden case
-// "[.coverage-open]", the target.
-bool open_cell(const std::string& kind) { return kind == "dynamic_imbalance" || kind == kHighRateKind; }
+// The cell of issue 22's acceptance this build does not meet: dynamic_imbalance on GEM 7 within
+// 2 and 3 sigma (sensor_bias wins the slowly spinning rocket's look-alike by ~10 in BIC and
+// carries no momentum; docs/diagnose.md §M). Its 1-sigma band is asserted below with the rest;
+// the full thresholds stay in the hidden case "[.coverage-open]", the target. (The long 1-5 kHz
+// clean records, open until the large-motion correction, are asserted in full.)
+bool open_cell(const std::string& kind) { return kind == "dynamic_imbalance"; }
 
 std::vector<CoverageOutcome> coverage_run() {
   // The defaults (coverage_matrix.hpp, CoverageConfig: why so many): 60 records per effect x
