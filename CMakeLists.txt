@@ -154,6 +154,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/detection.cpp
   src/estimation/mallaunch.cpp
   src/estimation/headline.cpp
+  src/estimation/linearisation.cpp
   src/estimation/plan.cpp
   src/estimation/tolerance.cpp
   src/report/flight.cpp
