@@ -133,18 +133,23 @@ set(LEVER_CORE_SOURCES
   src/common/fmt_format.cpp
   src/common/errors.cpp
   src/common/error_status.cpp
+  src/common/quote.cpp
   src/model/rocket.cpp
   src/model/two_body.cpp
   src/model/nonlinear_sim.cpp
   src/model/beam_modes.cpp
   src/model/modal_model.cpp
   src/model/effects.cpp
+  src/model/effects_integrators.cpp
   src/io/toml_input.cpp
   src/io/toml_guard.cpp
   src/io/rocket_file.cpp
+  src/io/beam_file.cpp
   src/io/lever_csv.cpp
   src/io/atomic_file.cpp
+  src/io/file.cpp
   src/estimation/fit.cpp
+  src/estimation/fit_inputs.cpp
   src/estimation/graphical.cpp
   src/estimation/residual_tests.cpp
   src/estimation/stats.cpp

@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 
 #include "lever/estimation/discrepancy.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/sim/simulate.hpp"
 
 using namespace lever;

@@ -16,6 +16,7 @@
 #include "lever/model/beam_modes.hpp"
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/io/beam_file.hpp"
 #include "lever/model/modal_model.hpp"
 #include "lever/model/two_body.hpp"
 #include "support/run_command.hpp"

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "lever/errors.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket.hpp"
 
 using Catch::Matchers::Contains;

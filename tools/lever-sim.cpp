@@ -11,6 +11,7 @@
 #include "lever/io/atomic_file.hpp"
 #include "lever/error_status.hpp"
 #include "lever/errors.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/sim/simulate.hpp"
 
 namespace {

@@ -10,6 +10,7 @@
 
 #include "lever/app/cli_fit.hpp"
 #include "lever/error_status.hpp"
+#include "lever/quote.hpp"
 #include "lever/report/plot_session.hpp"
 
 namespace lever {
@@ -47,7 +48,7 @@ std::vector<Effect> parse_effect_list(const std::string& text, std::string_view 
   std::string name;
   while (std::getline(ss, name, ',')) {
     const auto e = effect_from_name(name);
-    if (!e) throw UsageError(fmt::format("{}: unknown effect '{}' (known: {})", flag, name, effect_names()));
+    if (!e) throw UsageError(fmt::format("{}: unknown effect {} (known: {})", flag, quote_input(name), effect_names()));
     effects.push_back(*e);
   }
   return effects;
@@ -66,11 +67,11 @@ std::vector<double> parse_number_list(const std::string& text, std::size_t count
       used = 0;
     }
     if (used == 0 || used != item.size() || !std::isfinite(x))
-      throw UsageError(fmt::format("{}: '{}' is not a number", flag, item));
+      throw UsageError(fmt::format("{}: {} is not a number", flag, quote_input(item)));
     v.push_back(x);
   }
   if (v.size() != count)
-    throw UsageError(fmt::format("{}: expected {} comma-separated numbers (got '{}')", flag, count, text));
+    throw UsageError(fmt::format("{}: expected {} comma-separated numbers (got {})", flag, count, quote_input(text)));
   return v;
 }
 

@@ -1,4 +1,6 @@
 // `lever-fit batch` and `lever-fit merge`: argument parsing (CLI11) for batch.hpp.
+#include "lever/app/cli_batch.hpp"
+
 #include <exception>
 #include <filesystem>
 #include <functional>

@@ -14,6 +14,7 @@
 #include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
 #include "lever/estimation/detection.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/report/plot_session.hpp"
 #include "lever/io/lever_csv.hpp"
 

@@ -1,5 +1,6 @@
 // The lever-fit command (cli_fit.hpp).
 #include "lever/app/cli_fit.hpp"
+#include "lever/app/cli_batch.hpp"
 #include "lever/app/cli_diagnose.hpp"
 #include "lever/app/cli_plan.hpp"
 #include "lever/batch/batch.hpp"
@@ -14,7 +15,9 @@
 
 #include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
+#include "lever/quote.hpp"
 #include "lever/io/atomic_file.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/report/flight.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
@@ -50,7 +53,7 @@ Method parse_method(const std::string& text) {
   if (text == "least-squares" || text == "lsq") return Method::kLeastSquares;
   if (text == "graphical") return Method::kGraphical;
   if (text == "both") return Method::kBoth;
-  usage_error(fmt::format("--method: unknown method '{}' (use least-squares, graphical or both)", text));
+  usage_error(fmt::format("--method: unknown method {} (use least-squares, graphical or both)", quote_input(text)));
 }
 
 void check_positive(const std::optional<double>& v, const char* flag, const char* unit) {
@@ -166,7 +169,7 @@ int run(const FitCommand& cmd, std::ostream& out) {
 }
 
 int not_yet_available(int, char** argv, std::ostream&, std::ostream& err) {
-  print_error(err, fmt::format("subcommand '{}' is not yet available", argv[0]));
+  print_error(err, fmt::format("subcommand {} is not yet available", quote_input(argv[0])));
   return kExitUsage;
 }
 

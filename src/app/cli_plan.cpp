@@ -15,7 +15,9 @@
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/exit_status.hpp"
 #include "lever/errors.hpp"
+#include "lever/quote.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/io/rocket_file.hpp"
 
 namespace lever {
 
@@ -24,17 +26,17 @@ namespace {
 PlanSweep parse_sweep(const std::string& text) {
   const auto eq = text.find('=');
   if (eq == std::string::npos)
-    throw UsageError(fmt::format("--sweep: '{}' is not NAME=LO:HI[:POINTS] (NAME rate or t_end)", text));
+    throw UsageError(fmt::format("--sweep: {} is not NAME=LO:HI[:POINTS] (NAME rate or t_end)", quote_input(text)));
   const std::string name = text.substr(0, eq);
   PlanSweep s;
   if (name == "rate") s.quantity = PlanSweep::Quantity::kRate;
   else if (name == "t_end") s.quantity = PlanSweep::Quantity::kTEnd;
-  else throw UsageError(fmt::format("--sweep: unknown quantity '{}' (use rate or t_end)", name));
+  else throw UsageError(fmt::format("--sweep: unknown quantity {} (use rate or t_end)", quote_input(name)));
   std::string range = text.substr(eq + 1);
   std::replace(range.begin(), range.end(), ':', ',');
   const auto parts = std::count(range.begin(), range.end(), ',') + 1;
   if (parts != 2 && parts != 3)
-    throw UsageError(fmt::format("--sweep: '{}' is not NAME=LO:HI[:POINTS]", text));
+    throw UsageError(fmt::format("--sweep: {} is not NAME=LO:HI[:POINTS]", quote_input(text)));
   const std::vector<double> v = parse_number_list(range, static_cast<std::size_t>(parts), "--sweep");
   s.lo = v[0];
   s.hi = v[1];
@@ -103,7 +105,7 @@ int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err
     if (o_alpha->count() > 0)
       r.eog_display.tail<2>() = Eigen::Vector2d(parse_number_list(alpha_text, 2, "--alpha-mrad").data());
     const auto eff = effect_from_name(effect_name);
-    if (!eff) throw UsageError(fmt::format("--sweep-effect: unknown effect '{}' (known: {})", effect_name, effect_names()));
+    if (!eff) throw UsageError(fmt::format("--sweep-effect: unknown effect {} (known: {})", quote_input(effect_name), effect_names()));
     r.sweep_effect = *eff;
     if (!(significance > 0.0 && significance < 1.0))
       throw UsageError(fmt::format("--significance must be between 0 and 1 (got {})", significance));

@@ -18,6 +18,7 @@
 
 #include "lever/errors.hpp"
 #include "lever/io/atomic_file.hpp"
+#include "lever/io/file.hpp"
 
 namespace lever {
 
@@ -25,23 +26,6 @@ namespace fs = std::filesystem;
 using ojson = nlohmann::ordered_json;
 
 namespace {
-
-void fsync_folder(const fs::path& dir) {
-  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd >= 0) {
-    (void)::fsync(fd);
-    ::close(fd);
-  }
-}
-
-std::optional<std::string> read_whole(const fs::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in) return std::nullopt;
-  std::ostringstream s;
-  s << in.rdbuf();
-  if (in.bad()) return std::nullopt;
-  return s.str();
-}
 
 /// "PREFIX<16 hex digits>" -> the hash, nullopt for anything else.
 std::optional<std::uint64_t> hash_with_prefix(const ojson& v, std::string_view prefix) {
@@ -196,7 +180,7 @@ ShardFolder read_shard_folder(const fs::path& dir) {
   ShardFolder f;
   f.dir = dir;
   const fs::path shard = dir / kShardFileName;
-  const auto text = read_whole(shard);
+  const auto text = try_read_whole_file(shard);
   if (!text) {
     throw InputError(dir.string(), 0, 0,
                      fmt::format("no {}: not the output folder of a lever-fit batch run (or written by a lever-fit "
@@ -205,7 +189,7 @@ ShardFolder read_shard_folder(const fs::path& dir) {
   }
   f.record = parse_shard_record(*text, shard.string());
   const fs::path done = dir / kDoneFileName;
-  if (const auto d = read_whole(done)) f.done = parse_done_record(*d, done.string());
+  if (const auto d = try_read_whole_file(done)) f.done = parse_done_record(*d, done.string());
   return f;
 }
 

@@ -14,6 +14,7 @@
 #include "lever/error_status.hpp"
 #include "lever/estimation/detection.hpp"
 #include "lever/estimation/discrepancy.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket_fingerprint.hpp"
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
@@ -160,7 +161,7 @@ ojson diagnose_json(const BatchFlight& f, const LeverRecord& record, const Rocke
 
 LoadedFlight load_flight(const BatchFlight& f, const std::string& rocket_arg) {
   LoadedFlight in;
-  in.bytes = read_file(f.path);
+  in.bytes = try_read_whole_file(f.path);
   try {
     // An unreadable file: the reader's own message (is a folder, no permission, ...).
     in.record = in.bytes ? parse_lever_csv(*in.bytes, f.path) : read_lever_csv(f.path);

@@ -43,6 +43,7 @@
 #include "lever/error_status.hpp"
 #include "lever/batch/progress.hpp"
 #include "lever/batch/summary.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/report/plot_histogram.hpp"
 #include "lever/report/plot_session.hpp"
 
@@ -671,7 +672,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   files = ResultFiles{};
   ::unlink((opt.outdir / kJournalName).c_str());
   ::unlink((opt.outdir / kJournalRowsName).c_str());
-  fsync_dir(opt.outdir);
+  fsync_folder(opt.outdir);
   if (!stats.stopped) {
     finish_shard(opt.outdir, DoneRecord{opt.shard, shard.record.archive_id(), totals.ok + totals.failed, totals.ok,
                                         totals.failed, totals.results_hash, true});

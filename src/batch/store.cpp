@@ -33,34 +33,6 @@ using ojson = nlohmann::ordered_json;
 
 std::string errno_text() { return std::strerror(errno); }
 
-std::optional<std::string> read_file(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return std::nullopt;
-  // A regular file is read straight into its string, in one read when it is not growing;
-  // anything else (size 0: a pipe, /proc) in pieces until the end.
-  struct stat st {};
-  const std::size_t size = ::fstat(fd, &st) == 0 && st.st_size > 0 ? static_cast<std::size_t>(st.st_size) : 0;
-  std::string data(size > 0 ? size : 4096, '\0');
-  std::size_t got = 0;
-  for (;;) {
-    if (got == data.size()) {
-      if (size > 0 && got == size) break;  // all of it, as fstat saw it
-      data.resize(2 * data.size());
-    }
-    const ssize_t n = ::read(fd, data.data() + got, data.size() - got);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      ::close(fd);
-      return std::nullopt;
-    }
-    if (n == 0) break;
-    got += static_cast<std::size_t>(n);
-  }
-  ::close(fd);
-  data.resize(got);
-  return data;
-}
-
 void write_all(int fd, std::string_view data, const fs::path& what) {
   while (!data.empty()) {
     const ssize_t n = ::write(fd, data.data(), data.size());
@@ -100,14 +72,6 @@ void write_all(int fd, std::vector<std::string_view>& parts, const fs::path& wha
     if (left > 0) parts[first].remove_prefix(left);
   }
   parts.clear();
-}
-
-void fsync_dir(const fs::path& dir) {
-  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd >= 0) {
-    (void)::fsync(fd);
-    ::close(fd);
-  }
 }
 
 std::uint64_t scan_lines(int fd, const std::function<void(std::string_view, std::uint64_t)>& fn) {
@@ -350,7 +314,7 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
   totals.results_hash = results.hash();
   results.commit();
   summary.commit();
-  fsync_dir(outdir);
+  fsync_folder(outdir);
   return totals;
 }
 

@@ -16,6 +16,7 @@
 
 #include "lever/batch/files.hpp"
 #include "lever/error_status.hpp"
+#include "lever/quote.hpp"
 #include "lever/model/rocket.hpp"
 
 namespace lever {
@@ -188,7 +189,7 @@ std::uint64_t WordHash::value() const {
 
 ShardSpec parse_shard(std::string_view text) {
   const auto bad = [&]() -> ShardSpec {
-    throw UsageError(fmt::format("--shard: '{}' is not I/N with 1 <= I <= N (e.g. 3/8)", text));
+    throw UsageError(fmt::format("--shard: {} is not I/N with 1 <= I <= N (e.g. 3/8)", quote_input(text)));
   };
   const auto slash = text.find('/');
   if (slash == std::string_view::npos) return bad();
@@ -236,9 +237,9 @@ std::vector<BatchFlight> parse_manifest(std::string_view text, const std::string
         const int ci = static_cast<int>(c);
         int* slot = cells[c] == "path" ? &col_path : cells[c] == "rocket" ? &col_rocket : cells[c] == "flight" ? &col_flight : nullptr;
         if (slot == nullptr) {
-          throw InputError(name, line_no, 1, fmt::format("unknown manifest column '{}' (columns: path,rocket[,flight])", cells[c]));
+          throw InputError(name, line_no, 1, fmt::format("unknown manifest column {} (columns: path,rocket[,flight])", quote_input(cells[c])));
         }
-        if (*slot >= 0) throw InputError(name, line_no, 1, fmt::format("manifest column '{}' given twice", cells[c]));
+        if (*slot >= 0) throw InputError(name, line_no, 1, fmt::format("manifest column {} given twice", quote_input(cells[c])));
         *slot = ci;
       }
       if (col_path != 0) throw InputError(name, line_no, 1, "the manifest header must start with 'path'");
@@ -292,7 +293,7 @@ std::vector<BatchFlight> collect_flights(const std::vector<std::string>& inputs)
       BatchFlight& u = unique.back();
       if (u.rocket != f.rocket) {
         throw UsageError(
-            fmt::format("{}: listed twice with different rockets ('{}' and '{}')", f.path, u.rocket, f.rocket));
+            fmt::format("{}: listed twice with different rockets ({} and {})", f.path, quote_input(u.rocket), quote_input(f.rocket)));
       }
       if (u.flight.empty()) u.flight = f.flight;
       continue;

@@ -14,6 +14,7 @@
 #include <boost/math/distributions/normal.hpp>
 
 #include "lever/errors.hpp"
+#include "lever/io/rocket_file.hpp"
 
 namespace lever {
 

@@ -25,6 +25,8 @@
 #include <fmt/format.h>
 
 #include "lever/errors.hpp"
+#include "lever/io/file.hpp"
+#include "lever/quote.hpp"
 
 namespace lever {
 namespace {
@@ -182,8 +184,8 @@ class Parser {
       fail(line, 1, "metadata line must be '# key: value' (no ':' found)");
     const std::string key(trim(body.substr(0, colon)));
     const std::string value(trim(body.substr(colon + 1)));
-    if (!is_snake_case(key)) fail(line, 1, fmt::format("metadata key '{}' is not lower snake case", key));
-    if (!seen_keys_.insert(key).second) fail(line, 1, fmt::format("duplicate metadata key '{}'", key));
+    if (!is_snake_case(key)) fail(line, 1, fmt::format("metadata key {} is not lower snake case", quote_input(key)));
+    if (!seen_keys_.insert(key).second) fail(line, 1, fmt::format("duplicate metadata key {}", quote_input(key)));
     record_.metadata.emplace_back(key, value);
     if (key == "flight") {
       record_.flight = value;
@@ -191,8 +193,8 @@ class Parser {
       record_.rocket_ref = value;
     } else if (key == "t_eog_ms") {
       const std::optional<double> t = parse_number(value);
-      if (!t) fail(line, 1, fmt::format("t_eog_ms is not a number ('{}')", value));
-      if (!std::isfinite(*t)) fail(line, 1, fmt::format("t_eog_ms must be finite (got '{}'): NaN/inf not allowed", value));
+      if (!t) fail(line, 1, fmt::format("t_eog_ms is not a number ({})", quote_input(value)));
+      if (!std::isfinite(*t)) fail(line, 1, fmt::format("t_eog_ms must be finite (got {}): NaN/inf not allowed", quote_input(value)));
       record_.t_eog_ms = *t;
     } else if (key != "note") {
       record_.unknown_keys.push_back(key);
@@ -210,12 +212,12 @@ class Parser {
       std::optional<Column> known = known_column(name);
       if (!known) {
         if (name == "time" || name == "pitch" || name == "yaw")
-          fail(line, column, fmt::format("column '{}' has no unit suffix (expected {})", name, kExpectedColumns));
-        fail(line, column, fmt::format("unknown column '{}' (expected {})", name, kExpectedColumns));
+          fail(line, column, fmt::format("column {} has no unit suffix (expected {})", quote_input(name), kExpectedColumns));
+        fail(line, column, fmt::format("unknown column {} (expected {})", quote_input(name), kExpectedColumns));
       }
       for (const Column& seen : columns_) {
         if (seen.quantity == known->quantity)
-          fail(line, column, fmt::format("two {} columns ('{}' and '{}')", quantity_name(seen.quantity), seen.name, name));
+          fail(line, column, fmt::format("two {} columns ({} and {})", quantity_name(seen.quantity), quote_input(seen.name), quote_input(name)));
       }
       columns_.push_back(*known);
     }
@@ -232,12 +234,12 @@ class Parser {
     if (cell.empty()) return std::nullopt;
     bool out_of_range = false;
     const std::optional<double> raw = parse_number(cell, &out_of_range);
-    if (out_of_range) fail(line, column, fmt::format("value '{}' in column {} is out of range", cell, col.name));
-    if (!raw) fail(line, column, fmt::format("non-numeric value '{}' in column {}", cell, col.name));
-    if (!std::isfinite(*raw)) fail(line, column, fmt::format("NaN/inf not allowed (got '{}' in column {})", cell, col.name));
+    if (out_of_range) fail(line, column, fmt::format("value {} in column {} is out of range", quote_input(cell), col.name));
+    if (!raw) fail(line, column, fmt::format("non-numeric value {} in column {}", quote_input(cell), col.name));
+    if (!std::isfinite(*raw)) fail(line, column, fmt::format("NaN/inf not allowed (got {} in column {})", quote_input(cell), col.name));
     const double value = *raw * col.to_canonical;
     if (!std::isfinite(value))
-      fail(line, column, fmt::format("value '{}' in column {} is out of range after unit conversion", cell, col.name));
+      fail(line, column, fmt::format("value {} in column {} is out of range after unit conversion", quote_input(cell), col.name));
     return value;
   }
 
@@ -422,62 +424,15 @@ std::string peek_metadata(std::string_view text, std::string_view key) {
   return {};
 }
 
-namespace {
-/// Closes the descriptor on every way out.
-struct Fd {
-  int fd;
-  ~Fd() {
-    if (fd >= 0) ::close(fd);
-  }
-};
-
-[[noreturn]] void unreadable(const std::string& name, int error) {
-  throw InputError(name, 0, 0, fmt::format("cannot read file: {}", std::strerror(error)));
-}
-
-/// The whole file, read with one open, one fstat and (for a regular file) one read: the
-/// batch and the single-flight command read thousands of small files, where
-/// std::filesystem's two stat calls and an ifstream cost more than parsing them.
-std::string read_whole_file(const std::filesystem::path& path, const std::string& name, const ReadOptions& options) {
-  const Fd f{::open(path.c_str(), O_RDONLY | O_CLOEXEC)};
-  if (f.fd < 0) {
-    const int error = errno;
-    std::error_code ec;
-    if (std::filesystem::is_directory(path, ec)) throw InputError(name, 0, 0, "cannot read file: is a directory");
-    unreadable(name, error);
-  }
-  struct stat st {};
-  if (::fstat(f.fd, &st) != 0) unreadable(name, errno);
-  if (S_ISDIR(st.st_mode)) throw InputError(name, 0, 0, "cannot read file: is a directory");
-  // The size before the contents: a huge file is refused before memory is spent on it. A
-  // regular file is read up to its size (as it was when opened); anything else (a pipe)
-  // until its end, the limit checked by the parser.
-  const bool regular = S_ISREG(st.st_mode);
-  const auto size = static_cast<std::uintmax_t>(st.st_size);
-  if (regular && size > options.max_file_bytes()) too_large(name, size, options);
-  std::string text(regular ? static_cast<std::size_t>(size) : 4096, '\0');
-  std::size_t got = 0;
-  for (;;) {
-    if (got == text.size()) {
-      if (regular) break;
-      text.resize(2 * text.size());
-    }
-    const ssize_t n = ::read(f.fd, text.data() + got, text.size() - got);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      throw InputError(name, 0, 0, "cannot read file: read error");
-    }
-    if (n == 0) break;
-    got += static_cast<std::size_t>(n);
-  }
-  text.resize(got);
-  return text;
-}
-}  // namespace
 
 LeverRecord read_lever_csv(const std::filesystem::path& path, const ReadOptions& options) {
   const std::string name = path.string();
-  return parse_lever_csv(read_whole_file(path, name, options), name, options);
+  // The size before the contents: a huge file is refused before memory is spent on it.
+  const std::string text =
+      read_input_file(path, name, [&](std::uintmax_t size) {
+        if (size > options.max_file_bytes()) too_large(name, size, options);
+      });
+  return parse_lever_csv(text, name, options);
 }
 
 void write_lever_csv(std::ostream& out, const LeverRecord& record) {

@@ -1,5 +1,7 @@
 // Rocket v1 TOML files (formats.md section 2): loading, validation and the
 // `--print-rocket` table. Derived quantities and presets live in rocket.cpp.
+#include "lever/io/rocket_file.hpp"
+
 #include <cmath>
 #include <array>
 #include <map>
@@ -16,7 +18,9 @@
 #include <toml++/toml.h>
 
 #include "lever/io/detail/toml_input.hpp"
+#include "lever/io/file.hpp"
 #include "lever/errors.hpp"
+#include "lever/quote.hpp"
 #include "lever/model/rocket.hpp"
 
 namespace lever {
@@ -277,7 +281,7 @@ Rocket parse_rocket_toml_uncached(std::string_view text, const std::string& sour
 }  // namespace
 
 Rocket load_rocket_file(const std::filesystem::path& path) {
-  return parse_rocket_toml(detail::read_text_file(path), path.string());
+  return parse_rocket_toml(read_input_file(path, path.string()), path.string());
 }
 
 Rocket resolve_rocket(const std::string& name_or_path, const std::filesystem::path& base_dir) {
@@ -289,8 +293,8 @@ Rocket resolve_rocket(const std::string& name_or_path, const std::filesystem::pa
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
     throw InputError(path.string(), 0, 0,
-                     fmt::format("cannot read file: no such rocket file, and '{}' is not a preset ({})",
-                                 name_or_path, fmt::join(preset_names(), ", ")));
+                     fmt::format("cannot read file: no such rocket file, and {} is not a preset ({})",
+                                 quote_input(name_or_path), fmt::join(preset_names(), ", ")));
   }
   return load_rocket_file(path);
 }

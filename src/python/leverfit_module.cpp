@@ -23,6 +23,7 @@
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/two_body.hpp"
 #include "lever/report/diagnosis_report.hpp"

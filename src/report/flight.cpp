@@ -11,6 +11,7 @@
 #include <fmt/format.h>
 
 #include "lever/errors.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket_fingerprint.hpp"
 #include "lever/model/two_body.hpp"
 

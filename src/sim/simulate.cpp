@@ -9,6 +9,7 @@
 
 #include "lever/model/effects.hpp"
 #include "lever/errors.hpp"
+#include "lever/io/beam_file.hpp"
 #include "lever/model/modal_model.hpp"
 #include "lever/model/nonlinear_sim.hpp"
 

@@ -4,6 +4,7 @@
 #include <string_view>
 
 #include "lever/errors.hpp"
+#include "lever/io/beam_file.hpp"
 #include "lever/model/modal_model.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -9,6 +9,7 @@
 #include <string_view>
 
 #include "lever/errors.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/two_body.hpp"
 

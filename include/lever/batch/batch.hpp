@@ -97,9 +97,6 @@ struct MergeOptions {
 /// (unless allow_partial) an unfinished or missing shard (completeness.hpp).
 BatchStats run_merge(const MergeOptions& options, std::ostream& err);
 
-// --- Subcommands (table of cli_fit.cpp) ----------------------------------------------------
-
-int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& err);
-int run_merge_command(int argc, char** argv, std::ostream& out, std::ostream& err);
+// The subcommands `lever-fit batch` and `lever-fit merge` are the app's: lever/app/cli_batch.hpp.
 
 }  // namespace lever

@@ -20,6 +20,7 @@
 #include <filesystem>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -63,13 +64,17 @@ struct MassProperties {
 MassProperties mass_properties(const Beam& beam, double x0, double x1);
 MassProperties mass_properties(const Beam& beam);
 
+/// The first value of a beam that is not physical, with the TOML key to blame
+/// ("x_Q_m", "segment[2].EI_N_m2"), so that a file reader can name its line.
+struct BeamProblem {
+  std::string key;
+  std::string message;
+};
+std::optional<BeamProblem> first_beam_problem(const Beam& beam);
 /// Throws InputError(source, 0, 0, ...) naming the first non-physical value.
 void validate(const Beam& beam, const std::string& source);
-/// Parse and validate beam v1 TOML text (format in docs/modal-model.md section M7).
-Beam parse_beam_toml(std::string_view text, const std::string& source);
-Beam load_beam_file(const std::filesystem::path& path);
-/// The beam as beam v1 TOML; `comment` (may be multi-line) is written as leading # lines.
-std::string format_beam_toml(const Beam& beam, std::string_view comment);
+/// The beam file (beam v1 TOML): parse_beam_toml, load_beam_file, format_beam_toml are in
+/// lever/io/beam_file.hpp.
 
 /// The two-body model's bending frequency without spin, thrust or damping (Hz): the nonzero
 /// eigenvalue of linear_matrices() for the rocket with those set to zero.

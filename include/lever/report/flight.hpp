@@ -61,7 +61,7 @@ struct FlightInput {
   std::string rocket_source;
 };
 
-/// Read the CSV (options.read) and resolve its rocket with rocket_for_record (model/rocket.hpp):
+/// Read the CSV (options.read) and resolve its rocket with rocket_for_record (io/rocket_file.hpp):
 /// `rocket` (a preset or a path, as a user gave it) when not empty, else the record's
 /// `# rocket:` line. Throws InputError naming the file.
 FlightInput read_flight(const std::filesystem::path& csv_path, const std::string& rocket, const ReadOptions& options);

@@ -19,6 +19,7 @@
 #include <fmt/format.h>
 
 #include "lever/batch/work_list.hpp"
+#include "lever/io/file.hpp"
 
 namespace lever::detail {
 
@@ -26,45 +27,12 @@ namespace fs = std::filesystem;
 
 std::string errno_text();
 
-/// The whole file, or nullopt when it cannot be read.
-std::optional<std::string> read_file(const std::string& path);
-
 /// Write all of `data` (EINTR retried); std::runtime_error naming `what` otherwise.
 void write_all(int fd, std::string_view data, const fs::path& what);
 
 /// Write the pieces, in order, with as few `writev` calls as IOV_MAX allows (EINTR and short
 /// writes continued); std::runtime_error naming `what` otherwise. `parts` is used up.
 void write_all(int fd, std::vector<std::string_view>& parts, const fs::path& what);
-
-/// Make a folder's entries (renames, removals) durable.
-void fsync_dir(const fs::path& dir);
-
-/// An open file descriptor, closed on scope exit.
-class Fd {
- public:
-  Fd() = default;
-  explicit Fd(int fd) : fd_(fd) {}
-  Fd(Fd&& o) noexcept : fd_(std::exchange(o.fd_, -1)) {}
-  Fd& operator=(Fd&& o) noexcept {
-    if (this != &o) {
-      reset();
-      fd_ = std::exchange(o.fd_, -1);
-    }
-    return *this;
-  }
-  Fd(const Fd&) = delete;
-  Fd& operator=(const Fd&) = delete;
-  ~Fd() { reset(); }
-  int get() const { return fd_; }
-  explicit operator bool() const { return fd_ >= 0; }
-  void reset() {
-    if (fd_ >= 0) ::close(fd_);
-    fd_ = -1;
-  }
-
- private:
-  int fd_ = -1;
-};
 
 /// A file written in pieces, visible under its name only once complete: temporary file in
 /// the same folder, fsync, rename. Removed again when not committed. With `hashed`, the

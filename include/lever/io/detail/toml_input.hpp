@@ -1,16 +1,12 @@
 #pragma once
 // Reading TOML input files (rocket v1, beam) with errors that name file, line and column.
 // Internal to the library: the public headers do not expose toml++.
-#include <filesystem>
 #include <string>
 #include <string_view>
 
 #include <toml++/toml.h>
 
 namespace lever::detail {
-
-/// The whole file as text; InputError (naming the file) when it is a folder or unreadable.
-std::string read_text_file(const std::filesystem::path& path);
 
 /// InputError at the first place where toml++ 3.3 would misbehave on the text (src/io/toml_guard.cpp
 /// says where and why): non-ASCII outside strings and comments, or right after a backslash of a
