@@ -43,6 +43,7 @@
 #include "lever/error_status.hpp"
 #include "lever/batch/progress.hpp"
 #include "lever/batch/summary.hpp"
+#include "lever/io/atomic_file.hpp"
 #include "lever/io/rocket_file.hpp"
 #include "lever/report/plot_histogram.hpp"
 #include "lever/report/plot_session.hpp"
@@ -491,9 +492,8 @@ class JournalWriter {
       throw std::runtime_error(fmt::format("{}: cannot flush: {}", journal.string(), errno_text()));
     }
     // The rows first: until the journal is renamed, a crash leaves it for --resume.
-    if (::rename(rows.c_str(), summary.c_str()) != 0 || ::rename(journal.c_str(), results.c_str()) != 0) {
-      throw std::runtime_error(fmt::format("{}: cannot rename into place: {}", results.string(), errno_text()));
-    }
+    rename_into_place(rows, summary);
+    rename_into_place(journal, results);
     totals_.results_hash = hash_.value();
     return totals_;
   }

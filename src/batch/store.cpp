@@ -25,6 +25,7 @@
 #include "lever/batch/detail/parallel.hpp"
 #include "lever/batch/files.hpp"
 #include "lever/error_status.hpp"
+#include "lever/io/atomic_file.hpp"
 #include "lever/batch/summary.hpp"
 
 namespace lever::detail {
@@ -32,47 +33,6 @@ namespace lever::detail {
 using ojson = nlohmann::ordered_json;
 
 std::string errno_text() { return std::strerror(errno); }
-
-void write_all(int fd, std::string_view data, const fs::path& what) {
-  while (!data.empty()) {
-    const ssize_t n = ::write(fd, data.data(), data.size());
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      throw std::runtime_error(fmt::format("{}: write error: {}", what.string(), errno_text()));
-    }
-    data.remove_prefix(static_cast<std::size_t>(n));
-  }
-}
-
-void write_all(int fd, std::vector<std::string_view>& parts, const fs::path& what) {
-  static const std::size_t iov_max = [] {
-    const long m = ::sysconf(_SC_IOV_MAX);
-    return m > 0 ? static_cast<std::size_t>(m) : std::size_t{16};
-  }();
-  std::vector<iovec> iov;
-  iov.reserve(std::min(parts.size(), iov_max));
-  std::size_t first = 0;  // parts before it are written
-  while (first < parts.size()) {
-    if (parts[first].empty()) {
-      ++first;
-      continue;
-    }
-    iov.clear();
-    for (std::size_t k = first; k < parts.size() && iov.size() < iov_max; ++k) {
-      if (!parts[k].empty()) iov.push_back({const_cast<char*>(parts[k].data()), parts[k].size()});
-    }
-    const ssize_t n = ::writev(fd, iov.data(), static_cast<int>(iov.size()));
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      throw std::runtime_error(fmt::format("{}: write error: {}", what.string(), errno_text()));
-    }
-    // Step past what was written: whole pieces, then the front of a piece cut short.
-    auto left = static_cast<std::size_t>(n);
-    while (first < parts.size() && left >= parts[first].size()) left -= parts[first++].size();
-    if (left > 0) parts[first].remove_prefix(left);
-  }
-  parts.clear();
-}
 
 std::uint64_t scan_lines(int fd, const std::function<void(std::string_view, std::uint64_t)>& fn) {
   std::string carry;
@@ -279,8 +239,12 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
   std::vector<Mapping> maps;
   maps.reserve(fds.size());
   for (const int fd : fds) maps.emplace_back(fd);
-  AtomicOutput results(outdir / kResultsName, /*hashed=*/true);
-  AtomicOutput summary(outdir / kSummaryName);
+  AtomicFile results(outdir / kResultsName), summary(outdir / kSummaryName);
+  WordHash results_hash;  // of results.jsonl's bytes, for done.json
+  const auto append_result = [&](std::string_view s) {
+    results_hash.update(s);
+    results.append(s);
+  };
   summary.append(summary_header());
   summary.append("\n");
   RebuildTotals totals;
@@ -303,15 +267,15 @@ RebuildTotals rebuild(const std::vector<Loc>& locs, const std::vector<int>& fds,
       const Loc& loc = locs[k];
       const std::string_view row = loc.row_len > 0 ? maps[static_cast<std::size_t>(loc.row_src)].at(loc.row_off, loc.row_len)
                                                    : std::string_view(made[next_made++]);
-      results.append(line_of(loc));
-      results.append("\n");
+      append_result(line_of(loc));
+      append_result("\n");
       summary.append(row);
       summary.append("\n");
       tally(totals, row);
     }
     for (std::size_t src = 0; src < maps.size(); ++src) maps[src].release_before(low[(w / kRebuildWindow + 1) * fds.size() + src]);
   }
-  totals.results_hash = results.hash();
+  totals.results_hash = results_hash.value();
   results.commit();
   summary.commit();
   fsync_folder(outdir);

@@ -8,8 +8,11 @@
 #include <cstring>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 #include <fmt/format.h>
+
+#include "lever/io/file.hpp"
 
 namespace lever {
 
@@ -29,26 +32,58 @@ std::filesystem::path temporary_path_for(const std::filesystem::path& path) {
   return dir / fmt::format(".{}.tmp.{}.{}", path.filename().string(), ::getpid(), counter++);
 }
 
+namespace {
+constexpr std::size_t kAtomicBuffer = 1 << 20;  // appends gathered into writes of this size
+}  // namespace
+
+AtomicFile::AtomicFile(std::filesystem::path target) : target_(std::move(target)), tmp_(temporary_path_for(target_)) {
+  fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd_ < 0) fail("create temporary file");
+}
+
+AtomicFile::~AtomicFile() {
+  if (fd_ >= 0) ::close(fd_);
+  if (!committed_) ::unlink(tmp_.c_str());
+}
+
+void AtomicFile::append(std::string_view s) {
+  if (buffer_.empty() && s.size() >= kAtomicBuffer) {
+    write_all(fd_, s, target_);  // a large piece straight through, not copied
+    return;
+  }
+  buffer_ += s;
+  if (buffer_.size() >= kAtomicBuffer) drain();
+}
+
+void AtomicFile::drain() {
+  write_all(fd_, buffer_, target_);
+  buffer_.clear();
+}
+
+void AtomicFile::fail(const char* what) {
+  const std::string reason = std::strerror(errno);
+  throw std::runtime_error(fmt::format("{}: cannot {}: {}", target_.string(), what, reason));
+}
+
+void AtomicFile::commit() {
+  drain();
+  if (::fsync(fd_) != 0) fail("flush");
+  const int fd = std::exchange(fd_, -1);
+  if (::close(fd) != 0) fail("close");
+  if (::rename(tmp_.c_str(), target_.c_str()) != 0) fail("rename temporary file");
+  committed_ = true;
+}
+
 void write_file_atomically(const std::filesystem::path& path, std::string_view content) {
-  const std::filesystem::path tmp = temporary_path_for(path);
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) fail(tmp, path, "create temporary file");
-  std::size_t written = 0;
-  while (written < content.size()) {
-    const ssize_t n = ::write(fd, content.data() + written, content.size() - written);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      ::close(fd);
-      fail(tmp, path, "write");
-    }
-    written += static_cast<std::size_t>(n);
+  AtomicFile file(path);
+  file.append(content);
+  file.commit();
+}
+
+void rename_into_place(const std::filesystem::path& from, const std::filesystem::path& path) {
+  if (::rename(from.c_str(), path.c_str()) != 0) {
+    throw std::runtime_error(fmt::format("{}: cannot rename into place: {}", path.string(), std::strerror(errno)));
   }
-  if (::fsync(fd) != 0) {
-    ::close(fd);
-    fail(tmp, path, "flush");
-  }
-  if (::close(fd) != 0) fail(tmp, path, "close");
-  if (::rename(tmp.c_str(), path.c_str()) != 0) fail(tmp, path, "rename temporary file");
 }
 
 void commit_temporary_file(const std::filesystem::path& tmp, const std::filesystem::path& path) {

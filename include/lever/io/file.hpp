@@ -7,7 +7,9 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
+#include <vector>
 
 namespace lever {
 
@@ -53,6 +55,14 @@ std::optional<std::string> try_read_whole_file(const std::filesystem::path& path
 /// The whole input file, else InputError(name, 0, 0, "cannot read file: REASON").
 std::string read_input_file(const std::filesystem::path& path, const std::string& name,
                             const std::function<void(std::uintmax_t)>& check_size = {});
+
+/// Write all of `data` (EINTR and short writes continued); std::runtime_error
+/// "WHAT: write error: REASON" otherwise.
+void write_all(int fd, std::string_view data, const std::filesystem::path& what);
+
+/// Write the pieces, in order, with as few `writev` calls as IOV_MAX allows (EINTR and short
+/// writes continued); std::runtime_error naming `what` otherwise. `parts` is used up.
+void write_all(int fd, std::vector<std::string_view>& parts, const std::filesystem::path& what);
 
 /// Make a folder's entries (renames, removals) durable; best effort.
 void fsync_folder(const std::filesystem::path& dir);

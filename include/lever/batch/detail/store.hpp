@@ -27,63 +27,6 @@ namespace fs = std::filesystem;
 
 std::string errno_text();
 
-/// Write all of `data` (EINTR retried); std::runtime_error naming `what` otherwise.
-void write_all(int fd, std::string_view data, const fs::path& what);
-
-/// Write the pieces, in order, with as few `writev` calls as IOV_MAX allows (EINTR and short
-/// writes continued); std::runtime_error naming `what` otherwise. `parts` is used up.
-void write_all(int fd, std::vector<std::string_view>& parts, const fs::path& what);
-
-/// A file written in pieces, visible under its name only once complete: temporary file in
-/// the same folder, fsync, rename. Removed again when not committed. With `hashed`, the
-/// WordHash of its bytes is kept as they are appended (results.jsonl's, for done.json).
-class AtomicOutput {
- public:
-  explicit AtomicOutput(fs::path target, bool hashed = false) : target_(std::move(target)), hashed_(hashed) {
-    tmp_ = target_.parent_path() / fmt::format(".{}.tmp.{}", target_.filename().string(), ::getpid());
-    fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (fd_ < 0) throw std::runtime_error(fmt::format("{}: cannot create: {}", tmp_.string(), errno_text()));
-    buffer_.reserve(kBuffer + 65536);
-  }
-  AtomicOutput(const AtomicOutput&) = delete;
-  AtomicOutput& operator=(const AtomicOutput&) = delete;
-  ~AtomicOutput() {
-    if (fd_ >= 0) ::close(fd_);
-    if (!committed_) ::unlink(tmp_.c_str());
-  }
-  void append(std::string_view s) {
-    if (hashed_) hash_.update(s);
-    buffer_ += s;
-    if (buffer_.size() >= kBuffer) drain();
-  }
-  void commit() {
-    drain();
-    if (::fsync(fd_) != 0) throw std::runtime_error(fmt::format("{}: cannot flush: {}", tmp_.string(), errno_text()));
-    const int fd = fd_;
-    fd_ = -1;
-    if (::close(fd) != 0) throw std::runtime_error(fmt::format("{}: cannot close: {}", tmp_.string(), errno_text()));
-    if (::rename(tmp_.c_str(), target_.c_str()) != 0) {
-      throw std::runtime_error(fmt::format("{}: cannot rename into place: {}", target_.string(), errno_text()));
-    }
-    committed_ = true;
-  }
-  /// WordHash of everything appended (when hashed).
-  std::uint64_t hash() const { return hash_.value(); }
-
- private:
-  static constexpr std::size_t kBuffer = 1 << 20;
-  void drain() {
-    write_all(fd_, buffer_, tmp_);
-    buffer_.clear();
-  }
-  fs::path target_, tmp_;
-  bool hashed_ = false;
-  int fd_ = -1;
-  bool committed_ = false;
-  std::string buffer_;
-  WordHash hash_;
-};
-
 /// Where a complete result line is: file (index into the sources), offset, length (no '\n'),
 /// and where its summary row is (row_len > 0), so that rebuilding does not parse the line
 /// again: in the run's row file (journal-rows.csv), or, in a journal of an older lever-fit,
