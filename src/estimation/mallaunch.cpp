@@ -11,6 +11,7 @@
 #include <Eigen/Dense>
 
 #include "lever/model/rocket_fingerprint.hpp"
+#include "lever/recent_cache.hpp"
 
 namespace lever {
 
@@ -41,37 +42,15 @@ Eigen::Matrix2d compute_misalignment_rate_map(const TwoBodyModel& model, double 
 /// A few recent maps. Everything the map depends on is in the key: the rocket (Eq. 5
 /// geometry, Eq. 6) by its fingerprint, the thrust model by the column T_alpha of Eq. (1)
 /// that carries it, and the window.
-class RateMapCache {
- public:
-  Eigen::Matrix2d get(const TwoBodyModel& model, double span_s) {
-    const std::uint64_t fingerprint = rocket_fingerprint(model.rocket());
-    {
-      const std::lock_guard<std::mutex> lock(mutex_);
-      for (const Entry& e : entries_) {
-        if (e.fingerprint == fingerprint && e.span_s == span_s && e.thrust == model.matrices().T_alpha) {
-          return e.map;
-        }
-      }
-    }
-    // Computed outside the lock: two threads may both compute one map, never a wrong one.
-    const Eigen::Matrix2d map = compute_misalignment_rate_map(model, span_s);
-    const std::lock_guard<std::mutex> lock(mutex_);
-    entries_[next_] = Entry{fingerprint, model.matrices().T_alpha, span_s, map};
-    next_ = (next_ + 1) % entries_.size();
-    return map;
+struct RateMapKey {
+  std::uint64_t fingerprint = 0;
+  Eigen::Matrix<double, 6, 2> thrust = Eigen::Matrix<double, 6, 2>::Zero();
+  double span_s = -1.0;
+  bool operator==(const RateMapKey& o) const {
+    return fingerprint == o.fingerprint && span_s == o.span_s && thrust == o.thrust;
   }
-
- private:
-  struct Entry {
-    std::uint64_t fingerprint = 0;
-    Eigen::Matrix<double, 6, 2> thrust = Eigen::Matrix<double, 6, 2>::Zero();
-    double span_s = -1.0;  // never a valid span: empty slots never match
-    Eigen::Matrix2d map = Eigen::Matrix2d::Zero();
-  };
-  std::mutex mutex_;
-  std::array<Entry, 8> entries_{};
-  std::size_t next_ = 0;
 };
+using RateMapCache = RecentCache<RateMapKey, Eigen::Matrix2d, 8>;
 
 /// sqrt of g' C g (first-order propagation through a covariance), or of the mean variance
 /// when the gradient direction is undefined (a zero vector).
@@ -87,7 +66,11 @@ double propagated_sigma(const Eigen::Vector2d& v, const Eigen::Matrix2d& cov, do
 
 Eigen::Matrix2d misalignment_rate_map(const TwoBodyModel& model, double span_s) {
   static RateMapCache cache;
-  return cache.get(model, std::max(span_s, 0.05));
+  const RateMapKey key{rocket_fingerprint(model.rocket()), model.matrices().T_alpha, std::max(span_s, 0.05)};
+  if (const auto kept = cache.find(key)) return *kept;
+  const Eigen::Matrix2d map = compute_misalignment_rate_map(model, key.span_s);
+  cache.remember(key, map);
+  return map;
 }
 
 RateVector rate_vector(const Eigen::Vector2d& rate_mrad_s, const Eigen::Matrix2d& covariance) {

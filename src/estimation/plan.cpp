@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "lever/errors.hpp"
+#include "lever/estimation/stats.hpp"
 #include "lever/estimation/mallaunch.hpp"
 #include "lever/model/effects.hpp"
 
@@ -71,8 +72,7 @@ PlanPoint evaluate(const PlanRequest& r, const TwoBodyModel& model, std::optiona
     throw ModelError(fmt::format("plan: {}", e.what()));
   }
   p.sigma = p.covariance.diagonal().cwiseSqrt();
-  for (int a = 0; a < kNumParams; ++a)
-    for (int b = 0; b < kNumParams; ++b) p.correlation(a, b) = p.covariance(a, b) / (p.sigma(a) * p.sigma(b));
+  p.correlation = stats::correlation(p.covariance, stats::CorrelationRounding::kPlan);
   const Mallaunch m = mallaunch(model, r.eog_display, p.covariance);
   p.mallaunch_mrad_s = m.magnitude_mrad_s;
   p.mallaunch_sigma_mrad_s = m.sigma_mrad_s;

@@ -109,14 +109,16 @@ LjungBox ljung_box(std::span<const double> u) {
   return ljung_box(rho, u.size(), h);
 }
 
-Eigen::MatrixXd correlation(const Eigen::MatrixXd& covariance) {
+Eigen::MatrixXd correlation(const Eigen::MatrixXd& covariance, CorrelationRounding rounding) {
   const Eigen::Index p = covariance.rows();
   Eigen::MatrixXd c = Eigen::MatrixXd::Identity(p, p);
   const Eigen::VectorXd sigma = covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
   for (Eigen::Index a = 0; a < p; ++a) {
     for (Eigen::Index b = 0; b < p; ++b) {
-      if (a == b) continue;
-      c(a, b) = sigma(a) > 0.0 && sigma(b) > 0.0 ? covariance(a, b) / (sigma(a) * sigma(b)) : 0.0;
+      if (a == b && rounding != CorrelationRounding::kPlan) continue;
+      const double d = rounding == CorrelationRounding::kJointRoot ? std::sqrt(covariance(a, a) * covariance(b, b))
+                                                                   : sigma(a) * sigma(b);
+      c(a, b) = d > 0.0 ? covariance(a, b) / d : 0.0;
     }
   }
   return c;

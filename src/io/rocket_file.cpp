@@ -20,6 +20,7 @@
 #include "lever/io/detail/toml_input.hpp"
 #include "lever/io/file.hpp"
 #include "lever/errors.hpp"
+#include "lever/recent_cache.hpp"
 #include "lever/quote.hpp"
 #include "lever/model/rocket.hpp"
 
@@ -212,31 +213,7 @@ namespace {
 /// an archive, and parsing it (toml++, 60 us) cost half as much as the fit. The result is a
 /// pure function of the text and the source name (which appears in messages), so an entry
 /// is reused only for exactly the same bytes and name; failures are never remembered.
-class ParsedRockets {
- public:
-  std::optional<Rocket> find(std::string_view text, const std::string& source) {
-    const std::lock_guard<std::mutex> lock(mutex_);
-    for (const Entry& e : entries_) {
-      if (e.valid && e.source == source && e.text == text) return e.rocket;
-    }
-    return std::nullopt;
-  }
-  void remember(std::string_view text, const std::string& source, const Rocket& rocket) {
-    const std::lock_guard<std::mutex> lock(mutex_);
-    entries_[next_] = Entry{true, std::string(text), source, rocket};
-    next_ = (next_ + 1) % entries_.size();
-  }
-
- private:
-  struct Entry {
-    bool valid = false;
-    std::string text, source;
-    Rocket rocket;
-  };
-  std::mutex mutex_;
-  std::array<Entry, 4> entries_{};
-  std::size_t next_ = 0;
-};
+using ParsedRockets = RecentCache<std::pair<std::string, std::string>, Rocket, 4>;  // (source, text)
 
 ParsedRockets& parsed_rockets() {
   static ParsedRockets cache;
@@ -248,9 +225,10 @@ Rocket parse_rocket_toml_uncached(std::string_view text, const std::string& sour
 }  // namespace
 
 Rocket parse_rocket_toml(std::string_view text, const std::string& source) {
-  if (std::optional<Rocket> known = parsed_rockets().find(text, source)) return *known;
+  const auto same = [&](const std::pair<std::string, std::string>& k) { return k.first == source && k.second == text; };
+  if (std::optional<Rocket> known = parsed_rockets().find_if(same)) return *known;
   Rocket r = parse_rocket_toml_uncached(text, source);
-  parsed_rockets().remember(text, source, r);
+  parsed_rockets().remember({source, std::string(text)}, r);
   return r;
 }
 

@@ -14,6 +14,7 @@
 #include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket_fingerprint.hpp"
 #include "lever/model/two_body.hpp"
+#include "lever/recent_cache.hpp"
 
 namespace lever {
 
@@ -77,24 +78,15 @@ std::shared_ptr<const TwoBodyModel> flight_model(const Rocket& rocket, const std
   // model is immutable, so one instance is shared by every report and thread. Only models
   // built without error are kept: a failure is rethrown with this caller's source.
   const std::uint64_t fingerprint = rocket_fingerprint(rocket);
-  static std::mutex mutex;
-  static std::array<std::pair<std::uint64_t, std::shared_ptr<const TwoBodyModel>>, 4> recent;
-  static std::size_t next = 0;
-  {
-    const std::lock_guard<std::mutex> lock(mutex);
-    for (const auto& [key, model] : recent) {
-      if (model && key == fingerprint) return model;
-    }
-  }
+  static RecentCache<std::uint64_t, std::shared_ptr<const TwoBodyModel>, 4> recent;
+  if (auto kept = recent.find(fingerprint)) return *kept;
   std::shared_ptr<const TwoBodyModel> model;
   try {
     model = std::make_shared<const TwoBodyModel>(rocket);
   } catch (const ModelError& e) {
     throw InputError(rocket_source, 0, 0, e.what());
   }
-  const std::lock_guard<std::mutex> lock(mutex);
-  recent[next] = {fingerprint, model};
-  next = (next + 1) % recent.size();
+  recent.remember(fingerprint, model);
   return model;
 }
 

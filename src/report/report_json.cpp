@@ -67,25 +67,11 @@ struct GraphicalExtras {
   double yaw_rms_mrad = 0.0;
 };
 
-/// The graphical method's correlations. Not stats::correlation: that one divides by
-/// sqrt(C_aa) sqrt(C_bb), this one by sqrt(C_aa C_bb), which differs in the last bit for some
-/// entries, and the report's bytes must stay what they were (same zero guard otherwise).
-Matrix6 correlation_of(const Matrix6& cov) {
-  Matrix6 c = Matrix6::Identity();
-  for (int a = 0; a < kNumParams; ++a) {
-    for (int b = 0; b < kNumParams; ++b) {
-      const double d = std::sqrt(cov(a, a) * cov(b, b));
-      if (a != b) c(a, b) = d > 0.0 ? cov(a, b) / d : 0.0;
-    }
-  }
-  return c;
-}
-
 GraphicalExtras graphical_extras(const Report& report) {
   const GraphicalResult& g = *report.graphical;
   std::vector<double> rp, ry;
   detail::residuals_of(*report.model, report.samples, g.value, rp, ry);
-  return {correlation_of(g.covariance), detail::rms(rp), detail::rms(ry)};
+  return {stats::correlation(g.covariance, stats::CorrelationRounding::kJointRoot), detail::rms(rp), detail::rms(ry)};
 }
 
 // ---------------------------------------------------------------------------------------

@@ -48,9 +48,18 @@ LjungBox ljung_box(std::span<const double> rho, std::size_t n, int lags);
 /// Ljung-Box statistic of a sequence with ljung_box_lags(n) lags.
 LjungBox ljung_box(std::span<const double> u);
 
-/// Correlation matrix of a covariance: C_ab / (s_a s_b), 1 on the diagonal, 0 where a sigma
-/// is zero (a fixed parameter).
-Eigen::MatrixXd correlation(const Eigen::MatrixXd& covariance);
+/// How a correlation is rounded. The views that print correlations were written with three
+/// roundings of the same quotient, which differ in the last bit, and their bytes are kept.
+enum class CorrelationRounding {
+  kSigmaProduct,  ///< C_ab / (s_a s_b), exactly 1 on the diagonal (the fit's estimates)
+  kJointRoot,     ///< C_ab / sqrt(C_aa C_bb), exactly 1 on the diagonal (the graphical estimate)
+  kPlan,          ///< C_ab / (s_a s_b) on the diagonal too (the plan's table and JSON)
+};
+
+/// Correlation matrix of a covariance: C_ab / (s_a s_b), 0 where a sigma is zero (a fixed
+/// parameter); `rounding` says how the quotient is formed.
+Eigen::MatrixXd correlation(const Eigen::MatrixXd& covariance,
+                            CorrelationRounding rounding = CorrelationRounding::kSigmaProduct);
 
 /// y = T x with T the symmetric Toeplitz matrix T_ij = r(|i - j|) for |i - j| < r.size() and 0
 /// beyond: the banded sums sum_j r(|i-j|) x_j of the coloured-residual covariance, O(n L)
