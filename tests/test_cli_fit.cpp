@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -156,6 +157,50 @@ TEST_CASE("lever-fit: bad input files exit 3 with one line naming file, line and
   CHECK(five.err.find("free parameters") != std::string::npos);
   // A missing data file.
   check_failure(sb.run({"does_not_exist.csv"}), 3, "does_not_exist.csv");
+}
+
+namespace {
+// Printable ASCII, or a well-formed UTF-8 sequence (checked here, not by the code under test).
+bool printable_text(const std::string& s) {
+  for (std::size_t i = 0; i < s.size();) {
+    const auto c = static_cast<unsigned char>(s[i]);
+    if (c < 0x80) {
+      if ((c < 0x20 && c != '\n') || c == 0x7F) return false;
+      ++i;
+      continue;
+    }
+    const std::size_t n = c >= 0xF0 ? 4 : c >= 0xE0 ? 3 : 2;
+    if (c < 0xC2 || c > 0xF4 || i + n > s.size()) return false;
+    for (std::size_t k = 1; k < n; ++k)
+      if ((static_cast<unsigned char>(s[i + k]) & 0xC0) != 0x80) return false;
+    i += n;
+  }
+  return true;
+}
+}  // namespace
+
+TEST_CASE("lever-fit: a file of random bytes exits 3 with one printable line, the quoted bytes escaped", "[cli]") {
+  Sandbox sb;
+  std::mt19937 gen(2021);
+  std::uniform_int_distribution<int> byte(0, 255);
+  for (int trial = 0; trial < 20; ++trial) {
+    std::string bytes(4096, '\0');
+    for (char& c : bytes) c = static_cast<char>(byte(gen));
+    if (trial % 2 == 1) bytes = "time_ms," + bytes;  // the first column good: the next one is quoted
+    sb.write("random.csv", bytes);
+    const Run r = sb.run({"random.csv"});
+    INFO(r.err);
+    CHECK(r.status == 3);
+    CHECK(r.out.empty());
+    CHECK(lines(r.err) == 1);
+    CHECK(printable_text(r.err));
+    CHECK(r.err.size() < 400);  // a long quote is cut
+  }
+  // The issue's example: a UTF-8 block character is kept, a control byte escaped.
+  sb.write("block.csv", "time_ms,\xe2\x96\x88" "bad\x01,yaw_mrad\n1,2,3\n");
+  const Run r = sb.run({"block.csv"});
+  CHECK(r.status == 3);
+  CHECK(r.err.find("unknown column '\xe2\x96\x88" "bad\\x01'") != std::string::npos);
 }
 
 TEST_CASE("lever-fit: a rocket file with a negative mass exits 3", "[cli]") {
