@@ -18,6 +18,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lever/app/cli_fit.hpp"
+#include "printable_text.hpp"
 
 namespace fs = std::filesystem;
 
@@ -159,26 +160,6 @@ TEST_CASE("lever-fit: bad input files exit 3 with one line naming file, line and
   check_failure(sb.run({"does_not_exist.csv"}), 3, "does_not_exist.csv");
 }
 
-namespace {
-// Printable ASCII, or a well-formed UTF-8 sequence (checked here, not by the code under test).
-bool printable_text(const std::string& s) {
-  for (std::size_t i = 0; i < s.size();) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    if (c < 0x80) {
-      if ((c < 0x20 && c != '\n') || c == 0x7F) return false;
-      ++i;
-      continue;
-    }
-    const std::size_t n = c >= 0xF0 ? 4 : c >= 0xE0 ? 3 : 2;
-    if (c < 0xC2 || c > 0xF4 || i + n > s.size()) return false;
-    for (std::size_t k = 1; k < n; ++k)
-      if ((static_cast<unsigned char>(s[i + k]) & 0xC0) != 0x80) return false;
-    i += n;
-  }
-  return true;
-}
-}  // namespace
-
 TEST_CASE("lever-fit: a file of random bytes exits 3 with one printable line, the quoted bytes escaped", "[cli]") {
   Sandbox sb;
   std::mt19937 gen(2021);
@@ -193,7 +174,7 @@ TEST_CASE("lever-fit: a file of random bytes exits 3 with one printable line, th
     CHECK(r.status == 3);
     CHECK(r.out.empty());
     CHECK(lines(r.err) == 1);
-    CHECK(printable_text(r.err));
+    CHECK(printable_text(r.err, /*allow_newline=*/true));
     CHECK(r.err.size() < 400);  // a long quote is cut
   }
   // The issue's example: a UTF-8 block character is kept, a control byte escaped.

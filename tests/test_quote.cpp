@@ -6,30 +6,10 @@
 #include <catch2/catch.hpp>
 
 #include "lever/quote.hpp"
+#include "printable_text.hpp"
 
 using lever::printable;
 using lever::quote_input;
-
-namespace {
-// Every byte printable ASCII, or part of a well-formed UTF-8 sequence of U+00A0 or above:
-// checked independently of the code under test, by decoding with the standard's table.
-bool printable_utf8(const std::string& s) {
-  for (std::size_t i = 0; i < s.size();) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    if (c < 0x80) {
-      if (c < 0x20 || c == 0x7F) return false;
-      ++i;
-      continue;
-    }
-    const std::size_t n = c >= 0xF0 ? 4 : c >= 0xE0 ? 3 : 2;
-    if (c < 0xC2 || c > 0xF4 || i + n > s.size()) return false;
-    for (std::size_t k = 1; k < n; ++k)
-      if ((static_cast<unsigned char>(s[i + k]) & 0xC0) != 0x80) return false;
-    i += n;
-  }
-  return true;
-}
-}  // namespace
 
 TEST_CASE("quote_input keeps printable text and puts it in single quotes", "[quote]") {
   CHECK(quote_input("time_ms") == "'time_ms'");
@@ -65,7 +45,7 @@ TEST_CASE("random bytes always come out as printable UTF-8", "[quote]") {
     for (char& c : s) c = static_cast<char>(byte(gen));
     const std::string q = quote_input(s);
     INFO(q);
-    CHECK(printable_utf8(q));
-    CHECK(printable_utf8(printable(s)));
+    CHECK(printable_text(q));
+    CHECK(printable_text(printable(s)));
   }
 }

@@ -49,6 +49,8 @@ PlanSweep parse_sweep(const std::string& text) {
 
 }  // namespace
 
+// Over 80 lines for a reason: most of it is the table of 15 CLI11 flag declarations, one line
+// (or two) each, read top to bottom as the command's --help; the work is make_plan's.
 int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err) {
   CLI::App app{"lever-fit plan: predicted 1-sigma of the six parameters and of the mallaunch rate |omega'|\n"
                "(Cramer-Rao), their correlations and the detection limit of every catalog effect for a proposed\n"

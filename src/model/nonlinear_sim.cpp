@@ -237,6 +237,9 @@ Eigen::Vector3d NonlinearSystem::velocity_Q(const State& x) const {
   return k.v2 + k.R2 * k.w2.cross(a2_Q_);
 }
 
+// Over 80 lines for a reason: one derivation (docs/nonlinear-sim.md) in its order, attitude
+// from the nose angles, the rates from the affine constraint system, then positions and
+// velocities; split, its pieces would pass a dozen intermediate frames and vectors around.
 State NonlinearSystem::eog_state() const {
   const RigidBody& b1 = rocket_.body1;
   const RigidBody& b2 = rocket_.body2;
