@@ -2,13 +2,13 @@
 #include "lever/batch/work_list.hpp"
 
 #include <algorithm>
+#include <cerrno>
 #include <bit>
 #include <cstring>
 #include <charconv>
 #include <fstream>
 #include <iterator>
 #include <optional>
-#include <sstream>
 #include <stdexcept>
 #include <system_error>
 
@@ -16,6 +16,7 @@
 
 #include "lever/batch/files.hpp"
 #include "lever/error_status.hpp"
+#include "lever/io/file.hpp"
 #include "lever/quote.hpp"
 #include "lever/model/rocket.hpp"
 
@@ -96,12 +97,11 @@ std::string normal(const fs::path& p) {
 
 void read_manifest(const fs::path& manifest, std::vector<BatchFlight>& out) {
   const std::string name = manifest.string();
-  std::ifstream in(manifest, std::ios::binary);
-  if (!in) throw InputError(name, 0, 0, "cannot open the manifest");
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw InputError(name, 0, 0, "cannot read the manifest");
-  std::vector<BatchFlight> flights = parse_manifest(text.str(), name, manifest.parent_path());
+  std::string text;
+  const int error = read_whole_file(manifest, text);
+  if (error == kReadFailed || error == EISDIR) throw InputError(name, 0, 0, "cannot read the manifest");
+  if (error != 0) throw InputError(name, 0, 0, "cannot open the manifest");
+  std::vector<BatchFlight> flights = parse_manifest(text, name, manifest.parent_path());
   std::move(flights.begin(), flights.end(), std::back_inserter(out));
 }
 
