@@ -15,6 +15,7 @@
 #include "lever/errors.hpp"
 #include "lever/estimation/detection.hpp"
 #include "lever/report/html.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/report/plot_session.hpp"
 #include "lever/io/lever_csv.hpp"
 

@@ -43,6 +43,8 @@
 #include "lever/error_status.hpp"
 #include "lever/batch/progress.hpp"
 #include "lever/batch/summary.hpp"
+#include "lever/io/atomic_file.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/report/plot_histogram.hpp"
 #include "lever/report/plot_session.hpp"
 
@@ -491,9 +493,8 @@ class JournalWriter {
       throw std::runtime_error(fmt::format("{}: cannot flush: {}", journal.string(), errno_text()));
     }
     // The rows first: until the journal is renamed, a crash leaves it for --resume.
-    if (::rename(rows.c_str(), summary.c_str()) != 0 || ::rename(journal.c_str(), results.c_str()) != 0) {
-      throw std::runtime_error(fmt::format("{}: cannot rename into place: {}", results.string(), errno_text()));
-    }
+    rename_into_place(rows, summary);
+    rename_into_place(journal, results);
     totals_.results_hash = hash_.value();
     return totals_;
   }
@@ -672,7 +673,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   files = ResultFiles{};
   ::unlink((opt.outdir / kJournalName).c_str());
   ::unlink((opt.outdir / kJournalRowsName).c_str());
-  fsync_dir(opt.outdir);
+  fsync_folder(opt.outdir);
   if (!stats.stopped) {
     finish_shard(opt.outdir, DoneRecord{opt.shard, shard.record.archive_id(), totals.ok + totals.failed, totals.ok,
                                         totals.failed, totals.results_hash, true});

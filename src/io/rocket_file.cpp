@@ -1,5 +1,7 @@
 // Rocket v1 TOML files (formats.md section 2): loading, validation and the
 // `--print-rocket` table. Derived quantities and presets live in rocket.cpp.
+#include "lever/io/rocket_file.hpp"
+
 #include <cmath>
 #include <array>
 #include <map>
@@ -16,7 +18,10 @@
 #include <toml++/toml.h>
 
 #include "lever/io/detail/toml_input.hpp"
+#include "lever/io/file.hpp"
 #include "lever/errors.hpp"
+#include "lever/recent_cache.hpp"
+#include "lever/quote.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/rocket_factors.hpp"
 
@@ -258,31 +263,7 @@ namespace {
 /// an archive, and parsing it (toml++, 60 us) cost half as much as the fit. The result is a
 /// pure function of the text and the source name (which appears in messages), so an entry
 /// is reused only for exactly the same bytes and name; failures are never remembered.
-class ParsedRockets {
- public:
-  std::optional<Rocket> find(std::string_view text, const std::string& source) {
-    const std::lock_guard<std::mutex> lock(mutex_);
-    for (const Entry& e : entries_) {
-      if (e.valid && e.source == source && e.text == text) return e.rocket;
-    }
-    return std::nullopt;
-  }
-  void remember(std::string_view text, const std::string& source, const Rocket& rocket) {
-    const std::lock_guard<std::mutex> lock(mutex_);
-    entries_[next_] = Entry{true, std::string(text), source, rocket};
-    next_ = (next_ + 1) % entries_.size();
-  }
-
- private:
-  struct Entry {
-    bool valid = false;
-    std::string text, source;
-    Rocket rocket;
-  };
-  std::mutex mutex_;
-  std::array<Entry, 4> entries_{};
-  std::size_t next_ = 0;
-};
+using ParsedRockets = RecentCache<std::pair<std::string, std::string>, Rocket, 4>;  // (source, text)
 
 ParsedRockets& parsed_rockets() {
   static ParsedRockets cache;
@@ -294,9 +275,10 @@ Rocket parse_rocket_toml_uncached(std::string_view text, const std::string& sour
 }  // namespace
 
 Rocket parse_rocket_toml(std::string_view text, const std::string& source) {
-  if (std::optional<Rocket> known = parsed_rockets().find(text, source)) return *known;
+  const auto same = [&](const std::pair<std::string, std::string>& k) { return k.first == source && k.second == text; };
+  if (std::optional<Rocket> known = parsed_rockets().find_if(same)) return *known;
   Rocket r = parse_rocket_toml_uncached(text, source);
-  parsed_rockets().remember(text, source, r);
+  parsed_rockets().remember({source, std::string(text)}, r);
   return r;
 }
 
@@ -328,7 +310,7 @@ Rocket parse_rocket_toml_uncached(std::string_view text, const std::string& sour
 }  // namespace
 
 Rocket load_rocket_file(const std::filesystem::path& path) {
-  return parse_rocket_toml(detail::read_text_file(path), path.string());
+  return parse_rocket_toml(read_input_file(path, path.string()), path.string());
 }
 
 Rocket resolve_rocket(const std::string& name_or_path, const std::filesystem::path& base_dir) {
@@ -340,8 +322,8 @@ Rocket resolve_rocket(const std::string& name_or_path, const std::filesystem::pa
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
     throw InputError(path.string(), 0, 0,
-                     fmt::format("cannot read file: no such rocket file, and '{}' is not a preset ({})",
-                                 name_or_path, fmt::join(preset_names(), ", ")));
+                     fmt::format("cannot read file: no such rocket file, and {} is not a preset ({})",
+                                 quote_input(name_or_path), fmt::join(preset_names(), ", ")));
   }
   return load_rocket_file(path);
 }
