@@ -14,6 +14,7 @@
 
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/io/rocket_writer.hpp"
 #include "lever/model/nonlinear_sim.hpp"
 #include "lever/model/rocket.hpp"

@@ -13,6 +13,7 @@
 #include "lever/errors.hpp"
 #include "lever/estimation/tolerance.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/rocket_factors.hpp"
 #include "lever/estimation/plan.hpp"

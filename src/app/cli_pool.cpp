@@ -19,6 +19,7 @@
 #include "lever/errors.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/io/atomic_file.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/io/rocket_writer.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/rocket_factors.hpp"

@@ -11,6 +11,7 @@
 #include "lever/batch/work_list.hpp"
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/rocket_fingerprint.hpp"
 #include "lever/pool/pool.hpp"
