@@ -25,7 +25,7 @@ std::string format_diagnosis(const DiagnoseResult& result, const std::string& da
 /// residual fails: lines, noise" (what is left, then the tests it fails).
 std::string verdict_sentence(const DiagnoseResult& result);
 
-/// The same as JSON, schema "lever-fit-diagnose/1" (docs/diagnose.md, section JSON).
+/// The same as JSON, schema "lever-fit-diagnose/2" (docs/diagnose.md, section JSON).
 /// With `limits`, a `detection_limits` object (detection_limits_json).
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& result, const std::string& data_path,
                                       const std::string& rocket_name, double significance,

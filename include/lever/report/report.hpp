@@ -1,5 +1,5 @@
 #pragma once
-// The lever-fit report: terminal table, JSON ("lever-fit/1", docs/json-schema.md) and the
+// The lever-fit report: terminal table, JSON ("lever-fit/2", docs/json-schema.md) and the
 // residual CSV. Everything is built in memory so that a tool prints nothing on failure.
 
 #include <memory>
@@ -70,7 +70,7 @@ Report make_report(const ReportContext& context, const TwoBodyModel& model, FitS
 /// Human-readable table (fmt), ends with a newline.
 std::string format_table(const Report& report);
 
-/// Machine-readable report, schema "lever-fit/1" (docs/json-schema.md).
+/// Machine-readable report, schema "lever-fit/2" (docs/json-schema.md).
 nlohmann::ordered_json to_json(const Report& report);
 
 /// Residual CSV: `time_ms,pitch_residual_mrad,yaw_residual_mrad` (data minus model of the
