@@ -17,7 +17,7 @@ TEST_CASE("quote_input keeps printable text and puts it in single quotes", "[quo
   CHECK(quote_input("Gr\xc3\xb6\xc3\x9f" "e \xe2\x96\x88") == "'Gr\xc3\xb6\xc3\x9f" "e \xe2\x96\x88'");  // UTF-8 kept
 }
 
-TEST_CASE("control characters, invalid and cut UTF-8 become \\xNN", "[quote]") {
+TEST_CASE("control characters and invalid or cut UTF-8 become hex escapes", "[quote]") {
   CHECK(quote_input("bad\x01") == "'bad\\x01'");
   CHECK(quote_input("a\tb\nc\x7f") == "'a\\x09b\\x0ac\\x7f'");
   CHECK(quote_input("\xe2\x96") == "'\\xe2\\x96'");          // a sequence cut short
