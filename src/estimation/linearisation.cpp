@@ -54,15 +54,17 @@ LinearisationDefect linearisation_defect(const ExtendedModel& model, const Eigen
   o.launcher_rate_rad_s = 1e-3 * Eigen::Vector2d(value("launcher_rate_y_mrad_s", 0.0), value("launcher_rate_z_mrad_s", 0.0));
   o.imbalance_rad = 1e-3 * Eigen::Vector2d(value("imbalance_y_mrad", 0.0), value("imbalance_z_mrad", 0.0));
   o.aero_k_N_m_per_rad_s2 = value("aero_k_N_m_per_rad_s2", 0.0);
-  // 1e-9 relative: the defect is wanted to ~1e-5 of angles of ~10 mrad, not to the 1e-11 the
-  // simulation's conservation tests need.
-  o.rel_tol = 1e-9;
-  o.abs_tol = 1e-11;
+  // 1e-8 relative: the defect is wanted to ~1e-4 of the lever's noise (0.02 mrad and up), not
+  // to the 1e-11 the simulation's conservation tests need.
+  o.rel_tol = 1e-8;
+  o.abs_tol = 1e-10;
   const Params p = 1e-3 * physical.head<kNumParams>();  // mrad, mrad/s -> rad, rad/s
 
   LinearisationDefect d;
+  // One integration when the channels share their instants (the usual lever), else one each.
   const std::vector<NonlinearSample> pitch = simulate_nonlinear(rocket, p, samples.pitch.t_s, o);
-  const std::vector<NonlinearSample> yaw = simulate_nonlinear(rocket, p, samples.yaw.t_s, o);
+  const std::vector<NonlinearSample> yaw =
+      samples.yaw.t_s == samples.pitch.t_s ? pitch : simulate_nonlinear(rocket, p, samples.yaw.t_s, o);
   d.pitch_mrad.reserve(pitch.size());
   d.yaw_mrad.reserve(yaw.size());
   for (std::size_t i = 0; i < pitch.size(); ++i)
