@@ -8,6 +8,7 @@
 #include "lever/errors.hpp"
 #include "lever/io/rocket_file.hpp"
 #include "lever/model/rocket.hpp"
+#include "support/gem8_toml.hpp"
 
 using Catch::Matchers::Contains;
 using Catch::Matchers::StartsWith;
@@ -18,29 +19,7 @@ namespace {
 
 const std::string kDatasets = std::string(LEVER_SOURCE_DIR) + "/datasets";
 
-// GEM 8, as datasets/gem8.toml, so that a test can break exactly one line.
-const std::string kGem8Toml = R"(name = "GEM 8"
-[body1]
-mass_kg = 50.51
-axial_inertia_kg_m2 = 0.227
-transverse_inertia_kg_m2 = 14.837
-r_m = 0.9376
-l_m = 0.9376
-radius_m = 0.095
-[body2]
-mass_kg = 64.35
-axial_inertia_kg_m2 = 0.194
-transverse_inertia_kg_m2 = 5.088
-r_m = 0.7393
-l_m = -0.3354
-radius_m = 0.095
-[joint]
-stiffness_N_m_per_rad = 1.491e6
-damping_N_m_s_per_rad = 13.56
-[flight]
-thrust_N = 46720.0
-spin_rate_rad_s = 188.4956
-)";
+using lever::test::kGem8Toml;
 
 /// kGem8Toml with the first line starting with `prefix` replaced by `line` ("" deletes it).
 std::string with_line(const std::string& prefix, const std::string& line, const std::string& after_table = "") {

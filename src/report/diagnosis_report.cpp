@@ -17,20 +17,6 @@ std::string step_name(const DiagnoseStep& step) {
   return step.added ? "+ " + effect_info(*step.added).name : "base two-body model";
 }
 
-std::string effect_params(const DiagnoseStep& step, const DiagnoseResult& r) {
-  if (!step.added) return "-";
-  if (*step.added == Effect::kOutliers) return fmt::format("{} sample(s) left out", r.outliers.size());
-  std::string s;
-  const ExtendedFit& f = step.fit;
-  for (std::size_t i = 0; i < f.params.size(); ++i) {
-    if (f.params[i].effect != static_cast<int>(*step.added)) continue;
-    if (!s.empty()) s += ", ";
-    s += fmt::format("{} = {:.4g} +- {:.2g} {}", f.params[i].name, f.theta(static_cast<Eigen::Index>(i)),
-                     f.sigma(static_cast<Eigen::Index>(i)), f.params[i].unit);
-  }
-  return s;
-}
-
 std::string join(const std::vector<std::string>& names, const char* sep) {
   std::string s;
   for (const auto& n : names) {
@@ -194,6 +180,21 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
 
 }  // namespace
 
+std::string step_parameters_text(const DiagnoseStep& step, const DiagnoseResult& result, const char* plus_minus,
+                                 const char* none) {
+  if (!step.added) return none;
+  if (*step.added == Effect::kOutliers) return fmt::format("{} sample(s) left out", result.outliers.size());
+  std::string s;
+  const ExtendedFit& f = step.fit;
+  for (std::size_t i = 0; i < f.params.size(); ++i) {
+    if (f.params[i].effect != static_cast<int>(*step.added)) continue;
+    if (!s.empty()) s += ", ";
+    s += fmt::format("{} = {:.4g} {} {:.2g} {}", f.params[i].name, f.theta(static_cast<Eigen::Index>(i)), plus_minus,
+                     f.sigma(static_cast<Eigen::Index>(i)), f.params[i].unit);
+  }
+  return s;
+}
+
 std::string verdict_sentence(const DiagnoseResult& r) {
   const std::string names = join(r.effects_found, " + ");
   std::string alts;
@@ -244,7 +245,7 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
     const ExtendedFit& f = r.steps[i].fit;
     out += fmt::format("  {:<4} {:<26} {:>10.4f} {:>10.4f} {:>9.4f} {:>9.3g} {:>9.1f}  {}\n", i, step_name(r.steps[i]),
                        f.pitch_rms_mrad, f.yaw_rms_mrad, f.max_abs_residual_mrad, f.whiteness_p, f.bic,
-                       effect_params(r.steps[i], r));
+                       step_parameters_text(r.steps[i], r, "+-", "-"));
   }
   out += "  (rms and max |r| in mrad)\n\n";
   diagnostics_block(out, "Residuals under the final model", r.final_diagnostics, r.check_level());

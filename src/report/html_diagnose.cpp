@@ -23,20 +23,6 @@ std::string join(const std::vector<std::string>& v, const char* sep) {
   return s;
 }
 
-std::string step_params(const DiagnoseStep& step, const DiagnoseResult& r) {
-  if (!step.added) return "–";
-  if (*step.added == Effect::kOutliers) return fmt::format("{} sample(s) left out", r.outliers.size());
-  std::string s;
-  const ExtendedFit& f = step.fit;
-  for (std::size_t i = 0; i < f.params.size(); ++i) {
-    if (f.params[i].effect != static_cast<int>(*step.added)) continue;
-    if (!s.empty()) s += ", ";
-    s += fmt::format("{} = {:.4g} ± {:.2g} {}", f.params[i].name, f.theta(static_cast<Eigen::Index>(i)),
-                     f.sigma(static_cast<Eigen::Index>(i)), f.params[i].unit);
-  }
-  return escape(s);
-}
-
 void steps_table(std::string& out, const DiagnoseResult& r) {
   auto it = std::back_inserter(out);
   out +=
@@ -62,7 +48,7 @@ void steps_table(std::string& out, const DiagnoseResult& r) {
                    number(f.bic, fmt::format("{:.1f}", f.bic), k + ".bic"),
                    number(f.pitch_rms_mrad, fmt::format("{:.4f}", f.pitch_rms_mrad), k + ".residuals.pitch_rms_mrad"),
                    number(f.yaw_rms_mrad, fmt::format("{:.4f}", f.yaw_rms_mrad), k + ".residuals.yaw_rms_mrad"),
-                   f.max_abs_residual_mrad, f.whiteness_p, step_params(s, r));
+                   f.max_abs_residual_mrad, f.whiteness_p, escape(step_parameters_text(s, r, "±", "–")));
   }
   out += "</table>\n";
 }

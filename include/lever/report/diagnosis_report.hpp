@@ -25,6 +25,11 @@ std::string format_diagnosis(const DiagnoseResult& result, const std::string& da
 /// residual fails: lines, noise" (what is left, then the tests it fails).
 std::string verdict_sentence(const DiagnoseResult& result);
 
+/// The parameters a step added, "name = value +- sigma unit, ..." (`plus_minus` between value
+/// and sigma: "+-" in the table, "±" on a page); `none` for the base step; the outliers' count.
+std::string step_parameters_text(const DiagnoseStep& step, const DiagnoseResult& result, const char* plus_minus,
+                                 const char* none);
+
 /// The same as JSON, schema "lever-fit-diagnose/2" (docs/diagnose.md, section JSON).
 /// With `limits`, a `detection_limits` object (detection_limits_json).
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& result, const std::string& data_path,
