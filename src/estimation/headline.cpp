@@ -250,6 +250,19 @@ ModelHeadline base_headline(const Rocket& rocket, const DiagnoseResult& result, 
   return m;
 }
 
+// Large motion (docs/diagnose.md §M): the closed form's own error at the selected model's
+// estimate as a chi-square; above kLargeMotionChi2 every model is scored against the nonlinear
+// simulation. 0 when nothing is named: such a record keeps lever-fit's own fit, bit for bit.
+double large_motion_chi2(const Rocket& rocket, const std::vector<Effect>& chosen, const ExtendedFit& last,
+                         const FitSamples& samples) {
+  if (chosen.empty()) return 0.0;
+  try {
+    return linearisation_defect(ExtendedModel(rocket, chosen), last.theta, samples).chi2(last.noise_mrad);
+  } catch (const std::runtime_error&) {  // ModelError: samples the simulation refuses
+    return 0.0;
+  }
+}
+
 }  // namespace
 
 Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, const DiagnoseOptions& options) {
@@ -271,18 +284,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   for (const DiagnoseStep& s : result.steps)
     if (s.fit.effects.empty() && s.fit.n == last.n) base_on_used = &s.fit;
   const double kappa = incomplete ? residual_inflation(last) : 1.0;
-  // Large motion (docs/diagnose.md §M): when the closed form's own error at the selected
-  // model's estimate could move a BIC, every model is scored against the nonlinear simulation.
-  // A record on which nothing is named keeps lever-fit's own fit, bit for bit.
-  double defect_chi2 = 0.0;
-  if (!chosen.empty()) {
-    try {
-      defect_chi2 = linearisation_defect(ExtendedModel(rocket, chosen), last.theta, result.samples_used)
-                        .chi2(last.noise_mrad);
-    } catch (const std::runtime_error&) {  // ModelError: samples the simulation refuses
-      defect_chi2 = 0.0;
-    }
-  }
+  const double defect_chi2 = large_motion_chi2(rocket, chosen, last, result.samples_used);
   const bool correct = defect_chi2 > kLargeMotionChi2;
   std::vector<ModelHeadline> models;
   for (const std::vector<Effect>& set : subsets(pool, chosen.size())) {
