@@ -194,6 +194,7 @@ struct Expansion {
   Matrix8 M0 = Matrix8::Zero(), M1 = Matrix8::Zero(), M2 = Matrix8::Zero();
   Eigen::MatrixXd F0, F1, F2;  // 8 x columns
   bool m1_zero = true, m2_zero = true;
+  Eigen::Vector2d e_turn0 = Eigen::Vector2d::Zero(), e_turn1 = Eigen::Vector2d::Zero();  // (M(6,7), M(7,6))
 };
 
 void expand_about(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2, const Matrix6& Ad, const Matrix6& I_inv,
@@ -213,6 +214,8 @@ void expand_about(const Matrix6& A0, const Matrix6& A1, const Matrix6& A2, const
   e.M0(7, 6) = -W;
   e.M1(6, 7) = a;
   e.M1(7, 6) = -a;
+  e.e_turn0 = {e.M0(6, 7), e.M0(7, 6)};
+  e.e_turn1 = {e.M1(6, 7), e.M1(7, 6)};
   e.m1_zero = (a == 0.0 && K == 0.0);
   e.m2_zero = e.m1_zero;
   const Eigen::Index n = F_const.cols();
@@ -284,12 +287,14 @@ Vector8 next_blocks(const Expansion& ex, const double* c0, const double* c1, con
   Vector8 next;
   next.head<4>() = ex.M0.block<4, kCols>(0, 0).lazyProduct(x0);
   next.segment<2>(4) = ex.M0.block<2, 2>(4, 2).lazyProduct(Eigen::Map<const Eigen::Vector2d>(c0 + 2));
-  next(6) = c0[0] + ex.M0(6, 7) * c0[7];
-  next(7) = c0[1] + ex.M0(7, 6) * c0[6];
+  // The e rows as one pair, (c0[0] + M0(6,7) c0[7], c0[1] + M0(7,6) c0[6]): written element by
+  // element, the pair went to the stack as two halves and came back as one, a stalled load that
+  // cost a quarter of the loop.
+  using Pair = Eigen::Map<const Eigen::Vector2d>;
+  next.segment<2>(6) = Pair(c0) + ex.e_turn0.cwiseProduct(Pair(c0 + 6).reverse());
   if (c1 != nullptr) {
     next.head<4>() += ex.M1.block<4, kCols>(0, 0).lazyProduct(Eigen::Map<const Eigen::Matrix<double, kCols, 1>>(c1));
-    next(6) += ex.M1(6, 7) * c1[7];
-    next(7) += ex.M1(7, 6) * c1[6];
+    next.segment<2>(6) += ex.e_turn1.cwiseProduct(Pair(c1 + 6).reverse());
   }
   if (c2 != nullptr) {
     constexpr int kTail = kCols - 4;  // h (and e with an aero moment)
@@ -378,43 +383,44 @@ struct ExtendedModel::TaylorSolution {
   void read_off(std::span<const double> t_s, Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const;
 };
 
-// The Taylor coefficients c_k of one step (§T recurrence) into `scratch` (coefficient k of
-// column j at scratch[(k n + j) 8]); returns the number of terms, or 0 when the step is too
-// long for the rocket's fastest mode (terms growing far above the state).
-std::size_t ExtendedModel::TaylorSolution::series(double t_c, const Eigen::MatrixXd& Z, double h) {
-  Expansion ex;
-  expand_about(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.spin0_rad_s, sys.spin_accel_rad_s2, sys.aero_k,
-               sys.F_const, sys.F_spin2, sys.imbalance, t_c, ex);
-  const Eigen::Index n = Z.cols();
-  scratch.resize((kTaylorMaxOrder + 1) * static_cast<std::size_t>(n) * 8);
-  auto coef = [&](std::size_t k, Eigen::Index j) {
-    return Eigen::Map<Vector8>(scratch.data() + (k * static_cast<std::size_t>(n) + static_cast<std::size_t>(j)) * 8);
-  };
-  for (Eigen::Index j = 0; j < n; ++j) coef(0, j) = Z.col(j);
-  const bool aero = sys.aero_k != 0.0;
-  const double start = Z.cwiseAbs().maxCoeff();
+namespace {
+
+enum class Kernel { kDense, kBlocks, kBlocksAero };
+
+// The §T recurrence of one step, for one kernel: the kernel is chosen once a step, not once a
+// coefficient, so that the loop the compiler makes of it carries no dispatch (the dispatch
+// inside the loop made its code, and its speed, depend on what else the translation unit held:
+// docs/performance.md, "Diagnose after session 8").
+template <Kernel kKernel>
+std::size_t taylor_terms(const Expansion& ex, double* scratch, Eigen::Index n, double h, double start) {
+  const auto columns = static_cast<std::size_t>(n);
   double largest = start, hk = 1.0;
   int quiet = 0;
   for (std::size_t k = 0; k < kTaylorMaxOrder; ++k) {
-    double biggest = 0.0;
+    const double k1 = static_cast<double>(k + 1);
+    const bool with1 = !ex.m1_zero && k >= 1, with2 = !ex.m2_zero && k >= 2;
+    const Eigen::MatrixXd* forcing = k == 0 ? &ex.F0 : k == 1 ? &ex.F1 : k == 2 ? &ex.F2 : nullptr;
+    const double* c0 = scratch + k * columns * 8;
+    double* c_next = scratch + (k + 1) * columns * 8;
+    Vector8 biggest8 = Vector8::Zero();
     for (Eigen::Index j = 0; j < n; ++j) {
       // (k + 1) c_{k+1} = M0 c_k + M1 c_{k-1} + M2 c_{k-2} + F_k (§T), by fixed-size products
       // (unrolled: a general matrix-vector kernel costs twice as much here).
-      const double* c0 = coef(k, j).data();
-      const double* c1 = (!ex.m1_zero && k >= 1) ? coef(k - 1, j).data() : nullptr;
-      const double* c2 = (!ex.m2_zero && k >= 2) ? coef(k - 2, j).data() : nullptr;
-      Vector8 next = !blocks ? next_dense(ex, c0, c1, c2)
-                     : aero  ? next_blocks<true>(ex, c0, c1, c2)
-                             : next_blocks<false>(ex, c0, c1, c2);
-      if (k == 0) next += ex.F0.col(j);
-      if (k == 1) next += ex.F1.col(j);
-      if (k == 2) next += ex.F2.col(j);
-      next /= static_cast<double>(k + 1);
-      coef(k + 1, j) = next;
-      biggest = std::max(biggest, next.cwiseAbs().maxCoeff());
+      const double* x0 = c0 + static_cast<std::size_t>(j) * 8;
+      const double* x1 = with1 ? x0 - columns * 8 : nullptr;
+      const double* x2 = with2 ? x0 - 2 * columns * 8 : nullptr;
+      Vector8 next;
+      if constexpr (kKernel == Kernel::kDense)
+        next = next_dense(ex, x0, x1, x2);
+      else
+        next = next_blocks<kKernel == Kernel::kBlocksAero>(ex, x0, x1, x2);
+      if (forcing != nullptr) next += forcing->col(j);
+      next /= k1;
+      Eigen::Map<Vector8>(c_next + static_cast<std::size_t>(j) * 8) = next;
+      biggest8 = biggest8.cwiseMax(next.cwiseAbs());
     }
     hk *= std::abs(h);
-    const double term = biggest * hk;
+    const double term = biggest8.maxCoeff() * hk;
     largest = std::max(largest, term);
     // Terms that grow far above the start would cancel in the sum and lose digits: the step
     // is too long for the rocket's fastest mode; the caller halves it.
@@ -424,6 +430,25 @@ std::size_t ExtendedModel::TaylorSolution::series(double t_c, const Eigen::Matri
     if (quiet == 2) return k + 2;
   }
   return 0;
+}
+
+}  // namespace
+
+// The Taylor coefficients c_k of one step (§T recurrence) into `scratch` (coefficient k of
+// column j at scratch[(k n + j) 8]); returns the number of terms, or 0 when the step is too
+// long for the rocket's fastest mode (terms growing far above the state).
+std::size_t ExtendedModel::TaylorSolution::series(double t_c, const Eigen::MatrixXd& Z, double h) {
+  Expansion ex;
+  expand_about(sys.A0, sys.A1, sys.A2, sys.Ad, sys.I_inv, sys.spin0_rad_s, sys.spin_accel_rad_s2, sys.aero_k,
+               sys.F_const, sys.F_spin2, sys.imbalance, t_c, ex);
+  const Eigen::Index n = Z.cols();
+  scratch.resize((kTaylorMaxOrder + 1) * static_cast<std::size_t>(n) * 8);
+  for (Eigen::Index j = 0; j < n; ++j)
+    Eigen::Map<Vector8>(scratch.data() + static_cast<std::size_t>(j) * 8) = Z.col(j);
+  const double start = Z.cwiseAbs().maxCoeff();
+  if (!blocks) return taylor_terms<Kernel::kDense>(ex, scratch.data(), n, h, start);
+  if (sys.aero_k != 0.0) return taylor_terms<Kernel::kBlocksAero>(ex, scratch.data(), n, h, start);
+  return taylor_terms<Kernel::kBlocks>(ex, scratch.data(), n, h, start);
 }
 
 // Steps of the branch (dir +1 forward, -1 backward) until it reaches t_target; each step keeps
