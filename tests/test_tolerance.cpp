@@ -163,19 +163,46 @@ TEST_CASE("linearised sigma(rocket) agrees with a 2000-draw Monte Carlo over GEM
   }
 }
 
-TEST_CASE("the issue's case, 5% stiffness and 2% inertias: Monte Carlo against the linearised sigma", "[.][tolerance-mc]") {
-  // Not run by default: the fit's |omega'| is not linear in the stiffness on the scale of a 5%
-  // (or even 1%) tolerance (the bending phase moves by a good part of a cycle over the record),
-  // and the linearised sigma(rocket) is 12% below the Monte Carlo here (docs/tolerances.md).
-  // Run by hand (lever_tests "[tolerance-mc]") to see the numbers.
+TEST_CASE("at 5% stiffness and 2% inertias the tangent fails and sigma(rocket) is the Monte Carlo's", "[tolerance]") {
+  // The fit's |omega'| is not straight in the stiffness over a 5% tolerance (the bending phase
+  // moves by a good part of a cycle over the record): the first-order sigma is 12% below the
+  // spread over drawn rockets (docs/tolerances.md). The tool must see that and report the
+  // spread; checked against this file's own Monte Carlo (another generator, another seed).
   const LeverRecord record = read_lever_csv(LEVER_SOURCE_DIR "/datasets/gem8/lever.csv");
   const Rocket rocket = toleranced_gem8(0.05, 0.02);
   const Report report = fit_flight(record, rocket, "gem8+tolerances", {});
   const RocketUncertainty& u = *report.rocket_uncertainty;
   const MonteCarlo mc = monte_carlo(rocket, select_samples(record), report.least_squares->pitch.noise_mrad,
                                     report.least_squares->yaw.noise_mrad, 2000, 20261223);
-  WARN("Monte Carlo sigma(|omega'|) " << mc.rate_sigma << " mrad/s, linearised " << u.rate_sigma_rocket_mrad_s);
-  CHECK(u.rate_sigma_rocket_mrad_s == Approx(mc.rate_sigma).epsilon(0.20));
+  INFO("Monte Carlo sigma(|omega'|) " << mc.rate_sigma << " mrad/s; reported " << u.rate_sigma_rocket_mrad_s
+                                      << " (" << rocket_sigma_method_name(u.method) << "), first order "
+                                      << u.rate_sigma_rocket_linearised_mrad_s);
+  CHECK(u.method == RocketSigmaMethod::kMonteCarlo);
+  CHECK(u.draws == kRocketDraws);
+  CHECK(u.rate_sigma_rocket_mrad_s == Approx(mc.rate_sigma).epsilon(0.10));
+  // The first-order figure alone would fail this check: the switch is what makes it pass.
+  CHECK_FALSE(u.rate_sigma_rocket_linearised_mrad_s == Approx(mc.rate_sigma).epsilon(0.10));
+  for (const int j : {static_cast<int>(kThetaRateN0), static_cast<int>(kPsiRateN0)}) {
+    INFO(param_names()[static_cast<std::size_t>(j)] << ": Monte Carlo " << mc.sigma(j) << ", reported " << u.sigma_rocket(j));
+    CHECK(u.sigma_rocket(j) == Approx(mc.sigma(j)).epsilon(0.10));
+  }
+  CHECK(u.rate_sigma_combined_mrad_s == Approx(std::hypot(u.rate_sigma_data_mrad_s, u.rate_sigma_rocket_mrad_s)));
+  // The same record, the same bytes: the draws are seeded.
+  CHECK(fit_flight(record, rocket, "gem8+tolerances", {}).rocket_uncertainty->rate_sigma_rocket_mrad_s ==
+        u.rate_sigma_rocket_mrad_s);
+}
+
+TEST_CASE("where the tangent holds (0.01% stiffness) sigma(rocket) stays linearised", "[tolerance]") {
+  // The miss grows as s^2 and the first-order sigma as s: at 0.1% stiffness the miss is 13% of
+  // the sigma already (the Monte Carlo then takes over), at 0.01% about 1.3%.
+  const LeverRecord record = read_lever_csv(LEVER_SOURCE_DIR "/datasets/gem8/lever.csv");
+  const Report report = fit_flight(record, toleranced_gem8(0.0001, 0.0), "gem8+tolerances", {});
+  const RocketUncertainty& u = *report.rocket_uncertainty;
+  INFO("tangent miss " << u.tangent_miss_mrad_s << " of first order " << u.rate_sigma_rocket_linearised_mrad_s);
+  CHECK(u.method == RocketSigmaMethod::kLinearised);
+  CHECK(u.draws == 0);
+  CHECK(u.rate_sigma_rocket_mrad_s == u.rate_sigma_rocket_linearised_mrad_s);
+  CHECK(u.tangent_miss_mrad_s < 0.1 * u.rate_sigma_rocket_mrad_s);
 }
 
 TEST_CASE("plan propagates the tolerances: Monte Carlo over the rocket on the planned record", "[tolerance][plan]") {

@@ -61,9 +61,10 @@ std::string format_plan(const PlanResult& plan) {
                      3.0 * p.mallaunch_sigma_mrad_s < kMallaunchGoal_mrad_s ? "yes" : "no");
   if (p.rocket_uncertainty) {
     const RocketUncertainty& u = *p.rocket_uncertainty;
-    out += fmt::format("\nWith the rocket file's tolerances (linearised, docs/tolerances.md): sigma(|omega'|) data {:.4g}, "
+    out += fmt::format("\nWith the rocket file's tolerances (docs/tolerances.md): sigma(|omega'|) data {:.4g}, "
                        "rocket {:.4g}, combined {:.4g} mrad/s; dominant: {}\n",
                        u.rate_sigma_data_mrad_s, u.rate_sigma_rocket_mrad_s, u.rate_sigma_combined_mrad_s, u.dominant);
+    out += rocket_sigma_method_text(u) + "\n";
     for (const FactorEffect& e : u.factors)
       out += fmt::format("  {:<26} tolerance {:>6.2f}%  share {:>8.4g} mrad/s\n", e.name, 100.0 * e.tolerance,
                          e.rate_sigma_mrad_s);
@@ -148,7 +149,11 @@ nlohmann::ordered_json plan_json(const PlanResult& plan) {
     j["rocket_uncertainty"] = {{"rate_mrad_s",
                                 {{"sigma_data", u.rate_sigma_data_mrad_s},
                                  {"sigma_rocket", u.rate_sigma_rocket_mrad_s},
-                                 {"sigma_combined", u.rate_sigma_combined_mrad_s}}},
+                                 {"sigma_combined", u.rate_sigma_combined_mrad_s},
+                                 {"sigma_rocket_linearised", u.rate_sigma_rocket_linearised_mrad_s},
+                                 {"tangent_miss", u.tangent_miss_mrad_s}}},
+                               {"method", rocket_sigma_method_name(u.method)},
+                               {"draws", u.draws},
                                {"dominant", u.dominant},
                                {"factors", factors}};
   }

@@ -325,7 +325,11 @@ void write_rocket_uncertainty(W& w, const RocketUncertainty& u) {
   w.key("sigma_data").number(u.rate_sigma_data_mrad_s);
   w.key("sigma_rocket").number(u.rate_sigma_rocket_mrad_s);
   w.key("sigma_combined").number(u.rate_sigma_combined_mrad_s);
+  w.key("sigma_rocket_linearised").number(u.rate_sigma_rocket_linearised_mrad_s);
+  w.key("tangent_miss").number(u.tangent_miss_mrad_s);
   w.end_object();
+  w.key("method").string(rocket_sigma_method_name(u.method));
+  w.key("draws").integer(u.draws);
   w.key("estimates").begin_object();
   for (int j = 0; j < kNumParams; ++j) {
     w.key(json_keys()[static_cast<std::size_t>(j)]).begin_object();

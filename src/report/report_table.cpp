@@ -209,10 +209,11 @@ void table_mallaunch(std::string& out, const Report& report) {
 void table_rocket_uncertainty(std::string& out, const RocketUncertainty& u) {
   if (u.factors.empty()) return;
   auto it = std::back_inserter(out);
-  out += "\nRocket tolerances (relative 1-sigma of the rocket file, linearised; docs/tolerances.md)\n";
+  out += "\nRocket tolerances (relative 1-sigma of the rocket file; docs/tolerances.md)\n";
   fmt::format_to(it, "  |omega'| sigma: data {:.2f}, rocket {:.2f}, combined {:.2f} mrad/s; dominant: {}\n",
                  u.rate_sigma_data_mrad_s, u.rate_sigma_rocket_mrad_s, u.rate_sigma_combined_mrad_s, u.dominant);
-  fmt::format_to(it, "  {:<26} {:>10} {:>16} {:>14}\n", "factor", "tolerance", "d|omega'|/dF", "share mrad/s");
+  out += rocket_sigma_method_text(u) + "\n";
+  fmt::format_to(it, "  {:<26} {:>10} {:>16} {:>14}\n", "factor", "tolerance", "d|omega'|/dF", "first order");
   for (const FactorEffect& e : u.factors) {
     fmt::format_to(it, "  {:<26} {:>9.2f}% {:>16.1f} {:>14.2f}\n", e.name, 100.0 * e.tolerance, e.d_magnitude_mrad_s,
                    e.rate_sigma_mrad_s);
