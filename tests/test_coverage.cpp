@@ -17,6 +17,7 @@
 
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/io/rocket_file.hpp"
+#include "lever/report/diagnosis_report.hpp"
 #include "lever/sim/simulate.hpp"
 
 using namespace lever;
@@ -85,13 +86,6 @@ TEST_CASE("coverage matrix harness: every record is its seed's, sized from its d
 // "[coverage]"`, or build/coverage_matrix for the whole table with every record's seed.
 namespace {
 
-// The cell of issue 22's acceptance this build does not meet: dynamic_imbalance on GEM 7 within
-// 2 and 3 sigma (sensor_bias wins the slowly spinning rocket's look-alike by ~10 in BIC and
-// carries no momentum; docs/diagnose.md §M). Its 1-sigma band is asserted below with the rest;
-// the full thresholds stay in the hidden case "[.coverage-open]", the target. (The long 1-5 kHz
-// clean records, open until the large-motion correction, are asserted in full.)
-bool open_cell(const std::string& kind) { return kind == "dynamic_imbalance"; }
-
 std::vector<CoverageOutcome> coverage_run() {
   // The defaults (coverage_matrix.hpp, CoverageConfig: why so many): 60 records per effect x
   // rocket, 200 clean, 80 high-rate clean, seed 22; build/coverage_matrix prints this table.
@@ -106,14 +100,44 @@ std::vector<CoverageOutcome> coverage_run() {
 
 }  // namespace
 
-TEST_CASE("coverage target: every effect within 2 and 3 sigma as calibrated, the open cells too", "[.coverage-open]") {
+TEST_CASE("coverage target: every effect within 2 and 3 sigma on each rocket alone", "[.coverage-open]") {
+  // Not met (docs/diagnose.md, coverage): dynamic_imbalance on GEM 7 alone, 88 / 95% within 2 / 3
+  // sigma (60 records; GEM 8 97 / 100%): on the slowly spinning rocket its look-alikes
+  // (sensor_bias, clock_scale) still take some records, and an imbalance at its detection limit
+  // goes unseen with its momentum. The acceptance's cells pool the two rockets (below).
   const std::vector<CoverageOutcome> out = coverage_run();
-  for (const std::string& kind : all_kinds()) {
-    const CoverageStats s = coverage_stats(out, [&](const CoverageOutcome& o) { return o.c.kind == kind; }, false);
-    INFO(describe(kind, s));
-    CHECK(s.frac2() >= 0.90);
-    CHECK(s.frac3() >= 0.97);
-  }
+  for (const std::string& kind : all_kinds())
+    for (const char* rocket : {"gem7", "gem8"}) {
+      const CoverageStats s = coverage_stats(
+          out, [&](const CoverageOutcome& o) { return o.c.kind == kind && o.c.rocket == rocket; }, false);
+      INFO(describe(kind + " " + rocket, s));
+      CHECK(s.frac2() >= 0.90);
+      CHECK(s.frac3() >= 0.97);
+    }
+}
+
+TEST_CASE("a large imbalance's look-alike does not take the headline: every candidate is scored against the simulation",
+          "[coverage][headline]") {
+  // GEM 7, 20 mrad of imbalance (2x its detection limit on this record): the closed-form
+  // selection prefers sensor_bias (BIC -1409.5 against -1399.8) because the imbalance model
+  // carries the closed form's error at that motion (chi-square 26); sensor_bias carries no
+  // momentum, and the headline was 49.9 +- 0.2 against the truth 82.1 (z = -150). Scored against
+  // the nonlinear simulation the imbalance model wins, and the headline must cover the truth.
+  const CoverageOutcome o = run_coverage_case({"dynamic_imbalance", "gem7", 453582936709ULL});
+  REQUIRE(o.diagnose_error.empty());
+  INFO("truth " << o.truth << ", diagnose " << o.diagnose.magnitude << " +- " << o.diagnose.sigma << ", found "
+                << fmt::format("{}", fmt::join(o.effects_found, "+")));
+  CHECK(std::abs(o.z_diagnose) < 3.0);
+  CHECK(std::abs(o.z_fit) > 20.0);  // the plain fit misses it: the test is not trivially passed
+  const DiagnoseResult d = diagnose_flight(coverage_record(o.c), o.c.request.rocket);
+  REQUIRE_FALSE(d.headline.models.empty());
+  const std::vector<std::string>& best = d.headline.models.front().names;
+  CHECK(std::find(best.begin(), best.end(), "dynamic_imbalance") != best.end());
+  CHECK(d.headline.large_motion_corrected);
+  CHECK(d.headline.selected_names == d.effects_found);
+  // The text says that the verdict's model and the headline's differ.
+  const std::string text = format_diagnosis(d, "imbalance.csv", "gem7", 0.01, {});
+  CHECK(text.find("fits better than " + fmt::format("{}", fmt::join(d.effects_found, " + "))) != std::string::npos);
 }
 
 TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as calibrated, per effect and overall",
@@ -132,7 +156,6 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
     INFO(describe(kind, s));
     CHECK(s.frac1() >= 0.50);
     CHECK(s.frac1() <= 0.85);
-    if (open_cell(kind)) continue;  // the target case above
     CHECK(s.frac2() >= 0.90);
     CHECK(s.frac3() >= 0.97);
   }

@@ -250,18 +250,22 @@ ModelHeadline base_headline(const Rocket& rocket, const DiagnoseResult& result, 
   return m;
 }
 
-// Large motion (docs/diagnose.md §M): the closed form's own error at the selected model's
-// estimate as a chi-square; above kLargeMotionChi2 every model is scored against the nonlinear
-// simulation. 0 when nothing is named: such a record keeps lever-fit's own fit, bit for bit.
-double large_motion_chi2(const Rocket& rocket, const std::vector<Effect>& chosen, const ExtendedFit& last,
-                         const FitSamples& samples) {
-  if (chosen.empty()) return 0.0;
+// Large motion (docs/diagnose.md §M): the closed form's own error at a model's estimate as a
+// chi-square; 0 when the simulation refuses the samples.
+double large_motion_chi2(const ExtendedModel& model, const ExtendedFit& fit, const FitSamples& samples) {
   try {
-    return linearisation_defect(ExtendedModel(rocket, chosen), last.theta, samples).chi2(last.noise_mrad);
+    return linearisation_defect(model, fit.theta, samples).chi2(fit.noise_mrad);
   } catch (const std::runtime_error&) {  // ModelError: samples the simulation refuses
     return 0.0;
   }
 }
+
+/// One candidate of the credible set with its closed-form fit.
+struct Candidate {
+  std::vector<Effect> set;
+  ExtendedModel model;
+  ExtendedFit fit;
+};
 
 }  // namespace
 
@@ -284,25 +288,37 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   for (const DiagnoseStep& s : result.steps)
     if (s.fit.effects.empty() && s.fit.n == last.n) base_on_used = &s.fit;
   const double kappa = incomplete ? residual_inflation(last) : 1.0;
-  const double defect_chi2 = large_motion_chi2(rocket, chosen, last, result.samples_used);
-  const bool correct = defect_chi2 > kLargeMotionChi2;
-  std::vector<ModelHeadline> models;
+  // Every candidate fitted by the closed form first; then the large-motion check on each at its
+  // own estimate. Above kLargeMotionChi2 on any of them, every candidate is scored against the
+  // nonlinear simulation: a model that carries a large motion (an imbalance of tens of mrad) is
+  // otherwise scored with the closed form's error in its residual, and loses to a look-alike
+  // that carries none (docs/diagnose.md §M, "Large motion"). Nothing named: lever-fit's own fit.
+  std::vector<Candidate> candidates;
+  double defect_chi2 = 0.0;
   for (const std::vector<Effect>& set : subsets(pool, chosen.size())) {
-    const ExtendedModel model(rocket, set);
-    ExtendedFit fitted;
-    const ExtendedFit* f = nullptr;
+    Candidate c{set, ExtendedModel(rocket, set), {}};
     if (set == chosen) {
-      f = &last;
+      c.fit = last;
     } else if (set.empty() && base_on_used) {
-      f = base_on_used;
+      c.fit = *base_on_used;
     } else {
       try {
-        fitted = fit_extended(model, result.samples_used, carry_over(last, model));
-        f = &fitted;
+        c.fit = fit_extended(c.model, result.samples_used, carry_over(last, c.model));
       } catch (const FitError&) {
         continue;
       }
     }
+    if (!chosen.empty()) defect_chi2 = std::max(defect_chi2, large_motion_chi2(c.model, c.fit, result.samples_used));
+    candidates.push_back(std::move(c));
+  }
+  const bool correct = defect_chi2 > kLargeMotionChi2;
+  double selected_bic = std::numeric_limits<double>::quiet_NaN();
+  std::vector<ModelHeadline> models;
+  for (const Candidate& c : candidates) {
+    const std::vector<Effect>& set = c.set;
+    const ExtendedModel& model = c.model;
+    ExtendedFit fitted;
+    const ExtendedFit* f = &c.fit;
     if (correct) {
       try {
         fitted = defect_corrected_fit(model, *f, result.samples_used);
@@ -328,6 +344,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
       m.vibration = vib ? *vib : RateVector{};
     }
     m.bic = f->bic;
+    if (set == chosen) selected_bic = f->bic;
     // A coloured residual carries the evidence of fewer independent samples: n / kappa.
     const double n_eff = f->n / kappa;
     m.evidence_bic = incomplete ? n_eff * std::log(f->rss / f->n) + f->p * std::log(n_eff) : f->bic;
@@ -337,6 +354,8 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   h.kappa = kappa;
   h.large_motion_chi2 = defect_chi2;
   h.large_motion_corrected = correct;
+  h.selected_names = names_of(chosen, !result.outliers.empty());
+  h.selected_bic = selected_bic;
   return h;
 }
 

@@ -39,6 +39,22 @@ void identifiability_notes(std::string& out, const DiagnoseResult& r) {
            "        angles, rates and misalignment above by that angle about the launch line, unseen.\n";
 }
 
+/// One line when the headline's best model is not the selection's: scored against the nonlinear
+/// simulation (large motion), a model the closed-form selection passed over fits better. "" else.
+std::string best_differs(const Headline& h) {
+  if (h.models.empty() || h.models.front().names == h.selected_names) return "";
+  const ModelHeadline& best = h.models.front();
+  const std::string best_names = best.names.empty() ? std::string("the base model") : join(best.names, " + ");
+  const std::string selected = h.selected_names.empty() ? std::string("the base model") : join(h.selected_names, " + ");
+  if (std::isnan(h.selected_bic))
+    return fmt::format("the best model here is {} (BIC {:.1f}), not the selection's {}", best_names, best.bic, selected);
+  return fmt::format("{}, {} fits better than {} (BIC {:.1f} against {:.1f});\n  the mallaunch rate below "
+                     "rests on the models that score best (docs/diagnose.md §M)",
+                     h.large_motion_corrected ? "but scored against the nonlinear simulation (large motion)"
+                                              : "but scored over every subset of the significant effects",
+                     best_names, selected, best.bic, h.selected_bic);
+}
+
 void verdict_block(std::string& out, const DiagnoseResult& r) {
   const std::string names = join(r.effects_found, " + ");
   std::string alts;
@@ -57,6 +73,7 @@ void verdict_block(std::string& out, const DiagnoseResult& r) {
   if (!r.alternatives.empty())
     out += fmt::format("  look-alikes: {}{}: this record cannot tell them apart (BIC within 2, docs/diagnose.md §L).\n",
                        names, alts);
+  if (const std::string best = best_differs(r.headline); !best.empty()) out += "  " + best + ".\n";
   if (!r.outliers.empty()) {
     out += fmt::format("  outliers left out of the fit ({}):\n", r.outliers.size());
     for (const auto& o : r.outliers)
@@ -171,7 +188,7 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
                        "  may move it further\n",
                        h.kappa);
   if (h.large_motion_corrected)
-    out += fmt::format("  large motion: the closed form is off by chi-square {:.1f} at this estimate; every model above\n"
+    out += fmt::format("  large motion: the closed form is off by chi-square {:.1f} at a candidate's estimate; every model above\n"
                        "  is fitted to the data less the nonlinear simulation's departure from it\n",
                        h.large_motion_chi2);
   out += fmt::format("  goal < {:g} mrad/s: {}\n", kMallaunchGoal_mrad_s,
@@ -373,6 +390,8 @@ ojson headline_json(const DiagnoseResult& r) {
           {"kappa", h.kappa},
           {"large_motion_chi2", h.large_motion_chi2},
           {"large_motion_corrected", h.large_motion_corrected},
+          {"selected_effects", h.selected_names},
+          {"selected_bic", std::isnan(h.selected_bic) ? ojson(nullptr) : ojson(h.selected_bic)},
           {"goal_mrad_s", kMallaunchGoal_mrad_s},
           {"exceeds_goal", h.total_rate_mrad_s > kMallaunchGoal_mrad_s}};
 }

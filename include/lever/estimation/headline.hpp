@@ -55,11 +55,16 @@ struct Headline {
   /// The final residual's variance inflation kappa = 1 + 2 sum_k (1 - k/(K+1)) rho_k (1 when
   /// the verdict is not unexplained): n / kappa samples carry the evidence.
   double kappa = 1.0;
-  /// The closed form's error at the selected model's estimate, as a chi-square in units of its
-  /// noise (linearisation.hpp; 0 when nothing is named). Above kLargeMotionChi2 every model's
-  /// fit, BIC and rate are the defect-corrected ones.
+  /// The closed form's error at each candidate model's estimate, as a chi-square in units of
+  /// its noise, the largest over the candidates (linearisation.hpp; 0 when nothing is named).
+  /// Above kLargeMotionChi2 every model's fit, BIC and rate are the defect-corrected ones.
   double large_motion_chi2 = 0.0;
   bool large_motion_corrected = false;
+  /// The selection's own model (the verdict's effects) and its BIC as scored here. With the
+  /// large-motion correction another model can score better than the one the closed-form
+  /// selection chose; the views then say so (NaN when its fit failed).
+  std::vector<std::string> selected_names;
+  double selected_bic = 0.0;
 };
 
 /// The defect chi-square above which the credible models are scored against the nonlinear
