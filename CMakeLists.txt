@@ -173,6 +173,7 @@ set(LEVER_CORE_SOURCES
   src/report/plot_plan.cpp
   src/report/plot_diagnose.cpp
   src/report/plot_histogram.cpp
+  src/report/plot_factors.cpp
   src/report/plot_session.cpp
   src/report/plot_draw.cpp
   src/report/html_page.cpp

@@ -5,6 +5,7 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -34,6 +35,7 @@ struct SimArchive {
   std::vector<PoolInput> flights;
   std::vector<double> true_rate_mrad_s;  ///< |H_perp| / I_T of the simulation at EOG
   std::vector<bool> odd;
+  std::vector<std::array<double, 2>> bias_mrad;  ///< the sensor bias added to pitch and yaw
 };
 
 /// A random EOG state (SI): nose angles up to 1 mrad, rates 50-500 mrad/s in any direction,
@@ -48,10 +50,11 @@ Params random_state(std::mt19937_64& rng) {
 
 /// N flights of `nominal` whose factor `factor_name` is `factor` (or `odd_factor` for a share
 /// `odd_fraction` of them, every 1/odd_fraction-th flight), simulated by the nonlinear model at
-/// the shipped record's instants (closed_form: the closed form, for the quick cases).
+/// the shipped record's instants (closed_form: the closed form, for the quick cases); with
+/// bias_sigma_mrad > 0 every flight gets its own sensor bias in each channel, N(0, bias_sigma).
 SimArchive simulate_archive(const Rocket& nominal, const std::string& factor_name, int n, double factor,
                             std::uint64_t seed, double odd_fraction = 0.0, double odd_factor = 1.0,
-                            bool closed_form = false) {
+                            bool closed_form = false, double bias_sigma_mrad = 0.0) {
   const LeverRecord shipped = read_lever_csv(LEVER_SOURCE_DIR "/datasets/gem8/lever.csv");
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> noise(0.0, 0.1);
@@ -62,6 +65,11 @@ SimArchive simulate_archive(const Rocket& nominal, const std::string& factor_nam
     const bool odd = every > 0 && i % every == every - 1;
     const Rocket truth = scale_rocket_factor(nominal, index, odd ? odd_factor : factor);
     const Params p = random_state(rng);
+    std::array<double, 2> bias{0.0, 0.0};
+    if (bias_sigma_mrad > 0.0) {
+      std::normal_distribution<double> b(0.0, bias_sigma_mrad);
+      bias = {b(rng), b(rng)};
+    }
     LeverRecord rec;
     rec.source = "sim/flight-" + std::to_string(1000 + i) + ".csv";
     rec.flight = rec.source;
@@ -81,7 +89,7 @@ SimArchive simulate_archive(const Rocket& nominal, const std::string& factor_nam
       }
       const std::vector<double>& v = ch == &shipped.pitch ? pitch : yaw;
       for (std::size_t k = 0; k < v.size(); ++k) {
-        out.value_mrad.push_back(v[k] + noise(rng));
+        out.value_mrad.push_back(v[k] + bias[ch == &shipped.pitch ? 0 : 1] + noise(rng));
         out.line.push_back(static_cast<int>(k) + 1);
       }
     }
@@ -92,6 +100,7 @@ SimArchive simulate_archive(const Rocket& nominal, const std::string& factor_nam
     a.true_rate_mrad_s.push_back(true_transverse_rate_mrad_s(req).norm());
     a.flights.push_back({rec.source, std::move(rec)});
     a.odd.push_back(odd);
+    a.bias_mrad.push_back(bias);
   }
   return a;
 }
@@ -164,6 +173,86 @@ TEST_CASE("a robust loss per sample keeps outliers out of the pooled factor", "[
   CHECK(std::abs(r.shared[0].value - 1.02) < 3.0 * r.shared[0].sigma);
   CHECK(std::abs(r.shared[0].value - 1.02) < std::abs(plain.shared[0].value - 1.02));
   CHECK(r.shared[0].sigma < plain.shared[0].sigma);
+}
+
+TEST_CASE("a sensor bias of its own in every flight: --per-flight sensor_bias", "[pool]") {
+  // 16 closed-form flights 2% stiffer than the file, each with its own pitch and yaw bias,
+  // N(0, 0.5 mrad), against 0.1 mrad noise. Without the per-flight bias the six cannot take it
+  // up; with it the pool finds the stiffness and every flight's bias.
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 16, 1.02, 31, 0.0, 1.0, true, 0.5);
+  const PoolResult plain = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
+  PoolOptions o = share("joint_stiffness");
+  o.per_flight = parse_per_flight({"sensor_bias"});
+  const PoolResult r = pool_flights(a.flights, gem8, "gem8", o);
+  const PoolShared& s0 = plain.shared[0];
+  const PoolShared& s1 = r.shared[0];
+  INFO("without: " << s0.value << " +- " << s0.sigma << ", homogeneity p " << plain.homogeneity_p << "; with: "
+                   << s1.value << " +- " << s1.sigma << ", p " << r.homogeneity_p);
+  // A bias does not pull the factor (its column is uncorrelated, over flights at random
+  // conditions, with the stiffness's), but left out it is noise to the weights: the flights'
+  // sigmas grow and with them the pooled one.
+  double noise_without = 0.0, noise_with = 0.0;
+  for (std::size_t i = 0; i < a.flights.size(); ++i) {
+    noise_without += plain.flights[i].pitch_noise_mrad + plain.flights[i].yaw_noise_mrad;
+    noise_with += r.flights[i].pitch_noise_mrad + r.flights[i].yaw_noise_mrad;
+  }
+  INFO("mean channel noise: without " << noise_without / 32.0 << " mrad, with " << noise_with / 32.0);
+  CHECK(noise_without > 1.2 * noise_with);
+  CHECK(s1.sigma < 0.85 * s0.sigma);
+  CHECK(std::abs(s1.value - 1.02) < 3.0 * s1.sigma);
+  CHECK(r.homogeneity_p > 0.001);
+  REQUIRE(r.per_flight == std::vector<std::string>{"sensor_bias"});
+  REQUIRE(r.per_flight_params == std::vector<std::string>{"bias_pitch_mrad", "bias_yaw_mrad"});
+  double worst = 0.0;
+  for (std::size_t i = 0; i < a.flights.size(); ++i) {
+    REQUIRE(r.flights[i].effect.size() == 2);
+    for (Eigen::Index c = 0; c < 2; ++c) {
+      const double z = (r.flights[i].effect(c) - a.bias_mrad[i][static_cast<std::size_t>(c)]) / r.flights[i].effect_sigma(c);
+      worst = std::max(worst, std::abs(z));
+    }
+  }
+  INFO("largest bias error " << worst << " sigma; flight 0 pitch bias " << r.flights[0].effect(0) << " +- "
+                             << r.flights[0].effect_sigma(0) << " (truth " << a.bias_mrad[0][0] << ")");
+  CHECK(worst < 3.0);
+  // pool.json names the per-flight effects; flights.csv carries each flight's values.
+  CHECK(pool_json(r)["per_flight"] == nlohmann::ordered_json::array({"sensor_bias"}));
+  CHECK(pool_json(plain)["per_flight"].empty());
+  const std::string csv = pool_csv(r);
+  CHECK(csv.find(",bias_pitch_mrad,bias_pitch_mrad_sigma,bias_yaw_mrad,bias_yaw_mrad_sigma,") != std::string::npos);
+}
+
+TEST_CASE("a per-flight launcher rate, whose columns depend on the rocket, is zero when there is none", "[pool]") {
+  // launcher_rate's response goes through the joint: its columns are differenced in the
+  // stiffness with the six (docs/pool.md §2). Flights without launcher motion: the pooled
+  // stiffness as without the effect, every flight's launcher rate zero within 3 sigma.
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 12, 1.02, 7, 0.0, 1.0, true);
+  PoolOptions o = share("joint_stiffness");
+  o.per_flight = {Effect::kLauncherRate};
+  const PoolResult r = pool_flights(a.flights, gem8, "gem8", o);
+  INFO("pooled " << r.shared[0].value << " +- " << r.shared[0].sigma);
+  CHECK(std::abs(r.shared[0].value - 1.02) < 3.0 * r.shared[0].sigma);
+  REQUIRE(r.per_flight_params == std::vector<std::string>{"launcher_rate_y_mrad_s", "launcher_rate_z_mrad_s"});
+  int outside = 0;
+  for (const PoolFlight& f : r.flights)
+    for (Eigen::Index c = 0; c < 2; ++c) outside += std::abs(f.effect(c)) > 3.0 * f.effect_sigma(c);
+  CHECK(outside <= 1);
+}
+
+TEST_CASE("per-flight effects: only the linear ones, each once", "[pool]") {
+  CHECK(parse_per_flight({"sensor_bias", "launcher_rate"}) ==
+        std::vector<Effect>{Effect::kSensorBias, Effect::kLauncherRate});
+  CHECK_THROWS_WITH(parse_per_flight({"sensor_bais"}),
+                    "'sensor_bais' is not a catalog effect (per-flight effects: sensor_bias, launcher_rate, "
+                    "dynamic_imbalance)");
+  CHECK_THROWS_WITH(parse_per_flight({"clock_scale"}), Catch::Contains("only effects linear in their parameters"));
+  CHECK_THROWS_WITH(parse_per_flight({"sensor_bias", "sensor_bias"}), "'sensor_bias' is given twice");
+  PoolOptions o = share("joint_stiffness");
+  o.per_flight = {Effect::kSpinRateDrift};
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 2, 1.0, 3, 0.0, 1.0, true);
+  CHECK_THROWS_AS(pool_flights(a.flights, gem8, "gem8", o), ModelError);
 }
 
 TEST_CASE("pool refuses fewer flights than shared factors and repeated or unknown factors", "[pool]") {

@@ -13,6 +13,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include "lever/app/cli_args.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/exit_status.hpp"
 #include "lever/error_status.hpp"
@@ -47,11 +48,31 @@ std::vector<int> parse_share(const std::string& text) {
   return out;
 }
 
-int run(const std::vector<std::string>& inputs, const std::string& share, const std::string& outdir,
-        const std::string& rocket_flag, const std::string& write_rocket, const PoolOptions& given, std::ostream& out,
+std::vector<Effect> parse_per_flight_flag(const std::string& text) {
+  std::vector<std::string> names;
+  std::stringstream in(text);
+  for (std::string name; std::getline(in, name, ',');) names.push_back(name);
+  if (names.empty()) throw UsageError("--per-flight: no effect given");
+  try {
+    return parse_per_flight(names);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(fmt::format("--per-flight: {}", e.what()));
+  }
+}
+
+struct Files {
+  std::string outdir, write_rocket, plot;
+};
+
+int run(const std::vector<std::string>& inputs, const std::string& share, const std::string& per_flight,
+        const std::string& rocket_flag, const Files& files, const PoolOptions& given, std::ostream& out,
         std::ostream& err) {
   PoolOptions options = given;
   options.share = parse_share(share);
+  if (!per_flight.empty()) options.per_flight = parse_per_flight_flag(per_flight);
+  if (!files.plot.empty()) check_plot_flag(files.plot);  // before the archive is fitted
+  const std::string& outdir = files.outdir;
+  const std::string& write_rocket = files.write_rocket;
   const PoolResult result = pool_archive(inputs, rocket_flag, options);
   std::error_code ec;
   std::filesystem::create_directories(outdir, ec);
@@ -63,6 +84,13 @@ int run(const std::vector<std::string>& inputs, const std::string& share, const 
         "written by lever-fit pool from {} flights: the shared factors applied to {}, their sigmas as tolerances",
         result.flights.size(), result.rocket_source);
     write_file_atomically(write_rocket, rocket_toml(result.pooled_rocket(), note));
+  }
+  if (!files.plot.empty()) {
+    try {
+      write_pool_plot(files.plot, result);
+    } catch (const std::exception& e) {  // the figure (PLplot) or the file
+      throw UsageError(fmt::format("--plot: {}", e.what()));
+    }
   }
   out << format_pool(result);
   for (const auto& [path, error] : result.failed) print_error(err, error);
@@ -83,13 +111,15 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
       "by Ceres' Schur-complement solver; a homogeneity test names the flights that disagree (docs/pool.md).",
       "lever-fit pool"};
   app.footer(
-      "Outputs: OUTDIR/pool.json (shared factors with sigma and correlation, homogeneity), OUTDIR/flights.csv.\n"
+      "Outputs: OUTDIR/pool.json (shared factors with sigma and correlation, homogeneity), OUTDIR/flights.csv,\n"
+      "with --plot the figure of the flights' own estimates.\n"
       "Exit status: 0 done; 5 done, some flights unreadable or not fitted (left out); 2 bad invocation (unknown\n"
-      "--share factor, two rockets without --rocket); 3 bad rocket file; 4 fewer flights than shared factors or\n"
-      "the solve failed.");
+      "--share factor or --per-flight effect, a --plot that cannot be written, two rockets without --rocket); 3 bad\n"
+      "rocket file; 4 fewer flights than shared factors or the solve failed.");
   app.get_formatter()->column_width(30);
   std::vector<std::string> inputs;
-  std::string share, outdir, rocket, write_rocket, loss;
+  std::string share, per_flight, rocket, loss;
+  Files files;
   PoolOptions options;
   double t_max = 0.0;
   bool no_priors = false;
@@ -97,9 +127,22 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
   app.add_option("--share", share,
                  fmt::format("comma-separated rocket factors common to all flights ({})", fmt::join(rocket_factor_names(), ", ")))
       ->required();
-  app.add_option("-o,--output", outdir, "output folder (created): pool.json, flights.csv")->required();
+  app.add_option("--per-flight", per_flight,
+                 fmt::format("comma-separated catalog effects each flight has its own parameters of, besides its six "
+                             "({}; flights.csv gets their values)",
+                             [] {
+                               std::string names;
+                               for (const Effect e : per_flight_effects())
+                                 names += (names.empty() ? "" : ", ") + effect_info(e).name;
+                               return names;
+                             }()));
+  app.add_option("-o,--output", files.outdir, "output folder (created): pool.json, flights.csv")->required();
   app.add_option("--rocket", rocket, "rocket of every flight: preset or rocket v1 TOML; default: the flights' own");
-  app.add_option("--write-rocket", write_rocket, "write the rocket with the pooled factors (sigmas as tolerances) to FILE");
+  app.add_option("--write-rocket", files.write_rocket,
+                 "write the rocket with the pooled factors (sigmas as tolerances) to FILE");
+  app.add_option("--plot", files.plot,
+                 "figure of each flight's own estimate of each shared factor against the pooled value: FILE.png or "
+                 "FILE.svg");
   const CLI::Option* o_tmax = app.add_option("--t-max-ms", t_max, "fit window of every flight [ms after EOG]");
   app.add_option("--loss", loss,
                  "robust loss per sample, in every flight's first fit and in the pooled problem: huber:S or cauchy:S "
@@ -130,7 +173,7 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
         throw UsageError(fmt::format("--loss: {}", e.what()));
       }
     }
-    return run(inputs, share, outdir, rocket, write_rocket, options, out, err);
+    return run(inputs, share, per_flight, rocket, files, options, out, err);
   } catch (...) {
     return report_current_exception(err);
   }

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
+#include <stdexcept>
 
 #include <Eigen/Cholesky>
 #include <fmt/format.h>
@@ -21,7 +22,45 @@ namespace lever {
 using pool_detail::FlightData;
 using pool_detail::Linearisation;
 
+std::vector<Effect> per_flight_effects() {
+  std::vector<Effect> out;
+  for (const EffectInfo& info : effect_catalog()) {
+    const bool linear = std::all_of(info.params.begin(), info.params.end(), [](const EffectParam& p) { return p.linear; });
+    if (linear && !info.params.empty()) out.push_back(info.effect);
+  }
+  return out;
+}
+
+std::vector<Effect> parse_per_flight(const std::vector<std::string>& names) {
+  std::string allowed;
+  for (const Effect e : per_flight_effects()) allowed += (allowed.empty() ? "" : ", ") + effect_info(e).name;
+  std::vector<Effect> out;
+  for (const std::string& name : names) {
+    const std::optional<Effect> e = effect_from_name(name);
+    if (!e) throw std::invalid_argument(fmt::format("'{}' is not a catalog effect (per-flight effects: {})", name, allowed));
+    const std::vector<Effect> ok = per_flight_effects();
+    if (std::find(ok.begin(), ok.end(), *e) == ok.end()) {
+      throw std::invalid_argument(fmt::format(
+          "'{}' cannot be per-flight: only effects linear in their parameters can ({})", name, allowed));
+    }
+    if (std::find(out.begin(), out.end(), *e) != out.end())
+      throw std::invalid_argument(fmt::format("'{}' is given twice", name));
+    out.push_back(*e);
+  }
+  return out;
+}
+
 namespace {
+
+/// The names of the per-flight effects' parameters, in the order of a flight's vector after
+/// its six (the extended model's linear block).
+std::vector<std::string> per_flight_param_names(const Rocket& rocket, const std::vector<Effect>& per_flight) {
+  std::vector<std::string> out;
+  if (per_flight.empty()) return out;
+  const ExtendedModel m(rocket, per_flight);
+  for (int j = kNumParams; j < m.num_linear(); ++j) out.push_back(m.params()[static_cast<std::size_t>(j)].name);
+  return out;
+}
 
 void check_share(const std::vector<int>& share) {
   if (share.empty()) throw ModelError("pool: no shared factor (--share)");
@@ -31,6 +70,77 @@ void check_share(const std::vector<int>& share) {
     if (!seen.insert(i).second)
       throw ModelError(fmt::format("pool: {} is shared twice", rocket_factor_names()[static_cast<std::size_t>(i)]));
   }
+}
+
+void check_per_flight(const std::vector<Effect>& per_flight) {
+  const std::vector<Effect> allowed = per_flight_effects();
+  std::set<Effect> seen;
+  for (const Effect e : per_flight) {
+    if (std::find(allowed.begin(), allowed.end(), e) == allowed.end())
+      throw ModelError(fmt::format("pool: {} cannot be a per-flight effect", effect_info(e).name));
+    if (!seen.insert(e).second) throw ModelError(fmt::format("pool: {} is per-flight twice", effect_info(e).name));
+  }
+}
+
+/// 1.4826 median |e| of a channel's residuals (the fit's robust scale, docs/fitting.md §1).
+double mad_scale(const Eigen::VectorXd& e) {
+  std::vector<double> a(static_cast<std::size_t>(e.size()));
+  for (Eigen::Index i = 0; i < e.size(); ++i) a[static_cast<std::size_t>(i)] = std::abs(e(i));
+  if (a.empty()) return 0.0;
+  const auto mid = a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2);
+  std::nth_element(a.begin(), mid, a.end());
+  double m = *mid;
+  if (a.size() % 2 == 0) m = 0.5 * (m + *std::max_element(a.begin(), mid));
+  return 1.482602218505602 * m;
+}
+
+/// With per-flight effects the first fit's weights are not the flight's noise: an effect it
+/// leaves out (a 0.5 mrad bias against 0.1 mrad noise) is in its residuals. The flight's
+/// weights and starting point come instead from the linear least-squares fit of the six and
+/// the effects at the file's rocket, the noise estimated per channel as the fit estimates it
+/// (unit-weight pass, residual sum of squares over n less the channel's leverage, the MAD
+/// under a robust loss); a channel with fewer than min_channel_dof degrees of freedom keeps
+/// the first fit's sigma.
+void fit_with_effects(const Rocket& rocket, const PoolOptions& o, FlightData& d, PoolFlight& out) {
+  const std::vector<FlightData> one{d};
+  const Eigen::MatrixXd a = pool_detail::linearise(rocket, {}, Eigen::VectorXd(), one, o.per_flight)[0].A0;
+  std::array<bool, kNumParams> held{};
+  for (int j = 0; j < kNumParams; ++j) held[static_cast<std::size_t>(j)] = o.fit.fixed[static_cast<std::size_t>(j)].has_value();
+  const std::vector<int> free = pool_detail::free_columns(held, a.cols());
+  const Eigen::Index n = d.y.size(), np = static_cast<Eigen::Index>(d.samples.pitch.size()), ny = n - np;
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(n);  // the given sigmas, unit weights elsewhere
+  if (o.fit.pitch_noise_mrad) w.head(np).setConstant(1.0 / *o.fit.pitch_noise_mrad);
+  if (o.fit.yaw_noise_mrad) w.tail(ny).setConstant(1.0 / *o.fit.yaw_noise_mrad);
+  const auto solve = [&](const Eigen::VectorXd& weights, Eigen::VectorXd& leverage) {
+    Eigen::MatrixXd j(n, static_cast<Eigen::Index>(free.size()));
+    for (std::size_t c = 0; c < free.size(); ++c) j.col(static_cast<Eigen::Index>(c)) = weights.cwiseProduct(a.col(free[c]));
+    Eigen::VectorXd rhs = d.y;
+    for (int h = 0; h < kNumParams; ++h)
+      if (held[static_cast<std::size_t>(h)]) rhs -= a.col(h) * d.p(h);
+    const Eigen::LDLT<Eigen::MatrixXd> normal(j.transpose() * j);
+    const Eigen::VectorXd x = normal.solve(j.transpose() * weights.cwiseProduct(rhs));
+    for (std::size_t c = 0; c < free.size(); ++c) d.p(free[c]) = x(static_cast<Eigen::Index>(c));
+    leverage = (j * normal.solve(j.transpose())).diagonal();
+  };
+  Eigen::VectorXd h;
+  solve(w, h);
+  const Eigen::VectorXd e = d.y - a * d.p;  // data - model
+  const bool robust = o.fit.loss.kind != LossKind::kSquared;
+  double sigma[2] = {out.pitch_noise_mrad, out.yaw_noise_mrad};
+  const std::optional<double> given[2] = {o.fit.pitch_noise_mrad, o.fit.yaw_noise_mrad};
+  for (int ch = 0; ch < 2; ++ch) {
+    const Eigen::Index first = ch == 0 ? 0 : np, count = ch == 0 ? np : ny;
+    const double dof = static_cast<double>(count) - h.segment(first, count).sum();
+    if (given[ch] || count == 0 || dof < o.fit.min_channel_dof) continue;
+    const Eigen::VectorXd ec = e.segment(first, count);
+    const double s = robust ? mad_scale(ec) * std::sqrt(static_cast<double>(count) / dof) : std::sqrt(ec.squaredNorm() / dof);
+    if (s > 0.0) sigma[ch] = s;
+  }
+  d.w.head(np).setConstant(1.0 / sigma[0]);
+  d.w.tail(ny).setConstant(1.0 / sigma[1]);
+  solve(d.w, h);  // the weighted start (the pooled problem moves it)
+  out.pitch_noise_mrad = sigma[0];
+  out.yaw_noise_mrad = sigma[1];
 }
 
 /// The flight's first fit with the file's rocket: its weights and starting point.
@@ -50,12 +160,15 @@ FlightData first_fit(const TwoBodyModel& model, const LeverRecord& record, const
       ++row;
     }
   }
-  d.p = f.value;
+  d.p = Eigen::VectorXd::Zero(kNumParams + static_cast<Eigen::Index>(per_flight_param_names(model.rocket(), o.per_flight).size()));
+  d.p.head<kNumParams>() = f.value;
   out.samples = static_cast<int>(n);
   out.pitch_noise_mrad = f.pitch.noise_mrad;
   out.yaw_noise_mrad = f.yaw.noise_mrad;
-  out.nominal = f.value;
-  out.nominal_rate_mrad_s = mallaunch(model, f.value, Matrix6::Zero(), Eigen::Matrix2d::Zero()).magnitude_mrad_s;
+  if (!o.per_flight.empty()) fit_with_effects(model.rocket(), o, d, out);
+  out.nominal = d.p.head<kNumParams>();
+  out.nominal_rate_mrad_s =
+      mallaunch(model, out.nominal, Matrix6::Zero(), Eigen::Matrix2d::Zero()).magnitude_mrad_s;
   return d;
 }
 
@@ -66,14 +179,18 @@ struct Reduced {
   Eigen::MatrixXd S;
   Eigen::VectorXd g;
   double rss = 0.0;  ///< weighted residual sum of squares
+  // The flight's own parameters' covariance at given factors, (Jp'Jp)^-1, and the map of a
+  // factor error into them, (Jp'Jp)^-1 Jp'Jf: with the factors' covariance C their covariance
+  // in the pooled problem is (Jp'Jp)^-1 + X C X' (the p block of the joint inverse).
+  std::vector<int> free;
+  Eigen::MatrixXd p_cov;
+  Eigen::MatrixXd X;
 };
 
 Reduced reduce(const FlightData& d, const Linearisation& lin, const std::array<bool, kNumParams>& fixed,
                const LossSpec& loss = {}) {
   const auto K = static_cast<Eigen::Index>(lin.B.size());
-  std::vector<int> free;
-  for (int j = 0; j < kNumParams; ++j)
-    if (!fixed[static_cast<std::size_t>(j)]) free.push_back(j);
+  const std::vector<int> free = pool_detail::free_columns(fixed, d.p.size());
   const Eigen::Index n = d.y.size();
   // Under a robust loss each row is scaled by sqrt(rho'), as Ceres' Corrector does.
   const Eigen::VectorXd w = d.w.cwiseProduct(pool_detail::robust_row_factors(d, lin, loss));
@@ -88,6 +205,9 @@ Reduced reduce(const FlightData& d, const Linearisation& lin, const std::array<b
   out.S = jf.transpose() * jf - (jp.transpose() * jf).transpose() * x;
   out.g = jf.transpose() * r - x.transpose() * (jp.transpose() * r);
   out.rss = r.squaredNorm();
+  out.free = free;
+  out.p_cov = npp.solve(Eigen::MatrixXd::Identity(jp.cols(), jp.cols()));
+  out.X = x;
   return out;
 }
 
@@ -105,11 +225,12 @@ double chi2_quantile_upper(double tail, double dof) {
 
 /// The factors from one flight alone, iterated (Gauss-Newton, relinearised at each step) from
 /// the one-step estimate: a flight far from the pool (5% stiffer) is beyond one linear step.
-void refine_own(const Rocket& rocket, const std::vector<int>& share, FlightData d, const std::array<bool, kNumParams>& fixed,
+void refine_own(const Rocket& rocket, const PoolOptions& o, FlightData d, const std::array<bool, kNumParams>& fixed,
                 Eigen::VectorXd& own, Eigen::MatrixXd& S) {
+  const std::vector<int>& share = o.share;
   for (int it = 0; it < 6; ++it) {
     const std::vector<FlightData> one{d};
-    const std::vector<Linearisation> lin = pool_detail::linearise(rocket, share, own, one);
+    const std::vector<Linearisation> lin = pool_detail::linearise(rocket, share, own, one, o.per_flight);
     // Joint step in p and F for this flight alone: p first via the Schur complement.
     const Reduced red = reduce(d, lin[0], fixed);
     const Eigen::LDLT<Eigen::MatrixXd> s(red.S);
@@ -117,10 +238,8 @@ void refine_own(const Rocket& rocket, const std::vector<int>& share, FlightData 
     const Eigen::VectorXd df = s.solve(red.g);
     own += df;
     // The parameters that fit best at the new factors (linear in p).
-    const std::vector<Linearisation> lin2 = pool_detail::linearise(rocket, share, own, one);
-    std::vector<int> free;
-    for (int j = 0; j < kNumParams; ++j)
-      if (!fixed[static_cast<std::size_t>(j)]) free.push_back(j);
+    const std::vector<Linearisation> lin2 = pool_detail::linearise(rocket, share, own, one, o.per_flight);
+    const std::vector<int> free = pool_detail::free_columns(fixed, d.p.size());
     Eigen::MatrixXd a(d.y.size(), static_cast<Eigen::Index>(free.size()));
     for (std::size_t c = 0; c < free.size(); ++c)
       a.col(static_cast<Eigen::Index>(c)) = d.w.cwiseProduct(lin2[0].A0.col(free[c]));
@@ -177,7 +296,7 @@ Eigen::VectorXd solve_shared(const Rocket& rocket, const PoolOptions& o, std::ve
                              const Eigen::VectorXd& prior, const std::array<bool, kNumParams>& held, PoolResult& out) {
   Eigen::VectorXd f = Eigen::VectorXd::Ones(prior.size());
   for (int outer = 0; outer < o.max_outer; ++outer) {
-    const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data);
+    const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
     const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, held, o.fit.loss, o.threads,
                                                                out.solver_iterations);
     const double step = (next - f).cwiseAbs().maxCoeff();
@@ -207,6 +326,19 @@ void shared_covariance(const std::vector<Reduced>& reduced, const Eigen::VectorX
   }
 }
 
+/// A flight's per-flight effect parameters and their sigmas in the pooled problem: the p block
+/// of the joint covariance, (Jp'Jp)^-1 + X C X' (Reduced).
+void per_flight_estimates(const Reduced& r, const Eigen::VectorXd& p, const Eigen::MatrixXd& shared_cov, PoolFlight& pf) {
+  const Eigen::Index m = p.size() - kNumParams;
+  pf.effect = p.tail(m);
+  pf.effect_sigma = Eigen::VectorXd::Zero(m);
+  const Eigen::MatrixXd cov = r.p_cov + r.X * shared_cov * r.X.transpose();
+  for (std::size_t c = 0; c < r.free.size(); ++c) {
+    const int j = r.free[c];
+    if (j >= kNumParams) pf.effect_sigma(j - kNumParams) = std::sqrt(cov(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(c)));
+  }
+}
+
 /// Homogeneity: each flight's own factors against their information-weighted mean; the
 /// flights' rows of the result.
 void homogeneity(const Rocket& rocket, const PoolOptions& o, const std::vector<FlightData>& data,
@@ -224,7 +356,7 @@ void homogeneity(const Rocket& rocket, const PoolOptions& o, const std::vector<F
     own[i] = f + r.S.ldlt().solve(r.g);
     own_info[i] = r.S;
     const Eigen::VectorXd d = own[i] - f;
-    if (d.dot(r.S * d) > suspicious) refine_own(rocket, o.share, data[i], held, own[i], own_info[i]);
+    if (d.dot(r.S * d) > suspicious) refine_own(rocket, o, data[i], held, own[i], own_info[i]);
     weighted += own_info[i] * own[i];
     info_own += own_info[i];
   }
@@ -239,10 +371,11 @@ void homogeneity(const Rocket& rocket, const PoolOptions& o, const std::vector<F
     pf.odd = pf.chi2 > out.flag_chi2;
     if (pf.odd) out.odd_flights.push_back(pf.path);
     out.homogeneity_chi2 += pf.chi2;
-    pf.pooled = data[i].p;
+    pf.pooled = data[i].p.head<kNumParams>();
+    per_flight_estimates(reduced[i], data[i].p, out.covariance, pf);
     pf.rms_mrad = std::sqrt(reduced[i].rss / static_cast<double>(data[i].y.size()));
     pf.pooled_rate_mrad_s =
-        mallaunch(pooled_model, data[i].p, Matrix6::Zero(), Eigen::Matrix2d::Zero()).magnitude_mrad_s;
+        mallaunch(pooled_model, pf.pooled, Matrix6::Zero(), Eigen::Matrix2d::Zero()).magnitude_mrad_s;
   }
   out.homogeneity_dof = static_cast<int>(K) * (static_cast<int>(data.size()) - 1);
   out.homogeneity_p = out.homogeneity_dof > 0 ? stats::chi2_sf(out.homogeneity_chi2, out.homogeneity_dof) : 1.0;
@@ -253,11 +386,16 @@ void homogeneity(const Rocket& rocket, const PoolOptions& o, const std::vector<F
 PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rocket, const std::string& rocket_source,
                         const PoolOptions& o) {
   check_share(o.share);
+  check_per_flight(o.per_flight);
   const auto K = static_cast<Eigen::Index>(o.share.size());
   PoolResult out;
   out.rocket = rocket;
   out.rocket_source = rocket_source;
   out.linear_solver = "DENSE_SCHUR (flights eliminated first)";
+  std::vector<Effect> catalog_order = o.per_flight;  // the extended model's order of the columns
+  std::sort(catalog_order.begin(), catalog_order.end());
+  for (const Effect e : catalog_order) out.per_flight.push_back(effect_info(e).name);
+  out.per_flight_params = per_flight_param_names(rocket, o.per_flight);
   std::array<bool, kNumParams> held{};
   for (int j = 0; j < kNumParams; ++j) held[static_cast<std::size_t>(j)] = o.fit.fixed[static_cast<std::size_t>(j)].has_value();
 
@@ -269,7 +407,7 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
     out.shared.push_back({rocket_factor_names()[factor], 1.0, 0.0, prior(k)});
   }
   const Eigen::VectorXd f = solve_shared(rocket, o, data, prior, held, out);
-  const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data);
+  const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
   std::vector<Reduced> reduced;
   for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held, o.fit.loss));
   shared_covariance(reduced, prior, f, out);

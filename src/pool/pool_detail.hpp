@@ -8,22 +8,25 @@
 #include <Eigen/Core>
 
 #include "lever/estimation/fit.hpp"
+#include "lever/model/effects.hpp"
 #include "lever/model/rocket.hpp"
 
 namespace lever::pool_detail {
 
 /// A flight as the pooled problem sees it: stacked samples (pitch rows then yaw rows, as
-/// stacked_influence), their weights 1/sigma, and its current parameters (display units).
+/// stacked_influence), their weights 1/sigma, and its current parameters: the six EOG ones
+/// (display units), then those of the per-flight effects (fit units, effects.hpp).
 struct FlightData {
   FitSamples samples;
   Eigen::VectorXd y;  ///< mrad
   Eigen::VectorXd w;  ///< 1/mrad
-  Params p = Params::Zero();
+  Eigen::VectorXd p;
 };
 
 /// The influence functions of one flight at the reference factors f_ref, A0, and their
 /// derivatives B_k = dA/dF_k (central differences of the closed form, docs/pool.md §2):
-/// the model of the flight is (A0 + sum_k (F_k - f_ref_k) B_k) p to first order in F.
+/// the model of the flight is (A0 + sum_k (F_k - f_ref_k) B_k) p to first order in F. The
+/// columns are the six EOG parameters' then the per-flight effects' (ExtendedModel::design).
 struct Linearisation {
   Eigen::MatrixXd A0;
   std::vector<Eigen::MatrixXd> B;
@@ -35,12 +38,18 @@ inline constexpr double kFactorStep = 1e-5;
 /// The rocket file's rocket with the shared factors `share` set to `factors`.
 Rocket rocket_at(const Rocket& rocket, const std::vector<int>& share, const Eigen::VectorXd& factors);
 
-/// The linearisation of every flight at `factors` (1 + 2K models, each shared by all flights).
+/// The linearisation of every flight at `factors` (1 + 2K models, each shared by all flights),
+/// with the influence columns of the per-flight effects after the six (none: the base model's).
 std::vector<Linearisation> linearise(const Rocket& rocket, const std::vector<int>& share, const Eigen::VectorXd& factors,
-                                     const std::vector<FlightData>& flights);
+                                     const std::vector<FlightData>& flights, const std::vector<Effect>& per_flight);
 
-/// One Ceres solve of the linearised pooled problem (DENSE_SCHUR, flights eliminated first):
-/// updates every flight's p and returns the new factors; `iterations` gets Ceres' count. With a
+/// The free columns of a flight's parameter vector of `size`: the six less the held ones, then
+/// every per-flight effect's (never held).
+std::vector<int> free_columns(const std::array<bool, kNumParams>& fixed, Eigen::Index size);
+
+/// One Ceres solve of the linearised pooled problem (DENSE_SCHUR, flights eliminated first;
+/// a flight's block is its 6 + m parameters, all flights in one buffer in their order): updates
+/// every flight's p and returns the new factors; `iterations` gets Ceres' count. With a
 /// robust loss each sample is its own residual block (the loss acts per sample, as in a fit);
 /// without, each flight is one block.
 Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::vector<Linearisation>& lin,

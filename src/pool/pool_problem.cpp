@@ -4,10 +4,13 @@
 // that Ceres reduces the problem to the K x K system of the shared factors.
 #include <cmath>
 #include <memory>
+#include <optional>
+#include <utility>
 
 #include <ceres/ceres.h>
 
 #include "lever/errors.hpp"
+#include "lever/model/effects.hpp"
 #include "lever/model/rocket_factors.hpp"
 #include "lever/model/two_body.hpp"
 #include "pool_detail.hpp"
@@ -20,22 +23,59 @@ Rocket rocket_at(const Rocket& rocket, const std::vector<int>& share, const Eige
   return r;
 }
 
+namespace {
+
+/// The model of a flight at one set of factors: the closed form of the six and, with per-flight
+/// effects, the extended model whose linear columns after the six are theirs.
+struct FactorModel {
+  TwoBodyModel base;
+  std::optional<ExtendedModel> extended;
+  FactorModel(const Rocket& rocket, const std::vector<Effect>& per_flight)
+      : base(rocket), extended(per_flight.empty() ? std::nullopt : std::optional<ExtendedModel>(std::in_place, rocket, per_flight)) {}
+
+  /// Rows pitch then yaw (stacked_influence's order); columns the six, then the effects'.
+  Eigen::MatrixXd influence(const FitSamples& samples) const {
+    const Eigen::MatrixXd six = stacked_influence(base, samples);
+    if (!extended) return six;
+    // Every per-flight effect is linear (pool.cpp refuses the others): no nonlinear parameter.
+    Eigen::MatrixXd gp, gy;
+    extended->design(Eigen::VectorXd(), samples.pitch.t_s, samples.yaw.t_s, gp, gy);
+    const Eigen::Index m = extended->num_linear() - kNumParams, np = gp.rows(), ny = gy.rows();
+    Eigen::MatrixXd a(six.rows(), kNumParams + m);
+    a.leftCols<kNumParams>() = six;  // the same columns as without effects, to the bit
+    a.block(0, kNumParams, np, m) = gp.rightCols(m);
+    a.block(np, kNumParams, ny, m) = gy.rightCols(m);
+    return a;
+  }
+};
+
+}  // namespace
+
+std::vector<int> free_columns(const std::array<bool, kNumParams>& fixed, Eigen::Index size) {
+  std::vector<int> free;
+  for (int j = 0; j < static_cast<int>(size); ++j)
+    if (j >= kNumParams || !fixed[static_cast<std::size_t>(j)]) free.push_back(j);
+  return free;
+}
+
 std::vector<Linearisation> linearise(const Rocket& rocket, const std::vector<int>& share, const Eigen::VectorXd& factors,
-                                     const std::vector<FlightData>& flights) {
-  const TwoBodyModel base(rocket_at(rocket, share, factors));
-  std::vector<TwoBodyModel> up, down;
+                                     const std::vector<FlightData>& flights, const std::vector<Effect>& per_flight) {
+  // The effects' columns are differenced with the six: launcher_rate's and dynamic_imbalance's
+  // responses go through the rocket's dynamics (sensor_bias's columns give exact zeros).
+  const FactorModel base(rocket_at(rocket, share, factors), per_flight);
+  std::vector<FactorModel> up, down;
   for (std::size_t k = 0; k < share.size(); ++k) {
     Eigen::VectorXd f = factors;
     f(static_cast<Eigen::Index>(k)) += kFactorStep;
-    up.emplace_back(rocket_at(rocket, share, f));
+    up.emplace_back(rocket_at(rocket, share, f), per_flight);
     f(static_cast<Eigen::Index>(k)) -= 2.0 * kFactorStep;
-    down.emplace_back(rocket_at(rocket, share, f));
+    down.emplace_back(rocket_at(rocket, share, f), per_flight);
   }
   std::vector<Linearisation> out(flights.size());
   for (std::size_t i = 0; i < flights.size(); ++i) {
-    out[i].A0 = stacked_influence(base, flights[i].samples);
+    out[i].A0 = base.influence(flights[i].samples);
     for (std::size_t k = 0; k < share.size(); ++k) {
-      out[i].B.push_back((stacked_influence(up[k], flights[i].samples) - stacked_influence(down[k], flights[i].samples)) /
+      out[i].B.push_back((up[k].influence(flights[i].samples) - down[k].influence(flights[i].samples)) /
                          (2.0 * kFactorStep));
     }
   }
@@ -44,25 +84,26 @@ std::vector<Linearisation> linearise(const Rocket& rocket, const std::vector<int
 
 namespace {
 
-/// r = w (model - y) with model = (A0 + sum_k (F_k - f_ref_k) B_k) p; blocks {p (6), F (K)}.
+/// r = w (model - y) with model = (A0 + sum_k (F_k - f_ref_k) B_k) p; blocks {p (6 + m), F (K)}.
 class FlightCost final : public ceres::CostFunction {
  public:
   FlightCost(const FlightData& d, const Linearisation& lin, const Eigen::VectorXd& f_ref)
       : d_(d), lin_(lin), f_ref_(f_ref) {
     set_num_residuals(static_cast<int>(d.y.size()));
-    mutable_parameter_block_sizes()->push_back(kNumParams);
+    mutable_parameter_block_sizes()->push_back(static_cast<int>(d.p.size()));
     mutable_parameter_block_sizes()->push_back(static_cast<int>(f_ref.size()));
   }
   bool Evaluate(double const* const* x, double* residual, double** jacobian) const override {
-    const Eigen::Map<const Params> p(x[0]);
+    const Eigen::Index P = d_.p.size();
+    const Eigen::Map<const Eigen::VectorXd> p(x[0], P);
     const auto K = f_ref_.size();
     const Eigen::Index n = d_.y.size();
     Eigen::MatrixXd a = lin_.A0;
     for (Eigen::Index k = 0; k < K; ++k) a += (x[1][k] - f_ref_(k)) * lin_.B[static_cast<std::size_t>(k)];
     Eigen::Map<Eigen::VectorXd>(residual, n) = d_.w.cwiseProduct(a * p - d_.y);
     if (jacobian == nullptr) return true;
-    if (jacobian[0] != nullptr) {  // row-major n x 6
-      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, kNumParams, Eigen::RowMajor>>(jacobian[0], n, kNumParams) =
+    if (jacobian[0] != nullptr) {  // row-major n x P
+      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(jacobian[0], n, P) =
           d_.w.asDiagonal() * a;
     }
     if (jacobian[1] != nullptr) {  // row-major n x K
@@ -86,19 +127,20 @@ class RowCost final : public ceres::CostFunction {
   RowCost(const FlightData& d, const Linearisation& lin, const Eigen::VectorXd& f_ref, Eigen::Index row)
       : d_(d), lin_(lin), f_ref_(f_ref), row_(row) {
     set_num_residuals(1);
-    mutable_parameter_block_sizes()->push_back(kNumParams);
+    mutable_parameter_block_sizes()->push_back(static_cast<int>(d.p.size()));
     mutable_parameter_block_sizes()->push_back(static_cast<int>(f_ref.size()));
   }
   bool Evaluate(double const* const* x, double* residual, double** jacobian) const override {
-    const Eigen::Map<const Params> p(x[0]);
+    const Eigen::Index P = d_.p.size();
+    const Eigen::Map<const Eigen::VectorXd> p(x[0], P);
     const auto K = f_ref_.size();
-    Eigen::Matrix<double, 1, kNumParams> a = lin_.A0.row(row_);
+    Eigen::RowVectorXd a = lin_.A0.row(row_);
     for (Eigen::Index k = 0; k < K; ++k) a += (x[1][k] - f_ref_(k)) * lin_.B[static_cast<std::size_t>(k)].row(row_);
     const double w = d_.w(row_);
     residual[0] = w * (a.dot(p) - d_.y(row_));
     if (jacobian == nullptr) return true;
     if (jacobian[0] != nullptr)
-      for (int j = 0; j < kNumParams; ++j) jacobian[0][j] = w * a(j);
+      for (Eigen::Index j = 0; j < P; ++j) jacobian[0][j] = w * a(j);
     if (jacobian[1] != nullptr)
       for (Eigen::Index k = 0; k < K; ++k) jacobian[1][k] = w * lin_.B[static_cast<std::size_t>(k)].row(row_).dot(p);
     return true;
@@ -157,9 +199,16 @@ Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::ve
   std::vector<int> held;
   for (int j = 0; j < kNumParams; ++j)
     if (fixed[static_cast<std::size_t>(j)]) held.push_back(j);
+  // Every flight's parameters in one buffer, in flight order: Ceres orders the blocks of an
+  // elimination group by their addresses, and each flight's own heap vector would make that
+  // order (and the last bits of the Schur sums) change from run to run.
+  std::vector<Eigen::Index> start(flights.size() + 1, 0);
+  for (std::size_t i = 0; i < flights.size(); ++i) start[i + 1] = start[i] + flights[i].p.size();
+  Eigen::VectorXd blocks(start.back());
+  for (std::size_t i = 0; i < flights.size(); ++i) blocks.segment(start[i], flights[i].p.size()) = flights[i].p;
   auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
   for (std::size_t i = 0; i < flights.size(); ++i) {
-    double* p = flights[i].p.data();
+    double* p = blocks.data() + start[i];
     if (loss.kind == LossKind::kSquared) {
       problem.AddResidualBlock(new FlightCost(flights[i], lin[i], f_ref), nullptr, p, f.data());
     } else {
@@ -168,7 +217,7 @@ Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::ve
                                  f.data());
       }
     }
-    if (!held.empty()) problem.SetManifold(p, new ceres::SubsetManifold(kNumParams, held));
+    if (!held.empty()) problem.SetManifold(p, new ceres::SubsetManifold(static_cast<int>(flights[i].p.size()), held));
     ordering->AddElementToGroup(p, 0);  // the flights: eliminated first
   }
   if ((prior_sigma.array() > 0.0).any()) problem.AddResidualBlock(new PriorCost(prior_sigma), nullptr, f.data());
@@ -187,6 +236,7 @@ Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::ve
   ceres::Solve(options, &problem, &summary);
   iterations += static_cast<int>(summary.iterations.size());
   if (!summary.IsSolutionUsable()) throw FitError("pool: the pooled solve failed: " + summary.message);
+  for (std::size_t i = 0; i < flights.size(); ++i) flights[i].p = blocks.segment(start[i], flights[i].p.size());
   return f;
 }
 

@@ -3,6 +3,8 @@
 
 #include <fmt/format.h>
 
+#include "lever/report/plot_factors.hpp"
+
 namespace lever {
 
 namespace {
@@ -30,6 +32,7 @@ nlohmann::ordered_json pool_json(const PoolResult& r) {
     names.push_back(s.name);
   }
   j["shared"] = shared;
+  j["per_flight"] = r.per_flight;
   json matrix = json::array();
   for (Eigen::Index a = 0; a < r.correlation.rows(); ++a) {
     json row = json::array();
@@ -52,15 +55,17 @@ nlohmann::ordered_json pool_json(const PoolResult& r) {
 std::string pool_csv(const PoolResult& r) {
   std::string out = "path,samples,pitch_noise_mrad,yaw_noise_mrad,rms_whitened";
   for (const PoolShared& s : r.shared) out += fmt::format(",{0}_own,{0}_own_sigma", s.name);
+  for (const std::string& p : r.per_flight_params) out += fmt::format(",{0},{0}_sigma", p);
   out += ",chi2,odd,nominal_rate_mrad_s,pooled_rate_mrad_s,error\n";
   for (const PoolFlight& f : r.flights) {
     out += fmt::format("{},{},{},{},{}", csv_cell(f.path), f.samples, f.pitch_noise_mrad, f.yaw_noise_mrad, f.rms_mrad);
     for (Eigen::Index k = 0; k < f.own.size(); ++k) out += fmt::format(",{},{}", f.own(k), f.own_sigma(k));
+    for (Eigen::Index k = 0; k < f.effect.size(); ++k) out += fmt::format(",{},{}", f.effect(k), f.effect_sigma(k));
     out += fmt::format(",{},{},{},{},\n", f.chi2, f.odd ? 1 : 0, f.nominal_rate_mrad_s, f.pooled_rate_mrad_s);
   }
   for (const auto& [path, error] : r.failed) {
     out += csv_cell(path) + ",,,,";
-    for (std::size_t k = 0; k < r.shared.size(); ++k) out += ",,";
+    for (std::size_t k = 0; k < r.shared.size() + r.per_flight_params.size(); ++k) out += ",,";
     out += ",,,," + csv_cell(error) + "\n";
   }
   return out;
@@ -76,6 +81,9 @@ std::string format_pool(const PoolResult& r) {
     out += fmt::format("  {:<26} {:.6f} +- {:.6f}", s.name, s.value, s.sigma);
     if (s.prior_sigma > 0.0) out += fmt::format("   (prior 1 +- {:g})", s.prior_sigma);
     out += "\n";
+  }
+  if (!r.per_flight.empty()) {
+    out += fmt::format("  per-flight effects: {} (each flight's values in flights.csv)\n", fmt::join(r.per_flight, ", "));
   }
   if (r.shared.size() > 1) {
     out += "  correlation\n";
@@ -93,6 +101,28 @@ std::string format_pool(const PoolResult& r) {
   }
   for (const auto& [path, error] : r.failed) out += fmt::format("  skipped: {}\n", error);
   return out;
+}
+
+void write_pool_plot(const std::filesystem::path& path, const PoolResult& r) {
+  FactorFigure fig;
+  fig.title = fmt::format("lever-fit pool — {} — {} flights", r.rocket.name, r.flights.size());
+  fig.lines.push_back(fmt::format("homogeneity chi2 = {:.1f} on {} dof, p = {:.3g}; {} flight(s) named (chi2 > {:.1f})",
+                                  r.homogeneity_chi2, r.homogeneity_dof, r.homogeneity_p, r.odd_flights.size(),
+                                  r.flag_chi2));
+  if (!r.per_flight.empty()) fig.lines.push_back(fmt::format("per-flight effects: {}", fmt::join(r.per_flight, ", ")));
+  for (std::size_t k = 0; k < r.shared.size(); ++k) {
+    FactorEstimates f;
+    f.name = r.shared[k].name;
+    f.pooled = r.shared[k].value;
+    f.pooled_sigma = r.shared[k].sigma;
+    for (const PoolFlight& pf : r.flights) {
+      f.own.push_back(pf.own(static_cast<Eigen::Index>(k)));
+      f.own_sigma.push_back(pf.own_sigma(static_cast<Eigen::Index>(k)));
+    }
+    fig.factors.push_back(std::move(f));
+  }
+  for (const PoolFlight& pf : r.flights) fig.odd.push_back(pf.odd);
+  write_factor_plot(path, fig);
 }
 
 }  // namespace lever

@@ -26,6 +26,7 @@ namespace lever {
   X(plcol0, "c_plcol0")               \
   X(plend, "c_plend")                 \
   X(plend1, "c_plend1")               \
+  X(plerry, "c_plerry")               \
   X(plfill, "c_plfill")               \
   X(plfont, "c_plfont")               \
   X(plgchr, "c_plgchr")               \

@@ -4,6 +4,8 @@
 // shared factors (model/rocket_factors.hpp, e.g. joint_stiffness) are common to all and are
 // eliminated last by Ceres' Schur-complement solver. The rocket file's tolerances enter as
 // prior terms. Per-flight own estimates give a homogeneity test that names the odd flights.
+// Catalog effects linear in their parameters (sensor_bias, launcher_rate, dynamic_imbalance)
+// may be per-flight: each flight then has its own parameters of them besides its six.
 
 #include <optional>
 #include <string>
@@ -13,6 +15,7 @@
 
 #include "lever/estimation/fit.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/model/effects.hpp"
 #include "lever/model/rocket.hpp"
 
 namespace lever {
@@ -23,8 +26,19 @@ struct PoolInput {
   LeverRecord record;
 };
 
+/// The catalog effects that can be per-flight: those whose parameters all enter the model
+/// linearly (constant design columns at given factors), in catalog order. The others change
+/// the influence functions themselves and are refused (docs/pool.md §1).
+std::vector<Effect> per_flight_effects();
+
+/// Catalog names to per-flight effects. Throws std::invalid_argument with a one-line message
+/// (an unknown name, an effect nonlinear in its parameters, a name given twice); front ends
+/// prefix their flag ("--per-flight: ...").
+std::vector<Effect> parse_per_flight(const std::vector<std::string>& names);
+
 struct PoolOptions {
   std::vector<int> share;             ///< rocket factor indices (rocket_factor_index), no repeats
+  std::vector<Effect> per_flight;     ///< per-flight catalog effects (per_flight_effects()), no repeats
   FitOptions fit;                     ///< fixed parameters and channel noise of the per-flight fits
   std::optional<double> t_max_ms;     ///< fit window of every flight
   bool priors = true;                 ///< the rocket's tolerances of the shared factors as priors
@@ -40,6 +54,8 @@ struct PoolFlight {
   double pitch_noise_mrad = 0.0, yaw_noise_mrad = 0.0;  ///< the weights (its own first fit)
   Params nominal = Params::Zero();      ///< its estimate with the rocket file's values
   Params pooled = Params::Zero();       ///< its estimate in the pooled problem
+  Eigen::VectorXd effect;               ///< its per-flight effects' parameters (PoolResult::per_flight_params)
+  Eigen::VectorXd effect_sigma;         ///< their 1-sigma in the pooled problem (the shared factors' uncertainty included)
   double nominal_rate_mrad_s = 0.0;     ///< |omega'| with the file's rocket
   double pooled_rate_mrad_s = 0.0;      ///< |omega'| with the pooled rocket
   double rms_mrad = 0.0;                ///< weighted residual RMS in the pooled problem
@@ -60,6 +76,8 @@ struct PoolResult {
   Rocket rocket;                         ///< the rocket file's rocket
   std::string rocket_source;
   std::vector<PoolShared> shared;
+  std::vector<std::string> per_flight;         ///< the per-flight effects' names, catalog order
+  std::vector<std::string> per_flight_params;  ///< their parameters' names (with units), e.g. "bias_pitch_mrad"
   Eigen::MatrixXd covariance;            ///< of the shared factors
   Eigen::MatrixXd correlation;
   std::vector<PoolFlight> flights;       ///< the pooled flights, in input order
@@ -80,7 +98,7 @@ struct PoolResult {
 
 /// Pool the flights. Flights whose record or first fit fails are recorded in `failed` and
 /// left out. Throws ModelError for a share list that makes no sense (empty, repeated, unknown
-/// index) and FitError when fewer flights than shared factors remain or the solve fails.
+/// index) or a per-flight effect that is not one of per_flight_effects() or repeated, and FitError when fewer flights than shared factors remain or the solve fails.
 PoolResult pool_flights(const std::vector<PoolInput>& flights, const Rocket& rocket, const std::string& rocket_source,
                         const PoolOptions& options);
 
