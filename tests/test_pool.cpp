@@ -317,6 +317,94 @@ TEST_CASE("lever-fit pool: outputs, skipped files and one-line errors", "[pool][
   CHECK(std::count(few.err.begin(), few.err.end(), '\n') == 1);
 }
 
+namespace {
+
+/// The simulated flights as lever-csv files in `folder` (the rocket named in each).
+void write_archive(const SimArchive& a, const std::filesystem::path& folder) {
+  std::filesystem::create_directories(folder);
+  for (const PoolInput& f : a.flights) {
+    LeverRecord rec = f.record;
+    rec.rocket_ref = "gem8";
+    std::ofstream out(folder / std::filesystem::path(f.path).filename());
+    write_lever_csv(out, rec);
+  }
+}
+
+/// Non-overlapping occurrences of `what` in `text`.
+std::size_t count_of(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (std::size_t p = text.find(what); p != std::string::npos; p = text.find(what, p + 1)) ++n;
+  return n;
+}
+
+}  // namespace
+
+TEST_CASE("lever-fit pool --per-flight and --plot: one-line errors, a marker per flight, the same pool.json",
+          "[pool][cli][plot]") {
+  const auto dir = test::scratch_dir("pool-plot");
+  const Rocket gem8 = rocket_preset("gem8");
+  // 8 closed-form flights, the last 5% stiffer: the homogeneity test names it.
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 8, 1.0, 13, 0.125, 1.05, true, 0.3);
+  write_archive(a, dir / "archive");
+  const std::string archive = (dir / "archive").string() + " --share joint_stiffness --per-flight sensor_bias";
+  const auto plain = test::run_tool("lever-fit", "pool " + archive + " -o " + (dir / "o1").string());
+  REQUIRE(plain.exit_code == 0);
+  const auto svg = dir / "pool.svg";
+  const auto plotted =
+      test::run_tool("lever-fit", "pool " + archive + " -o " + (dir / "o2").string() + " --plot " + svg.string());
+  INFO(plotted.err);
+  REQUIRE(plotted.exit_code == 0);
+  const std::string json = test::slurp(dir / "o1" / "pool.json");
+  CHECK(json == test::slurp(dir / "o2" / "pool.json"));  // the figure is a view only
+  CHECK(test::slurp(dir / "o1" / "flights.csv") == test::slurp(dir / "o2" / "flights.csv"));
+  CHECK(json.find("\"per_flight\": [\n    \"sensor_bias\"\n  ]") != std::string::npos);
+  const auto named = nlohmann::json::parse(json)["homogeneity"]["flights"];
+  REQUIRE(named.size() == 1);
+  CHECK(named[0].get<std::string>().find("flight-1007.csv") != std::string::npos);
+
+  // The SVG: a whole document, one marker per flight. A marker is a "●" glyph placed once per
+  // flight (plot_draw's samples): the glyph of the first marker in the flights' colour
+  // (kData, rgb 60,60,60 = 23.529412%) is used once per flight, the named flight's in the
+  // homogeneity colour (kLeftover, rgb 170,0,170).
+  const std::string text = test::slurp(svg);
+  REQUIRE(text.rfind("<?xml", 0) == 0);
+  CHECK(count_of(text, "<svg") == 1);
+  CHECK(text.find("</svg>") != std::string::npos);
+  const std::string data_group = "<g style=\"fill:rgb(23.529412%,23.529412%,23.529412%);fill-opacity:1;\">";
+  const std::size_t g = text.find(data_group);
+  REQUIRE(g != std::string::npos);
+  const std::size_t h = text.find("href=\"#glyph", g);
+  REQUIRE(h != std::string::npos);
+  const std::string glyph = text.substr(h, text.find('"', h + 6) + 1 - h);
+  CHECK(count_of(text, glyph) == 8);
+  std::size_t odd_markers = 0;
+  const std::string odd_group = "<g style=\"fill:rgb(66.666667%,0%,66.666667%);fill-opacity:1;\">";
+  for (std::size_t p = text.find(odd_group); p != std::string::npos; p = text.find(odd_group, p + 1))
+    odd_markers += count_of(text.substr(p, text.find("</g>", p) - p), glyph);
+  CHECK(odd_markers == 1);
+
+  // Bad names and files: one line, exit 2, nothing fitted.
+  const auto unknown = test::run_tool("lever-fit", "pool " + (dir / "archive").string() +
+                                                       " --share joint_stiffness --per-flight sensor_bais -o " +
+                                                       (dir / "o3").string());
+  CHECK(unknown.exit_code == 2);
+  CHECK(unknown.err.find("--per-flight: 'sensor_bais' is not a catalog effect (per-flight effects: sensor_bias, "
+                         "launcher_rate, dynamic_imbalance)") != std::string::npos);
+  CHECK(std::count(unknown.err.begin(), unknown.err.end(), '\n') == 1);
+  const auto nonlinear = test::run_tool("lever-fit", "pool " + (dir / "archive").string() +
+                                                         " --share joint_stiffness --per-flight clock_scale -o " +
+                                                         (dir / "o4").string());
+  CHECK(nonlinear.exit_code == 2);
+  CHECK(nonlinear.err.find("'clock_scale' cannot be per-flight: only effects linear in their parameters") !=
+        std::string::npos);
+  CHECK(std::count(nonlinear.err.begin(), nonlinear.err.end(), '\n') == 1);
+  const auto pdf = test::run_tool("lever-fit", "pool " + (dir / "archive").string() + " --share joint_stiffness -o " +
+                                                   (dir / "o5").string() + " --plot " + (dir / "pool.pdf").string());
+  CHECK(pdf.exit_code == 2);
+  CHECK(pdf.err.find("unsupported format") != std::string::npos);
+  CHECK_FALSE(std::filesystem::exists(dir / "o5" / "pool.json"));
+}
+
 TEST_CASE("pooled GEM 8 stiffness 1.003 at N = 25, 100, 400: within 3 sigma, sigma ~ 1/sqrt(N)", "[pool][slow]") {
   const Rocket gem8 = rocket_preset("gem8");
   std::vector<double> sigma;

@@ -86,7 +86,9 @@ void write_factor_plot(const std::filesystem::path& path, const FactorFigure& fi
     const double y1 = top - static_cast<double>(i) * (h + gap);
     const bool last = i + 1 == figure.factors.size();
     draw_factor(pl, {0.09, 0.985, y1 - h, y1}, figure.factors[i], figure.odd, last);
-    if (last) pl.plmtex("b", 2.8, 0.5, 0.5, "flight (input order)");
+    if (!last) continue;
+    pl.plcol0(kInk);
+    pl.plmtex("b", 2.8, 0.5, 0.5, "flight (input order)");
   }
   legend(pl,
          {{"a flight's own estimate ± 1σ", kData, true, 1, 0.5},
