@@ -312,8 +312,13 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
 /// leverfit.pool: the archive pooled as `lever-fit pool` pools it; the pool.json object.
 py::object pool(const std::vector<std::filesystem::path>& files, const std::vector<std::string>& share,
                 const py::object& rocket, std::optional<double> t_max_ms, bool priors,
-                const std::optional<std::string>& loss) {
+                const std::optional<std::string>& loss, const std::vector<std::string>& per_flight) {
   lever::PoolOptions options;
+  try {
+    options.per_flight = lever::parse_per_flight(per_flight);
+  } catch (const std::invalid_argument& e) {
+    throw ModelError(fmt::format("per_flight: {}", e.what()));
+  }
   if (loss) {
     try {
       options.fit.loss = lever::parse_loss(*loss);
@@ -458,6 +463,7 @@ void bind_functions(py::module_& m) {
         py::arg("flight") = "simulated", "A synthetic flight as lever-sim makes it, as arrays fit() takes.");
   m.def("pool", &pool, py::arg("files"), py::kw_only(), py::arg("share"), py::arg("rocket") = py::none(),
         py::arg("t_max_ms") = py::none(), py::arg("priors") = true, py::arg("loss") = py::none(),
+        py::arg("per_flight") = std::vector<std::string>{},
         "Pool the flights (folders, manifests or files, as batch walks them) for the shared rocket factors, as "
         "`lever-fit pool` does; returns the pool.json object.");
 }

@@ -77,3 +77,18 @@ def test_pool_loss_is_the_cli_loss(archive, cli, tmp_path):
     assert leverfit.pool([archive], share=["joint_stiffness"], loss="huber:0.3") == expected
     status, _, err = cli("pool", archive, "--share", "joint_stiffness", "--loss", "bogus", "-o", tmp_path / "o2")
     assert status == 2 and err.count("\n") == 1 and "--loss" in err
+
+
+def test_pool_per_flight_is_the_cli_per_flight(archive, cli, tmp_path):
+    status, _, err = cli("pool", archive, "--share", "joint_stiffness", "--per-flight", "sensor_bias", "-o",
+                         tmp_path / "out")
+    assert status == 0, err
+    expected = json.loads((tmp_path / "out" / "pool.json").read_text())
+    got = leverfit.pool([archive], share=["joint_stiffness"], per_flight=["sensor_bias"])
+    assert got == expected
+    assert got["per_flight"] == ["sensor_bias"]
+    assert leverfit.pool([archive], share=["joint_stiffness"])["per_flight"] == []
+    with pytest.raises(leverfit.ModelError, match="per_flight: 'bias' is not a catalog effect"):
+        leverfit.pool([archive], share=["joint_stiffness"], per_flight=["bias"])
+    with pytest.raises(leverfit.ModelError, match="only effects linear in their parameters"):
+        leverfit.pool([archive], share=["joint_stiffness"], per_flight=["spin_rate_drift"])
