@@ -48,6 +48,12 @@ std::vector<int> parse_share(const std::string& text) {
   return out;
 }
 
+std::string per_flight_names() {
+  std::string names;
+  for (const Effect e : per_flight_effects()) names += (names.empty() ? "" : ", ") + effect_info(e).name;
+  return names;
+}
+
 std::vector<Effect> parse_per_flight_flag(const std::string& text) {
   std::vector<std::string> names;
   std::stringstream in(text);
@@ -107,8 +113,9 @@ int run(const std::vector<std::string>& inputs, const std::string& share, const 
 int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err) {
   CLI::App app{
       "lever-fit pool: one least-squares problem over an archive of one rocket type for the rocket factors its\n"
-      "flights share (e.g. the joint stiffness): each flight's six EOG parameters plus the shared factors, solved\n"
-      "by Ceres' Schur-complement solver; a homogeneity test names the flights that disagree (docs/pool.md).",
+      "flights share (e.g. the joint stiffness): each flight's six EOG parameters (and its own --per-flight effects)\n"
+      "plus the shared factors, solved by Ceres' Schur-complement solver; a homogeneity test names the flights\n"
+      "that disagree (docs/pool.md).",
       "lever-fit pool"};
   app.footer(
       "Outputs: OUTDIR/pool.json (shared factors with sigma and correlation, homogeneity), OUTDIR/flights.csv,\n"
@@ -130,12 +137,7 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
   app.add_option("--per-flight", per_flight,
                  fmt::format("comma-separated catalog effects each flight has its own parameters of, besides its six "
                              "({}; flights.csv gets their values)",
-                             [] {
-                               std::string names;
-                               for (const Effect e : per_flight_effects())
-                                 names += (names.empty() ? "" : ", ") + effect_info(e).name;
-                               return names;
-                             }()));
+                             per_flight_names()));
   app.add_option("-o,--output", files.outdir, "output folder (created): pool.json, flights.csv")->required();
   app.add_option("--rocket", rocket, "rocket of every flight: preset or rocket v1 TOML; default: the flights' own");
   app.add_option("--write-rocket", files.write_rocket,
