@@ -253,6 +253,15 @@ TEST_CASE("per-flight effects: only the linear ones, each once", "[pool]") {
   const Rocket gem8 = rocket_preset("gem8");
   const SimArchive a = simulate_archive(gem8, "joint_stiffness", 2, 1.0, 3, 0.0, 1.0, true);
   CHECK_THROWS_AS(pool_flights(a.flights, gem8, "gem8", o), ModelError);
+  // A flight without yaw samples cannot have a yaw bias: it is left out with the reason.
+  SimArchive b = simulate_archive(gem8, "joint_stiffness", 3, 1.0, 5, 0.0, 1.0, true);
+  b.flights[1].record.yaw = Channel{};
+  PoolOptions bias = share("joint_stiffness");
+  bias.per_flight = {Effect::kSensorBias};
+  const PoolResult r = pool_flights(b.flights, gem8, "gem8", bias);
+  REQUIRE(r.failed.size() == 1);
+  CHECK(r.failed[0].second.find("per-flight bias_yaw_mrad: not determined by this flight's samples") != std::string::npos);
+  CHECK(r.flights.size() == 2);
 }
 
 TEST_CASE("pool refuses fewer flights than shared factors and repeated or unknown factors", "[pool]") {

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include <Eigen/Cholesky>
+#include <Eigen/QR>
 #include <fmt/format.h>
 
 #include "lever/errors.hpp"
@@ -111,9 +112,23 @@ void fit_with_effects(const Rocket& rocket, const PoolOptions& o, FlightData& d,
   Eigen::VectorXd w = Eigen::VectorXd::Ones(n);  // the given sigmas, unit weights elsewhere
   if (o.fit.pitch_noise_mrad) w.head(np).setConstant(1.0 / *o.fit.pitch_noise_mrad);
   if (o.fit.yaw_noise_mrad) w.tail(ny).setConstant(1.0 / *o.fit.yaw_noise_mrad);
+  // A flight whose samples cannot tell an effect's parameters from its six (a pitch-only
+  // record and a yaw bias) is left out with its reason, as a flight whose first fit fails.
+  const std::vector<std::string> names = per_flight_param_names(rocket, o.per_flight);
+  for (Eigen::Index c = kNumParams; c < a.cols(); ++c) {
+    if (a.col(c).cwiseAbs().maxCoeff() == 0.0) {
+      throw FitError(fmt::format("per-flight {}: not determined by this flight's samples",
+                                 names[static_cast<std::size_t>(c - kNumParams)]));
+    }
+  }
   const auto solve = [&](const Eigen::VectorXd& weights, Eigen::VectorXd& leverage) {
     Eigen::MatrixXd j(n, static_cast<Eigen::Index>(free.size()));
     for (std::size_t c = 0; c < free.size(); ++c) j.col(static_cast<Eigen::Index>(c)) = weights.cwiseProduct(a.col(free[c]));
+    Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(j);
+    qr.setThreshold(1e-10);
+    if (qr.rank() < j.cols())
+      throw FitError(fmt::format("the per-flight effects ({}) and the six are not separable with this flight's samples",
+                                 fmt::join(names, ", ")));
     Eigen::VectorXd rhs = d.y;
     for (int h = 0; h < kNumParams; ++h)
       if (held[static_cast<std::size_t>(h)]) rhs -= a.col(h) * d.p(h);
@@ -283,9 +298,11 @@ std::vector<FlightData> first_fits(const std::vector<PoolInput>& inputs, const R
     }
   }
   if (data.size() < o.share.size()) {
+    // The flights' own errors are not printed when the pool fails: name the first one.
+    const std::string first = out.failed.empty() ? std::string() : " (first left out: " + out.failed.front().second + ")";
     throw FitError(fmt::format("pool: {} usable flight(s) cannot determine {} shared factor(s): need at least as many "
-                               "flights as shared factors",
-                               data.size(), o.share.size()));
+                               "flights as shared factors{}",
+                               data.size(), o.share.size(), first));
   }
   return data;
 }
