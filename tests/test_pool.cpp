@@ -463,6 +463,32 @@ TEST_CASE("10% of the flights 5% stiffer: homogeneity rejects and names them", "
   CHECK(wrongly <= 2);
 }
 
+TEST_CASE("at 1.003 and 400 flights too, the written rocket's refits are closer to the truth", "[pool][slow]") {
+  // The issue's archive: a 0.3% stiffness error moves |omega'| by ~0.17 mrad/s a flight against
+  // 2.8 of noise. The noise is the same in both refits of a flight, so the RMS difference is
+  // the bias removed (mean d^2 ~ 0.03) plus 2 mean(noise x d), whose spread over 400 flights is
+  // ~0.02: this seed's archive shows it; another might not (docs/pool.md).
+  const Rocket gem8 = rocket_preset("gem8");
+  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 400, 1.003, 500);
+  const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
+  const Rocket written = parse_rocket_toml(rocket_toml(r.pooled_rocket()), "pooled.toml");
+  double nominal2 = 0.0, pooled2 = 0.0, bias_nominal = 0.0, bias_pooled = 0.0;
+  for (std::size_t i = 0; i < a.flights.size(); ++i) {
+    const double truth = a.true_rate_mrad_s[i];
+    const double e0 = fit_flight(a.flights[i].record, gem8, "gem8", {}).mallaunch().magnitude_mrad_s - truth;
+    const double e1 = fit_flight(a.flights[i].record, written, "pooled.toml", {}).mallaunch().magnitude_mrad_s - truth;
+    nominal2 += e0 * e0;
+    pooled2 += e1 * e1;
+    bias_nominal += e0;
+    bias_pooled += e1;
+  }
+  const double n = static_cast<double>(a.flights.size());
+  WARN("N = 400, stiffness 1.003, pooled " << r.shared[0].value << " +- " << r.shared[0].sigma << ": RMS rate error nominal "
+                                           << std::sqrt(nominal2 / n) << ", written rocket " << std::sqrt(pooled2 / n)
+                                           << "; mean error " << bias_nominal / n << " -> " << bias_pooled / n);
+  CHECK(pooled2 < nominal2);
+}
+
 TEST_CASE("refitting with the written rocket gives smaller mallaunch-rate errors than the nominal one", "[pool][slow]") {
   // A 2% common stiffness error: large enough that its bias in |omega'| stands out of the
   // per-flight noise in an RMS over 100 flights (at 0.3% the bias is ~0.1 mrad/s against 2.8).
