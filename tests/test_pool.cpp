@@ -464,10 +464,10 @@ TEST_CASE("10% of the flights 5% stiffer: homogeneity rejects and names them", "
 }
 
 TEST_CASE("at 1.003 and 400 flights too, the written rocket's refits are closer to the truth", "[pool][slow]") {
-  // The issue's archive: a 0.3% stiffness error moves |omega'| by ~0.17 mrad/s a flight against
-  // 2.8 of noise. The noise is the same in both refits of a flight, so the RMS difference is
-  // the bias removed (mean d^2 ~ 0.03) plus 2 mean(noise x d), whose spread over 400 flights is
-  // ~0.02: this seed's archive shows it; another might not (docs/pool.md).
+  // The issue's archive: a 0.3% stiffness error moves |omega'| by a few tenths of a mrad/s a
+  // flight against 2.8 of noise. The noise is the same in both refits of a flight, so the
+  // squared-RMS difference is the bias removed (mean d^2) plus 2 mean(noise x d), whose spread
+  // over 400 flights is ~0.1 mrad^2/s^2 against 0.82 here; another archive might show less.
   const Rocket gem8 = rocket_preset("gem8");
   const SimArchive a = simulate_archive(gem8, "joint_stiffness", 400, 1.003, 500);
   const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
