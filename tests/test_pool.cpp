@@ -307,6 +307,12 @@ TEST_CASE("lever-fit pool: outputs, skipped files and one-line errors", "[pool][
   CHECK(unknown.exit_code == 2);
   CHECK(unknown.err.find("'joint_stifness' is not a rocket factor") != std::string::npos);
   CHECK(std::count(unknown.err.begin(), unknown.err.end(), '\n') == 1);
+  const auto mode = test::run_tool("lever-fit", "pool " + archive + " --share joint_stiffness --large-motion maybe -o " +
+                                                    (dir / "o6").string());
+  CHECK(mode.exit_code == 2);
+  CHECK(mode.err.find("--large-motion: 'maybe' is not one of auto, on, off") != std::string::npos);
+  CHECK(std::count(mode.err.begin(), mode.err.end(), '\n') == 1);
+  CHECK(ok.out.find("large motion: the closed form's own error would move the shared factors by") != std::string::npos);
 
   {
     LeverRecord rec = a.flights[0].record;
@@ -422,12 +428,75 @@ TEST_CASE("pooled GEM 8 stiffness 1.003 at N = 25, 100, 400: within 3 sigma, sig
     const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
     const PoolShared& s = r.shared[0];
     INFO("N = " << n << ": " << s.value << " +- " << s.sigma << ", homogeneity p " << r.homogeneity_p);
+    // GEM 8 at the shipped sampling: the closed form's own error is far below the sigma even at
+    // 400 flights (estimated -0.006 sigma), so it is not corrected (docs/pool.md §5).
+    CHECK_FALSE(r.large_motion.applied);
+    CHECK(std::abs(r.large_motion.estimated_shift_sigma(0)) < 0.2);
     CHECK(std::abs(s.value - 1.003) < 3.0 * s.sigma);
     CHECK(r.homogeneity_p > 0.001);
     sigma.push_back(s.sigma);
   }
   CHECK(sigma[0] / sigma[1] == Approx(2.0).epsilon(0.20));
   CHECK(sigma[1] / sigma[2] == Approx(2.0).epsilon(0.20));
+}
+
+TEST_CASE("large motion: long fast GEM 7 records bias the closed form's pooled stiffness; the correction removes it",
+          "[pool]") {
+  // 30 nonlinear GEM 7 records at 1 kHz over 500 ms, 300-500 mrad/s, the file's stiffness, no
+  // noise (weighted as 0.02 mrad, the sigma that noise would give): the closed form's own error
+  // (second order in the motion, of one sign from flight to flight) moves the pooled factor by
+  // about a sigma, which no number of flights averages out. Without noise the move is all bias.
+  const Rocket gem7 = rocket_preset("gem7");
+  std::mt19937_64 rng(20261223);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<double> t_s, t_ms;
+  for (int k = 0; k <= 500; ++k) {
+    t_ms.push_back(k);
+    t_s.push_back(1e-3 * k);
+  }
+  std::vector<PoolInput> flights;
+  for (int i = 0; i < 30; ++i) {
+    const double rate = 0.3 + 0.2 * u(rng), dir = 2.0 * 3.141592653589793 * u(rng);
+    Params p = Params::Zero();
+    p(kThetaRateN0) = rate * std::cos(dir);
+    p(kPsiRateN0) = rate * std::sin(dir);
+    p(kAlphaY) = 3e-3 * (2.0 * u(rng) - 1.0);
+    p(kAlphaZ) = 3e-3 * (2.0 * u(rng) - 1.0);
+    LeverRecord rec;
+    rec.source = "fast/flight-" + std::to_string(i) + ".csv";
+    rec.flight = rec.source;
+    rec.pitch.time_ms = rec.yaw.time_ms = t_ms;
+    int line = 0;
+    for (const NonlinearSample& s : simulate_nonlinear(gem7, p, t_s)) {
+      rec.pitch.value_mrad.push_back(1e3 * s.pitch_rad);
+      rec.yaw.value_mrad.push_back(1e3 * s.yaw_rad);
+      rec.pitch.line.push_back(++line);
+      rec.yaw.line.push_back(line);
+    }
+    flights.push_back({rec.source, rec});
+  }
+  PoolOptions o = share("joint_stiffness");
+  o.fit.pitch_noise_mrad = o.fit.yaw_noise_mrad = 0.02;
+  o.large_motion = LargeMotionMode::kOff;
+  const PoolResult off = pool_flights(flights, gem7, "gem7", o);
+  o.large_motion = LargeMotionMode::kAuto;
+  o.defect_jobs = 2;
+  const PoolResult on = pool_flights(flights, gem7, "gem7", o);
+  const PoolShared& a = off.shared[0];
+  const PoolShared& b = on.shared[0];
+  INFO("off " << a.value << " +- " << a.sigma << "; auto " << b.value << " +- " << b.sigma << ", estimated shift "
+              << on.large_motion.estimated_shift_sigma(0) << " sigma, made " << on.large_motion.shift_sigma(0));
+  CHECK(on.large_motion.applied);
+  CHECK(on.large_motion.flights_checked == 30);
+  CHECK(std::abs(a.value - 1.0) > 0.5 * a.sigma);  // without it, the bias is there: the test can fail
+  CHECK(std::abs(b.value - 1.0) < 0.1 * std::abs(a.value - 1.0));  // the bias removed, not only moved
+  CHECK(std::abs(b.value - 1.0) < 0.1 * b.sigma);
+  // The estimate of the move, from the defects alone, is the move the correction made.
+  CHECK(on.large_motion.estimated_shift_sigma(0) == Approx(on.large_motion.shift_sigma(0)).epsilon(0.10));
+  CHECK(on.homogeneity_chi2 < 0.1 * off.homogeneity_chi2);  // the flights' own estimates agree once corrected
+  // Threads of the simulations do not change a bit.
+  o.defect_jobs = 1;
+  CHECK(pool_flights(flights, gem7, "gem7", o).shared[0].value == b.value);
 }
 
 TEST_CASE("pooled GEM 7 damping 1.003 at N = 25, 100, 400: within 3 sigma, sigma ~ 1/sqrt(N)", "[pool][slow]") {

@@ -3,12 +3,13 @@
 # docs/performance.md): simulated GEM 8-sized flights (50 samples, bench_batch's archive, the
 # same as tools/batch-throughput.sh) pooled for the joint stiffness, cold start to the last
 # rename, under /usr/bin/time -v.
-#   tools/pool-scaling.sh [BUILD_DIR] [SIZES]
-#   e.g. tools/pool-scaling.sh build "100 1000 10000"
+#   tools/pool-scaling.sh [BUILD_DIR] [SIZES] [POOL_FLAGS]
+#   e.g. tools/pool-scaling.sh build "100 1000 10000" "--large-motion off"
 set -euo pipefail
 
 build="${1:-build}"
 sizes="${2:-100 300 1000 3000 10000}"
+flags="${3:-}"
 work="${TMPDIR:-/tmp}/lever-pool-scaling"
 [[ -x "$build/lever-fit" && -x "$build/bench_batch" ]] || {
   echo "pool-scaling.sh: build $build first (lever-fit, bench_batch)" >&2
@@ -26,7 +27,7 @@ for n in $sizes; do
   out="$work/out-$n"
   rm -rf "$out"
   log="$work/time-$n.txt"
-  /usr/bin/time -v "$build/lever-fit" pool "$archive" --share joint_stiffness -o "$out" >/dev/null 2>"$log" || {
+  /usr/bin/time -v "$build/lever-fit" pool "$archive" --share joint_stiffness $flags -o "$out" >/dev/null 2>"$log" || {
     tail -3 "$log" >&2
     exit 1
   }

@@ -2,12 +2,14 @@
 // (docs/pool.md). The archive is walked as batch walks it (collect_flights).
 #include "lever/app/cli_pool.hpp"
 
+#include <algorithm>
 #include <exception>
 #include <filesystem>
 #include <ostream>
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -150,6 +152,10 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
                  "robust loss per sample, in every flight's first fit and in the pooled problem: huber:S or cauchy:S "
                  "(S in mrad); default none");
   app.add_flag("--no-priors", no_priors, "ignore the rocket file's tolerances of the shared factors as priors");
+  std::string large_motion = "auto";
+  app.add_option("--large-motion", large_motion,
+                 "correct every flight for the closed form's own error at large motion: auto (when a few flights' "
+                 "defects say it would move a shared factor by more than 0.2 sigma), on, off (default auto)");
   app.add_option("--flag-level", options.flag_level, "family-wise level of naming a disagreeing flight (default 0.01)")
       ->check(CLI::Range(1e-12, 0.5));
   try {
@@ -168,6 +174,13 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
       options.t_max_ms = t_max;
     }
     options.priors = !no_priors;
+    try {
+      options.large_motion = parse_large_motion_mode(large_motion);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(fmt::format("--large-motion: {}", e.what()));
+    }
+    // The simulations are each flight's own: any number of threads gives the same bytes.
+    options.defect_jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     if (!loss.empty()) {
       try {
         options.fit.loss = parse_loss(loss);

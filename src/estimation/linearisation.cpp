@@ -32,7 +32,7 @@ double LinearisationDefect::chi2(double noise_mrad) const {
 }
 
 LinearisationDefect linearisation_defect(const ExtendedModel& model, const Eigen::VectorXd& theta,
-                                         const FitSamples& samples) {
+                                         const FitSamples& samples, double rel_tol) {
   Eigen::VectorXd physical = theta;
   for (int i = 0; i < model.num_params(); ++i) {
     const ExtendedParamInfo& info = model.params()[static_cast<std::size_t>(i)];
@@ -54,10 +54,10 @@ LinearisationDefect linearisation_defect(const ExtendedModel& model, const Eigen
   o.launcher_rate_rad_s = 1e-3 * Eigen::Vector2d(value("launcher_rate_y_mrad_s", 0.0), value("launcher_rate_z_mrad_s", 0.0));
   o.imbalance_rad = 1e-3 * Eigen::Vector2d(value("imbalance_y_mrad", 0.0), value("imbalance_z_mrad", 0.0));
   o.aero_k_N_m_per_rad_s2 = value("aero_k_N_m_per_rad_s2", 0.0);
-  // 1e-8 relative: the defect is wanted to ~1e-4 of the lever's noise (0.02 mrad and up), not
-  // to the 1e-11 the simulation's conservation tests need.
-  o.rel_tol = 1e-8;
-  o.abs_tol = 1e-10;
+  // 1e-8 relative (the default): the defect is wanted to ~1e-4 of the lever's noise (0.02 mrad
+  // and up), not to the 1e-11 the simulation's conservation tests need.
+  o.rel_tol = rel_tol;
+  o.abs_tol = 1e-2 * rel_tol;
   const Params p = 1e-3 * physical.head<kNumParams>();  // mrad, mrad/s -> rad, rad/s
 
   LinearisationDefect d;

@@ -4,14 +4,17 @@
 
 #include <algorithm>
 #include <cmath>
+#include <atomic>
 #include <set>
 #include <stdexcept>
+#include <thread>
 
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
 #include <fmt/format.h>
 
 #include "lever/errors.hpp"
+#include "lever/estimation/linearisation.hpp"
 #include "lever/estimation/mallaunch.hpp"
 #include "lever/estimation/stats.hpp"
 #include "lever/model/rocket_factors.hpp"
@@ -22,6 +25,17 @@ namespace lever {
 
 using pool_detail::FlightData;
 using pool_detail::Linearisation;
+
+const char* large_motion_mode_name(LargeMotionMode mode) {
+  return mode == LargeMotionMode::kOn ? "on" : mode == LargeMotionMode::kOff ? "off" : "auto";
+}
+
+LargeMotionMode parse_large_motion_mode(const std::string& name) {
+  if (name == "auto") return LargeMotionMode::kAuto;
+  if (name == "on") return LargeMotionMode::kOn;
+  if (name == "off") return LargeMotionMode::kOff;
+  throw std::invalid_argument(fmt::format("'{}' is not one of auto, on, off", name));
+}
 
 std::vector<Effect> per_flight_effects() {
   std::vector<Effect> out;
@@ -310,8 +324,8 @@ std::vector<FlightData> first_fits(const std::vector<PoolInput>& inputs, const R
 /// Relinearise the influence functions at the new factors until they stop moving: the
 /// linearised problem is exact at its reference point, so the fixed point is the solution.
 Eigen::VectorXd solve_shared(const Rocket& rocket, const PoolOptions& o, std::vector<FlightData>& data,
-                             const Eigen::VectorXd& prior, const std::array<bool, kNumParams>& held, PoolResult& out) {
-  Eigen::VectorXd f = Eigen::VectorXd::Ones(prior.size());
+                             const Eigen::VectorXd& prior, const std::array<bool, kNumParams>& held, PoolResult& out,
+                             Eigen::VectorXd f) {
   for (int outer = 0; outer < o.max_outer; ++outer) {
     const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
     const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, held, o.fit.loss, o.threads,
@@ -322,6 +336,45 @@ Eigen::VectorXd solve_shared(const Rocket& rocket, const PoolOptions& o, std::ve
     if (step < 1e-10) break;
   }
   return f;
+}
+
+/// The simulations' relative tolerance: 1e-6, not diagnose's 1e-8. A pool needs a defect per
+/// flight (10,000 GEM 8 flights: 5.9 s on 2 threads at 1e-6, 9.3 s at 1e-8), and the shift the
+/// defects make differs by 3.5% of itself between the two (0.337 against 0.325 sigma there).
+constexpr double kPoolDefectTolerance = 1e-6;
+
+/// The defect (nonlinear simulation minus closed form, docs/diagnose.md §M "Large motion") of
+/// each flight of `which` at its current parameters and the factors f, stacked as y (pitch rows,
+/// then yaw); a flight the simulation refuses gets none (zeros). `jobs` threads: each flight's
+/// defect is its own, so the result does not depend on them.
+std::vector<Eigen::VectorXd> defects(const Rocket& rocket, const PoolOptions& o, const std::vector<FlightData>& data,
+                                     const Eigen::VectorXd& f, const std::vector<std::size_t>& which) {
+  const ExtendedModel model(pool_detail::rocket_at(rocket, o.share, f), o.per_flight);
+  std::vector<Eigen::VectorXd> out(which.size());
+  std::atomic<std::size_t> next{0};
+  auto work = [&]() {
+    // Each thread its own model: the extended model's caches are not shared across threads.
+    const ExtendedModel local = model;
+    for (std::size_t k = next++; k < which.size(); k = next++) {
+      const FlightData& d = data[which[k]];
+      Eigen::VectorXd v = Eigen::VectorXd::Zero(d.y.size());
+      try {
+        const LinearisationDefect def = linearisation_defect(local, d.p, d.samples, kPoolDefectTolerance);
+        Eigen::Index row = 0;
+        for (const double x : def.pitch_mrad) v(row++) = x;
+        for (const double x : def.yaw_mrad) v(row++) = x;
+      } catch (const std::runtime_error&) {  // ModelError: samples the simulation refuses
+        v.setZero();
+      }
+      out[k] = std::move(v);
+    }
+  };
+  const int jobs = std::max(1, std::min<int>(o.defect_jobs, static_cast<int>(which.size())));
+  std::vector<std::thread> threads;
+  for (int t = 1; t < jobs; ++t) threads.emplace_back(work);
+  work();
+  for (std::thread& t : threads) t.join();
+  return out;
 }
 
 /// The shared factors' covariance: the inverse of the reduced system Ceres solved, sum_i S_i
@@ -354,6 +407,65 @@ void per_flight_estimates(const Reduced& r, const Eigen::VectorXd& p, const Eige
     const int j = r.free[c];
     if (j >= kNumParams) pf.effect_sigma(j - kNumParams) = std::sqrt(cov(static_cast<Eigen::Index>(c), static_cast<Eigen::Index>(c)));
   }
+}
+
+/// Large motion (docs/pool.md §5): the closed form the pool fits is linear in each flight's
+/// motion; the nonlinear two-body simulation is not, and the difference, second order in the
+/// motion, is the same in sign from flight to flight, so it biases the shared factors by an
+/// amount that does not fall with N while their sigma does (GEM 8 stiffness at 400 flights:
+/// 2.3 sigma). The shift a correction would make is estimated from the defects of a few flights
+/// (the reduced gradient of -W d_i, scaled to the archive); above the threshold (or with `on`)
+/// every flight's data are replaced by data less its defect at the pooled solution. Returns
+/// whether they were.
+bool large_motion(const Rocket& rocket, const PoolOptions& o, std::vector<FlightData>& data,
+                  const std::vector<Reduced>& reduced, const Eigen::VectorXd& f,
+                  const std::array<bool, kNumParams>& held, PoolResult& out) {
+  PoolLargeMotion& lm = out.large_motion;
+  lm.mode = o.large_motion;
+  const Eigen::Index K = f.size();
+  lm.shift_sigma = Eigen::VectorXd::Zero(K);
+  lm.estimated_shift_sigma = Eigen::VectorXd::Zero(K);
+  if (o.large_motion == LargeMotionMode::kOff || data.empty()) return false;
+  const std::size_t n = data.size();
+  std::vector<std::size_t> which;
+  if (o.large_motion == LargeMotionMode::kOn || n <= static_cast<std::size_t>(kPoolLargeMotionSample)) {
+    for (std::size_t i = 0; i < n; ++i) which.push_back(i);
+  } else {
+    for (int k = 0; k < kPoolLargeMotionSample; ++k)
+      which.push_back(static_cast<std::size_t>((2 * k + 1) * n / (2 * static_cast<std::size_t>(kPoolLargeMotionSample))));
+  }
+  std::vector<Eigen::VectorXd> d = defects(rocket, o, data, f, which);
+  // The factors' move from data less the defect: sum_i g_i(-W d_i), through the reduced system.
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(K);
+  lm.flights_checked = static_cast<int>(which.size());
+  lm.defect_chi2 = 0.0;
+  // Only the checked flights' influence functions: a whole archive's would cost as much memory
+  // again as the pool itself (10,000 flights: 55 MB).
+  std::vector<FlightData> checked;
+  for (const std::size_t i : which) checked.push_back(data[i]);
+  const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, checked, o.per_flight);
+  for (std::size_t k = 0; k < which.size(); ++k) {
+    const std::size_t i = which[k];
+    FlightData moved = data[i];
+    moved.y -= d[k];
+    g += reduce(moved, lin[k], held, o.fit.loss).g - reduced[i].g;
+    lm.defect_chi2 += data[i].w.cwiseProduct(d[k]).squaredNorm();
+  }
+  g *= static_cast<double>(n) / static_cast<double>(which.size());
+  const Eigen::VectorXd shift = out.covariance * g;
+  for (Eigen::Index k = 0; k < K; ++k)
+    lm.estimated_shift_sigma(k) = shift(k) / out.shared[static_cast<std::size_t>(k)].sigma;
+  const bool apply =
+      o.large_motion == LargeMotionMode::kOn || lm.estimated_shift_sigma.cwiseAbs().maxCoeff() > kPoolLargeMotionShift;
+  if (!apply) return false;
+  if (which.size() < n) {
+    which.clear();
+    for (std::size_t i = 0; i < n; ++i) which.push_back(i);
+    d = defects(rocket, o, data, f, which);
+  }
+  for (std::size_t i = 0; i < n; ++i) data[i].y -= d[i];
+  lm.applied = true;
+  return true;
 }
 
 /// Homogeneity: each flight's own factors against their information-weighted mean; the
@@ -423,11 +535,21 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
     if (o.priors) prior(k) = rocket.tolerance[factor];
     out.shared.push_back({rocket_factor_names()[factor], 1.0, 0.0, prior(k)});
   }
-  const Eigen::VectorXd f = solve_shared(rocket, o, data, prior, held, out);
-  const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
+  Eigen::VectorXd f = solve_shared(rocket, o, data, prior, held, out, Eigen::VectorXd::Ones(K));
+  std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
   std::vector<Reduced> reduced;
   for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held, o.fit.loss));
   shared_covariance(reduced, prior, f, out);
+  if (large_motion(rocket, o, data, reduced, f, held, out)) {
+    const Eigen::VectorXd before = f;
+    std::vector<Linearisation>().swap(lin);  // the solve makes its own: one archive's worth at a time
+    f = solve_shared(rocket, o, data, prior, held, out, f);
+    lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
+    reduced.clear();
+    for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held, o.fit.loss));
+    shared_covariance(reduced, prior, f, out);
+    for (Eigen::Index k = 0; k < K; ++k) out.large_motion.shift_sigma(k) = (f(k) - before(k)) / out.shared[static_cast<std::size_t>(k)].sigma;
+  }
   homogeneity(rocket, o, data, reduced, f, held, out);
   return out;
 }

@@ -46,11 +46,43 @@ nlohmann::ordered_json pool_json(const PoolResult& r) {
   j["solver"] = {{"linear_solver", r.linear_solver},
                  {"outer_iterations", r.outer_iterations},
                  {"iterations", r.solver_iterations}};
+  {
+    const PoolLargeMotion& lm = r.large_motion;
+    json estimated = json::object(), shift = json::object();
+    for (std::size_t k = 0; k < r.shared.size() && static_cast<Eigen::Index>(k) < lm.shift_sigma.size(); ++k) {
+      estimated[r.shared[k].name] = lm.estimated_shift_sigma(static_cast<Eigen::Index>(k));
+      shift[r.shared[k].name] = lm.shift_sigma(static_cast<Eigen::Index>(k));
+    }
+    j["large_motion"] = {{"mode", large_motion_mode_name(lm.mode)},
+                         {"flights_checked", lm.flights_checked},
+                         {"defect_chi2", lm.defect_chi2},
+                         {"estimated_shift_sigma", estimated},
+                         {"applied", lm.applied},
+                         {"shift_sigma", shift}};
+  }
   json failed = json::array();
   for (const auto& [path, error] : r.failed) failed.push_back({{"path", path}, {"error", error}});
   j["failed"] = failed;
   return j;
 }
+
+namespace {
+
+std::string large_motion_text(const PoolResult& r) {
+  const PoolLargeMotion& lm = r.large_motion;
+  if (lm.mode == LargeMotionMode::kOff) return "  large motion: not checked (--large-motion off)";
+  const auto largest = [](const Eigen::VectorXd& v) { return v.size() > 0 ? v.cwiseAbs().maxCoeff() : 0.0; };
+  if (lm.applied)
+    return fmt::format("  large motion: every flight fitted to its data less the nonlinear simulation's departure from the "
+                       "closed form;\n  that moved the shared factors by up to {:.2f} sigma ({} flight(s) checked first: "
+                       "{:.2f} estimated)",
+                       largest(lm.shift_sigma), lm.flights_checked, largest(lm.estimated_shift_sigma));
+  return fmt::format("  large motion: the closed form's own error would move the shared factors by {:.2g} sigma at most "
+                     "(from {} flight(s)): not corrected",
+                     largest(lm.estimated_shift_sigma), lm.flights_checked);
+}
+
+}  // namespace
 
 std::string pool_csv(const PoolResult& r) {
   std::string out = "path,samples,pitch_noise_mrad,yaw_noise_mrad,rms_whitened";
@@ -85,6 +117,7 @@ std::string format_pool(const PoolResult& r) {
   if (!r.per_flight.empty()) {
     out += fmt::format("  per-flight effects: {} (each flight's values in flights.csv)\n", fmt::join(r.per_flight, ", "));
   }
+  out += large_motion_text(r) + "\n";
   if (r.shared.size() > 1) {
     out += "  correlation\n";
     for (Eigen::Index a = 0; a < r.correlation.rows(); ++a) {

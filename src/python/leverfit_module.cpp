@@ -8,11 +8,13 @@
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <memory>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <fmt/format.h>
@@ -312,8 +314,15 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
 /// leverfit.pool: the archive pooled as `lever-fit pool` pools it; the pool.json object.
 py::object pool(const std::vector<std::filesystem::path>& files, const std::vector<std::string>& share,
                 const py::object& rocket, std::optional<double> t_max_ms, bool priors,
-                const std::optional<std::string>& loss, const std::vector<std::string>& per_flight) {
+                const std::optional<std::string>& loss, const std::vector<std::string>& per_flight,
+                const std::string& large_motion) {
   lever::PoolOptions options;
+  try {
+    options.large_motion = lever::parse_large_motion_mode(large_motion);
+  } catch (const std::invalid_argument& e) {
+    throw ModelError(fmt::format("large_motion: {}", e.what()));
+  }
+  options.defect_jobs = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   try {
     options.per_flight = lever::parse_per_flight(per_flight);
   } catch (const std::invalid_argument& e) {
@@ -463,7 +472,7 @@ void bind_functions(py::module_& m) {
         py::arg("flight") = "simulated", "A synthetic flight as lever-sim makes it, as arrays fit() takes.");
   m.def("pool", &pool, py::arg("files"), py::kw_only(), py::arg("share"), py::arg("rocket") = py::none(),
         py::arg("t_max_ms") = py::none(), py::arg("priors") = true, py::arg("loss") = py::none(),
-        py::arg("per_flight") = std::vector<std::string>{},
+        py::arg("per_flight") = std::vector<std::string>{}, py::arg("large_motion") = "auto",
         "Pool the flights (folders, manifests or files, as batch walks them) for the shared rocket factors, as "
         "`lever-fit pool` does; returns the pool.json object.");
 }

@@ -92,3 +92,16 @@ def test_pool_per_flight_is_the_cli_per_flight(archive, cli, tmp_path):
         leverfit.pool([archive], share=["joint_stiffness"], per_flight=["bias"])
     with pytest.raises(leverfit.ModelError, match="only effects linear in their parameters"):
         leverfit.pool([archive], share=["joint_stiffness"], per_flight=["spin_rate_drift"])
+
+
+def test_pool_large_motion_is_the_cli_large_motion(archive, cli, tmp_path):
+    status, _, err = cli("pool", archive, "--share", "joint_stiffness", "--large-motion", "on", "-o", tmp_path / "out")
+    assert status == 0, err
+    expected = json.loads((tmp_path / "out" / "pool.json").read_text())
+    got = leverfit.pool([archive], share=["joint_stiffness"], large_motion="on")
+    assert got == expected
+    assert got["large_motion"]["applied"] is True and got["large_motion"]["mode"] == "on"
+    off = leverfit.pool([archive], share=["joint_stiffness"], large_motion="off")
+    assert off["large_motion"]["applied"] is False and off["large_motion"]["flights_checked"] == 0
+    with pytest.raises(leverfit.ModelError, match="large_motion: 'maybe' is not one of auto, on, off"):
+        leverfit.pool([archive], share=["joint_stiffness"], large_motion="maybe")

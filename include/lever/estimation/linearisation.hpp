@@ -29,9 +29,12 @@ struct LinearisationDefect {
   double chi2(double noise_mrad) const;
 };
 
-/// Throws ModelError when the simulation refuses the samples (times before EOG).
+/// Throws ModelError when the simulation refuses the samples (times before EOG). `rel_tol`: the
+/// simulation's relative tolerance (its absolute one a hundredth of it): 1e-8 holds the defect
+/// to ~1e-4 of the lever's noise on any record diagnose sees; the pool, which needs a defect per
+/// flight of an archive, may trade digits for time (docs/pool.md §5).
 LinearisationDefect linearisation_defect(const ExtendedModel& model, const Eigen::VectorXd& theta,
-                                         const FitSamples& samples);
+                                         const FitSamples& samples, double rel_tol = 1e-8);
 
 /// The fit of `samples` less the defect at the estimate, `rounds` times from `start`: the
 /// parameters that minimise the misfit to the nonlinear simulation (to the linearisation's

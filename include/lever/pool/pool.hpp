@@ -36,6 +36,21 @@ std::vector<Effect> per_flight_effects();
 /// prefix their flag ("--per-flight: ...").
 std::vector<Effect> parse_per_flight(const std::vector<std::string>& names);
 
+/// The closed form's own error at large motion (docs/pool.md §5): off, on (every flight
+/// corrected), or auto (estimated on a few flights; every flight corrected when it would move a
+/// shared factor by more than kPoolLargeMotionShift of its sigma).
+enum class LargeMotionMode { kAuto, kOn, kOff };
+
+/// "auto", "on", "off": the flag's and pool.json's names.
+const char* large_motion_mode_name(LargeMotionMode mode);
+/// The mode of a name; throws std::invalid_argument naming the three.
+LargeMotionMode parse_large_motion_mode(const std::string& name);
+
+/// auto's threshold: the estimated shift of any shared factor, in its sigmas.
+inline constexpr double kPoolLargeMotionShift = 0.2;
+/// auto's sample: at most this many flights, evenly spread over the archive's order.
+inline constexpr int kPoolLargeMotionSample = 32;
+
 struct PoolOptions {
   std::vector<int> share;             ///< rocket factor indices (rocket_factor_index), no repeats
   std::vector<Effect> per_flight;     ///< per-flight catalog effects (per_flight_effects()), no repeats
@@ -45,6 +60,21 @@ struct PoolOptions {
   double flag_level = 0.01;           ///< family-wise level of naming a flight (Bonferroni over flights)
   int max_outer = 8;                  ///< relinearisations of the influence functions
   int threads = 1;                    ///< Ceres threads; 1 (the command) gives the same bytes every run
+  LargeMotionMode large_motion = LargeMotionMode::kAuto;
+  int defect_jobs = 1;                ///< threads of the large-motion simulations (any: the same bytes)
+};
+
+/// What the large-motion check found (docs/pool.md §5).
+struct PoolLargeMotion {
+  LargeMotionMode mode = LargeMotionMode::kAuto;
+  int flights_checked = 0;     ///< flights whose defect was simulated for the estimate
+  double defect_chi2 = 0.0;    ///< sum over those flights of the whitened defect, squared
+  /// The estimated move of each shared factor, in its sigmas, were every flight corrected (from
+  /// the checked flights, scaled to the archive).
+  Eigen::VectorXd estimated_shift_sigma;
+  /// The move the correction made, in the sigmas (zeros when not applied).
+  Eigen::VectorXd shift_sigma;
+  bool applied = false;        ///< every flight refitted to its data less its defect
 };
 
 /// A flight's part of the pooled result.
@@ -90,6 +120,7 @@ struct PoolResult {
   int outer_iterations = 0;
   int solver_iterations = 0;             ///< Ceres iterations, all passes
   std::string linear_solver;             ///< the Ceres linear solver used
+  PoolLargeMotion large_motion;
 
   /// The rocket with the pooled factors applied and their sigmas as its tolerances (the other
   /// tolerances kept): what --write-rocket writes.
