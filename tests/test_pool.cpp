@@ -440,7 +440,7 @@ TEST_CASE("pooled GEM 8 stiffness 1.003 at N = 25, 100, 400: within 3 sigma, sig
   CHECK(sigma[1] / sigma[2] == Approx(2.0).epsilon(0.20));
 }
 
-TEST_CASE("large motion: long fast GEM 7 records bias the closed form's pooled stiffness; the correction removes it",
+TEST_CASE("large motion: long fast GEM 7 records bias the closed form's pooled stiffness, and the correction removes it",
           "[pool]") {
   // 30 nonlinear GEM 7 records at 1 kHz over 500 ms, 300-500 mrad/s, the file's stiffness, no
   // noise (weighted as 0.02 mrad, the sigma that noise would give): the closed form's own error
