@@ -532,48 +532,54 @@ TEST_CASE("10% of the flights 5% stiffer: homogeneity rejects and names them", "
   CHECK(wrongly <= 2);
 }
 
+namespace {
+
+/// Each flight of an archive refitted with the nominal rocket and with the pool's written one:
+/// the RMS and mean of |omega'| minus the simulation's H_perp / I_T under each.
+struct RefitErrors {
+  double rms_nominal = 0.0, rms_written = 0.0, mean_nominal = 0.0, mean_written = 0.0;
+};
+
+RefitErrors refit_errors(const SimArchive& a, const Rocket& nominal) {
+  const PoolResult r = pool_flights(a.flights, nominal, "nominal", share("joint_stiffness"));
+  const Rocket written = parse_rocket_toml(rocket_toml(r.pooled_rocket()), "pooled.toml");
+  RefitErrors e;
+  for (std::size_t i = 0; i < a.flights.size(); ++i) {
+    const double truth = a.true_rate_mrad_s[i];
+    const double e0 = fit_flight(a.flights[i].record, nominal, "nominal", {}).mallaunch().magnitude_mrad_s - truth;
+    const double e1 = fit_flight(a.flights[i].record, written, "pooled.toml", {}).mallaunch().magnitude_mrad_s - truth;
+    e.rms_nominal += e0 * e0;
+    e.rms_written += e1 * e1;
+    e.mean_nominal += e0;
+    e.mean_written += e1;
+  }
+  const double n = static_cast<double>(a.flights.size());
+  e.rms_nominal = std::sqrt(e.rms_nominal / n);
+  e.rms_written = std::sqrt(e.rms_written / n);
+  e.mean_nominal /= n;
+  e.mean_written /= n;
+  return e;
+}
+
+}  // namespace
+
 TEST_CASE("at 1.003 and 400 flights too, the written rocket's refits are closer to the truth", "[pool][slow]") {
   // The issue's archive: a 0.3% stiffness error moves |omega'| by a few tenths of a mrad/s a
   // flight against 2.8 of noise. The noise is the same in both refits of a flight, so the
   // squared-RMS difference is the bias removed (mean d^2) plus 2 mean(noise x d), whose spread
   // over 400 flights is ~0.1 mrad^2/s^2 against 0.82 here; another archive might show less.
-  const Rocket gem8 = rocket_preset("gem8");
-  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 400, 1.003, 500);
-  const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
-  const Rocket written = parse_rocket_toml(rocket_toml(r.pooled_rocket()), "pooled.toml");
-  double nominal2 = 0.0, pooled2 = 0.0, bias_nominal = 0.0, bias_pooled = 0.0;
-  for (std::size_t i = 0; i < a.flights.size(); ++i) {
-    const double truth = a.true_rate_mrad_s[i];
-    const double e0 = fit_flight(a.flights[i].record, gem8, "gem8", {}).mallaunch().magnitude_mrad_s - truth;
-    const double e1 = fit_flight(a.flights[i].record, written, "pooled.toml", {}).mallaunch().magnitude_mrad_s - truth;
-    nominal2 += e0 * e0;
-    pooled2 += e1 * e1;
-    bias_nominal += e0;
-    bias_pooled += e1;
-  }
-  const double n = static_cast<double>(a.flights.size());
-  WARN("N = 400, stiffness 1.003, pooled " << r.shared[0].value << " +- " << r.shared[0].sigma << ": RMS rate error nominal "
-                                           << std::sqrt(nominal2 / n) << ", written rocket " << std::sqrt(pooled2 / n)
-                                           << "; mean error " << bias_nominal / n << " -> " << bias_pooled / n);
-  CHECK(pooled2 < nominal2);
+  const RefitErrors e = refit_errors(simulate_archive(rocket_preset("gem8"), "joint_stiffness", 400, 1.003, 500),
+                                     rocket_preset("gem8"));
+  WARN("N = 400, stiffness 1.003: RMS rate error nominal " << e.rms_nominal << ", written rocket " << e.rms_written
+                                                           << "; mean error " << e.mean_nominal << " -> " << e.mean_written);
+  CHECK(e.rms_written < e.rms_nominal);
 }
 
 TEST_CASE("refitting with the written rocket gives smaller mallaunch-rate errors than the nominal one", "[pool][slow]") {
   // A 2% common stiffness error: large enough that its bias in |omega'| stands out of the
-  // per-flight noise in an RMS over 100 flights (at 0.3% the bias is ~0.1 mrad/s against 2.8).
-  const Rocket gem8 = rocket_preset("gem8");
-  const SimArchive a = simulate_archive(gem8, "joint_stiffness", 100, 1.02, 77);
-  const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
-  const Rocket written = parse_rocket_toml(rocket_toml(r.pooled_rocket()), "pooled.toml");
-  double nominal2 = 0.0, pooled2 = 0.0;
-  for (std::size_t i = 0; i < a.flights.size(); ++i) {
-    const double truth = a.true_rate_mrad_s[i];
-    const double e0 = fit_flight(a.flights[i].record, gem8, "gem8", {}).mallaunch().magnitude_mrad_s - truth;
-    const double e1 = fit_flight(a.flights[i].record, written, "pooled.toml", {}).mallaunch().magnitude_mrad_s - truth;
-    nominal2 += e0 * e0;
-    pooled2 += e1 * e1;
-  }
-  const double n = static_cast<double>(a.flights.size());
-  INFO("RMS rate error: nominal " << std::sqrt(nominal2 / n) << ", written rocket " << std::sqrt(pooled2 / n));
-  CHECK(pooled2 < nominal2);
+  // per-flight noise in an RMS over 100 flights.
+  const RefitErrors e = refit_errors(simulate_archive(rocket_preset("gem8"), "joint_stiffness", 100, 1.02, 77),
+                                     rocket_preset("gem8"));
+  INFO("RMS rate error: nominal " << e.rms_nominal << ", written rocket " << e.rms_written);
+  CHECK(e.rms_written < e.rms_nominal);
 }
