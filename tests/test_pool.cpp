@@ -161,6 +161,9 @@ TEST_CASE("a robust loss per sample keeps outliers out of the pooled factor", "[
   // 12 closed-form flights 2% stiffer; in each, three samples displaced by 3 mrad (30 sigma).
   const Rocket gem8 = rocket_preset("gem8");
   SimArchive a = simulate_archive(gem8, "joint_stiffness", 12, 1.02, 9, 0.0, 1.0, true);
+  // The reference is the same archive without the outliers: what the loss should give back
+  // (1.02 itself is a sigma or two away on 12 flights' noise).
+  const double clean = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness")).shared[0].value;
   for (PoolInput& f : a.flights) {
     for (const std::size_t k : {3u, 9u, 15u}) f.record.pitch.value_mrad[k] += 3.0;
   }
@@ -168,11 +171,17 @@ TEST_CASE("a robust loss per sample keeps outliers out of the pooled factor", "[
   PoolOptions robust = share("joint_stiffness");
   robust.fit.loss = parse_loss("huber:0.3");
   const PoolResult r = pool_flights(a.flights, gem8, "gem8", robust);
-  INFO("squared " << plain.shared[0].value << " +- " << plain.shared[0].sigma << ", huber " << r.shared[0].value
-                  << " +- " << r.shared[0].sigma);
+  INFO("without outliers " << clean << "; squared " << plain.shared[0].value << " +- " << plain.shared[0].sigma
+                           << ", huber " << r.shared[0].value << " +- " << r.shared[0].sigma);
   CHECK(std::abs(r.shared[0].value - 1.02) < 3.0 * r.shared[0].sigma);
-  CHECK(std::abs(r.shared[0].value - 1.02) < std::abs(plain.shared[0].value - 1.02));
+  CHECK(std::abs(r.shared[0].value - clean) < std::abs(plain.shared[0].value - clean));
   CHECK(r.shared[0].sigma < plain.shared[0].sigma);
+  // The outliers sit at the same instants in every flight, so a bounded pull (Huber's) still adds
+  // up over the archive; a redescending loss (Cauchy's) gives back more of the clean value.
+  robust.fit.loss = parse_loss("cauchy:0.3");
+  const PoolResult c = pool_flights(a.flights, gem8, "gem8", robust);
+  INFO("cauchy " << c.shared[0].value << " +- " << c.shared[0].sigma);
+  CHECK(std::abs(c.shared[0].value - clean) < std::abs(r.shared[0].value - clean));
 }
 
 TEST_CASE("a sensor bias of its own in every flight: --per-flight sensor_bias", "[pool]") {
@@ -582,4 +591,31 @@ TEST_CASE("refitting with the written rocket gives smaller mallaunch-rate errors
                                      rocket_preset("gem8"));
   INFO("RMS rate error: nominal " << e.rms_nominal << ", written rocket " << e.rms_written);
   CHECK(e.rms_written < e.rms_nominal);
+}
+
+TEST_CASE("by hand: the pooled stiffness of closed-form and nonlinear archives at 1.003", "[.pool-bias]") {
+  // Whether the 400-flight deviation is the estimator's own (the same on closed-form data, where
+  // there is no model error) or the model's (docs/pool.md §5).
+  const Rocket gem8 = rocket_preset("gem8");
+  for (const double truth : {1.0, 1.003, 1.01})
+    for (const std::uint64_t seed : {500ULL, 501ULL, 502ULL}) {
+      const SimArchive a = simulate_archive(gem8, "joint_stiffness", 400, truth, seed, 0.0, 1.0, true);
+      PoolOptions o = share("joint_stiffness");
+      const PoolResult r = pool_flights(a.flights, gem8, "gem8", o);
+      o.fit.pitch_noise_mrad = o.fit.yaw_noise_mrad = 0.1;  // the true noise as the weights
+      const PoolResult w = pool_flights(a.flights, gem8, "gem8", o);
+      WARN("closed form " << truth << " seed " << seed << ": " << r.shared[0].value << " +- " << r.shared[0].sigma
+                          << " z = " << (r.shared[0].value - truth) / r.shared[0].sigma << "; true weights z = "
+                          << (w.shared[0].value - truth) / w.shared[0].sigma);
+    }
+}
+
+TEST_CASE("by hand: the homogeneity chi2 of homogeneous archives", "[.pool-chi2]") {
+  const Rocket gem8 = rocket_preset("gem8");
+  for (const std::uint64_t seed : {200ULL, 201ULL, 202ULL, 203ULL, 204ULL, 205ULL, 206ULL, 207ULL}) {
+    const SimArchive a = simulate_archive(gem8, "joint_stiffness", 100, 1.003, seed);
+    const PoolResult r = pool_flights(a.flights, gem8, "gem8", share("joint_stiffness"));
+    WARN("seed " << seed << ": chi2/dof " << r.homogeneity_chi2 / r.homogeneity_dof << " p " << r.homogeneity_p
+                 << " z " << (r.shared[0].value - 1.003) / r.shared[0].sigma);
+  }
 }

@@ -3,10 +3,13 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <complex>
 #include <cstddef>
 #include <vector>
 
+#include <boost/math/distributions/chi_squared.hpp>
+#include <boost/math/distributions/fisher_f.hpp>
 #include <boost/math/distributions/students_t.hpp>
 #include <boost/math/special_functions/gamma.hpp>
 #include <unsupported/Eigen/FFT>
@@ -32,6 +35,15 @@ double chi2_sf(double q, double dof) {
   // 1e-15 that a p-value needs.
   using Double = boost::math::policies::policy<boost::math::policies::promote_double<false>>;
   return boost::math::gamma_q(0.5 * dof, 0.5 * q, Double());
+}
+
+double chi2_equivalent_of_f(double q, double dof, double denominator_dof) {
+  if (!(q > 0.0) || !(dof > 0.0) || !std::isfinite(denominator_dof) || !(denominator_dof > 0.0)) return q;
+  const double tail = boost::math::cdf(boost::math::complement(boost::math::fisher_f_distribution<double>(dof, denominator_dof), q / dof));
+  // Beyond double's range of tails the F and chi-square scales no longer matter: the term is
+  // far past any level a test uses.
+  if (!(tail > 1e-300)) return q;
+  return boost::math::quantile(boost::math::complement(boost::math::chi_squared_distribution<double>(dof), tail));
 }
 
 double t95(int dof) {

@@ -321,8 +321,65 @@ std::vector<FlightData> first_fits(const std::vector<PoolInput>& inputs, const R
   return data;
 }
 
+/// A flight's channel noise re-estimated at the factors f_new (docs/pool.md §3, "Weights"): from
+/// the residual of the flight's own best fit, its parameters and the shared factors both free
+/// (one Gauss-Newton step from the pooled solution on the linearisation `lin` at f_ref), over
+/// the channel's samples less its leverage, as the single fit estimates it (the MAD under a
+/// robust loss). Not at the pooled factors themselves: a flight that disagrees would then carry
+/// its disagreement as noise and hide from the homogeneity test. Returns the largest relative
+/// change of a weight; a channel with a given sigma, or too few degrees of freedom, keeps its own.
+double reestimate_weights(FlightData& d, const Linearisation& lin, const Eigen::VectorXd& f_ref,
+                          const Eigen::VectorXd& f_new, const std::array<bool, kNumParams>& held, const PoolOptions& o,
+                          PoolFlight& pf) {
+  const auto K = static_cast<Eigen::Index>(lin.B.size());
+  const std::vector<int> free = pool_detail::free_columns(held, d.p.size());
+  const Eigen::Index n = d.y.size(), np = static_cast<Eigen::Index>(d.samples.pitch.size()), ny = n - np;
+  Eigen::MatrixXd a = lin.A0;
+  for (Eigen::Index k = 0; k < K; ++k) a += (f_new(k) - f_ref(k)) * lin.B[static_cast<std::size_t>(k)];
+  Eigen::MatrixXd j(n, static_cast<Eigen::Index>(free.size()) + K);
+  for (std::size_t c = 0; c < free.size(); ++c) j.col(static_cast<Eigen::Index>(c)) = d.w.cwiseProduct(a.col(free[c]));
+  for (Eigen::Index k = 0; k < K; ++k)
+    j.col(static_cast<Eigen::Index>(free.size()) + k) = d.w.cwiseProduct(lin.B[static_cast<std::size_t>(k)] * d.p);
+  const Eigen::VectorXd r = d.w.cwiseProduct(d.y - a * d.p);  // whitened, data minus model
+  // Under a robust loss the own step is the loss's (each row scaled by sqrt(rho'), as Ceres
+  // does): a least-squares step would chase the outliers and spread them over every residual.
+  const Eigen::VectorXd rows = pool_detail::robust_row_factors(d, lin, o.fit.loss);
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(rows.asDiagonal() * j);
+  if (qr.rank() < j.cols()) return 0.0;  // this flight cannot tell its factors from its six: keep its weights
+  const Eigen::VectorXd own = r - j * qr.solve(rows.cwiseProduct(r));
+  const Eigen::MatrixXd q = qr.householderQ() * Eigen::MatrixXd::Identity(n, j.cols());
+  const Eigen::VectorXd leverage = q.rowwise().squaredNorm();
+  const bool robust = o.fit.loss.kind != LossKind::kSquared;
+  const std::optional<double> given[2] = {o.fit.pitch_noise_mrad, o.fit.yaw_noise_mrad};
+  double* noise[2] = {&pf.pitch_noise_mrad, &pf.yaw_noise_mrad};
+  double change = 0.0, estimated_dof = 0.0;
+  for (int ch = 0; ch < 2; ++ch) {
+    const Eigen::Index first = ch == 0 ? 0 : np, count = ch == 0 ? np : ny;
+    const double dof = static_cast<double>(count) - leverage.segment(first, count).sum();
+    if (given[ch] || count == 0 || dof < o.fit.min_channel_dof) continue;
+    estimated_dof += dof;
+    const Eigen::VectorXd e = own.segment(first, count);
+    const double scale = robust ? mad_scale(e) * std::sqrt(static_cast<double>(count) / dof)
+                                : std::sqrt(e.squaredNorm() / dof);  // in units of the current sigma
+    if (!(scale > 0.0) || !std::isfinite(scale)) continue;
+    const double sigma = *noise[ch] * scale;
+    change = std::max(change, std::abs(scale - 1.0));
+    *noise[ch] = sigma;
+    d.w.segment(first, count).setConstant(1.0 / sigma);
+  }
+  if (estimated_dof > 0.0) d.noise_dof = estimated_dof;
+  return change;
+}
+
+/// The weights have converged when none moves by more than this (relative).
+constexpr double kWeightTolerance = 1e-6;
+
 /// Relinearise the influence functions at the new factors until they stop moving: the
 /// linearised problem is exact at its reference point, so the fixed point is the solution.
+/// The flights' weights are re-estimated at each new solution (reestimate_weights) until they
+/// stop moving too: the first fits', made with the file's rocket, carry its error as noise, and
+/// the flights that see a factor best are the ones that carry most, which drew the pooled
+/// factor toward the file's value (-1.9 sigma at 1.003 over 400 GEM 8 flights, -3.4 at 1.01).
 Eigen::VectorXd solve_shared(const Rocket& rocket, const PoolOptions& o, std::vector<FlightData>& data,
                              const Eigen::VectorXd& prior, const std::array<bool, kNumParams>& held, PoolResult& out,
                              Eigen::VectorXd f) {
@@ -331,9 +388,13 @@ Eigen::VectorXd solve_shared(const Rocket& rocket, const PoolOptions& o, std::ve
     const Eigen::VectorXd next = pool_detail::solve_linearised(data, lin, f, prior, held, o.fit.loss, o.threads,
                                                                out.solver_iterations);
     const double step = (next - f).cwiseAbs().maxCoeff();
+    double reweighted = 0.0;
+    if (o.reestimate_weights)
+      for (std::size_t i = 0; i < data.size(); ++i)
+        reweighted = std::max(reweighted, reestimate_weights(data[i], lin[i], f, next, held, o, out.flights[i]));
     f = next;
     out.outer_iterations = outer + 1;
-    if (step < 1e-10) break;
+    if (step < 1e-10 && reweighted < kWeightTolerance) break;
   }
   return f;
 }
@@ -494,7 +555,10 @@ void homogeneity(const Rocket& rocket, const PoolOptions& o, const std::vector<F
   for (std::size_t i = 0; i < data.size(); ++i) {
     PoolFlight& pf = out.flights[i];
     const Eigen::VectorXd d = own[i] - mean;
-    pf.chi2 = d.dot(own_info[i] * d);
+    // S_i rests on the flight's estimated noise: its term is F(K, nu_i) K, not chi-square(K);
+    // on the chi-square scale, so that the terms add and a flight is named at the level said
+    // (homogeneous GEM 8 archives of 100 flights: chi2/dof 1.14 on average before, docs/pool.md §3).
+    pf.chi2 = stats::chi2_equivalent_of_f(d.dot(own_info[i] * d), static_cast<double>(K), data[i].noise_dof);
     pf.own = own[i];
     pf.own_sigma = own_info[i].ldlt().solve(Eigen::MatrixXd::Identity(K, K)).diagonal().cwiseSqrt();
     pf.odd = pf.chi2 > out.flag_chi2;

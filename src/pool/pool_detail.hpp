@@ -3,6 +3,7 @@
 // factors, shared by the Ceres problem (pool_problem.cpp) and the statistics (pool.cpp).
 
 #include <array>
+#include <limits>
 #include <vector>
 
 #include <Eigen/Core>
@@ -21,6 +22,9 @@ struct FlightData {
   Eigen::VectorXd y;  ///< mrad
   Eigen::VectorXd w;  ///< 1/mrad
   Eigen::VectorXd p;
+  /// Degrees of freedom of the estimated noise behind w (the channels' samples less their
+  /// leverage, summed over the estimated channels); infinite when w is given, not estimated.
+  double noise_dof = std::numeric_limits<double>::infinity();
 };
 
 /// The influence functions of one flight at the reference factors f_ref, A0, and their

@@ -23,6 +23,13 @@ inline constexpr double kNormal95 = 1.959963984540054;
 /// q <= 0): the regularised upper incomplete gamma function Q(dof/2, q/2).
 double chi2_sf(double q, double dof);
 
+/// The chi-square (`dof`) value whose upper tail equals that of q / dof under Fisher's F(dof,
+/// denominator_dof): a quadratic form q = d' S d whose S comes from a variance estimated with
+/// denominator_dof degrees of freedom is F-distributed, not chi-square (heavier tails); this
+/// puts such terms on the chi-square scale so that they can be summed and tested as one. q
+/// itself for denominator_dof infinite (a known variance) or q <= 0.
+double chi2_equivalent_of_f(double q, double dof, double denominator_dof);
+
 /// Two-sided 95% quantile of Student's t (kNormal95 for dof <= 0, "known noise").
 double t95(int dof);
 

@@ -58,7 +58,10 @@ struct PoolOptions {
   std::optional<double> t_max_ms;     ///< fit window of every flight
   bool priors = true;                 ///< the rocket's tolerances of the shared factors as priors
   double flag_level = 0.01;           ///< family-wise level of naming a flight (Bonferroni over flights)
-  int max_outer = 8;                  ///< relinearisations of the influence functions
+  int max_outer = 12;                 ///< relinearisations of the influence functions (and reweightings)
+  /// Re-estimate each flight's channel noise at the pooled solution from its own best fit
+  /// (docs/pool.md §3, "Weights"); off: the first fits' weights, made with the file's rocket.
+  bool reestimate_weights = true;
   int threads = 1;                    ///< Ceres threads; 1 (the command) gives the same bytes every run
   LargeMotionMode large_motion = LargeMotionMode::kAuto;
   int defect_jobs = 1;                ///< threads of the large-motion simulations (any: the same bytes)
@@ -81,7 +84,7 @@ struct PoolLargeMotion {
 struct PoolFlight {
   std::string path;
   int samples = 0;
-  double pitch_noise_mrad = 0.0, yaw_noise_mrad = 0.0;  ///< the weights (its own first fit)
+  double pitch_noise_mrad = 0.0, yaw_noise_mrad = 0.0;  ///< the weights (re-estimated at the pooled solution)
   Params nominal = Params::Zero();      ///< its estimate with the rocket file's values
   Params pooled = Params::Zero();       ///< its estimate in the pooled problem
   Eigen::VectorXd effect;               ///< its per-flight effects' parameters (PoolResult::per_flight_params)
