@@ -352,12 +352,21 @@ double reestimate_weights(FlightData& d, const Linearisation& lin, const Eigen::
   const bool robust = o.fit.loss.kind != LossKind::kSquared;
   const std::optional<double> given[2] = {o.fit.pitch_noise_mrad, o.fit.yaw_noise_mrad};
   double* noise[2] = {&pf.pitch_noise_mrad, &pf.yaw_noise_mrad};
-  double change = 0.0, estimated_dof = 0.0;
+  // The shared factors' information by channel (the energy of their whitened columns): the
+  // Satterthwaite degrees of freedom of a sum of the channels' estimated variances weighted so.
+  const Eigen::MatrixXd jf = j.rightCols(K);
+  double share[2] = {jf.topRows(np).squaredNorm(), jf.bottomRows(ny).squaredNorm()};
+  const double total = share[0] + share[1];
+  double change = 0.0, sum_a = 0.0, sum_a2_nu = 0.0;
+  bool estimated = false;
   for (int ch = 0; ch < 2; ++ch) {
     const Eigen::Index first = ch == 0 ? 0 : np, count = ch == 0 ? np : ny;
     const double dof = static_cast<double>(count) - leverage.segment(first, count).sum();
-    if (given[ch] || count == 0 || dof < o.fit.min_channel_dof) continue;
-    estimated_dof += dof;
+    const double a = total > 0.0 ? share[ch] / total : 0.5;
+    sum_a += a;
+    if (given[ch] || count == 0 || dof < o.fit.min_channel_dof) continue;  // known: no term in sum_a2_nu
+    estimated = true;
+    sum_a2_nu += a * a / dof;
     const Eigen::VectorXd e = own.segment(first, count);
     const double scale = robust ? mad_scale(e) * std::sqrt(static_cast<double>(count) / dof)
                                 : std::sqrt(e.squaredNorm() / dof);  // in units of the current sigma
@@ -367,12 +376,17 @@ double reestimate_weights(FlightData& d, const Linearisation& lin, const Eigen::
     *noise[ch] = sigma;
     d.w.segment(first, count).setConstant(1.0 / sigma);
   }
-  if (estimated_dof > 0.0) d.noise_dof = estimated_dof;
+  if (estimated && sum_a2_nu > 0.0) d.noise_dof = sum_a * sum_a / sum_a2_nu;
   return change;
 }
 
-/// The weights have converged when none moves by more than this (relative).
-constexpr double kWeightTolerance = 1e-6;
+/// With the weights re-estimated the loop is a fixed point of weights and estimates that
+/// contracts by about half a round (3,000 GEM 8 flights: the largest weight change 0.22, 0.05,
+/// 0.025, 0.012, 0.006, ...; the factors' step 1e-5, 1e-6, 9e-8, 2e-8, 7e-9): it stops when the
+/// factors move by less than 1e-8 (a thousandth of the sigma of 10,000 flights) and no weight by
+/// more than 1%, whose effect on the factors is of second order.
+constexpr double kReweightedStep = 1e-8;
+constexpr double kWeightTolerance = 1e-2;
 
 /// Relinearise the influence functions at the new factors until they stop moving: the
 /// linearised problem is exact at its reference point, so the fixed point is the solution.
@@ -394,7 +408,7 @@ Eigen::VectorXd solve_shared(const Rocket& rocket, const PoolOptions& o, std::ve
         reweighted = std::max(reweighted, reestimate_weights(data[i], lin[i], f, next, held, o, out.flights[i]));
     f = next;
     out.outer_iterations = outer + 1;
-    if (step < 1e-10 && reweighted < kWeightTolerance) break;
+    if (o.reestimate_weights ? step < kReweightedStep && reweighted < kWeightTolerance : step < 1e-10) break;
   }
   return f;
 }

@@ -22,8 +22,9 @@ struct FlightData {
   Eigen::VectorXd y;  ///< mrad
   Eigen::VectorXd w;  ///< 1/mrad
   Eigen::VectorXd p;
-  /// Degrees of freedom of the estimated noise behind w (the channels' samples less their
-  /// leverage, summed over the estimated channels); infinite when w is given, not estimated.
+  /// Degrees of freedom of the estimated noise behind w, as the shared factors see it: the
+  /// Satterthwaite combination of the channels' (samples less leverage), weighted by their share
+  /// of the factors' information; infinite when w is given, not estimated.
   double noise_dof = std::numeric_limits<double>::infinity();
 };
 
