@@ -452,6 +452,17 @@ std::vector<Eigen::VectorXd> defects(const Rocket& rocket, const PoolOptions& o,
   return out;
 }
 
+/// Every flight's reduced system at the factors f. The linearisation is made and dropped here,
+/// so that no more than one archive's worth of influence functions is held at a time.
+std::vector<Reduced> reduce_all(const Rocket& rocket, const PoolOptions& o, const std::vector<FlightData>& data,
+                                const Eigen::VectorXd& f, const std::array<bool, kNumParams>& held) {
+  const std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
+  std::vector<Reduced> reduced;
+  reduced.reserve(data.size());
+  for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held, o.fit.loss));
+  return reduced;
+}
+
 /// The shared factors' covariance: the inverse of the reduced system Ceres solved, sum_i S_i
 /// plus the priors' information, at the solution.
 void shared_covariance(const std::vector<Reduced>& reduced, const Eigen::VectorXd& prior, const Eigen::VectorXd& f,
@@ -614,17 +625,12 @@ PoolResult pool_flights(const std::vector<PoolInput>& inputs, const Rocket& rock
     out.shared.push_back({rocket_factor_names()[factor], 1.0, 0.0, prior(k)});
   }
   Eigen::VectorXd f = solve_shared(rocket, o, data, prior, held, out, Eigen::VectorXd::Ones(K));
-  std::vector<Linearisation> lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
-  std::vector<Reduced> reduced;
-  for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held, o.fit.loss));
+  std::vector<Reduced> reduced = reduce_all(rocket, o, data, f, held);
   shared_covariance(reduced, prior, f, out);
   if (large_motion(rocket, o, data, reduced, f, held, out)) {
     const Eigen::VectorXd before = f;
-    std::vector<Linearisation>().swap(lin);  // the solve makes its own: one archive's worth at a time
     f = solve_shared(rocket, o, data, prior, held, out, f);
-    lin = pool_detail::linearise(rocket, o.share, f, data, o.per_flight);
-    reduced.clear();
-    for (std::size_t i = 0; i < data.size(); ++i) reduced.push_back(reduce(data[i], lin[i], held, o.fit.loss));
+    reduced = reduce_all(rocket, o, data, f, held);
     shared_covariance(reduced, prior, f, out);
     for (Eigen::Index k = 0; k < K; ++k) out.large_motion.shift_sigma(k) = (f(k) - before(k)) / out.shared[static_cast<std::size_t>(k)].sigma;
   }
