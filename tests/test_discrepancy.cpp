@@ -84,19 +84,7 @@ TEST_CASE("diagnose names nothing on clean flights", "[discrepancy][slow]") {
 }
 
 TEST_CASE("diagnose names both of two hidden effects", "[discrepancy][slow]") {
-  Flight a;
-  a.rocket = "gem8";
-  a.seed = 201;
-  a.hidden.sensor_bias_mrad = {0.3, 0.3};
-  a.hidden.spin_accel_rad_s2 = 70.0;
-  Flight b;
-  b.rocket = "gem7";
-  b.seed = 202;
-  b.dt_ms = 1.5;
-  b.hidden.launcher_rate_mrad_s = {25.0, -15.0};
-  b.hidden.stiffness_factor = 1.1;
-  const std::vector<std::pair<Flight, std::vector<std::string>>> cases = {
-      {a, {"sensor_bias", "spin_rate_drift"}}, {b, {"joint_stiffness", "launcher_rate"}}};
+  const auto cases = two_hidden_effect_flights();
   for (const auto& [flight, expected] : cases) {
     const DiagnoseResult res = diagnose(rocket_preset(flight.rocket), simulate(flight));
     std::vector<std::string> found = res.effects_found;
@@ -424,7 +412,7 @@ TEST_CASE("a gain or a rotation common to both channels is absorbed exactly by t
   // transverse direction, so both change nothing the fit can see, only the estimates.
   SimRequest req;
   req.rocket = rocket_preset("gem8");
-  req.truth = paper_values();
+  req.truth = test::paper_gem8_lsq();
   req.dt_ms = 2.0;
   req.hidden.channel_gain = {1.1, 1.1};
   const FitSamples gained = select_samples(simulate_flight(req));
@@ -454,7 +442,7 @@ namespace {
 SimRequest short_gem7_clock_record() {
   SimRequest req;
   req.rocket = rocket_preset("gem7");
-  req.truth = paper_values();
+  req.truth = test::paper_gem8_lsq();
   req.t_end_ms = 80.0;
   req.dt_ms = 1.0;
   req.model = SimModel::kNonlinear;
@@ -532,7 +520,7 @@ TEST_CASE("nothing named: diagnose's headline is lever-fit's, to the last bit", 
     SimRequest req;
     req.rocket = rocket_preset(rocket);
     req.rocket_ref = rocket;
-    req.truth = paper_values();
+    req.truth = test::paper_gem8_lsq();
     req.dt_ms = 2.0;
     req.model = SimModel::kNonlinear;
     req.noise_mrad = 0.05;
@@ -569,7 +557,7 @@ TEST_CASE("an unexplained record's headline rests on an incomplete model: its si
     int records = 0, unexplained = 0, within2 = 0, within2_white = 0;
     SimRequest req;
     req.rocket = rocket_preset("gem8");
-    req.truth = paper_values();
+    req.truth = test::paper_gem8_lsq();
     req.model = SimModel::kNonlinear;
     const double truth = true_transverse_rate_mrad_s(req).norm();
     for (std::uint64_t seed = 501; seed < 541; ++seed) {

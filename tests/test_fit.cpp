@@ -18,23 +18,15 @@
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/two_body.hpp"
+#include "support/paper_values.hpp"
 
 using namespace lever;
 
 namespace {
 
-// Generating values of the two GEM 8 files: datasets/gem8/README.md, table "file | Theta_n0 ..."
-// (the seed paper's least-squares and graphical estimates; alpha as in the paper's fit).
-Params truth_lsq() {
-  Params p;
-  p << 0.8722, 0.1947, -387.0, 128.5, 0.685, 3.214;
-  return p;
-}
-Params truth_graphical() {
-  Params p;
-  p << 0.25, 0.0, -220.0, 140.0, 0.685, 3.214;
-  return p;
-}
+// Generating values of the two GEM 8 files (datasets/gem8/README.md).
+Params truth_lsq() { return test::paper_gem8_lsq_display(); }
+Params truth_graphical() { return test::paper_gem8_graphical_display(); }
 // 1-sigma for this sampling and sigma = 0.10 mrad: datasets/gem8/README.md, "What a correct fit
 // should give" (the Cramer-Rao bound of the 6-parameter fit).
 Params readme_sigma() {

@@ -13,6 +13,7 @@
 #include "lever/io/lever_csv.hpp"
 #include "lever/report/report.hpp"
 #include "lever/model/rocket.hpp"
+#include "support/paper_values.hpp"
 
 using namespace lever;
 
@@ -20,13 +21,7 @@ namespace {
 
 // Generating values, datasets/gem8/README.md (first table).
 Params truth_of(const std::string& file) {
-  Params p;
-  if (file == "lever.csv") {
-    p << 0.8722, 0.1947, -387.0, 128.5, 0.685, 3.214;
-  } else {
-    p << 0.25, 0.0, -220.0, 140.0, 0.685, 3.214;
-  }
-  return p;
+  return file == "lever.csv" ? test::paper_gem8_lsq_display() : test::paper_gem8_graphical_display();
 }
 
 // Documented accuracy (docs/fitting.md, "Graphical method: accuracy"): the noise-induced

@@ -11,6 +11,7 @@
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/nonlinear_sim.hpp"
 #include "lever/model/rocket.hpp"
+#include "support/paper_values.hpp"
 
 using lever::NonlinearOptions;
 using lever::NonlinearSample;
@@ -22,8 +23,8 @@ namespace {
 
 /// The seed paper's GEM 8 least-squares estimate (rad, rad/s), with or without misalignment.
 Params paper_params(bool with_alpha) {
-  Params p;
-  p << 0.8722e-3, 0.1947e-3, -0.387, 0.1285, with_alpha ? 0.685e-3 : 0.0, with_alpha ? 3.214e-3 : 0.0;
+  Params p = lever::test::paper_gem8_lsq();
+  if (!with_alpha) p(lever::kAlphaY) = p(lever::kAlphaZ) = 0.0;
   return p;
 }
 

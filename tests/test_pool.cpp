@@ -323,6 +323,23 @@ TEST_CASE("lever-fit pool: outputs, skipped files and one-line errors", "[pool][
   CHECK(std::count(mode.err.begin(), mode.err.end(), '\n') == 1);
   CHECK(ok.out.find("large motion: the closed form's own error would move the shared factors by") != std::string::npos);
 
+  // An output that cannot be written is the invocation's fault (status 2, the flag named), as
+  // for every other command's files, never an internal error. (Root ignores permissions, so a
+  // folder stands where the file must go, and a file's folder is missing.)
+  std::filesystem::create_directories(dir / "o5" / "pool.json");
+  const auto blocked = test::run_tool("lever-fit", "pool " + archive + " --share joint_stiffness -o " + (dir / "o5").string());
+  CHECK(blocked.exit_code == 2);
+  CHECK(blocked.err.find("-o: ") != std::string::npos);
+  CHECK(blocked.err.find("pool.json") != std::string::npos);
+  CHECK(blocked.err.find("internal error") == std::string::npos);
+  CHECK(std::count(blocked.err.begin(), blocked.err.end(), '\n') == 1);
+  const auto no_folder = test::run_tool("lever-fit", "pool " + archive + " --share joint_stiffness -o " +
+                                                         (dir / "o7").string() + " --write-rocket " +
+                                                         (dir / "missing" / "pooled.toml").string());
+  CHECK(no_folder.exit_code == 2);
+  CHECK(no_folder.err.find("--write-rocket: ") != std::string::npos);
+  CHECK(std::count(no_folder.err.begin(), no_folder.err.end(), '\n') == 1);
+
   {
     LeverRecord rec = a.flights[0].record;
     rec.rocket_ref = "gem7";

@@ -117,5 +117,79 @@ TEST_CASE("lever-fit and diagnose report the same whiteness statistic for the sa
   CHECK(y.dof == f.yaw.ljung_box_lags);
   CHECK(p.statistic == Approx(f.pitch.ljung_box_q).epsilon(1e-12));
   CHECK(y.statistic == Approx(f.yaw.ljung_box_q).epsilon(1e-12));
-  CHECK(residual_tests::chi2_sf(p.statistic + y.statistic, p.dof + y.dof) == Approx(f.ljung_box_p).epsilon(1e-12));
+  CHECK(stats::chi2_sf(p.statistic + y.statistic, p.dof + y.dof) == Approx(f.ljung_box_p).epsilon(1e-12));
+}
+
+TEST_CASE("the robust noise scale is 1.4826 median |x|, and is sigma for Gaussian noise", "[stats]") {
+  // Odd count: the middle value; even count: the mean of the two middle values.
+  const std::vector<double> odd = {3.0, -1.0, 2.0, -5.0, 0.5};
+  CHECK(stats::median_abs(odd) == 2.0);
+  const std::vector<double> even = {-4.0, 1.0, 3.0, -2.0};
+  CHECK(stats::median_abs(even) == 2.5);
+  CHECK(stats::median_abs(std::vector<double>{}) == 0.0);
+  // 1 / Phi^-1(3/4), the constant that makes the scale consistent for a Gaussian.
+  CHECK(stats::kMadToSigma == Approx(1.0 / 0.6744897501960817).epsilon(1e-15));
+  std::mt19937 rng(7);
+  std::normal_distribution<double> g(0.0, 0.3);
+  std::vector<double> v(20000);
+  for (double& x : v) x = g(rng);
+  CHECK(stats::mad_sigma(v) == Approx(0.3).epsilon(0.02));
+  // A few gross samples leave it where it was; the RMS is pulled far off.
+  std::vector<double> spoiled = v;
+  for (std::size_t i = 0; i < 100; ++i) spoiled[i * 200] = 1e3;
+  CHECK(stats::mad_sigma(spoiled) == Approx(0.3).epsilon(0.03));
+  CHECK(stats::rms(spoiled) > 10.0);
+}
+
+TEST_CASE("RMS and the least-squares slope against their definitions", "[stats]") {
+  CHECK(stats::rms(std::vector<double>{3.0, -4.0}) == Approx(std::sqrt(12.5)));
+  CHECK(stats::rms(std::vector<double>{}) == 0.0);
+  // A line is recovered exactly; a symmetric bump about the middle has no slope.
+  const std::vector<double> t = {0.0, 0.1, 0.2, 0.3, 0.4};
+  std::vector<double> line(t.size()), bump(t.size());
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    line[i] = 2.0 - 7.5 * t[i];
+    bump[i] = (t[i] - 0.2) * (t[i] - 0.2);
+  }
+  CHECK(stats::least_squares_slope(t, line) == Approx(-7.5).epsilon(1e-12));
+  CHECK(stats::least_squares_slope(t, bump) == Approx(0.0).margin(1e-14));
+  CHECK(stats::least_squares_slope(std::vector<double>{1.0}, std::vector<double>{2.0}) == 0.0);
+}
+
+TEST_CASE("the chi-square upper quantile inverts the tail", "[stats]") {
+  CHECK(stats::chi2_upper_quantile(0.05, 1) == Approx(3.841458820694124).epsilon(1e-12));
+  CHECK(stats::chi2_upper_quantile(0.05, 10) == Approx(18.307038053275146).epsilon(1e-12));
+  for (const double dof : {1.0, 3.0, 40.0})
+    for (const double tail : {0.3, 1e-3, 1e-9}) CHECK(stats::chi2_sf(stats::chi2_upper_quantile(tail, dof), dof) == Approx(tail).epsilon(1e-9));
+}
+
+TEST_CASE("the coloured covariance keeps the lags a white sequence would not show", "[stats]") {
+  // White noise: the kept lags are few (each lag leaves the 95% band with probability 0.05),
+  // and with none kept the covariance is the white one, r0 n / dof.
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::vector<double> white(4000);
+  for (double& x : white) x = g(rng);
+  const stats::ColouredLags w = stats::coloured_lags(white);
+  CHECK(w.acf.size() == 1001);
+  CHECK(w.r0 == Approx(1.0).epsilon(0.05));
+  stats::ColouredLags none = w;
+  none.lags = 0;
+  const std::vector<double> R0 = stats::lag_covariances(none, 1.25, true);
+  REQUIRE(R0.size() == 1);
+  CHECK(R0[0] == Approx(1.25 * w.r0).epsilon(1e-15));
+  // AR(1) with phi = 0.7: lag 1 is kept, near 0.7, and the Bartlett inflation of a mean is
+  // below the true (1 + phi) / (1 - phi) = 5.67 but well above 1.
+  const std::vector<double> ar = gaussian(4000, 5);
+  const stats::ColouredLags c = stats::coloured_lags(ar);
+  CHECK(c.lags >= 5);
+  CHECK(c.acf[1] == Approx(0.7).margin(0.04));
+  const double kappa = stats::bartlett_inflation(c);
+  CHECK(kappa > 2.5);
+  CHECK(kappa < 5.67 * 1.1);
+  const std::vector<double> Rw = stats::lag_covariances(c, 1.0, true);
+  const std::vector<double> Rp = stats::lag_covariances(c, 1.0, false);
+  CHECK(Rw[1] == Approx(Rp[1] * (1.0 - 1.0 / (c.lags + 1.0))).epsilon(1e-14));
+  // Fewer than 8 samples: no lag is kept, whatever the sequence.
+  CHECK(stats::coloured_lags(std::vector<double>{1, 1, 1, 1, 1, 1, 1}).lags == 0);
 }

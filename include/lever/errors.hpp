@@ -7,8 +7,16 @@
 
 namespace lever {
 
+/// The base of the library's own refusals (InputError, FitError, ModelError): what a caller
+/// that tries something and falls back catches, so that a bug (any other exception) is never
+/// taken for a refusal.
+class Error : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 /// A problem with an input file (CSV, rocket TOML): tools exit with status 3.
-class InputError : public std::runtime_error {
+class InputError : public Error {
  public:
   /// line and column are 1-based; 0 means "not applicable".
   InputError(std::string file, int line, int column, const std::string& problem);
@@ -25,19 +33,19 @@ class InputError : public std::runtime_error {
 };
 
 /// A fit that failed or whose parameters are not identifiable: tools exit with status 4.
-class FitError : public std::runtime_error {
+class FitError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  using Error::Error;
 };
 
 /// A request that makes no sense for the model (e.g. a rocket that does not spin
 /// for the closed form): tools exit with status 2 when it comes from flags.
-class ModelError : public std::runtime_error {
+class ModelError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  using Error::Error;
 };
 
-/// Exit statuses shared by every tool (issue 3, item 5).
+/// Exit statuses shared by every tool.
 enum ExitCode : int {
   kExitOk = 0,
   kExitUsage = 2,

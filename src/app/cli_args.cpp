@@ -81,7 +81,7 @@ void check_plot_flag(const std::string& path, std::string_view flag) {
     throw UsageError(fmt::format("{}: {}: unsupported format (use a .png or .svg file name)", flag, path));
 }
 
-void write_html_flag(const std::string& path, const std::function<std::string()>& make, std::string_view flag) {
+void write_flag_file(const std::string& path, const std::function<std::string()>& make, std::string_view flag) {
   try {
     write_file_atomically(path, make());
   } catch (const std::runtime_error& e) {  // the figure (PLplot) or the file

@@ -86,7 +86,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
       }
     }
     if (!html_path.empty()) {
-      write_html_flag(html_path, [&] {
+      write_flag_file(html_path, [&] {
         return diagnosis_html(result, rocket, select_samples(record), data_path, significance, limits);
       });
     }

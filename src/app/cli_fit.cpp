@@ -149,7 +149,7 @@ void write_file_views(const FitCommand& cmd, const Report& report) {
       usage_error(fmt::format("--plot: {}", e.what()));
     }
   }
-  if (!cmd.html_path.empty()) write_html_flag(cmd.html_path, [&] { return fit_html(report); });
+  if (!cmd.html_path.empty()) write_flag_file(cmd.html_path, [&] { return fit_html(report); });
 }
 
 int run(const FitCommand& cmd, std::ostream& out) {

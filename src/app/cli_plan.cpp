@@ -132,7 +132,7 @@ int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err
         throw UsageError(fmt::format("--plot: {}", e.what()));
       }
     }
-    if (!html_path.empty()) write_html_flag(html_path, [&] { return plan_html(plan); });
+    if (!html_path.empty()) write_flag_file(html_path, [&] { return plan_html(plan); });
     out << text;
     out.flush();
     return kExitOk;

@@ -21,7 +21,6 @@
 #include "lever/error_status.hpp"
 #include "lever/errors.hpp"
 #include "lever/estimation/fit.hpp"
-#include "lever/io/atomic_file.hpp"
 #include "lever/io/rocket_file.hpp"
 #include "lever/io/rocket_writer.hpp"
 #include "lever/model/rocket.hpp"
@@ -85,13 +84,14 @@ int run(const std::vector<std::string>& inputs, const std::string& share, const 
   std::error_code ec;
   std::filesystem::create_directories(outdir, ec);
   if (ec) throw UsageError(fmt::format("-o: cannot create {}: {}", outdir, ec.message()));
-  write_file_atomically(std::filesystem::path(outdir) / "pool.json", pool_json(result).dump(2) + "\n");
-  write_file_atomically(std::filesystem::path(outdir) / "flights.csv", pool_csv(result));
+  write_flag_file((std::filesystem::path(outdir) / "pool.json").string(), [&] { return pool_json(result).dump(2) + "\n"; },
+                  "-o");
+  write_flag_file((std::filesystem::path(outdir) / "flights.csv").string(), [&] { return pool_csv(result); }, "-o");
   if (!write_rocket.empty()) {
     const std::string note = fmt::format(
         "written by lever-fit pool from {} flights: the shared factors applied to {}, their sigmas as tolerances",
         result.flights.size(), result.rocket_source);
-    write_file_atomically(write_rocket, rocket_toml(result.pooled_rocket(), note));
+    write_flag_file(write_rocket, [&] { return rocket_toml(result.pooled_rocket(), note); }, "--write-rocket");
   }
   if (!files.plot.empty()) {
     try {
@@ -123,8 +123,8 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
       "Outputs: OUTDIR/pool.json (shared factors with sigma and correlation, homogeneity), OUTDIR/flights.csv,\n"
       "with --plot the figure of the flights' own estimates.\n"
       "Exit status: 0 done; 5 done, some flights unreadable or not fitted (left out); 2 bad invocation (unknown\n"
-      "--share factor or --per-flight effect, a --plot that cannot be written, two rockets without --rocket); 3 bad\n"
-      "rocket file; 4 fewer flights than shared factors or the solve failed.");
+      "--share factor or --per-flight effect, an output (-o, --plot, --write-rocket) that cannot be written, two\n"
+      "rockets without --rocket); 3 bad rocket file; 4 fewer flights than shared factors or the solve failed.");
   app.get_formatter()->column_width(30);
   std::vector<std::string> inputs;
   std::string share, per_flight, rocket, loss;

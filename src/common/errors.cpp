@@ -12,7 +12,7 @@ std::string compose(const std::string& file, int line, int column, const std::st
 }  // namespace
 
 InputError::InputError(std::string file, int line, int column, const std::string& problem)
-    : std::runtime_error(compose(file, line, column, problem)),
+    : Error(compose(file, line, column, problem)),
       file_(std::move(file)),
       line_(line),
       column_(column),

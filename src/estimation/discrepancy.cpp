@@ -14,6 +14,7 @@
 #include <boost/math/distributions/normal.hpp>
 
 #include "lever/errors.hpp"
+#include "lever/estimation/stats.hpp"
 #include "lever/io/rocket_file.hpp"
 
 namespace lever {
@@ -102,7 +103,7 @@ class ExtendedCost : public ceres::CostFunction {
     Eigen::MatrixXd G;
     try {
       G = stacked_design(model_, data_, nl);
-    } catch (const std::exception&) {
+    } catch (const Error&) {
       return false;  // e.g. a stiffness factor so small that the model degenerates
     }
     const Eigen::Index n = data_.d.size();
@@ -123,7 +124,7 @@ class ExtendedCost : public ceres::CostFunction {
         down(k) -= h;
         try {
           J.col(k) = (stacked_design(model_, data_, up) - stacked_design(model_, data_, down)) * lin / (2.0 * h);
-        } catch (const std::exception&) {
+        } catch (const Error&) {
           return false;
         }
       }
@@ -142,17 +143,11 @@ double ljung_box_both(const std::vector<double>& rp, const std::vector<double>& 
   rt::TestResult both;
   both.statistic = a.statistic + b.statistic;
   both.dof = a.dof + b.dof;
-  both.p_value = rt::chi2_sf(both.statistic, both.dof);
+  both.p_value = stats::chi2_sf(both.statistic, both.dof);
   if (out) *out = both;
   return both.p_value;
 }
 
-double rms(const std::vector<double>& v) {
-  if (v.empty()) return 0.0;
-  double s = 0;
-  for (double x : v) s += x * x;
-  return std::sqrt(s / static_cast<double>(v.size()));
-}
 
 }  // namespace
 
@@ -181,7 +176,7 @@ void locate_new_parameters(const ExtendedModel& model, const Data& data, Eigen::
       double rss = std::numeric_limits<double>::infinity();
       try {
         rss = profile_rss(model, data, trial, nullptr);
-      } catch (const std::exception&) {
+      } catch (const Error&) {
         continue;
       }
       if (rss < best) {
@@ -243,8 +238,8 @@ void fill_statistics(ExtendedFit& fit, const Data& data, const Eigen::VectorXd& 
     fit.yaw_residual_mrad[static_cast<std::size_t>(i)] = -r(data.np + i);
     fit.yaw_model_mrad[static_cast<std::size_t>(i)] = data.d(data.np + i) + r(data.np + i);
   }
-  fit.pitch_rms_mrad = rms(fit.pitch_residual_mrad);
-  fit.yaw_rms_mrad = rms(fit.yaw_residual_mrad);
+  fit.pitch_rms_mrad = stats::rms(fit.pitch_residual_mrad);
+  fit.yaw_rms_mrad = stats::rms(fit.yaw_residual_mrad);
   fit.max_abs_residual_mrad = r.cwiseAbs().maxCoeff();
   fit.bic = rt::bic(fit.rss, p, n);
   fit.whiteness_p = ljung_box_both(fit.pitch_residual_mrad, fit.yaw_residual_mrad, nullptr);
@@ -402,16 +397,12 @@ std::string verdict_name(Verdict verdict) {
 
 namespace {
 
-// 1.4826 x the median absolute residual: the noise sigma that a few gross samples cannot
-// inflate (docs/diagnose.md §12).
+// The noise sigma that a few gross samples cannot inflate (docs/diagnose.md §12): both channels'
+// residuals as one sequence.
 double robust_sigma(const ExtendedFit& fit) {
-  std::vector<double> a;
-  for (double r : fit.pitch_residual_mrad) a.push_back(std::abs(r));
-  for (double r : fit.yaw_residual_mrad) a.push_back(std::abs(r));
-  if (a.empty()) return 0.0;
-  const auto mid = a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2);
-  std::nth_element(a.begin(), mid, a.end());
-  return 1.4826 * *mid;
+  std::vector<double> both(fit.pitch_residual_mrad);
+  both.insert(both.end(), fit.yaw_residual_mrad.begin(), fit.yaw_residual_mrad.end());
+  return stats::mad_sigma(both);
 }
 
 // The two-sided normal limit that n samples exceed with probability `level` together.
@@ -489,7 +480,7 @@ std::vector<ResidualCheck> residual_checks(const FitSamples& samples, const Exte
   checks.push_back({"outliers", sigma > 0 ? extreme_p_value(z_max / sigma, samples.size()) : 1.0, false});
   if (options.noise_mrad > 0) {
     const double q = fit.rss / (options.noise_mrad * options.noise_mrad);
-    checks.push_back({"noise", rt::chi2_sf(q, fit.n - fit.p), false});
+    checks.push_back({"noise", stats::chi2_sf(q, fit.n - fit.p), false});
   }
   const double each = options.verdict_significance / static_cast<double>(checks.size());
   for (ResidualCheck& c : checks) c.rejected = c.p_value < each;
@@ -514,17 +505,6 @@ double sinusoid_amplitude(const std::vector<double>& t_s, const std::vector<doub
   return std::hypot(c(0), c(1));
 }
 
-double least_squares_slope(const std::vector<double>& t, const std::vector<double>& x) {
-  const auto n = static_cast<double>(t.size());
-  if (t.size() < 2) return 0.0;
-  const double tm = std::accumulate(t.begin(), t.end(), 0.0) / n, xm = std::accumulate(x.begin(), x.end(), 0.0) / n;
-  double stt = 0, stx = 0;
-  for (std::size_t i = 0; i < t.size(); ++i) {
-    stt += (t[i] - tm) * (t[i] - tm);
-    stx += (t[i] - tm) * (x[i] - xm);
-  }
-  return stt > 0 ? stx / stt : 0.0;
-}
 
 // §V: what the final model leaves, where, and what outside the catalog could leave it.
 Unexplained describe_leftover(const FitSamples& samples, const ExtendedFit& fit, const ResidualDiagnostics& d,
@@ -561,7 +541,7 @@ Unexplained describe_leftover(const FitSamples& samples, const ExtendedFit& fit,
   if (2.0 * d.trend_yaw.p_value < each) u.trends.push_back({"yaw", 0.0, d.trend_yaw.p_value});
   for (LeftoverTrend& t : u.trends) {
     const bool pitch = t.channel == "pitch";
-    t.slope_mrad_s = least_squares_slope(pitch ? samples.pitch.t_s : samples.yaw.t_s,
+    t.slope_mrad_s = stats::least_squares_slope(pitch ? samples.pitch.t_s : samples.yaw.t_s,
                                          pitch ? fit.pitch_residual_mrad : fit.yaw_residual_mrad);
   }
   u.windows = d.windows;

@@ -473,17 +473,6 @@ void check_identifiable_short(const Stacked& st, const std::vector<int>& free, d
                      max_condition);
 }
 
-double median_abs(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  for (double& x : v) x = std::abs(x);
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  double m = *mid;
-  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), mid));
-  return m;
-}
-
-
 /// The last part of the identifiability rule: a headline 1-sigma beyond any physical value
 /// of its parameter means the record does not determine it; name each such parameter.
 void check_sigma_limits(const FitResult& res, const std::vector<int>& free, const IdentifiabilityLimits& lim) {
@@ -536,8 +525,8 @@ struct FitState {
 /// the MAD, whose leverage correction sqrt(n / dof) keeps it consistent for small records.
 double channel_scale(const Eigen::VectorXd& e, int first, int n, double dof, bool robust) {
   if (robust) {
-    std::vector<double> v(e.data() + first, e.data() + first + n);
-    return 1.482602218505602 * median_abs(v) * std::sqrt(n / std::max(dof, 1e-9));
+    return stats::mad_sigma(std::span<const double>(e.data() + first, static_cast<std::size_t>(n))) *
+           std::sqrt(n / std::max(dof, 1e-9));
   }
   return std::sqrt(e.segment(first, n).squaredNorm() / dof);
 }
@@ -681,27 +670,15 @@ void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Stacked& st,
                     double w, int first, int n, Eigen::MatrixXd& middle, bool bartlett) {
   if (n == 0) return;
   const std::span<const double> seq(u.data() + first, static_cast<std::size_t>(n));
-  const int kmax = std::min(n - 1, std::max(1, n / 4));
-  double r0 = 0.0;
-  ch.acf = stats::autocorrelation(seq, std::max(kmax, 0), &r0);
-  const stats::LjungBox lb = stats::ljung_box(ch.acf, static_cast<std::size_t>(n), stats::ljung_box_lags(seq.size()));
+  stats::ColouredLags lags = stats::coloured_lags(seq);
+  const stats::LjungBox lb = stats::ljung_box(lags.acf, static_cast<std::size_t>(n), stats::ljung_box_lags(seq.size()));
   ch.ljung_box_lags = lb.lags;
   ch.ljung_box_q = lb.q;
-  // Keep lags up to the last one outside the 95% band of a white sequence.
-  const double band = stats::kNormal95 / std::sqrt(static_cast<double>(n));
-  int K = 0;
-  for (int k = 1; k <= kmax && n >= 8; ++k) {
-    if (std::abs(ch.acf[static_cast<std::size_t>(k)]) > band) K = k;
-  }
-  ch.coloured_lags = K;
-  // R(k) of the whitened residuals with the channel's degrees-of-freedom correction, so
-  // that with K = 0 the correction reduces to the white covariance.
-  const double dof_factor = ch.dof > 0.5 ? n / ch.dof : 1.0;
-  std::vector<double> R(static_cast<std::size_t>(K + 1));
-  for (int k = 0; k <= K; ++k) {
-    const double weight = bartlett ? 1.0 - k / (K + 1.0) : 1.0;
-    R[static_cast<std::size_t>(k)] = weight * r0 * dof_factor * ch.acf[static_cast<std::size_t>(k)];
-  }
+  ch.coloured_lags = lags.lags;
+  // R(k) with the channel's degrees-of-freedom correction, so that with K = 0 the correction
+  // reduces to the white covariance.
+  const std::vector<double> R = stats::lag_covariances(lags, ch.dof > 0.5 ? n / ch.dof : 1.0, bartlett);
+  ch.acf = std::move(lags.acf);
   // The channel's whitened free Jacobian J_c (rows H_i w), and J_c' T J_c.
   Eigen::MatrixXd block(n, static_cast<Eigen::Index>(free.size()));
   for (int i = 0; i < n; ++i) {

@@ -2,6 +2,8 @@
 // texts, the samples of a record's fit window and the identifiability rule applied before any
 // solve; the solve itself is in fit.cpp.
 #include <algorithm>
+#include <cctype>
+#include <charconv>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -47,15 +49,15 @@ std::string LossSpec::str() const {
 
 namespace {
 double parse_double(std::string_view text, const std::string& what) {
-  std::string s(text);
-  std::size_t used = 0;
+  const std::string s(text);
+  // As strtod reads a number: leading blanks and a '+' are allowed.
+  std::string_view digits(s);
+  while (!digits.empty() && std::isspace(static_cast<unsigned char>(digits.front()))) digits.remove_prefix(1);
+  if (digits.size() > 1 && digits.front() == '+' && digits[1] != '-') digits.remove_prefix(1);
   double v = 0.0;
-  try {
-    v = std::stod(s, &used);
-  } catch (const std::exception&) {
+  const auto [end, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), v);
+  if (digits.empty() || ec != std::errc() || end != digits.data() + digits.size())
     throw std::invalid_argument(fmt::format("{}: {} is not a number", what, quote_input(s)));
-  }
-  if (used != s.size()) throw std::invalid_argument(fmt::format("{}: {} is not a number", what, quote_input(s)));
   if (!std::isfinite(v)) throw std::invalid_argument(fmt::format("{}: {} is not finite", what, quote_input(s)));
   return v;
 }

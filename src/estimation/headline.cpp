@@ -97,39 +97,11 @@ TransverseRate transverse_rate_of(const ExtendedModel& model, const ExtendedFit&
                          column_sources(model));
 }
 
-namespace {
-
-// The autocorrelation of one channel's residual and the lags kept: up to the last one outside
-// the 95% band of a white sequence (as lever-fit keeps them, docs/fitting.md §2), none below 8
-// samples.
-struct KeptLags {
-  std::vector<double> acf;
-  double r0 = 0.0;
-  int K = 0;
-};
-
-KeptLags kept_lags(const std::vector<double>& r) {
-  KeptLags out;
-  const auto n = static_cast<int>(r.size());
-  if (n < 2) return out;
-  const int kmax = std::min(n - 1, std::max(1, n / 4));
-  out.acf = stats::autocorrelation(r, kmax, &out.r0);
-  const double band = stats::t95(0) / std::sqrt(static_cast<double>(n));
-  for (int k = 1; k <= kmax && n >= 8; ++k)
-    if (std::abs(out.acf[static_cast<std::size_t>(k)]) > band) out.K = k;
-  return out;
-}
-
-}  // namespace
-
 double residual_inflation(const ExtendedFit& fit) {
   double sum = 0.0, weight = 0.0;
   for (const std::vector<double>* r : {&fit.pitch_residual_mrad, &fit.yaw_residual_mrad}) {
     if (r->size() < 2) continue;
-    const KeptLags l = kept_lags(*r);
-    double kappa = 1.0;
-    for (int k = 1; k <= l.K; ++k) kappa += 2.0 * (1.0 - k / (l.K + 1.0)) * l.acf[static_cast<std::size_t>(k)];
-    sum += static_cast<double>(r->size()) * kappa;
+    sum += static_cast<double>(r->size()) * stats::bartlett_inflation(stats::coloured_lags(*r));
     weight += static_cast<double>(r->size());
   }
   return weight > 0.0 ? std::max(1.0, sum / weight) : 1.0;
@@ -147,10 +119,7 @@ Eigen::MatrixXd coloured_covariance(const ExtendedModel& model, const FitSamples
     if (n == 0) continue;
     // Bartlett-weighted (Newey-West), so the middle term is positive semi-definite whatever
     // the sample autocorrelation.
-    const KeptLags l = kept_lags(*r);
-    std::vector<double> R(static_cast<std::size_t>(l.K + 1));
-    for (int k = 0; k <= l.K; ++k)
-      R[static_cast<std::size_t>(k)] = (1.0 - k / (l.K + 1.0)) * l.r0 * dof_factor * l.acf[static_cast<std::size_t>(k)];
+    const std::vector<double> R = stats::lag_covariances(stats::coloured_lags(*r), dof_factor, /*bartlett=*/true);
     middle += stats::toeplitz_quadratic_forms(R, J.middleRows(first, n));
     first += n;
   }
@@ -236,7 +205,7 @@ ModelHeadline base_headline(const Rocket& rocket, const DiagnoseResult& result, 
     const Mallaunch ml = mallaunch(model, f.value, f.covariance);
     m.total = ml.total;
     m.coloured = f.coloured_headline;
-  } catch (const std::runtime_error&) {  // FitError, or the sample check's InputError / ModelError
+  } catch (const Error&) {  // FitError, or the sample check's InputError / ModelError
     const ExtendedModel model(rocket, {});
     if (incomplete) {
       const Eigen::MatrixXd cov = coloured_covariance(model, result.samples_used, base);
@@ -255,7 +224,7 @@ ModelHeadline base_headline(const Rocket& rocket, const DiagnoseResult& result, 
 double large_motion_chi2(const ExtendedModel& model, const ExtendedFit& fit, const FitSamples& samples) {
   try {
     return linearisation_defect(model, fit.theta, samples).chi2(fit.noise_mrad);
-  } catch (const std::runtime_error&) {  // ModelError: samples the simulation refuses
+  } catch (const Error&) {  // ModelError: samples the simulation refuses
     return 0.0;
   }
 }
@@ -323,7 +292,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
       try {
         fitted = defect_corrected_fit(model, *f, result.samples_used);
         f = &fitted;
-      } catch (const std::runtime_error&) {
+      } catch (const Error&) {
         continue;
       }
     }

@@ -13,8 +13,6 @@
 
 namespace lever::residual_tests {
 
-double chi2_sf(double q, double dof) { return stats::chi2_sf(q, dof); }
-
 int default_lags(std::size_t n) { return stats::ljung_box_lags(n); }
 
 TestResult ljung_box(std::span<const double> x, int lags) {
@@ -58,13 +56,10 @@ TestResult trend_test(std::span<const double> t, std::span<const double> x) {
   if (n < 4) return r;
   const double tm = std::accumulate(t.begin(), t.begin() + static_cast<long>(n), 0.0) / static_cast<double>(n);
   const double xm = std::accumulate(x.begin(), x.begin() + static_cast<long>(n), 0.0) / static_cast<double>(n);
-  double stt = 0, stx = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    stt += (t[i] - tm) * (t[i] - tm);
-    stx += (t[i] - tm) * (x[i] - xm);
-  }
+  double stt = 0;
+  for (std::size_t i = 0; i < n; ++i) stt += (t[i] - tm) * (t[i] - tm);
   if (stt <= 0.0) return r;
-  const double slope = stx / stt;
+  const double slope = stats::least_squares_slope(t.first(n), x.first(n));
   double rss = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const double e = x[i] - xm - slope * (t[i] - tm);

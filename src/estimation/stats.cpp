@@ -37,6 +37,10 @@ double chi2_sf(double q, double dof) {
   return boost::math::gamma_q(0.5 * dof, 0.5 * q, Double());
 }
 
+double chi2_upper_quantile(double tail, double dof) {
+  return boost::math::quantile(boost::math::complement(boost::math::chi_squared_distribution<double>(dof), tail));
+}
+
 double chi2_equivalent_of_f(double q, double dof, double denominator_dof) {
   if (!(q > 0.0) || !(dof > 0.0) || !std::isfinite(denominator_dof) || !(denominator_dof > 0.0)) return q;
   const double tail = boost::math::cdf(boost::math::complement(boost::math::fisher_f_distribution<double>(dof, denominator_dof), q / dof));
@@ -216,6 +220,72 @@ Eigen::MatrixXd toeplitz_quadratic_forms(std::span<const double> r, const Eigen:
     }
   }
   return out;
+}
+
+ColouredLags coloured_lags(std::span<const double> residual) {
+  ColouredLags out;
+  const auto n = static_cast<int>(residual.size());
+  if (n == 0) return out;
+  const int kmax = std::min(n - 1, std::max(1, n / 4));
+  out.acf = autocorrelation(residual, kmax, &out.r0);
+  const double band = kNormal95 / std::sqrt(static_cast<double>(n));
+  for (int k = 1; k <= kmax && n >= 8; ++k)
+    if (std::abs(out.acf[static_cast<std::size_t>(k)]) > band) out.lags = k;
+  return out;
+}
+
+std::vector<double> lag_covariances(const ColouredLags& lags, double dof_factor, bool bartlett) {
+  const int K = lags.lags;
+  std::vector<double> R(static_cast<std::size_t>(K + 1), 0.0);
+  if (lags.acf.empty()) return R;
+  for (int k = 0; k <= K; ++k) {
+    const double weight = bartlett ? 1.0 - k / (K + 1.0) : 1.0;
+    R[static_cast<std::size_t>(k)] = weight * lags.r0 * dof_factor * lags.acf[static_cast<std::size_t>(k)];
+  }
+  return R;
+}
+
+double bartlett_inflation(const ColouredLags& lags) {
+  double kappa = 1.0;
+  for (int k = 1; k <= lags.lags; ++k) kappa += 2.0 * (1.0 - k / (lags.lags + 1.0)) * lags.acf[static_cast<std::size_t>(k)];
+  return kappa;
+}
+
+double median_abs(std::span<const double> x) {
+  if (x.empty()) return 0.0;
+  std::vector<double> a(x.size());
+  std::transform(x.begin(), x.end(), a.begin(), [](double v) { return std::abs(v); });
+  const auto mid = a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2);
+  std::nth_element(a.begin(), mid, a.end());
+  double m = *mid;
+  if (a.size() % 2 == 0) m = 0.5 * (m + *std::max_element(a.begin(), mid));
+  return m;
+}
+
+double mad_sigma(std::span<const double> x) { return kMadToSigma * median_abs(x); }
+
+double rms(std::span<const double> x) {
+  if (x.empty()) return 0.0;
+  double s = 0.0;
+  for (double v : x) s += v * v;
+  return std::sqrt(s / static_cast<double>(x.size()));
+}
+
+double least_squares_slope(std::span<const double> t, std::span<const double> x) {
+  const std::size_t n = std::min(t.size(), x.size());
+  if (n < 2) return 0.0;
+  const auto count = static_cast<double>(n);
+  double tm = 0.0, xm = 0.0;
+  for (std::size_t i = 0; i < n; ++i) tm += t[i];
+  for (std::size_t i = 0; i < n; ++i) xm += x[i];
+  tm /= count;
+  xm /= count;
+  double stt = 0.0, stx = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    stt += (t[i] - tm) * (t[i] - tm);
+    stx += (t[i] - tm) * (x[i] - xm);
+  }
+  return stt > 0.0 ? stx / stt : 0.0;
 }
 
 }  // namespace lever::stats

@@ -53,7 +53,7 @@ double tangent_miss(const TwoBodyModel& model, const FactorEffect& e, double mag
     const Moved down = refit(model, e.factor, -e.tolerance, samples, fixed_weights, base, rate_map);
     return std::max(std::abs(up.magnitude - magnitude - e.tolerance * e.d_magnitude_mrad_s),
                     std::abs(down.magnitude - magnitude + e.tolerance * e.d_magnitude_mrad_s));
-  } catch (const std::runtime_error&) {
+  } catch (const Error&) {
     return std::numeric_limits<double>::quiet_NaN();
   }
 }
@@ -110,7 +110,7 @@ void monte_carlo_rocket(const TwoBodyModel& model, const FitSamples& samples, co
       const Params dp = f.value - mean;
       mean += dp / used;
       scatter += dp * (f.value - mean).transpose();
-    } catch (const std::runtime_error&) {  // FitError, ModelError
+    } catch (const Error&) {  // FitError, ModelError
       ++refused;
     }
   }
@@ -167,7 +167,7 @@ RocketUncertainty propagate_tolerances(const TwoBodyModel& model, const FitSampl
     try {
       up = refit(model, i, kStep, samples, fixed_weights, base, rate_map);
       down = refit(model, i, -kStep, samples, fixed_weights, base, rate_map);
-    } catch (const std::runtime_error& err) {  // FitError, ModelError
+    } catch (const Error& err) {  // FitError, ModelError
       u.warnings.push_back(fmt::format("rocket tolerance of {} not propagated: {}", e.name, err.what()));
       continue;
     }

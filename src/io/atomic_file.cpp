@@ -37,18 +37,18 @@ constexpr std::size_t kAtomicBuffer = 1 << 20;  // appends gathered into writes 
 }  // namespace
 
 AtomicFile::AtomicFile(std::filesystem::path target) : target_(std::move(target)), tmp_(temporary_path_for(target_)) {
-  fd_ = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd_ < 0) fail("create temporary file");
+  fd_ = Fd(::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644));
+  if (!fd_) fail("create temporary file");
 }
 
 AtomicFile::~AtomicFile() {
-  if (fd_ >= 0) ::close(fd_);
+  fd_.reset();
   if (!committed_) ::unlink(tmp_.c_str());
 }
 
 void AtomicFile::append(std::string_view s) {
   if (buffer_.empty() && s.size() >= kAtomicBuffer) {
-    write_all(fd_, s, target_);  // a large piece straight through, not copied
+    write_all(fd_.get(), s, target_);  // a large piece straight through, not copied
     return;
   }
   buffer_ += s;
@@ -56,7 +56,7 @@ void AtomicFile::append(std::string_view s) {
 }
 
 void AtomicFile::drain() {
-  write_all(fd_, buffer_, target_);
+  write_all(fd_.get(), buffer_, target_);
   buffer_.clear();
 }
 
@@ -67,9 +67,8 @@ void AtomicFile::fail(const char* what) {
 
 void AtomicFile::commit() {
   drain();
-  if (::fsync(fd_) != 0) fail("flush");
-  const int fd = std::exchange(fd_, -1);
-  if (::close(fd) != 0) fail("close");
+  if (::fsync(fd_.get()) != 0) fail("flush");
+  if (::close(fd_.release()) != 0) fail("close");
   if (::rename(tmp_.c_str(), target_.c_str()) != 0) fail("rename temporary file");
   committed_ = true;
 }
@@ -87,13 +86,11 @@ void rename_into_place(const std::filesystem::path& from, const std::filesystem:
 }
 
 void commit_temporary_file(const std::filesystem::path& tmp, const std::filesystem::path& path) {
-  const int fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) fail(tmp, path, "open the temporary file");
-  if (::fsync(fd) != 0) {
-    ::close(fd);
-    fail(tmp, path, "flush");
+  {
+    const Fd fd(::open(tmp.c_str(), O_RDONLY | O_CLOEXEC));
+    if (!fd) fail(tmp, path, "open the temporary file");
+    if (::fsync(fd.get()) != 0) fail(tmp, path, "flush");
   }
-  ::close(fd);
   if (::rename(tmp.c_str(), path.c_str()) != 0) fail(tmp, path, "rename temporary file");
 }
 

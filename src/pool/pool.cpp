@@ -97,16 +97,9 @@ void check_per_flight(const std::vector<Effect>& per_flight) {
   }
 }
 
-/// 1.4826 median |e| of a channel's residuals (the fit's robust scale, docs/fitting.md §1).
+/// The fit's robust scale of a channel's residuals (docs/fitting.md §1).
 double mad_scale(const Eigen::VectorXd& e) {
-  std::vector<double> a(static_cast<std::size_t>(e.size()));
-  for (Eigen::Index i = 0; i < e.size(); ++i) a[static_cast<std::size_t>(i)] = std::abs(e(i));
-  if (a.empty()) return 0.0;
-  const auto mid = a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2);
-  std::nth_element(a.begin(), mid, a.end());
-  double m = *mid;
-  if (a.size() % 2 == 0) m = 0.5 * (m + *std::max_element(a.begin(), mid));
-  return 1.482602218505602 * m;
+  return stats::mad_sigma(std::span<const double>(e.data(), static_cast<std::size_t>(e.size())));
 }
 
 /// With per-flight effects the first fit's weights are not the flight's noise: an effect it
@@ -240,18 +233,6 @@ Reduced reduce(const FlightData& d, const Linearisation& lin, const std::array<b
   return out;
 }
 
-/// The chi2 value exceeded with probability `tail` at `dof` degrees of freedom (bisection on
-/// chi2_sf, which decreases in q).
-double chi2_quantile_upper(double tail, double dof) {
-  double lo = 0.0, hi = 10.0 * dof + 100.0;
-  while (stats::chi2_sf(hi, dof) > tail) hi *= 2.0;
-  for (int it = 0; it < 200 && hi - lo > 1e-10 * hi; ++it) {
-    const double mid = 0.5 * (lo + hi);
-    (stats::chi2_sf(mid, dof) > tail ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
-}
-
 /// The factors from one flight alone, iterated (Gauss-Newton, relinearised at each step) from
 /// the one-step estimate: a flight far from the pool (5% stiffer) is beyond one linear step.
 void refine_own(const Rocket& rocket, const PoolOptions& o, FlightData d, const std::array<bool, kNumParams>& fixed,
@@ -305,7 +286,7 @@ std::vector<FlightData> first_fits(const std::vector<PoolInput>& inputs, const R
     try {
       data.push_back(first_fit(nominal, in.record, o, f));
       out.flights.push_back(std::move(f));
-    } catch (const std::runtime_error& e) {  // FitError, InputError, ModelError of one flight
+    } catch (const Error& e) {  // FitError, InputError, ModelError of one flight
       std::string message = e.what();
       if (message.rfind(in.path, 0) != 0) message = in.path + ": " + message;
       out.failed.emplace_back(in.path, message);
@@ -438,7 +419,7 @@ std::vector<Eigen::VectorXd> defects(const Rocket& rocket, const PoolOptions& o,
         Eigen::Index row = 0;
         for (const double x : def.pitch_mrad) v(row++) = x;
         for (const double x : def.yaw_mrad) v(row++) = x;
-      } catch (const std::runtime_error&) {  // ModelError: samples the simulation refuses
+      } catch (const Error&) {  // ModelError: samples the simulation refuses
         v.setZero();
       }
       out[k] = std::move(v);
@@ -563,7 +544,7 @@ void homogeneity(const Rocket& rocket, const PoolOptions& o, const std::vector<F
   const TwoBodyModel pooled_model(pool_detail::rocket_at(rocket, o.share, f));
   std::vector<Eigen::VectorXd> own(data.size());
   std::vector<Eigen::MatrixXd> own_info(data.size());
-  const double suspicious = chi2_quantile_upper(0.05, static_cast<double>(K));
+  const double suspicious = stats::chi2_upper_quantile(0.05, static_cast<double>(K));
   Eigen::VectorXd weighted = Eigen::VectorXd::Zero(K);
   Eigen::MatrixXd info_own = Eigen::MatrixXd::Zero(K, K);
   for (std::size_t i = 0; i < data.size(); ++i) {
@@ -576,7 +557,7 @@ void homogeneity(const Rocket& rocket, const PoolOptions& o, const std::vector<F
     info_own += own_info[i];
   }
   const Eigen::VectorXd mean = info_own.ldlt().solve(weighted);
-  out.flag_chi2 = chi2_quantile_upper(o.flag_level / static_cast<double>(data.size()), static_cast<double>(K));
+  out.flag_chi2 = stats::chi2_upper_quantile(o.flag_level / static_cast<double>(data.size()), static_cast<double>(K));
   for (std::size_t i = 0; i < data.size(); ++i) {
     PoolFlight& pf = out.flights[i];
     const Eigen::VectorXd d = own[i] - mean;

@@ -15,6 +15,7 @@
 #include <fmt/format.h>
 
 #include "lever/io/atomic_file.hpp"
+#include "lever/io/file.hpp"
 #include "plplot_api.hpp"
 
 #ifndef LEVER_PLPLOT_SONAME
@@ -99,9 +100,8 @@ PlotSession::PlotSession(const std::filesystem::path& path, int width_px, int he
   const std::string dev = device_of(*plot_format(path));
   tmp_ = temporary_path_for(path);
   // Check that the destination is writable before PLplot (which exits on open errors) sees it.
-  const int fd = ::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw std::runtime_error(fmt::format("{}: cannot write the plot file", path.string()));
-  ::close(fd);
+  if (!Fd(::open(tmp_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644)))
+    throw std::runtime_error(fmt::format("{}: cannot write the plot file", path.string()));
   try {
     pl_ = &plplot();
   } catch (const std::exception& e) {

@@ -28,13 +28,6 @@ void residuals_of(const TwoBodyModel& model, const FitSamples& s, const Params& 
   for (std::size_t i = 0; i < ry.size(); ++i) ry[i] = s.yaw.value_mrad[i] - my[i];
 }
 
-double rms(const std::vector<double>& v) {
-  if (v.empty()) return 0.0;
-  double s = 0.0;
-  for (double x : v) s += x * x;
-  return std::sqrt(s / static_cast<double>(v.size()));
-}
-
 }  // namespace detail
 
 std::string_view to_string(Method method) {

@@ -71,7 +71,7 @@ GraphicalExtras graphical_extras(const Report& report) {
   const GraphicalResult& g = *report.graphical;
   std::vector<double> rp, ry;
   detail::residuals_of(*report.model, report.samples, g.value, rp, ry);
-  return {stats::correlation(g.covariance, stats::CorrelationRounding::kJointRoot), detail::rms(rp), detail::rms(ry)};
+  return {stats::correlation(g.covariance, stats::CorrelationRounding::kJointRoot), stats::rms(rp), stats::rms(ry)};
 }
 
 // ---------------------------------------------------------------------------------------

@@ -13,7 +13,4 @@ namespace lever::detail {
 void residuals_of(const TwoBodyModel& model, const FitSamples& s, const Params& value, std::vector<double>& rp,
                   std::vector<double>& ry);
 
-/// Root mean square, 0 for no values.
-double rms(const std::vector<double>& v);
-
 }  // namespace lever::detail

@@ -7,6 +7,7 @@
 
 #include <fmt/format.h>
 
+#include "lever/estimation/stats.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/report/report.hpp"
 #include "report_residuals.hpp"
@@ -178,7 +179,7 @@ void table_graphical(std::string& out, const Report& report) {
     std::vector<double> rp, ry;
     detail::residuals_of(model, report.samples, g.value, rp, ry);
     fmt::format_to(it, "  residual RMS of the two-body curve: pitch {:.4f} mrad, yaw {:.4f} mrad\n",
-                   detail::rms(rp), detail::rms(ry));
+                   stats::rms(rp), stats::rms(ry));
   }
   out += "\n";
 }

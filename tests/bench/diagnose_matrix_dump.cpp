@@ -49,18 +49,8 @@ int main() {
       dump(std::string(rocket) + "-" + std::to_string(seed) + "-clean", rocket_preset(rocket), simulate(f));
     }
   }
-  Flight a;
-  a.rocket = "gem8";
-  a.seed = 201;
-  a.hidden.sensor_bias_mrad = {0.3, 0.3};
-  a.hidden.spin_accel_rad_s2 = 70.0;
-  Flight b;
-  b.rocket = "gem7";
-  b.seed = 202;
-  b.dt_ms = 1.5;
-  b.hidden.launcher_rate_mrad_s = {25.0, -15.0};
-  b.hidden.stiffness_factor = 1.1;
-  dump("gem8-201-double", rocket_preset("gem8"), simulate(a));
-  dump("gem7-202-double", rocket_preset("gem7"), simulate(b));
+  const auto two = two_hidden_effect_flights();
+  dump("gem8-201-double", rocket_preset("gem8"), simulate(two[0].first));
+  dump("gem7-202-double", rocket_preset("gem7"), simulate(two[1].first));
   return 0;
 }

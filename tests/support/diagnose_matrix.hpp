@@ -11,6 +11,7 @@
 
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/sim/simulate.hpp"
+#include "paper_values.hpp"
 
 namespace lever {
 namespace {  // each including program gets its own copy (one test or tool per binary)
@@ -27,18 +28,11 @@ struct Flight {
   std::uint64_t seed = 1;
 };
 
-Params paper_values() {
-  // Seed paper's GEM 8 least-squares estimates as the EOG conditions of every flight.
-  Params p;
-  p << 0.8722e-3, 0.1947e-3, -0.387, 0.1285, 0.685e-3, 3.214e-3;
-  return p;
-}
-
 FitSamples simulate(const Flight& f) {
   SimRequest req;
   req.rocket = rocket_preset(f.rocket);
   req.rocket_ref = f.rocket;
-  req.truth = paper_values();
+  req.truth = test::paper_gem8_lsq();  // the seed paper's GEM 8 estimates: every flight's EOG conditions
   req.t_end_ms = 250.0;
   req.dt_ms = f.dt_ms;
   req.model = SimModel::kNonlinear;
@@ -173,6 +167,22 @@ std::vector<Flight> effect_flights() {
   return v;
 }
 
+
+/// Two flights with two hidden effects each, and the effects a diagnosis must name (sorted).
+std::vector<std::pair<Flight, std::vector<std::string>>> two_hidden_effect_flights() {
+  Flight a;
+  a.rocket = "gem8";
+  a.seed = 201;
+  a.hidden.sensor_bias_mrad = {0.3, 0.3};
+  a.hidden.spin_accel_rad_s2 = 70.0;
+  Flight b;
+  b.rocket = "gem7";
+  b.seed = 202;
+  b.dt_ms = 1.5;
+  b.hidden.launcher_rate_mrad_s = {25.0, -15.0};
+  b.hidden.stiffness_factor = 1.1;
+  return {{a, {"sensor_bias", "spin_rate_drift"}}, {b, {"joint_stiffness", "launcher_rate"}}};
+}
 
 }  // namespace
 }  // namespace lever

@@ -12,4 +12,20 @@ inline Params paper_gem8_lsq() {
   return p;
 }
 
+/// The same estimates in display units (mrad, mrad/s): the generating values of the shipped
+/// datasets/gem8/lever.csv (datasets/gem8/README.md, first table).
+inline Params paper_gem8_lsq_display() {
+  Params p;
+  p << 0.8722, 0.1947, -387.0, 128.5, 0.685, 3.214;
+  return p;
+}
+
+/// The generating values of datasets/gem8/lever-graphical.csv (display units): the paper's
+/// graphical estimate with the least-squares misalignment (datasets/gem8/README.md).
+inline Params paper_gem8_graphical_display() {
+  Params p;
+  p << 0.25, 0.0, -220.0, 140.0, 0.685, 3.214;
+  return p;
+}
+
 }  // namespace lever::test

@@ -32,9 +32,10 @@ std::vector<double> parse_number_list(const std::string& text, std::size_t count
 /// The figure name of a --plot flag: a .png or .svg file, any case (report/plot_session.hpp).
 void check_plot_flag(const std::string& path, std::string_view flag = "--plot");
 
-/// Writes the page `make` builds to `path` atomically (io/atomic_file); a failure to build or
-/// to write is a UsageError naming `flag` ("--html: PATH: cannot write ...").
-void write_html_flag(const std::string& path, const std::function<std::string()>& make, std::string_view flag = "--html");
+/// Writes the file `make` builds to `path` atomically (io/atomic_file); a failure to build or
+/// to write is a UsageError naming the flag that asked for the file ("--html: PATH: cannot
+/// write ..."): every file output of every command exits 2 when it cannot be written.
+void write_flag_file(const std::string& path, const std::function<std::string()>& make, std::string_view flag = "--html");
 
 /// The catalog's effect names, comma-separated (for --help and messages).
 std::string effect_names();

@@ -49,7 +49,4 @@ TestResult f_test(double rss0, double rss1, int p0, int p1, int n);
 /// Bayesian information criterion for Gaussian residuals: n ln(rss / n) + p ln(n).
 double bic(double rss, int p, int n);
 
-/// Upper tail of the chi-square distribution.
-double chi2_sf(double q, double dof);
-
 }  // namespace lever::residual_tests

@@ -39,6 +39,46 @@ double t95(int dof);
 /// records, O(n log n) by FFT for long ones (the same numbers to rounding).
 std::vector<double> autocorrelation(std::span<const double> u, int kmax, double* r0 = nullptr);
 
+/// The lags of a residual's autocorrelation that the coloured covariance keeps (docs/fitting.md
+/// §2): the autocorrelation up to kmax = n / 4 (at least 1, at most n - 1), and K, the last lag
+/// outside the 95% band kNormal95 / sqrt(n) of a white sequence; none (K = 0) below 8 samples.
+struct ColouredLags {
+  std::vector<double> acf;  ///< R(k) / R(0), k = 0..kmax
+  double r0 = 0.0;          ///< R(0) = sum u^2 / n
+  int lags = 0;             ///< K
+};
+ColouredLags coloured_lags(std::span<const double> residual);
+
+/// The kept lags' covariances R(k) = w_k r0 dof_factor acf(k), k = 0..K, for the sandwich's
+/// middle term (toeplitz_quadratic_forms). With `bartlett` w_k = 1 - k / (K + 1) (Newey-West: the
+/// middle term is then positive semi-definite whatever the sample autocorrelation), else 1.
+/// dof_factor = n / dof puts the residual's variance on the noise's scale, so that with K = 0 the
+/// correction is the white covariance.
+std::vector<double> lag_covariances(const ColouredLags& lags, double dof_factor, bool bartlett);
+
+/// The variance inflation 1 + 2 sum_k w_k acf(k) of a mean over the kept lags (Bartlett w_k):
+/// how much more a coloured residual of this shape varies than a white one.
+double bartlett_inflation(const ColouredLags& lags);
+
+/// Phi^-1's factor for a Gaussian's sigma from its median absolute value: 1 / Phi^-1(3/4).
+inline constexpr double kMadToSigma = 1.482602218505602;
+
+/// Median of |x| (the mean of the two middle values for an even count), 0 for none.
+double median_abs(std::span<const double> x);
+
+/// kMadToSigma median |x|: the noise sigma of a zero-mean sequence that a few gross samples
+/// cannot inflate.
+double mad_sigma(std::span<const double> x);
+
+/// Root mean square, 0 for no values.
+double rms(std::span<const double> x);
+
+/// Slope of the least-squares line through (t, x), 0 for fewer than two points or one time.
+double least_squares_slope(std::span<const double> t, std::span<const double> x);
+
+/// The chi-square (`dof`) value exceeded with probability `tail` (0 < tail < 1).
+double chi2_upper_quantile(double tail, double dof);
+
 /// Lags h of the Ljung-Box statistic for n samples: n / 4 (at least 1, at most n - 1), and 0
 /// (no test) for fewer than 8 samples.
 int ljung_box_lags(std::size_t n);

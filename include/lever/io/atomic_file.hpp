@@ -8,6 +8,8 @@
 #include <string>
 #include <string_view>
 
+#include "lever/io/file.hpp"
+
 namespace lever {
 
 /// A file replaced atomically and written in pieces (the batch's results.jsonl and
@@ -28,7 +30,7 @@ class AtomicFile {
   void drain();
   [[noreturn]] void fail(const char* what);
   std::filesystem::path target_, tmp_;
-  int fd_ = -1;
+  Fd fd_;
   bool committed_ = false;
   std::string buffer_;
 };

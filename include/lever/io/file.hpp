@@ -32,6 +32,8 @@ class Fd {
   int get() const { return fd_; }
   explicit operator bool() const { return fd_ >= 0; }
   void reset();
+  /// The descriptor, no longer owned: for a close whose failure the caller must see.
+  int release() { return std::exchange(fd_, -1); }
 
  private:
   int fd_ = -1;
