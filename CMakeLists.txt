@@ -134,6 +134,7 @@ set(LEVER_CORE_SOURCES
   src/common/errors.cpp
   src/common/error_status.cpp
   src/common/quote.cpp
+  src/common/nearest_word.cpp
   src/model/rocket.cpp
   src/model/rocket_factors.cpp
   src/model/two_body.cpp
@@ -191,6 +192,7 @@ set(LEVER_BATCH_SOURCES
   src/batch/completeness.cpp
   src/batch/progress.cpp
   src/batch/parallel.cpp
+  src/batch/failure_report.cpp
   src/batch/run.cpp
   src/batch/merge.cpp
   src/batch/archive_page.cpp

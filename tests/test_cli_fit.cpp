@@ -352,3 +352,135 @@ TEST_CASE("lever-fit: the subcommand table and its not-yet-available entries", "
   CHECK(out.str().empty());
   CHECK(err.str() == "lever-fit: subcommand 'future' is not yet available\n");
 }
+
+namespace {
+
+/// The shipped GEM 8 record with `# rocket: gem8` (a preset: the copies need no rocket file),
+/// its header and rows converted by `cell` (delimiter and decimal mark of a dialect) and its
+/// metadata lines padded with `padding`. The conversion is the test's own text edit.
+std::string gem8_in_dialect(char delimiter, char decimal_mark, const std::string& padding, bool quote_header) {
+  std::istringstream in(slurp(dataset("gem8/lever.csv")));
+  std::string out;
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("#", 0) == 0) {
+      if (line.rfind("# rocket:", 0) == 0) line = "# rocket: gem8";
+      if (line.rfind("# t_eog_ms:", 0) == 0 && decimal_mark == ',') line = "# t_eog_ms: 0,0";
+      out += line + padding + "\n";
+      continue;
+    }
+    std::string converted;
+    const bool header = line.rfind("time_ms", 0) == 0;
+    if (header && quote_header) converted += '"';
+    for (const char c : line) {
+      if (c == ',') {
+        converted += header && quote_header ? std::string("\"") + delimiter + "\"" : std::string(1, delimiter);
+      } else if (c == '.') {
+        converted += decimal_mark;
+      } else {
+        converted += c;
+      }
+    }
+    if (header && quote_header) converted += '"';
+    out += converted + "\n";
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("lever-fit: the semicolon/decimal-comma and the tab file fit as the comma file, to the last digit",
+          "[cli][dialect]") {
+  Sandbox sb;
+  struct Variant {
+    const char* folder;
+    std::string text;
+  };
+  const std::vector<Variant> variants{{"comma", gem8_in_dialect(',', '.', "", false)},
+                                      {"semicolon", gem8_in_dialect(';', ',', ";;", false)},
+                                      {"tab", gem8_in_dialect('\t', '.', "\t\t", true)}};
+  REQUIRE(variants[1].text.find("time_ms;pitch_mrad;yaw_mrad\n0,000;0,9342;0,0387\n") != std::string::npos);
+  REQUIRE(variants[2].text.find("\"time_ms\"\t\"pitch_mrad\"\t\"yaw_mrad\"\n0.000\t0.9342\t0.0387\n") != std::string::npos);
+  std::vector<Run> json, table;
+  for (const Variant& v : variants) {
+    // The same relative name in each folder: the reports may then differ only by the fit.
+    fs::create_directories(sb.dir() / v.folder);
+    std::ofstream(sb.dir() / v.folder / "lever.csv", std::ios::binary) << v.text;
+    json.push_back(sb.run({"lever.csv", "--json"}, sb.dir() / v.folder));
+    table.push_back(sb.run({"lever.csv"}, sb.dir() / v.folder));
+  }
+  for (std::size_t k = 0; k < variants.size(); ++k) {
+    INFO(variants[k].folder << ": " << json[k].err);
+    REQUIRE(json[k].status == 0);
+    REQUIRE(table[k].status == 0);
+    CHECK(json[k].out == json[0].out);    // every printed digit
+    CHECK(table[k].out == table[0].out);
+  }
+  // And the fit is the shipped record's: the same samples as datasets/gem8/lever.csv.
+  const Run shipped = sb.run({dataset("gem8/lever.csv"), "--json"});
+  REQUIRE(shipped.status == 0);
+  CHECK(nlohmann::json::parse(shipped.out)["fit"] == nlohmann::json::parse(json[0].out)["fit"]);
+}
+
+TEST_CASE("lever-fit: a copied record whose '# rocket:' path leads nowhere names the CSV and suggests --rocket",
+          "[cli][rocket]") {
+  Sandbox sb;
+  fs::create_directories(sb.dir() / "copied");
+  std::ofstream(sb.dir() / "copied" / "lever.csv", std::ios::binary) << slurp(dataset("gem8/lever.csv"));
+  const Run r = sb.run({"copied/lever.csv"});
+  check_failure(r, 3, "lever-fit: copied/lever.csv: its '# rocket: ../gem8.toml' is no rocket file and no preset");
+  CHECK(r.err.find("tried copied/../gem8.toml, relative to the CSV's folder copied") != std::string::npos);
+  CHECK(r.err.find("--rocket NAME|FILE (e.g. --rocket gem8)") != std::string::npos);
+  // The suggestion works.
+  const Run fixed = sb.run({"copied/lever.csv", "--rocket", "gem8", "--json"});
+  INFO(fixed.err);
+  CHECK(fixed.status == 0);
+  // diagnose reads the rocket the same way.
+  const Run d = sb.run({"diagnose", "copied/lever.csv"});
+  check_failure(d, 3, "copied/lever.csv: its '# rocket: ../gem8.toml'");
+}
+
+TEST_CASE("lever-fit: a misspelt flag or subcommand gets 'did you mean', on every command, exit 2", "[cli][typo]") {
+  Sandbox sb;
+  const std::string data = dataset("gem8/lever.csv");
+  const std::string out = (sb.dir() / "out").string();
+  struct Case {
+    std::vector<std::string> args;
+    std::string expected;
+  };
+  const std::vector<Case> cases{
+      {{data, "--jsn"}, "unknown flag '--jsn': did you mean --json? (see lever-fit --help)"},
+      {{data, "-json"}, "did you mean --json?"},
+      {{data, "--rockt", "gem8"}, "did you mean --rocket?"},
+      {{"diagnos", data}, "unknown subcommand 'diagnos': did you mean diagnose? (see lever-fit --help)"},
+      {{"bach", sb.dir().string(), "-o", out}, "did you mean batch?"},
+      {{"mrege", out, "-o", out}, "did you mean merge?"},
+      {{"diagnose", data, "--jsn"}, "unknown flag '--jsn': did you mean --json? (see lever-fit diagnose --help)"},
+      {{"batch", sb.dir().string(), "-o", out, "--job", "2"}, "did you mean --jobs? (see lever-fit batch --help)"},
+      {{"merge", out, "-o", out, "--allow-partal"}, "did you mean --allow-partial? (see lever-fit merge --help)"},
+      {{"pool", sb.dir().string(), "--share", "joint_stiffness", "-o", out, "--no-prior"},
+       "did you mean --no-priors? (see lever-fit pool --help)"},
+      {{"plan", "--rocket", "gem8", "--rate-hz", "1000", "--jsno"}, "did you mean --json? (see lever-fit plan --help)"},
+  };
+  for (const Case& c : cases) {
+    INFO(c.args[0] << " " << c.args[1]);
+    const Run r = sb.run(c.args);
+    check_failure(r, 2, c.expected);
+    CHECK(r.err.find("not expected") == std::string::npos);
+  }
+  CHECK_FALSE(fs::exists(out));
+  // lever-sim, the other executable, the same way.
+  const std::string sim = std::string(LEVER_BINARY_DIR) + "/lever-sim --rocket gem8 --noise-mrd 0.1";
+  const std::string err_file = (sb.dir() / "sim.err").string();
+  const int raw = std::system((sim + " >/dev/null 2>" + quote(err_file)).c_str());
+  REQUIRE(WIFEXITED(raw));
+  CHECK(WEXITSTATUS(raw) == 2);
+  CHECK(slurp(err_file) ==
+        "lever-sim: unknown flag '--noise-mrd': did you mean --noise-mrad? (see lever-sim --help)\n");
+  // A data file whose name is near a subcommand's is still a data file.
+  std::ofstream(sb.dir() / "diagnos") << slurp(data);
+  const Run file = sb.run({"diagnos", "--rocket", "gem8", "--json"});
+  INFO(file.err);
+  CHECK(file.status == 0);
+  // No suggestion when nothing is near: CLI11's own words, as before.
+  check_failure(sb.run({data, "--no-such-flag"}), 2, "--no-such-flag");
+}

@@ -245,3 +245,124 @@ TEST_CASE("write of a record built in code", "[csv][write]") {
         "# flight: sim\n# t_eog_ms: 0.0\ntime_ms,pitch_mrad,yaw_mrad\n"
         "0.000000,1.000000,\n1.000000,,3.000000\n2.000000,2.000000,\n");
 }
+
+namespace {
+
+/// The samples and metadata of two records, compared exactly (bit for bit).
+void check_same_record(const LeverRecord& a, const LeverRecord& b) {
+  CHECK(a.pitch.time_ms == b.pitch.time_ms);
+  CHECK(a.pitch.value_mrad == b.pitch.value_mrad);
+  CHECK(a.yaw.time_ms == b.yaw.time_ms);
+  CHECK(a.yaw.value_mrad == b.yaw.value_mrad);
+  CHECK(a.pitch.line == b.pitch.line);
+  CHECK(a.yaw.line == b.yaw.line);
+  CHECK(a.flight == b.flight);
+  CHECK(a.rocket_ref == b.rocket_ref);
+  CHECK(a.t_eog_ms == b.t_eog_ms);
+  // The metadata as written, but for t_eog_ms, whose text has the file's decimal mark.
+  REQUIRE(a.metadata.size() == b.metadata.size());
+  for (std::size_t i = 0; i < a.metadata.size(); ++i) {
+    CHECK(a.metadata[i].first == b.metadata[i].first);
+    if (a.metadata[i].first != "t_eog_ms") CHECK(a.metadata[i].second == b.metadata[i].second);
+  }
+}
+
+const char* kPlain =
+    "# flight: F-1\n# t_eog_ms: 1.5\n# note: a; b\n"
+    "time_ms,pitch_mrad,yaw_mrad\n1.5,0.872,0.195\n4.25,,-0.61\n8.0,-0.90,\n";
+
+}  // namespace
+
+TEST_CASE("a semicolon file with decimal commas reads as the comma file", "[csv][dialect]") {
+  const LeverRecord plain = parse(kPlain);
+  CHECK(plain.delimiter == ',');
+  CHECK(plain.decimal_mark == '.');
+  const LeverRecord semi = parse(
+      "# flight: F-1;;\n# t_eog_ms: 1,5;;\n# note: a; b;;\n"
+      "time_ms;pitch_mrad;yaw_mrad\n1,5;0,872;0,195\n4,25;;-0,61\n8,0;-0,90;\n");
+  CHECK(semi.delimiter == ';');
+  CHECK(semi.decimal_mark == ',');
+  check_same_record(plain, semi);
+  // Decimal points in a semicolon file are read too (one mark per file).
+  const LeverRecord semi_points = parse(
+      "# flight: F-1\n# t_eog_ms: 1.5\n# note: a; b\n"
+      "time_ms;pitch_mrad;yaw_mrad\n1.5;0.872;0.195\n4.25;;-0.61\n8.0;-0.90;\n");
+  CHECK(semi_points.decimal_mark == '.');
+  check_same_record(plain, semi_points);
+}
+
+TEST_CASE("a tab file reads as the comma file, with either decimal mark", "[csv][dialect]") {
+  const LeverRecord plain = parse(kPlain);
+  const LeverRecord tab = parse(
+      "# flight: F-1\t\t\n# t_eog_ms: 1.5\n# note: a; b\n"
+      "time_ms\tpitch_mrad\tyaw_mrad\n1.5\t0.872\t0.195\n4.25\t\t-0.61\n8.0\t-0.90\t\n");
+  CHECK(tab.delimiter == '\t');
+  check_same_record(plain, tab);
+  const LeverRecord tab_commas = parse(
+      "# flight: F-1\n# t_eog_ms: 1,5\n# note: a; b\n"
+      "time_ms\tpitch_mrad\tyaw_mrad\n1,5\t0,872\t0,195\n4,25\t\t-0,61\n8,0\t-0,90\t\n");
+  CHECK(tab_commas.decimal_mark == ',');
+  check_same_record(plain, tab_commas);
+}
+
+TEST_CASE("quoted cells, padded and quoted comment lines, empty trailing rows", "[csv][dialect]") {
+  const LeverRecord plain = parse(kPlain);
+  const LeverRecord quoted = parse(
+      "# flight: F-1,,\r\n\"# t_eog_ms: 1.5\",,\r\n\"# note: a; b\" , ,\r\n"
+      "\"time_ms\",\"pitch_mrad\", \"yaw_mrad\" \r\n\"1.5\",0.872,\"0.195\"\r\n4.25,,-0.61\r\n8.0,\"-0.90\",\r\n,,\r\n , ,\r\n");
+  CHECK(quoted.delimiter == ',');
+  check_same_record(plain, quoted);
+  // A quoted decimal comma in a comma file: the comma cannot be the delimiter there.
+  const LeverRecord quoted_commas = parse(
+      "# flight: F-1\n\"# t_eog_ms: 1,5\",,\n# note: a; b\n"
+      "time_ms,pitch_mrad,yaw_mrad\n\"1,5\",\"0,872\",\"0,195\"\n\"4,25\",,\"-0,61\"\n\"8,0\",\"-0,90\",\n");
+  CHECK(quoted_commas.decimal_mark == ',');
+  CHECK(quoted_commas.pitch.value_mrad == plain.pitch.value_mrad);
+  CHECK(quoted_commas.yaw.time_ms == plain.yaw.time_ms);
+  // A quoted comment keeps its delimiters and its doubled quotes as one.
+  const LeverRecord note = parse("\"# note: say \"\"a, b\"\",\",,\ntime_ms,yaw_mrad\n0,1\n");
+  CHECK(note.metadata.at(0) == std::pair<std::string, std::string>{"note", "say \"a, b\","});
+}
+
+TEST_CASE("a comma file with tabs after its commas is still a comma file", "[csv][dialect]") {
+  const LeverRecord r = parse("time_ms,\tpitch_mrad,\tyaw_mrad\n0.0,\t1.5,\t2\n");
+  CHECK(r.delimiter == ',');
+  CHECK(r.pitch.value_mrad == std::vector<double>{1.5});
+  CHECK(r.yaw.value_mrad == std::vector<double>{2.0});
+}
+
+TEST_CASE("what the dialects cannot read is refused with the change to make", "[csv][dialect][reject]") {
+  check_rejected("time_ms pitch_mrad yaw_mrad\n0 1 2\n", 1, 1, "the columns are separated by spaces; separate them with ','");
+  check_rejected("time_ms,pitch_mrad,yaw_mrad\n0,0,0,872,0,195\n", 2, 4,
+                 "wrong number of cells: 6 (the header has 3); decimal commas? write decimal points, or separate the "
+                 "columns with ';'");
+  check_rejected("time_ms;pitch_mrad;yaw_mrad\n0,5;1;2\n1,0;1.5;2\n", 3, 2,
+                 "'1.5' has a decimal point but line 2 column 1 has a decimal comma: use one decimal mark");
+  check_rejected("# t_eog_ms: 0.5\ntime_ms;pitch_mrad\n1,0;1\n", 3, 1, "line 1 column 1 has a decimal point");
+  check_rejected("time_ms;pitch_mrad\n1.004,5;1\n", 2, 1, "without a thousands separator");
+  check_rejected("time_ms;pitch_mrad,yaw_mrad\n0;1,2\n", 1, 1,
+                 "the header is split at ',' (its first delimiter); separate every column with ','");
+  check_rejected("Time_ms,yaw_mrad\n0,1\n", 1, 1, "did you mean 'time_ms'?");
+  check_rejected("time_ms,yaw_mrad\n\"0,1\n", 2, 1, "the quoted cell is not closed: end it with '\"'");
+  check_rejected("time_ms,yaw_mrad\n\"0\"5,1\n", 2, 1, "text after the closing quote of cell 1");
+  check_rejected("\"# note: a\" b,,\ntime_ms,yaw_mrad\n0,1\n", 1, 1, "leave the other cells of the row empty");
+  check_rejected("\"# note: a\ntime_ms,yaw_mrad\n0,1\n", 1, 1, "the quoted comment cell is not closed");
+  check_rejected("time_ms;yaw_mrad\n0;1\n;\n1;2\n", 3, 1, "empty row (only allowed at the end of the file): delete it");
+  check_rejected("time_ms,,yaw_mrad\n0,1,2\n", 1, 2, "delete column 2 (and its cells) or name it");
+}
+
+TEST_CASE("peek_metadata reads padded, quoted and BOM-led comment lines", "[csv][dialect]") {
+  CHECK(lever::peek_metadata("# rocket: gem8,,\ntime_ms,yaw_mrad\n", "rocket") == "gem8");
+  CHECK(lever::peek_metadata("\xEF\xBB\xBF# rocket: gem8;;\n", "rocket") == "gem8");
+  CHECK(lever::peek_metadata("\"# rocket: ../r,1.toml\";;\n", "rocket") == "../r,1.toml");
+  CHECK(lever::peek_metadata("time_ms,yaw_mrad\n# rocket: gem8\n", "rocket").empty());
+}
+
+TEST_CASE("a metadata value ending in a comma is written quoted and reads back", "[csv][write]") {
+  LeverRecord r = parse("time_ms,yaw_mrad\n0,1\n");
+  r.flight = "run 3, take 2,";
+  std::ostringstream out;
+  lever::write_lever_csv(out, r);
+  CHECK_THAT(out.str(), Contains("\"# flight: run 3, take 2,\"\n"));
+  CHECK(parse(out.str()).flight == "run 3, take 2,");
+}

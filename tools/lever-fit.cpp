@@ -3,9 +3,12 @@
 #include <iostream>
 #include <optional>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
+#include "lever/app/cli_args.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/errors.hpp"
 
@@ -74,19 +77,9 @@ int main(int argc, char** argv) {
                "print the rocket's inputs, derived quantities, modes and C factor (with --rocket and no data file: "
                "only that)");
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp&) {
-    std::cout << app.help();
-    return lever::kExitOk;
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) {
-      std::cout << app.help();
-      return lever::kExitOk;
-    }
-    lever::print_error(std::cerr, std::string(e.what()) + " (see lever-fit --help)");
-    return lever::kExitUsage;
-  }
+  std::vector<std::string_view> words;
+  for (const lever::Subcommand& sub : lever::subcommands()) words.push_back(sub.name);
+  if (const auto status = lever::parse_arguments(app, argc, argv, std::cout, std::cerr, "lever-fit", words)) return *status;
   copy_if_given(o_tmax, t_max, cmd.t_max_ms);
   copy_if_given(o_pn, pitch_noise, cmd.pitch_noise_mrad);
   copy_if_given(o_yn, yaw_noise, cmd.yaw_noise_mrad);

@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include "lever/app/cli_args.hpp"
 #include "lever/io/atomic_file.hpp"
 #include "lever/error_status.hpp"
 #include "lever/errors.hpp"
@@ -131,15 +132,8 @@ int main(int argc, char** argv) {
       "times in ms after EOG. Every flag but --rocket (and --guidance-ms) defaults to zero."};
   SimFlags f;
   add_flags(app, f);
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::CallForHelp&) {
-    std::cout << app.help();
-    return lever::kExitOk;
-  } catch (const CLI::ParseError& e) {
-    std::cerr << "lever-sim: " << e.what() << " (see --help)\n";
-    return lever::kExitUsage;
-  }
+  if (const auto status = lever::parse_arguments(app, argc, argv, std::cout, std::cerr, "lever-sim", {}, "lever-sim"))
+    return *status;
 
   try {
     const lever::LeverRecord record = lever::simulate_flight(request_from(f));

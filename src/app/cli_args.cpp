@@ -1,35 +1,114 @@
 // Argument texts shared by the subcommands (cli_args.hpp).
 #include "lever/app/cli_args.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <sstream>
 #include <stdexcept>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "lever/app/cli_fit.hpp"
 #include "lever/error_status.hpp"
 #include "lever/io/atomic_file.hpp"
+#include "lever/nearest_word.hpp"
 #include "lever/quote.hpp"
 #include "lever/report/plot_session.hpp"
 
 namespace lever {
 
+namespace {
+
+/// The flag names of `app` ("--json", "-o"), for "did you mean".
+std::vector<std::string> flag_names(const CLI::App& app) {
+  std::vector<std::string> names;
+  for (const CLI::Option* o : app.get_options()) {
+    for (const std::string& l : o->get_lnames()) names.push_back("--" + l);
+    for (const std::string& s : o->get_snames()) names.push_back("-" + s);
+  }
+  return names;
+}
+
+std::string without_dashes(std::string_view flag) {
+  while (flag.starts_with('-')) flag.remove_prefix(1);
+  return std::string(flag);
+}
+
+/// The known flag `flag` (as typed, "--jsn" or "--jsn=1") was probably meant to be: nearest by
+/// edit distance of the names without their dashes, or the same name with other dashes.
+std::optional<std::string> nearest_flag(std::string_view flag, const std::vector<std::string>& known) {
+  const std::string typed = without_dashes(flag.substr(0, flag.find('=')));
+  std::vector<std::string> bare;
+  for (const std::string& k : known) {
+    bare.push_back(without_dashes(k));
+    if (bare.back() == typed) return k;  // "-json" for "--json"
+  }
+  const std::optional<std::string> near = nearest_word(typed, bare);
+  if (!near) return std::nullopt;
+  return known[static_cast<std::size_t>(std::find(bare.begin(), bare.end(), *near) - bare.begin())];
+}
+
+/// CLI11's "The following argument was not expected: X", with the flag each misspelt one was
+/// probably meant to be: "unknown flag '--jsn': did you mean --json?".
+std::string extras_message(const CLI::App& app, const CLI::ExtrasError& e) {
+  const std::vector<std::string> extras = app.remaining();
+  const std::vector<std::string> known = flag_names(app);
+  std::vector<std::string> parts;
+  bool suggested = false;
+  bool after_unknown_flag = false;
+  for (const std::string& x : extras) {
+    if (!x.starts_with('-')) {
+      // Right after an unknown flag, most likely its value: not worth a word of its own.
+      if (!after_unknown_flag) parts.push_back(fmt::format("argument {} not expected", quote_input(x)));
+      after_unknown_flag = false;
+      continue;
+    }
+    after_unknown_flag = x.find('=') == std::string::npos;
+    const std::optional<std::string> near = nearest_flag(x, known);
+    suggested = suggested || near.has_value();
+    parts.push_back(near ? fmt::format("unknown flag {}: did you mean {}?", quote_input(x), *near)
+                         : fmt::format("unknown flag {}", quote_input(x)));
+  }
+  if (!suggested || parts.empty()) return e.what();
+  return fmt::format("{}", fmt::join(parts, "; "));
+}
+
+}  // namespace
+
 std::optional<int> parse_arguments(CLI::App& app, int argc, char** argv, std::ostream& out, std::ostream& err,
-                                   std::string_view command) {
+                                   std::string_view command, std::span<const std::string_view> subcommand_words,
+                                   std::string_view program) {
+  const auto usage_error = [&](const std::string& message) {
+    print_error(err, fmt::format("{} (see {} --help)", message, command), program);
+    return kExitUsage;
+  };
+  if (argc > 1 && !subcommand_words.empty()) {
+    // A first word that is no file but nearly a subcommand is a misspelt subcommand, not a data
+    // file (nor "argument not expected" for the file after it).
+    const std::string_view word = argv[1];
+    std::error_code ec;
+    if (!word.starts_with('-') && !std::filesystem::exists(std::filesystem::path(word), ec)) {
+      const std::vector<std::string> words(subcommand_words.begin(), subcommand_words.end());
+      if (const std::optional<std::string> near = nearest_word(word, words))
+        return usage_error(fmt::format("unknown subcommand {}: did you mean {}?", quote_input(word), *near));
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp&) {
     out << app.help();
     return kExitOk;
+  } catch (const CLI::ExtrasError& e) {
+    return usage_error(extras_message(app, e));
   } catch (const CLI::ParseError& e) {
     if (e.get_exit_code() == 0) {
       out << app.help();
       return kExitOk;
     }
-    print_error(err, fmt::format("{} (see {} --help)", e.what(), command));
-    return kExitUsage;
+    return usage_error(e.what());
   }
   return std::nullopt;
 }

@@ -15,6 +15,7 @@
 
 #include "lever/batch/archive_page.hpp"
 #include "lever/batch/batch.hpp"
+#include "lever/app/cli_args.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/exit_status.hpp"
 #include "lever/error_status.hpp"
@@ -31,21 +32,6 @@ constexpr const char* kExitText =
     "folder cannot be written; 3 bad manifest; 1 an output write failed midway (e.g. disk full) or an\n"
     "internal error; 128+N stopped by signal N (130 SIGINT, 143 SIGTERM): the outputs hold the flights\n"
     "done so far, finish with --resume. Details: docs/batch.md.";
-
-/// Parse with CLI11: nullopt to go on, else the exit status (help printed, or a usage error).
-std::optional<int> parse(CLI::App& app, int argc, char** argv, std::ostream& out, std::ostream& err) {
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) {
-      out << app.help();
-      return kExitOk;
-    }
-    print_error(err, fmt::format("{} (see {} --help)", e.what(), app.get_name()));
-    return kExitUsage;
-  }
-  return std::nullopt;
-}
 
 /// The archive page of a finished run (--html), after results.jsonl is complete: its failure
 /// is the run's (status 2, naming the flag), a stopped run writes none.
@@ -111,7 +97,7 @@ int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& er
       ->check(CLI::IsMember({"auto", "bar", "lines", "none"}));
   app.add_option("--progress-interval", o.progress_interval_s, "seconds between plain progress lines (default 10)")
       ->check(CLI::PositiveNumber);
-  if (const auto status = parse(app, argc, argv, out, err)) return *status;
+  if (const auto status = parse_arguments(app, argc, argv, out, err, app.get_name())) return *status;
   return guarded(err, [&] {
     o.outdir = outdir;
     o.summary_plot = plot;
@@ -150,7 +136,7 @@ int run_merge_command(int argc, char** argv, std::ostream& out, std::ostream& er
   app.add_option("--summary-plot", plot, "histogram of mallaunch rates to FILE.png or FILE.svg");
   ArchivePageOptions page;
   app.add_option("--html", page.page, "the archive page of the merged results to FILE (as batch --html)");
-  if (const auto status = parse(app, argc, argv, out, err)) return *status;
+  if (const auto status = parse_arguments(app, argc, argv, out, err, app.get_name())) return *status;
   return guarded(err, [&] {
     o.dirs.assign(dirs.begin(), dirs.end());
     o.outdir = outdir;

@@ -33,7 +33,7 @@
 
 namespace lever {
 
-void print_error(std::ostream& err, std::string_view message) {
+void print_error(std::ostream& err, std::string_view message, std::string_view program) {
   std::string line(message);
   // One line: fold any newline of a nested message.
   std::string folded;
@@ -45,7 +45,7 @@ void print_error(std::ostream& err, std::string_view message) {
     }
     folded += line[i];
   }
-  err << kProgramName << ": " << folded << '\n';
+  err << program << ": " << folded << '\n';
 }
 
 namespace {

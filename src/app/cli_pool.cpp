@@ -158,16 +158,7 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
                  "defects say it would move a shared factor by more than 0.2 sigma), on, off (default auto)");
   app.add_option("--flag-level", options.flag_level, "family-wise level of naming a disagreeing flight (default 0.01)")
       ->check(CLI::Range(1e-12, 0.5));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) {
-      out << app.help();
-      return 0;
-    }
-    print_error(err, fmt::format("{} (see lever-fit pool --help)", e.what()));
-    return 2;
-  }
+  if (const auto status = parse_arguments(app, argc, argv, out, err, "lever-fit pool")) return *status;
   try {
     if (o_tmax->count() > 0) {
       if (!(t_max > 0.0)) throw UsageError(fmt::format("--t-max-ms: must be positive (got {})", t_max));

@@ -194,8 +194,9 @@ const RocketCache::Entry& RocketCache::get(const std::string& rocket_arg, const 
   try {
     slot->rocket = rocket_for_record(rocket_arg, record_ref, csv_path, &slot->source);
     slot->fingerprint = rocket_fingerprint(slot->rocket);
-  } catch (const InputError&) {
+  } catch (const InputError& e) {
     slot->error = std::current_exception();
+    if (e.file() == csv_path) slot->csv_problem = e.problem();  // the same for every CSV of the key
     if (slot->fingerprint == 0) slot->fingerprint = fnv1a64("rocket:unresolved:" + key);
     return *slot;
   }
@@ -223,6 +224,7 @@ FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const
   ojson diag(nullptr);
   try {
     if (in.error) std::rethrow_exception(in.error);
+    if (!rocket.csv_problem.empty()) throw InputError(f.path, 0, 0, rocket.csv_problem);
     if (rocket.error) std::rethrow_exception(rocket.error);
     if (rocket.model_error) std::rethrow_exception(rocket.model_error);  // as fit_flight would throw it
     const Report report = fit_flight(*in.record, rocket.model, rocket.source, FlightOptions{});

@@ -27,6 +27,7 @@
 #include <iostream>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <ostream>
 #include <stdexcept>
 #include <string_view>
@@ -39,6 +40,7 @@
 #include "lever/batch/detail/flight.hpp"
 #include "lever/batch/detail/parallel.hpp"
 #include "lever/batch/detail/store.hpp"
+#include "lever/batch/failure_report.hpp"
 #include "lever/batch/files.hpp"
 #include "lever/error_status.hpp"
 #include "lever/batch/progress.hpp"
@@ -330,12 +332,12 @@ struct Finished {
 class Handoff {
  public:
   static constexpr std::size_t kWakeLines = 256;
-  void push(Finished f, std::string message = {}) {
+  void push(Finished f, std::optional<FlightFailure> failure = std::nullopt) {
     bool wake = false;
     {
       const std::lock_guard<std::mutex> lk(mutex_);
       pending_.push_back(std::move(f));
-      if (!message.empty()) messages_.push_back(std::move(message));
+      if (failure) failures_.push_back(std::move(*failure));
       wake = pending_.size() == kWakeLines;
     }
     if (wake) wake_.notify_one();
@@ -348,11 +350,11 @@ class Handoff {
     wake_.notify_all();
   }
   /// Waits up to 100 ms; returns true once closed (everything pushed is then taken).
-  bool wait_and_take(std::vector<Finished>& lines, std::vector<std::string>& messages) {
+  bool wait_and_take(std::vector<Finished>& lines, std::vector<FlightFailure>& failures) {
     std::unique_lock<std::mutex> lk(mutex_);
     wake_.wait_for(lk, std::chrono::milliseconds(100), [&] { return closed_ || pending_.size() >= kWakeLines; });
     lines.swap(pending_);
-    messages.swap(messages_);
+    failures.swap(failures_);
     return closed_;
   }
 
@@ -360,7 +362,7 @@ class Handoff {
   std::mutex mutex_;
   std::condition_variable wake_;
   std::vector<Finished> pending_;
-  std::vector<std::string> messages_;
+  std::vector<FlightFailure> failures_;
   bool closed_ = false;
 };
 
@@ -401,7 +403,9 @@ struct FlightWork {
       o = internal_error_outcome(f, in, settings, e.what());
     }
     (o.ok ? count.ok : count.failed)++;
-    handoff.push({i, std::move(o.line), std::move(o.row)}, o.ok ? std::string() : std::move(o.error));
+    std::optional<FlightFailure> failure;
+    if (!o.ok) failure = FlightFailure{i, f.path, std::move(o.error)};
+    handoff.push({i, std::move(o.line), std::move(o.row)}, std::move(failure));
     ++count.processed;
     ++count.done;
   }
@@ -435,17 +439,17 @@ std::thread start_driver(int jobs, FlightWork& work, const std::function<bool()>
 }
 
 /// The main thread's side: lines appended to the journal and rows to the row file in path
-/// order, in one gathered write each per round, fdatasync about once a second, errors printed
-/// (the first kMaxPrintedErrors), progress drawn. A flight that finishes before one ahead of it
+/// order, in one gathered write each per round, fdatasync about once a second, errors kept for
+/// the report at the end (failure_report.hpp), progress drawn. A flight that finishes before one ahead of it
 /// waits for it, unless that one takes long (then the waiting are written out of order and the
 /// final files are rebuilt instead of renamed).
 class JournalWriter {
  public:
-  JournalWriter(const BatchOptions& opt, ResultFiles& files, std::size_t n, Progress& progress)
-      : opt_(opt), files_(files), progress_(progress), loc_(n), examined_(n, 0) {}
+  JournalWriter(const BatchOptions& opt, ResultFiles& files, std::size_t n)
+      : opt_(opt), files_(files), loc_(n), examined_(n, 0) {}
 
   /// Take a round's finished flights and write those whose turn has come; with `last`, all.
-  void write(std::vector<Finished>& lines, const std::vector<std::string>& messages, bool last) {
+  void write(std::vector<Finished>& lines, std::vector<FlightFailure>& failures, bool last) {
     const auto now = std::chrono::steady_clock::now();
     for (Finished& fin : lines) waiting_.emplace(fin.index, Waiting{std::move(fin), now});
     while (!waiting_.empty() && waiting_.begin()->first == next_) take(waiting_.begin());
@@ -466,8 +470,11 @@ class JournalWriter {
       (void)::fdatasync(files_.journal.get());
       last_sync_ = now;
     }
-    for (const std::string& m : messages) print(m);
+    for (FlightFailure& f : failures) failures_.push_back(std::move(f));
   }
+
+  /// This run's failed flights so far (reused results are not among them).
+  const std::vector<FlightFailure>& failures() const { return failures_; }
 
   /// The flights whose lines (or reuse) have been written so far.
   std::size_t written() const { return written_; }
@@ -551,19 +558,8 @@ class JournalWriter {
     row_parts_.insert(row_parts_.end(), {kept.row, "\n"});
   }
 
-  void print(const std::string& m) {
-    if (printed_ < kMaxPrintedErrors) {
-      progress_.message(fmt::format("{}: {}", kProgram, m));
-    } else if (printed_ == kMaxPrintedErrors) {
-      progress_.message(fmt::format("{}: more flights failed; their errors are in {}", kProgram,
-                                    (opt_.outdir / kSummaryName).string()));
-    }
-    ++printed_;
-  }
-
   const BatchOptions& opt_;
   ResultFiles& files_;
-  Progress& progress_;
   std::vector<Loc> loc_;
   std::vector<std::uint8_t> examined_;
   WaitingMap waiting_;
@@ -574,7 +570,7 @@ class JournalWriter {
   bool in_order_ = true;
   WordHash hash_;          ///< of the journal as written (results.jsonl's, when renamed)
   RebuildTotals totals_;   ///< of the rows as written
-  std::size_t printed_ = 0;
+  std::vector<FlightFailure> failures_;
   std::chrono::steady_clock::time_point last_sync_ = std::chrono::steady_clock::now();
 };
 
@@ -586,13 +582,13 @@ void process_all(const BatchOptions& opt, FlightWork& work, JournalWriter& journ
   std::thread driver = start_driver(jobs, work, stop_requested, worker_failure);
   try {
     std::vector<Finished> lines;
-    std::vector<std::string> messages;
+    std::vector<FlightFailure> failures;
     for (bool last = false; !last;) {
-      last = work.handoff.wait_and_take(lines, messages);
-      journal.write(lines, messages, last);
+      last = work.handoff.wait_and_take(lines, failures);
+      journal.write(lines, failures, last);
       hold.written(journal.written(), [&journal] { journal.sync(); });
       lines.clear();
-      messages.clear();
+      failures.clear();
       progress.update(work.count.done.load(), work.count.processed.load(), work.count.failed.load());
     }
   } catch (...) {
@@ -650,7 +646,7 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
   Hold hold(hook, opt.outdir, n);
   FlightWork work{opt, shard.flights, files.prev, handoff, count, hold, {}};
   Progress progress(err, progress_style(opt.progress, err), n, "lever-fit batch", opt.progress_interval_s);
-  JournalWriter journal(opt, files, n, progress);
+  JournalWriter journal(opt, files, n);
   process_all(opt, work, journal, hold, progress, jobs);
 
   BatchStats stats;
@@ -684,6 +680,10 @@ BatchStats run_batch(const BatchOptions& opt, std::ostream& err) {
     }
   }
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (const std::string& line :
+       failure_report_lines(journal.failures(), kMaxPrintedErrors, (opt.outdir / kSummaryName).string())) {
+    err << kProgram << ": " << line << '\n';
+  }
   print_last_line(opt, stats, totals.ok + totals.failed, err);
   return stats;
 }

@@ -1,6 +1,8 @@
-// lever-csv v1 (formats.md section 1): strict reading and writing of optical-lever samples.
-// Reading is strict on purpose: a silently misread angle would bias the fit, so every
-// doubtful line is rejected with its line and CSV field index.
+// lever-csv v1 (formats.md section 1, docs/formats.md): strict reading and writing of
+// optical-lever samples. Reading is strict on purpose: a silently misread angle would bias the
+// fit, so every doubtful line is rejected with its line and CSV field index. The spreadsheet
+// dialects (';' with decimal commas, tabs, quoted cells, padded comment lines) are read by
+// rules that leave no cell two readings (docs/formats.md, "Dialects").
 #include "lever/io/lever_csv.hpp"
 
 #include <algorithm>
@@ -26,6 +28,7 @@
 
 #include "lever/errors.hpp"
 #include "lever/io/file.hpp"
+#include "lever/nearest_word.hpp"
 #include "lever/quote.hpp"
 
 namespace lever {
@@ -60,6 +63,21 @@ std::optional<double> parse_number(std::string_view cell, bool* out_of_range = n
   }
   if (ec != std::errc()) return std::nullopt;
   return value;
+}
+
+/// A cell written with a decimal comma ("0,872") read as parse_number reads "0.872". The
+/// caller has made sure the cell has no '.' as well (a thousands separator is refused).
+std::optional<double> parse_decimal_comma(std::string_view cell, bool* out_of_range) {
+  std::array<char, 128> small{};
+  std::string large;
+  char* buffer = small.data();
+  if (cell.size() > small.size()) {
+    large.resize(cell.size());
+    buffer = large.data();
+  }
+  std::copy(cell.begin(), cell.end(), buffer);
+  std::replace(buffer, buffer + cell.size(), ',', '.');
+  return parse_number(std::string_view(buffer, cell.size()), out_of_range);
 }
 
 /// Shortest text that reads back as exactly `v`, with a ".0" so it looks like a decimal.
@@ -100,6 +118,11 @@ std::optional<Column> known_column(std::string_view name) {
   return std::nullopt;
 }
 
+/// The header spellings known_column accepts, for "did you mean".
+std::vector<std::string> known_column_names() {
+  return {"time_s", "time_ms", "pitch_rad", "pitch_mrad", "pitch_deg", "yaw_rad", "yaw_mrad", "yaw_deg"};
+}
+
 const char* quantity_name(Quantity q) {
   switch (q) {
     case Quantity::time: return "time";
@@ -122,15 +145,93 @@ std::vector<std::string_view> split_lines(std::string_view text) {
   return lines;
 }
 
-/// The trimmed cells of a line into `cells` (reused from row to row: no allocation a row).
-void split_cells(std::string_view line, std::vector<std::string_view>& cells) {
+/// The trimmed cells of a line without quotes into `cells` (reused from row to row: no
+/// allocation a row).
+void split_plain_cells(std::string_view line, char delimiter, std::vector<std::string_view>& cells) {
   cells.clear();
   for (;;) {
-    const size_t comma = line.find(',');
-    cells.push_back(trim(line.substr(0, comma)));
-    if (comma == std::string_view::npos) break;
-    line.remove_prefix(comma + 1);
+    const size_t at = line.find(delimiter);
+    cells.push_back(trim(line.substr(0, at)));
+    if (at == std::string_view::npos) break;
+    line.remove_prefix(at + 1);
   }
+}
+
+/// The delimiter of a file, from its header line: ',' when the header has a comma outside
+/// double quotes, else ';' when it has a semicolon, else a tab when it has one, else ','
+/// (a one-column header, refused later for what it lacks). A comma wins so that the files
+/// read before the dialects (tabs as spaces after the commas) read exactly as before.
+char detect_delimiter(std::string_view header) {
+  bool quoted = false;
+  bool semicolon = false;
+  bool tab = false;
+  for (const char c : header) {
+    if (c == '"') {
+      quoted = !quoted;
+    } else if (!quoted) {
+      if (c == ',') return ',';
+      semicolon = semicolon || c == ';';
+      tab = tab || c == '\t';
+    }
+  }
+  if (semicolon) return ';';
+  return tab ? '\t' : ',';
+}
+
+const char* delimiter_name(char delimiter) {
+  switch (delimiter) {
+    case ';': return "';'";
+    case '\t': return "a tab";
+    default: return "','";
+  }
+}
+
+/// A comment line as a spreadsheet saves it: in one quoted cell (`"# note: a, b",,`), or
+/// padded with the empty cells of the other columns (`# t_eog_ms: 0.0,,`). Returns the line
+/// as it was typed ("# note: a, b", "# t_eog_ms: 0.0"), or nullopt with `problem` set when a
+/// quoted cell is not closed or has more than empty cells after it. `delimiters` are the
+/// padding characters (the file's delimiter; all three when the dialect is not known yet).
+std::optional<std::string> comment_text(std::string_view line, std::string_view delimiters, std::string* problem) {
+  const auto is_padding = [&](char c) { return is_space(c) || delimiters.find(c) != std::string_view::npos; };
+  line = trim(line);
+  if (!line.starts_with('"')) {
+    while (!line.empty() && is_padding(line.back())) line.remove_suffix(1);
+    return std::string(line);
+  }
+  std::string text;
+  size_t i = 1;
+  for (; i < line.size(); ++i) {
+    if (line[i] != '"') {
+      text += line[i];
+    } else if (i + 1 < line.size() && line[i + 1] == '"') {
+      text += '"';
+      ++i;
+    } else {
+      break;
+    }
+  }
+  if (i >= line.size()) {
+    if (problem) *problem = "the quoted comment cell is not closed: end it with '\"'";
+    return std::nullopt;
+  }
+  for (++i; i < line.size(); ++i) {
+    if (!is_padding(line[i])) {
+      if (problem) *problem = "a comment line has cells after its quoted text: leave the other cells of the row empty";
+      return std::nullopt;
+    }
+  }
+  return text;
+}
+
+/// A comment or metadata line: '#' first, or a quoted cell starting with '#'.
+bool is_comment_line(std::string_view line) {
+  line = trim(line);
+  return line.starts_with('#') || line.starts_with("\"#");
+}
+
+/// Only spaces and delimiters: an empty spreadsheet row.
+bool is_empty_row(std::string_view line, char delimiter) {
+  return std::all_of(line.begin(), line.end(), [delimiter](char c) { return c == delimiter || is_space(c); });
 }
 
 bool is_snake_case(std::string_view key) {
@@ -146,15 +247,20 @@ class Parser {
     // A UTF-8 byte-order mark (spreadsheet exports) is not part of the first line.
     if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
     lines_ = split_lines(text);
-    // Trailing blank lines are harmless; anywhere else a blank line is suspicious.
-    while (!lines_.empty() && is_blank(lines_.back())) lines_.pop_back();
+    // The header line, the first that is not a comment, says how cells are separated.
+    const auto header = std::find_if(lines_.begin(), lines_.end(), [](std::string_view l) { return !is_comment_line(l); });
+    if (header != lines_.end()) delimiter_ = detect_delimiter(*header);
+    // Trailing blank lines (and a spreadsheet's empty rows) are harmless; anywhere else a
+    // blank line is suspicious.
+    while (!lines_.empty() && is_empty_row(lines_.back(), delimiter_)) lines_.pop_back();
     record_.source = source_;
+    record_.delimiter = delimiter_;
   }
 
   LeverRecord run() {
     if (lines_.empty()) fail(1, 1, "empty file");
     size_t i = 0;
-    for (; i < lines_.size() && trim(lines_[i]).starts_with('#'); ++i) read_metadata(line_number(i), lines_[i]);
+    for (; i < lines_.size() && is_comment_line(lines_[i]); ++i) read_metadata(line_number(i), lines_[i]);
     if (i == lines_.size()) fail(line_number(i - 1), 1, "no header line after the metadata");
     read_header(line_number(i), lines_[i]);
     const int header_line = line_number(i);
@@ -166,6 +272,7 @@ class Parser {
            record_.dropped_before_eog > 0 ? "no samples at or after t_eog (all were dropped)"
                                           : "no samples (every angle cell is empty)");
     }
+    record_.decimal_mark = mark_ == 0 ? '.' : mark_;
     return std::move(record_);
   }
 
@@ -176,8 +283,13 @@ class Parser {
     throw InputError(source_, line, column, problem);
   }
 
-  void read_metadata(int line, std::string_view text) {
-    if (is_blank(text)) fail(line, 1, "blank line (only allowed at the end of the file)");
+  void read_metadata(int line, std::string_view raw) {
+    if (is_blank(raw)) fail(line, 1, "blank line (only allowed at the end of the file)");
+    std::string problem;
+    const std::optional<std::string> typed = comment_text(raw, std::string_view(&delimiter_, 1), &problem);
+    if (!typed) fail(line, 1, problem);
+    const std::string_view text = *typed;
+    if (!trim(text).starts_with('#')) fail(line, 1, "a quoted comment cell must start with '#'");
     std::string_view body = trim(trim(text).substr(1));
     const size_t colon = body.find(':');
     if (colon == std::string_view::npos)
@@ -192,7 +304,7 @@ class Parser {
     } else if (key == "rocket") {
       record_.rocket_ref = value;
     } else if (key == "t_eog_ms") {
-      const std::optional<double> t = parse_number(value);
+      const std::optional<double> t = number(line, 1, value);
       if (!t) fail(line, 1, fmt::format("t_eog_ms is not a number ({})", quote_input(value)));
       if (!std::isfinite(*t)) fail(line, 1, fmt::format("t_eog_ms must be finite (got {}): NaN/inf not allowed", quote_input(value)));
       record_.t_eog_ms = *t;
@@ -201,19 +313,44 @@ class Parser {
     }
   }
 
+  /// What an unknown header cell was probably meant to be, as "; ..." (or "").
+  std::string column_hint(std::string_view name) const {
+    for (const char other : {',', ';', '\t'}) {
+      if (other != delimiter_ && name.find(other) != std::string_view::npos) {
+        return fmt::format(": the header is split at {} (its first delimiter); separate every column with {}",
+                           delimiter_name(delimiter_), delimiter_name(delimiter_));
+      }
+    }
+    if (name.find(' ') != std::string_view::npos) {
+      std::vector<std::string_view> words;
+      split_plain_cells(name, ' ', words);
+      const bool all_known = std::all_of(words.begin(), words.end(), [](std::string_view w) {
+        return w.empty() || known_column(w).has_value();
+      });
+      if (all_known) return ": the columns are separated by spaces; separate them with ','";
+    }
+    if (const std::optional<std::string> near = nearest_word(name, known_column_names()))
+      return fmt::format("; did you mean '{}'?", *near);
+    return {};
+  }
+
   void read_header(int line, std::string_view text) {
     if (is_blank(text)) fail(line, 1, "blank line (only allowed at the end of the file)");
-    split_cells(text, cells_);
+    split_cells(line, text);
     const std::vector<std::string_view>& cells = cells_;
     for (size_t c = 0; c < cells.size(); ++c) {
       const int column = static_cast<int>(c) + 1;
       const std::string_view name = cells[c];
-      if (name.empty()) fail(line, column, "empty column name in header");
+      if (name.empty()) {
+        fail(line, column,
+             fmt::format("empty column name in header: delete column {} (and its cells) or name it", column));
+      }
       std::optional<Column> known = known_column(name);
       if (!known) {
         if (name == "time" || name == "pitch" || name == "yaw")
           fail(line, column, fmt::format("column {} has no unit suffix (expected {})", quote_input(name), kExpectedColumns));
-        fail(line, column, fmt::format("unknown column {} (expected {})", quote_input(name), kExpectedColumns));
+        fail(line, column,
+             fmt::format("unknown column {} (expected {}){}", quote_input(name), kExpectedColumns, column_hint(name)));
       }
       for (const Column& seen : columns_) {
         if (seen.quantity == known->quantity)
@@ -229,11 +366,73 @@ class Parser {
       fail(line, 1, "no angle column (expected pitch_rad|pitch_mrad|pitch_deg and/or yaw_rad|yaw_mrad|yaw_deg)");
   }
 
+  /// The cells of a line into cells_: split at the delimiter, each trimmed; a cell in double
+  /// quotes is the text between them (the delimiter may appear inside).
+  void split_cells(int line, std::string_view text) {
+    if (text.find('"') == std::string_view::npos) {
+      split_plain_cells(text, delimiter_, cells_);
+      return;
+    }
+    cells_.clear();
+    const auto skip_spaces = [&](size_t pos) {
+      while (pos < text.size() && text[pos] != delimiter_ && is_space(text[pos])) ++pos;
+      return pos;
+    };
+    for (size_t pos = 0;;) {
+      const int column = static_cast<int>(cells_.size()) + 1;
+      const size_t start = skip_spaces(pos);
+      if (start < text.size() && text[start] == '"') {
+        size_t close = start + 1;
+        while (close < text.size() && !(text[close] == '"' && (close + 1 == text.size() || text[close + 1] != '"')))
+          close += text[close] == '"' ? 2 : 1;
+        if (close >= text.size()) fail(line, column, "the quoted cell is not closed: end it with '\"'");
+        cells_.push_back(trim(text.substr(start + 1, close - start - 1)));
+        pos = skip_spaces(close + 1);
+        if (pos < text.size() && text[pos] != delimiter_) {
+          fail(line, column,
+               fmt::format("text after the closing quote of cell {}: put the whole cell in the quotes", column));
+        }
+      } else {
+        pos = text.find(delimiter_, pos);
+        cells_.push_back(trim(text.substr(start, pos == std::string_view::npos ? pos : pos - start)));
+      }
+      if (pos >= text.size()) break;
+      ++pos;  // past the delimiter
+    }
+  }
+
+  /// A number cell or metadata value, nullopt when it is not a number. A decimal comma is
+  /// read where it cannot be the delimiter (';' and tab files, quoted cells), and the file
+  /// keeps one decimal mark throughout: the first number with a mark fixes it.
+  std::optional<double> number(int line, int column, std::string_view cell, bool* out_of_range = nullptr) {
+    const bool point = cell.find('.') != std::string_view::npos;
+    const bool comma = cell.find(',') != std::string_view::npos;
+    if (!point && !comma) return parse_number(cell, out_of_range);
+    if (point && comma) {
+      fail(line, column,
+           fmt::format("{} has both a decimal point and a comma: write the number without a thousands separator",
+                       quote_input(cell)));
+    }
+    const char mark = point ? '.' : ',';
+    if (mark_ == 0) {
+      mark_ = mark;
+      mark_line_ = line;
+      mark_column_ = column;
+    } else if (mark != mark_) {
+      fail(line, column,
+           fmt::format("{} has a decimal {} but line {} column {} has a decimal {}: use one decimal mark in the whole "
+                       "file",
+                       quote_input(cell), mark == ',' ? "comma" : "point", mark_line_, mark_column_,
+                       mark_ == ',' ? "comma" : "point"));
+    }
+    return comma ? parse_decimal_comma(cell, out_of_range) : parse_number(cell, out_of_range);
+  }
+
   /// A cell's value in canonical units (ms or mrad), or nullopt when the cell is empty.
-  std::optional<double> read_cell(int line, int column, const Column& col, std::string_view cell) const {
+  std::optional<double> read_cell(int line, int column, const Column& col, std::string_view cell) {
     if (cell.empty()) return std::nullopt;
     bool out_of_range = false;
-    const std::optional<double> raw = parse_number(cell, &out_of_range);
+    const std::optional<double> raw = number(line, column, cell, &out_of_range);
     if (out_of_range) fail(line, column, fmt::format("value {} in column {} is out of range", quote_input(cell), col.name));
     if (!raw) fail(line, column, fmt::format("non-numeric value {} in column {}", quote_input(cell), col.name));
     if (!std::isfinite(*raw)) fail(line, column, fmt::format("NaN/inf not allowed (got {} in column {})", quote_input(cell), col.name));
@@ -245,13 +444,20 @@ class Parser {
 
   void read_row(int line, std::string_view text) {
     if (is_blank(text)) fail(line, 1, "blank line (only allowed at the end of the file)");
-    if (trim(text).starts_with('#'))
+    if (is_comment_line(text))
       fail(line, 1, "metadata line after the header (metadata must come before the header)");
-    split_cells(text, cells_);
+    if (delimiter_ != ',' && is_empty_row(text, delimiter_))
+      fail(line, 1, "empty row (only allowed at the end of the file): delete it");
+    split_cells(line, text);
     const std::vector<std::string_view>& cells = cells_;
     if (cells.size() != columns_.size()) {
       const int column = static_cast<int>(std::min(cells.size(), columns_.size())) + 1;
-      fail(line, column, fmt::format("wrong number of cells: {} (the header has {})", cells.size(), columns_.size()));
+      // A comma file with more cells than columns is most often one written with decimal commas.
+      const std::string_view hint = delimiter_ == ',' && cells.size() > columns_.size()
+                                        ? "; decimal commas? write decimal points, or separate the columns with ';'"
+                                        : "";
+      fail(line, column,
+           fmt::format("wrong number of cells: {} (the header has {}){}", cells.size(), columns_.size(), hint));
     }
     std::optional<double> time_ms;
     int time_column = 0;
@@ -321,6 +527,10 @@ class Parser {
   std::vector<std::string_view> cells_;
   std::set<std::string> seen_keys_;
   std::optional<double> previous_time_ms_;
+  char delimiter_ = ',';
+  char mark_ = 0;  ///< the file's decimal mark, once a number has shown it
+  int mark_line_ = 0;
+  int mark_column_ = 0;
   LeverRecord record_;
 };
 
@@ -413,10 +623,14 @@ LeverRecord parse_lever_csv(std::string_view text, const std::string& source, co
 }
 
 std::string peek_metadata(std::string_view text, std::string_view key) {
-  for (std::string_view line : split_lines(text)) {
-    line = trim(line);
-    if (line.empty()) continue;
-    if (line.front() != '#') break;
+  if (text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);
+  for (std::string_view raw : split_lines(text)) {
+    if (is_blank(raw)) continue;
+    if (!is_comment_line(raw)) break;
+    const std::optional<std::string> typed = comment_text(raw, ",;\t", nullptr);
+    if (!typed) continue;
+    std::string_view line = trim(*typed);
+    if (!line.starts_with('#')) continue;
     line = trim(line.substr(1));
     const auto colon = line.find(':');
     if (colon != std::string_view::npos && trim(line.substr(0, colon)) == key) return std::string(trim(line.substr(colon + 1)));
@@ -439,7 +653,15 @@ void write_lever_csv(std::ostream& out, const LeverRecord& record) {
   for (const auto& [key, value] : metadata_to_write(record)) {
     if (!is_snake_case(key))
       throw std::invalid_argument(fmt::format("write_lever_csv: metadata key '{}' is not lower snake case", key));
-    out << "# " << key << ": " << one_line(value) << '\n';
+    const std::string line = "# " + key + ": " + one_line(value);
+    if (trim(line).ends_with(',')) {
+      // Written as is, the reader would take the trailing commas for a spreadsheet's padding.
+      std::string quoted = "\"";
+      for (const char c : line) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
+      out << quoted << "\"\n";
+    } else {
+      out << line << '\n';
+    }
   }
   out << "time_ms,pitch_mrad,yaw_mrad\n";
   const std::map<double, Row> rows = merge_channels(record);

@@ -2,6 +2,7 @@
 // `--print-rocket` table. Derived quantities and presets live in rocket.cpp.
 #include "lever/io/rocket_file.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <array>
 #include <map>
@@ -372,6 +373,30 @@ std::string describe(const Rocket& r) {
 
 namespace lever {
 
+namespace {
+
+/// A `# rocket:` line that names neither a preset nor a file: the CSV is the input to blame
+/// (a copied record keeps the line of the folder it came from), with what was tried and the
+/// flag that overrides it, naming the preset the file was probably made for.
+InputError unresolved_rocket_ref(const std::string& rocket_ref, const std::filesystem::path& csv_path,
+                                 const std::filesystem::path& tried) {
+  const std::filesystem::path folder = csv_path.parent_path();
+  const std::string stem = std::filesystem::path(rocket_ref).stem().string();
+  const std::vector<std::string> presets = preset_names();
+  std::string example;
+  if (std::find(presets.begin(), presets.end(), stem) != presets.end()) {
+    example = fmt::format(" (e.g. --rocket {})", stem);
+  }
+  return InputError(
+      csv_path.string(), 0, 0,
+      fmt::format("its '# rocket: {}' is no rocket file and no preset ({}): tried {}, relative to the CSV's folder "
+                  "{}; give the rocket with --rocket NAME|FILE{}, or correct the '# rocket:' line",
+                  printable(rocket_ref), fmt::join(presets, ", "), printable(tried.string()),
+                  printable(folder.empty() ? std::string(".") : folder.string()), example));
+}
+
+}  // namespace
+
 Rocket rocket_for_record(const std::string& rocket_flag, const std::string& rocket_ref,
                          const std::filesystem::path& csv_path, std::string* source) {
   if (!rocket_flag.empty()) {
@@ -380,7 +405,15 @@ Rocket rocket_for_record(const std::string& rocket_flag, const std::string& rock
   }
   if (!rocket_ref.empty()) {
     if (source) *source = rocket_ref;
-    return resolve_rocket(rocket_ref, csv_path.parent_path());
+    for (const std::string& preset : preset_names()) {
+      if (rocket_ref == preset) return rocket_preset(preset);
+    }
+    const std::filesystem::path folder = csv_path.parent_path();
+    const std::filesystem::path tried = std::filesystem::path(rocket_ref).is_relative() ? folder / rocket_ref
+                                                                                          : std::filesystem::path(rocket_ref);
+    std::error_code ec;
+    if (!std::filesystem::exists(tried, ec)) throw unresolved_rocket_ref(rocket_ref, csv_path, tried);
+    return load_rocket_file(tried);
   }
   throw InputError(csv_path.string(), 0, 0,
                    fmt::format("no rocket: the file has no '# rocket:' line and no rocket was given "

@@ -6,6 +6,7 @@
 #include <functional>
 #include <iosfwd>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -18,10 +19,15 @@ class App;
 
 namespace lever {
 
-/// CLI11's parse of a subcommand: nullopt to go on, else the status to return (0 after --help
-/// on `out`; kExitUsage after the one-line error "... (see COMMAND --help)" on `err`).
+/// CLI11's parse of a command, the one every command uses: nullopt to go on, else the status
+/// to return (0 after --help on `out`; kExitUsage after the one-line error "PROGRAM: ... (see
+/// COMMAND --help)" on `err`). A misspelt flag gets the nearest known one ("unknown flag
+/// '--jsn': did you mean --json?"); with `subcommand_words`, a first argument that is no
+/// existing file but nearly one of them gets that word ("unknown subcommand 'diagnos': did
+/// you mean diagnose?").
 std::optional<int> parse_arguments(CLI::App& app, int argc, char** argv, std::ostream& out, std::ostream& err,
-                                   std::string_view command);
+                                   std::string_view command, std::span<const std::string_view> subcommand_words = {},
+                                   std::string_view program = "lever-fit");
 
 /// "a,b,c" of catalog effect names (model/effects.hpp); an unknown name lists the known ones.
 std::vector<Effect> parse_effect_list(const std::string& text, std::string_view flag);

@@ -43,8 +43,9 @@ int run_fit(const FitCommand& command, std::ostream& out, std::ostream& err);
 /// Program name used in messages.
 inline constexpr std::string_view kProgramName = "lever-fit";
 
-/// Print "lever-fit: <message>" as exactly one line (newlines in message become "; ").
-void print_error(std::ostream& err, std::string_view message);
+/// Print "lever-fit: <message>" (or "<program>: <message>") as exactly one line (newlines in
+/// message become "; ").
+void print_error(std::ostream& err, std::string_view message, std::string_view program = kProgramName);
 
 // ---------------------------------------------------------------------------------------
 // Subcommands: `lever-fit WORD args...` with WORD one of the table's names runs its entry.

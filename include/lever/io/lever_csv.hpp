@@ -31,6 +31,8 @@ struct LeverRecord {
   Channel pitch;           ///< Theta_n
   Channel yaw;             ///< Psi_n
   int dropped_before_eog = 0;  ///< samples dropped by ReadOptions::drop_before_eog
+  char delimiter = ',';    ///< the file's cell delimiter: ',', ';' or '\t' (from its header line)
+  char decimal_mark = '.';  ///< the file's decimal mark: '.' or ',' ('.' when no number has one)
 };
 
 /// Default limit on the samples of one channel (docs/fitting.md, "Input size limits"): 200,000
@@ -53,17 +55,21 @@ struct ReadOptions {
   }
 };
 
-/// Parse lever-csv v1 text. Throws InputError(source, line, column, problem) on any
-/// malformed input: empty file, no header, unknown or unit-less column, two time
-/// columns, no angle column, non-numeric / NaN / inf cell, wrong cell count,
-/// non-increasing time, a sample before t_eog (unless dropped), no samples, more samples
-/// per channel than options.max_samples_per_channel or more bytes than max_file_bytes().
+/// Parse lever-csv v1 text, in any of the dialects of docs/formats.md (delimiter ',', ';' or
+/// tab from the header line; decimal point or comma, one per file; quoted cells; comment
+/// lines padded with delimiters or quoted). Throws InputError(source, line, column, problem)
+/// on any malformed input: empty file, no header, unknown or unit-less column, two time
+/// columns, no angle column, non-numeric / NaN / inf cell, two decimal marks, wrong cell
+/// count, non-increasing time, a sample before t_eog (unless dropped), no samples, more
+/// samples per channel than options.max_samples_per_channel or more bytes than
+/// max_file_bytes(). Where the fix is a known edit, the problem ends with it.
 LeverRecord parse_lever_csv(std::string_view text, const std::string& source,
                             const ReadOptions& options = {});
 
 /// The value of metadata key `key` in the leading `# key: value` lines of lever-csv text, read
 /// leniently (blank lines skipped, the first other line ends the metadata, nothing rejected),
-/// "" when absent: what a file names even when it does not parse (batch's settings, its
+/// "" when absent (a spreadsheet's padding or quotes taken off as parse_lever_csv does): what
+/// a file names even when it does not parse (batch's settings, its
 /// `rocket` column).
 std::string peek_metadata(std::string_view text, std::string_view key);
 
@@ -71,7 +77,9 @@ std::string peek_metadata(std::string_view text, std::string_view key);
 /// checked before any memory is spent on it) and parse it.
 LeverRecord read_lever_csv(const std::filesystem::path& path, const ReadOptions& options = {});
 
-/// Write lever-csv v1: metadata lines, header `time_ms,pitch_mrad,yaw_mrad`, rows on the
+/// Write lever-csv v1 in the plain dialect (',' and decimal points): metadata lines (quoted
+/// when a value ends in a comma, which a reader would take for padding), header
+/// `time_ms,pitch_mrad,yaw_mrad`, rows on the
 /// union of the two channels' instants with empty cells where a channel has no sample.
 /// Times with 6 decimals (ns), angles with 6 decimals (nrad) so that a round trip is exact
 /// to well below any noise level.

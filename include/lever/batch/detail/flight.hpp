@@ -39,6 +39,9 @@ class RocketCache {
     Rocket rocket;
     std::string source;           ///< as rocket_for_record names it
     std::exception_ptr error;     ///< InputError when it cannot be resolved
+    /// When the error is the CSV's (its `# rocket:` names nothing, or it has none): the
+    /// problem, which each flight of the folder reports under its own path.
+    std::string csv_problem;
     std::uint64_t fingerprint = 0;  ///< rocket_fingerprint, or a fixed value for "no rocket"
     /// Its two-body model, built once (flight_model), or why not (InputError naming `source`).
     std::shared_ptr<const TwoBodyModel> model;
