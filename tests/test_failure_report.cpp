@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "lever/batch/batch.hpp"
 #include "lever/batch/failure_report.hpp"
 #include "lever/error_status.hpp"
 #include "support/run_command.hpp"
