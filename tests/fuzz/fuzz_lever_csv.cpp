@@ -54,11 +54,13 @@ std::string in_dialect(const std::string& plain, char delimiter, char mark, bool
   bool header = true;
   for (std::string line; std::getline(in, line);) {
     if (line.rfind("# ", 0) == 0 || line.rfind("\"# ", 0) == 0) {
-      if (line.front() == '"') line = line.substr(1, line.size() - 2);  // the writer quoted it
-      std::string unquoted;
-      for (std::size_t i = 0; i < line.size(); ++i) {
-        unquoted += line[i];
-        if (line[i] == '"' && i + 1 < line.size() && line[i + 1] == '"') ++i;
+      std::string unquoted = line;
+      if (line.front() == '"') {  // the writer quoted it: the text between the quotes, "" as one
+        unquoted.clear();
+        for (std::size_t i = 1; i + 1 < line.size(); ++i) {
+          unquoted += line[i];
+          if (line[i] == '"' && line[i + 1] == '"') ++i;
+        }
       }
       if (unquoted.rfind("# t_eog_ms: ", 0) == 0 && mark == ',') {
         for (char& c : unquoted) c = c == '.' ? ',' : c;
