@@ -1,8 +1,9 @@
-// lever-csv v1 (formats.md section 1, docs/formats.md): strict reading and writing of
-// optical-lever samples. Reading is strict on purpose: a silently misread angle would bias the
-// fit, so every doubtful line is rejected with its line and CSV field index. The spreadsheet
-// dialects (';' with decimal commas, tabs, quoted cells, padded comment lines) are read by
-// rules that leave no cell two readings (docs/formats.md, "Dialects").
+// lever-csv v1 (docs/formats.md section 1): strict reading and writing of optical-lever
+// samples. Reading is strict on purpose: a silently misread angle would bias the fit, so every
+// doubtful line is rejected with its line and CSV field index. The spreadsheet dialects (';'
+// with decimal commas, tabs, quoted cells, padded comment lines) are read by the rules of
+// docs/formats.md, "Spreadsheet dialects": the delimiter from the header line, one decimal mark
+// per file, a decimal comma only where it cannot be the delimiter.
 #include "lever/io/lever_csv.hpp"
 
 #include <algorithm>
