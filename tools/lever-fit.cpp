@@ -37,7 +37,8 @@ int main(int argc, char** argv) {
   lever::FitCommand cmd;
   double t_max = 0.0, pitch_noise = 0.0, yaw_noise = 0.0;
   app.add_option("data", cmd.data_path,
-                 "optical-lever samples, lever-csv v1 (time_ms|time_s, pitch_*, yaw_* in mrad|rad|deg)");
+                 "optical-lever samples, lever-csv v1 (time_ms|time_s, pitch_*, yaw_* in mrad|rad|deg; ',', ';' or tab "
+                 "separated, decimal point or comma: docs/formats.md)");
   app.add_option("--rocket", cmd.rocket,
                  "rocket: preset name (gem7, gem8) or rocket v1 TOML file; default: the CSV's '# rocket:' line "
                  "(a path there is relative to the CSV's folder)");

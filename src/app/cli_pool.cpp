@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 
 #include "lever/app/cli_args.hpp"
+#include "lever/batch/failure_report.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/exit_status.hpp"
 #include "lever/error_status.hpp"
@@ -101,7 +102,11 @@ int run(const std::vector<std::string>& inputs, const std::string& share, const 
     }
   }
   out << format_pool(result);
-  for (const auto& [path, error] : result.failed) print_error(err, error);
+  // Each distinct error once, with its count (a folder of copied records fails alike).
+  std::vector<FlightFailure> failures;
+  for (const auto& [path, error] : result.failed) failures.push_back({failures.size(), path, error});
+  const std::string listed = (std::filesystem::path(files.outdir) / "flights.csv").string();
+  for (const std::string& line : failure_report_lines(failures, 20, listed)) print_error(err, line);
   if (!result.failed.empty()) {
     err << fmt::format("lever-fit pool: {} of {} flights failed and were left out\n", result.failed.size(),
                        result.failed.size() + result.flights.size());
