@@ -406,24 +406,30 @@ class Parser {
   /// read where it cannot be the delimiter (';' and tab files, quoted cells), and the file
   /// keeps one decimal mark throughout: the first number with a mark fixes it.
   std::optional<double> number(int line, int column, std::string_view cell, bool* out_of_range = nullptr) {
-    const bool point = cell.find('.') != std::string_view::npos;
-    const bool comma = cell.find(',') != std::string_view::npos;
-    if (!point && !comma) return parse_number(cell, out_of_range);
-    if (point && comma) {
+    // One pass over the (short) cell: cheaper than a library search call per mark.
+    bool has_point = false;
+    bool has_comma = false;
+    for (const char c : cell) {
+      has_point = has_point || c == '.';
+      has_comma = has_comma || c == ',';
+    }
+    if (!has_point && !has_comma) return parse_number(cell, out_of_range);
+    const char mark = has_comma ? ',' : '.';
+    if (has_point && has_comma) {
       fail(line, column,
            fmt::format("{} has both a decimal point and a comma: write the number without a thousands separator",
                        quote_input(cell)));
     }
-    const char mark = point ? '.' : ',';
+    const bool comma = mark == ',';
     if (mark_ == 0) {
       mark_ = mark;
       mark_line_ = line;
       mark_column_ = column;
-    } else if (mark != mark_) {
+    } else if (mark != mark_) [[unlikely]] {
       fail(line, column,
            fmt::format("{} has a decimal {} but line {} column {} has a decimal {}: use one decimal mark in the whole "
                        "file",
-                       quote_input(cell), mark == ',' ? "comma" : "point", mark_line_, mark_column_,
+                       quote_input(cell), comma ? "comma" : "point", mark_line_, mark_column_,
                        mark_ == ',' ? "comma" : "point"));
     }
     return comma ? parse_decimal_comma(cell, out_of_range) : parse_number(cell, out_of_range);
