@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 
 #include "lever/app/cli_args.hpp"
+#include "lever/batch/failure_report.hpp"
 #include "lever/app/cli_fit.hpp"
 #include "lever/app/exit_status.hpp"
 #include "lever/error_status.hpp"
@@ -101,7 +102,11 @@ int run(const std::vector<std::string>& inputs, const std::string& share, const 
     }
   }
   out << format_pool(result);
-  for (const auto& [path, error] : result.failed) print_error(err, error);
+  // Each distinct error once, with its count (a folder of copied records fails alike).
+  std::vector<FlightFailure> failures;
+  for (const auto& [path, error] : result.failed) failures.push_back({failures.size(), path, error});
+  const std::string listed = (std::filesystem::path(files.outdir) / "flights.csv").string();
+  for (const std::string& line : failure_report_lines(failures, 20, listed)) print_error(err, line);
   if (!result.failed.empty()) {
     err << fmt::format("lever-fit pool: {} of {} flights failed and were left out\n", result.failed.size(),
                        result.failed.size() + result.flights.size());
@@ -158,16 +163,7 @@ int run_pool_command(int argc, char** argv, std::ostream& out, std::ostream& err
                  "defects say it would move a shared factor by more than 0.2 sigma), on, off (default auto)");
   app.add_option("--flag-level", options.flag_level, "family-wise level of naming a disagreeing flight (default 0.01)")
       ->check(CLI::Range(1e-12, 0.5));
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) {
-      out << app.help();
-      return 0;
-    }
-    print_error(err, fmt::format("{} (see lever-fit pool --help)", e.what()));
-    return 2;
-  }
+  if (const auto status = parse_arguments(app, argc, argv, out, err, "lever-fit pool")) return *status;
   try {
     if (o_tmax->count() > 0) {
       if (!(t_max > 0.0)) throw UsageError(fmt::format("--t-max-ms: must be positive (got {})", t_max));
