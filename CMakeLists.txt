@@ -162,6 +162,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/linearisation.cpp
   src/estimation/plan.cpp
   src/estimation/tolerance.cpp
+  src/estimation/validation.cpp
   src/report/flight.cpp
   src/report/report.cpp
   src/report/report_table.cpp
@@ -338,6 +339,8 @@ if(LEVER_BUILD_PYTHON AND NOT LEVER_SANITIZE AND NOT LEVER_FUZZ)
   # be position independent like the core (set for the installed library too).
   set_target_properties(lever_app PROPERTIES POSITION_INDEPENDENT_CODE ON)
   target_link_libraries(leverfit PRIVATE lever_app lever_core lever_warnings)
+  # leverfit.__version__: the project version, the one source of it (setup.py reads it too).
+  target_compile_definitions(leverfit PRIVATE LEVER_VERSION="${PROJECT_VERSION}")
   set_target_properties(leverfit PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)
   set(LEVER_PYTHON_INSTALL_DIR "lib/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/dist-packages"
       CACHE STRING "Where `cmake --install` puts the leverfit module, relative to the prefix")

@@ -25,20 +25,21 @@ def main(out_png):
     for name, unit, value, sigma in zip(fit.names, fit.units, fit.estimates, fit.sigmas):
         print(f"{name:>10} = {value:10.4f} +- {sigma:.4f} {unit}")
     m = fit.mallaunch
-    print(f"mallaunch |omega'| = {m['magnitude_mrad_s']:.2f} +- {m['sigma_mrad_s']:.2f} mrad/s")
+    print(f"mallaunch |omega'| = {m['rate_mrad_s']['value']:.2f} +- {m['rate_mrad_s']['sigma']:.2f} mrad/s")
     for w in fit.warnings:
         print("warning:", w)
 
-    # The model as a smooth curve over the record, the data and residuals at the samples.
-    t_end_s = max(fit.pitch["t_s"].max(initial=0.0), fit.yaw["t_s"].max(initial=0.0))
-    t_s = np.linspace(0.0, t_end_s, 500)
-    pitch_model, yaw_model = fit.model_curves(t_s)
+    # The model as a smooth curve over the record, the data and residuals at the samples
+    # (model_curves takes the file's clock in ms, the clock of fit.pitch["time_ms"]).
+    t_end_ms = max(fit.pitch["time_ms"].max(initial=0.0), fit.yaw["time_ms"].max(initial=0.0))
+    time_ms = np.linspace(0.0, t_end_ms, 500)
+    pitch_model, yaw_model = fit.model_curves(time_ms)
     fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 6), height_ratios=[3, 1])
     for ch, model, colour in (("pitch", pitch_model, "tab:blue"), ("yaw", yaw_model, "tab:red")):
         d = getattr(fit, ch)
-        top.plot(d["t_s"] * 1e3, d["value_mrad"], "o", color=colour, label=f"{ch} data")
-        top.plot(t_s * 1e3, model, "-", color=colour, label=f"{ch} model")
-        bottom.plot(d["t_s"] * 1e3, d["residual_mrad"], "o-", color=colour, label=ch)
+        top.plot(d["time_ms"], d["value_mrad"], "o", color=colour, label=f"{ch} data")
+        top.plot(time_ms, model, "-", color=colour, label=f"{ch} model")
+        bottom.plot(d["time_ms"], d["residual_mrad"], "o-", color=colour, label=ch)
     top.set_ylabel("nose angle [mrad]")
     top.set_title("GEM 8: optical-lever data and the two-body least-squares fit")
     top.legend(ncol=2, fontsize="small")

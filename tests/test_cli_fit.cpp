@@ -240,7 +240,7 @@ TEST_CASE("lever-fit: --json parses and holds the documented keys", "[cli][json]
   REQUIRE(r.status == 0);
   CHECK(r.err.empty());
   const auto j = nlohmann::json::parse(r.out);
-  CHECK(j["schema"] == "lever-fit/2");
+  CHECK(j["schema"] == "lever-fit/3");
   CHECK(j["rocket"]["name"] == "GEM 8");
   CHECK(j["method"] == "both");
   for (const char* k : {"theta_n0_mrad", "psi_n0_mrad", "theta_rate_n0_mrad_s", "psi_rate_n0_mrad_s", "alpha_y_mrad",
@@ -351,4 +351,34 @@ TEST_CASE("lever-fit: the subcommand table and its not-yet-available entries", "
   CHECK(lever::run_subcommand(pending, 1, argv, out, err) == 2);
   CHECK(out.str().empty());
   CHECK(err.str() == "lever-fit: subcommand 'future' is not yet available\n");
+}
+
+TEST_CASE("lever-fit: --validate-after-ms fits before T, predicts the rest, and refuses a T with no sample on a side",
+          "[cli][validation]") {
+  Sandbox sb;
+  const std::string data = dataset("gem8/lever.csv");
+  const Run table = sb.run({data, "--validate-after-ms", "150"});
+  INFO(table.err);
+  REQUIRE(table.status == 0);
+  CHECK(table.out.find("Held-out prediction (fitted to t - t_eog < 150 ms") != std::string::npos);
+  const Run js = sb.run({data, "--validate-after-ms", "150", "--json"});
+  REQUIRE(js.status == 0);
+  const auto j = nlohmann::json::parse(js.out);
+  const auto& v = j["validation"];
+  CHECK(v["after_ms"] == 150.0);
+  // The held-out samples are those the fit did not use: all the file's samples are one or the other.
+  const auto all = nlohmann::json::parse(sb.run({data, "--json"}).out);
+  const int n_all = all["input"]["pitch_samples"].get<int>() + all["input"]["yaw_samples"].get<int>();
+  const int n_fit = j["input"]["pitch_samples"].get<int>() + j["input"]["yaw_samples"].get<int>();
+  CHECK(v["n"].get<int>() > 0);
+  CHECK(v["n"].get<int>() + n_fit == n_all);
+  CHECK(v["ratio"].get<double>() == Approx(v["rms_mrad"].get<double>() / v["noise_mrad"].get<double>()).epsilon(1e-12));
+  CHECK(v["expected_ratio"].get<double>() >= 1.0);
+  // The simulated record is the model's own: the prediction holds to the noise.
+  CHECK(v["ratio"].get<double>() < 2.0 * v["expected_ratio"].get<double>());
+  CHECK(all["validation"].is_null());
+  check_failure(sb.run({data, "--validate-after-ms", "-5"}), 2, "--validate-after-ms");
+  check_failure(sb.run({data, "--validate-after-ms", "0"}), 2, "--validate-after-ms");
+  check_failure(sb.run({data, "--validate-after-ms", "5000"}), 2, "no sample at or after it");
+  check_failure(sb.run({data, "--validate-after-ms", "5000", "--json"}), 2, "lever.csv");
 }

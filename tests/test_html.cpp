@@ -18,6 +18,7 @@
 #include "lever/estimation/fit.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
+#include "lever/report/flight.hpp"
 #include "lever/report/html.hpp"
 #include "lever/report/report.hpp"
 #include "support/run_command.hpp"
@@ -240,4 +241,26 @@ TEST_CASE("batch --html: every flight in a sortable table, the failed one with i
       run_tool("lever-fit", "batch " + archive.string() + " -o " + (dir / "out2").string() + " --html-per-flight");
   CHECK(usage.exit_code == 2);
   CHECK(usage.err.find("--html-per-flight") != std::string::npos);
+}
+
+TEST_CASE("fit page with a held-out prediction: its numbers are the JSON's validation; the fragment is the page's body",
+          "[html][validation]") {
+  FlightOptions o;
+  o.validate_after_ms = 150.0;
+  const Report r = fit_flight_file(gem8_csv(), "", o);
+  REQUIRE(r.validation);
+  const std::string page = fit_html(r);
+  const nlohmann::ordered_json doc = to_json(r);
+  int validation_numbers = 0;
+  for (const MarkedNumber& n : marked_numbers(page)) {
+    INFO(n.key);
+    CHECK(n.value == at_key(doc, n.key).get<double>());
+    validation_numbers += n.key.rfind("validation.", 0) == 0 ? 1 : 0;
+  }
+  CHECK(validation_numbers == 4);  // after_ms, rms_mrad, ratio, noise_mrad
+  // One writer: the page is the fragment with the document around it.
+  const std::string fragment = fit_html_fragment(r);
+  CHECK(fragment.rfind("<h1>", 0) == 0);
+  CHECK(fragment.find("<!DOCTYPE") == std::string::npos);
+  CHECK(page.find(fragment) != std::string::npos);
 }

@@ -8,6 +8,7 @@
 
 #include <Eigen/Dense>
 
+#include "lever/estimation/discrepancy.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/residual_tests.hpp"
 #include "lever/estimation/stats.hpp"
@@ -118,4 +119,76 @@ TEST_CASE("lever-fit and diagnose report the same whiteness statistic for the sa
   CHECK(p.statistic == Approx(f.pitch.ljung_box_q).epsilon(1e-12));
   CHECK(y.statistic == Approx(f.yaw.ljung_box_q).epsilon(1e-12));
   CHECK(residual_tests::chi2_sf(p.statistic + y.statistic, p.dof + y.dof) == Approx(f.ljung_box_p).epsilon(1e-12));
+}
+
+TEST_CASE("the white band holds about 95% of a white sequence's lags and lag 1 of an AR(1) is phi", "[stats][acf]") {
+  // Bartlett: rho_k of n white samples is about N(0, 1/n) for k >= 1, so the band
+  // 1.96 / sqrt(n) holds each lag with probability 0.95 (the normal quantile from a table).
+  const std::size_t n = 2000;
+  const int lags = 50;
+  int inside = 0, total = 0;
+  for (unsigned seed = 1; seed <= 20; ++seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> g(0.0, 1.0);
+    std::vector<double> u(n);
+    for (double& x : u) x = g(rng);
+    const stats::AutocorrelationBand a = stats::autocorrelation_band(u, lags);
+    REQUIRE(a.rho.size() == static_cast<std::size_t>(lags + 1));
+    CHECK(a.band == Approx(1.959963984540054 / std::sqrt(2000.0)).epsilon(1e-15));
+    inside += lags - a.lags_outside();
+    total += lags;
+  }
+  // 1000 lags: 0.95 +- 0.007 (binomial); 3.5 sigma either way.
+  const double fraction = static_cast<double>(inside) / total;
+  CHECK(fraction > 0.925);
+  CHECK(fraction < 0.975);
+
+  // AR(1) x_t = phi x_{t-1} + e_t: rho_k = phi^k; the estimate's sigma is ~sqrt((1 - phi^2) / n).
+  const double phi = 0.6;
+  std::mt19937 rng(7);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::vector<double> x(20000);
+  double prev = 0.0;
+  for (double& v : x) v = prev = phi * prev + g(rng);
+  const stats::AutocorrelationBand a = stats::autocorrelation_band(x, 5);
+  CHECK(a.rho[0] == 1.0);
+  CHECK(std::abs(a.rho[1] - phi) < 0.03);
+  CHECK(std::abs(a.rho[2] - phi * phi) < 0.03);
+  CHECK(a.lags_outside() == 5);
+  // Other levels: the 99% quantile 2.5758 (table).
+  CHECK(stats::white_band(10000, 0.99) == Approx(2.5758293035489 / 100.0).epsilon(1e-12));
+  CHECK(stats::white_band(0) == 0.0);
+  CHECK(stats::autocorrelation_band(std::vector<double>{}, 5).rho.empty());
+}
+
+TEST_CASE("the fit's and diagnose's residual autocorrelation are the residual's lag sums, with the white band",
+          "[stats][acf][gem8]") {
+  const Rocket rocket = rocket_preset("gem8");
+  const TwoBodyModel model(rocket);
+  const FitSamples s = select_samples(read_lever_csv(std::string(LEVER_SOURCE_DIR) + "/datasets/gem8/lever.csv"));
+  // sum_i r_i r_{i+k} / sum_i r_i^2, written out here.
+  auto direct = [](const std::vector<double>& r, std::size_t k) {
+    double num = 0.0, den = 0.0;
+    for (std::size_t i = 0; i < r.size(); ++i) {
+      den += r[i] * r[i];
+      if (i + k < r.size()) num += r[i] * r[i + k];
+    }
+    return num / den;
+  };
+  const FitResult f = fit(model, s);
+  for (const ChannelFit* ch : {&f.pitch, &f.yaw}) {
+    REQUIRE(ch->acf.size() > 2);
+    CHECK(ch->acf_band == Approx(1.959963984540054 / std::sqrt(static_cast<double>(ch->n))).epsilon(1e-15));
+    for (std::size_t k = 0; k < ch->acf.size(); ++k) CHECK(ch->acf[k] == Approx(direct(ch->residual_mrad, k)).margin(1e-12));
+  }
+  const DiagnoseResult d = diagnose(rocket, s);
+  const ExtendedFit& base = d.steps.front().fit;
+  for (const auto& [a, r] : {std::pair{&d.base_diagnostics.acf_pitch, &base.pitch_residual_mrad},
+                             std::pair{&d.base_diagnostics.acf_yaw, &base.yaw_residual_mrad}}) {
+    REQUIRE(a->rho.size() ==
+            static_cast<std::size_t>(std::min(stats::ljung_box_lags(r->size()), 50)) + 1);
+    CHECK(a->n == r->size());
+    CHECK(a->band == Approx(1.959963984540054 / std::sqrt(static_cast<double>(r->size()))).epsilon(1e-15));
+    for (std::size_t k = 0; k < a->rho.size(); ++k) CHECK(a->rho[k] == Approx(direct(*r, k)).margin(1e-12));
+  }
 }

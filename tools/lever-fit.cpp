@@ -50,6 +50,11 @@ int main(int argc, char** argv) {
                  "default none (least squares)");
   const CLI::Option* o_tmax = app.add_option(
       "--t-max-ms", t_max, "fit window: use only samples with time - t_eog <= T [ms]; default the whole record");
+  double validate_after = 0.0;
+  const CLI::Option* o_val = app.add_option(
+      "--validate-after-ms", validate_after,
+      "held-out check: fit only the samples with time - t_eog < T [ms], predict the others and report the "
+      "prediction's RMS against the noise (docs/fitting.md §8)");
   const CLI::Option* o_pn = app.add_option(
       "--pitch-noise-mrad", pitch_noise,
       "pitch noise 1-sigma [mrad] for the weights; default: estimated from the residuals of a first fit");
@@ -62,7 +67,7 @@ int main(int argc, char** argv) {
                  "refuse records with more samples per channel than N (default 200000), and files larger than "
                  "160 bytes per such sample, before spending memory on them")
       ->check(CLI::PositiveNumber);
-  app.add_flag("--json", cmd.json, "print the report as JSON, schema lever-fit/2 (docs/json-schema.md)");
+  app.add_flag("--json", cmd.json, "print the report as JSON, schema lever-fit/3 (docs/json-schema.md)");
   app.add_option("--residuals", cmd.residuals_path,
                  "write residuals (data minus model) to FILE.csv: time_ms,pitch_residual_mrad,yaw_residual_mrad");
   app.add_option("--plot", cmd.plot_path,
@@ -88,6 +93,7 @@ int main(int argc, char** argv) {
     return lever::kExitUsage;
   }
   copy_if_given(o_tmax, t_max, cmd.t_max_ms);
+  copy_if_given(o_val, validate_after, cmd.validate_after_ms);
   copy_if_given(o_pn, pitch_noise, cmd.pitch_noise_mrad);
   copy_if_given(o_yn, yaw_noise, cmd.yaw_noise_mrad);
   return lever::run_fit(cmd, std::cout, std::cerr);

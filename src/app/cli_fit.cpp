@@ -106,9 +106,11 @@ FlightOptions flight_options(const FitCommand& cmd) {
     }
   }
   check_positive(cmd.t_max_ms, "--t-max-ms", "ms");
+  check_positive(cmd.validate_after_ms, "--validate-after-ms", "ms");
   check_positive(cmd.pitch_noise_mrad, "--pitch-noise-mrad", "mrad");
   check_positive(cmd.yaw_noise_mrad, "--yaw-noise-mrad", "mrad");
   o.t_max_ms = cmd.t_max_ms;
+  o.validate_after_ms = cmd.validate_after_ms;
   o.fit.pitch_noise_mrad = cmd.pitch_noise_mrad;
   o.fit.yaw_noise_mrad = cmd.yaw_noise_mrad;
   o.read.drop_before_eog = cmd.drop_before_eog;

@@ -321,6 +321,9 @@ std::vector<ModelFrequency> model_frequencies(const Rocket& rocket) {
 
 }  // namespace
 
+/// The most lags of ResidualDiagnostics' autocorrelations.
+constexpr int kAcfLags = 50;
+
 ResidualDiagnostics diagnose_residuals(const Rocket& rocket, const FitSamples& samples, const ExtendedFit& fit,
                                        double noise_mrad) {
   ResidualDiagnostics out;
@@ -378,6 +381,13 @@ ResidualDiagnostics diagnose_residuals(const Rocket& rocket, const FitSamples& s
   };
   lines("pitch", samples.pitch, fit.pitch_residual_mrad);
   lines("yaw", samples.yaw, fit.yaw_residual_mrad);
+  // The Ljung-Box test's lags, at most kAcfLags: a 100,000-sample record would otherwise carry
+  // 25,000 lags per channel into the JSON, where a reader and the figure look at the first few.
+  auto acf_of = [](const std::vector<double>& r) {
+    return stats::autocorrelation_band(r, std::min(stats::ljung_box_lags(r.size()), kAcfLags));
+  };
+  out.acf_pitch = acf_of(fit.pitch_residual_mrad);
+  out.acf_yaw = acf_of(fit.yaw_residual_mrad);
   return out;
 }
 

@@ -688,10 +688,10 @@ void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Stacked& st,
   ch.ljung_box_lags = lb.lags;
   ch.ljung_box_q = lb.q;
   // Keep lags up to the last one outside the 95% band of a white sequence.
-  const double band = stats::kNormal95 / std::sqrt(static_cast<double>(n));
+  ch.acf_band = stats::white_band(static_cast<std::size_t>(n));
   int K = 0;
   for (int k = 1; k <= kmax && n >= 8; ++k) {
-    if (std::abs(ch.acf[static_cast<std::size_t>(k)]) > band) K = k;
+    if (std::abs(ch.acf[static_cast<std::size_t>(k)]) > ch.acf_band) K = k;
   }
   ch.coloured_lags = K;
   // R(k) of the whitened residuals with the channel's degrees-of-freedom correction, so

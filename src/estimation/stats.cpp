@@ -10,6 +10,7 @@
 
 #include <boost/math/distributions/chi_squared.hpp>
 #include <boost/math/distributions/fisher_f.hpp>
+#include <boost/math/distributions/normal.hpp>
 #include <boost/math/distributions/students_t.hpp>
 #include <boost/math/special_functions/gamma.hpp>
 #include <unsupported/Eigen/FFT>
@@ -94,6 +95,32 @@ std::vector<double> autocorrelation(std::span<const double> u, int kmax, double*
     for (double& x : r) x /= r0;
   }
   return r;
+}
+
+double white_band(std::size_t n, double confidence) {
+  if (n == 0) return 0.0;
+  // The 95% quantile is the named constant, so that this band and the fit's choice of
+  // coloured lags agree to the bit.
+  const double z = confidence == 0.95
+                       ? kNormal95
+                       : boost::math::quantile(boost::math::complement(boost::math::normal(), 0.5 * (1.0 - confidence)));
+  return z / std::sqrt(static_cast<double>(n));
+}
+
+int AutocorrelationBand::lags_outside() const {
+  int out = 0;
+  for (std::size_t k = 1; k < rho.size(); ++k) out += std::abs(rho[k]) > band ? 1 : 0;
+  return out;
+}
+
+AutocorrelationBand autocorrelation_band(std::span<const double> u, int lags, double confidence) {
+  AutocorrelationBand a;
+  a.n = u.size();
+  a.confidence = confidence;
+  a.band = white_band(u.size(), confidence);
+  if (u.empty()) return a;
+  a.rho = autocorrelation(u, std::min(lags, static_cast<int>(std::min<std::size_t>(u.size() - 1, 1u << 30))));
+  return a;
 }
 
 int ljung_box_lags(std::size_t n) {

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include "lever/errors.hpp"
 #include "lever/estimation/detection.hpp"
@@ -33,10 +34,15 @@
 #include "lever/pool/pool_report.hpp"
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
+#include "lever/report/html.hpp"
 #include "lever/report/report.hpp"
 #include "lever/report/report_json.hpp"
 #include "lever/sim/simulate.hpp"
 #include "record_from_arrays.hpp"
+
+#ifndef LEVER_VERSION
+#error "LEVER_VERSION (the project version) is set by CMakeLists.txt"
+#endif
 
 namespace py = pybind11;
 
@@ -145,7 +151,8 @@ struct Fit {
 std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const std::string& method,
                          const std::optional<std::map<std::string, double>>& fix, const std::optional<std::string>& loss,
                          std::optional<double> t_max_ms, std::optional<double> pitch_noise_mrad,
-                         std::optional<double> yaw_noise_mrad, bool drop_before_eog) {
+                         std::optional<double> yaw_noise_mrad, bool drop_before_eog,
+                         std::optional<double> validate_after_ms) {
   // The invocation (the CLI's usage errors: ValueError here).
   lever::FlightOptions options;
   if (method == "least-squares" || method == "lsq") {
@@ -173,12 +180,14 @@ std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const
     }
   }
   for (const auto& [v, name] : {std::pair{t_max_ms, "t_max_ms"}, std::pair{pitch_noise_mrad, "pitch_noise_mrad"},
-                                std::pair{yaw_noise_mrad, "yaw_noise_mrad"}}) {
+                                std::pair{yaw_noise_mrad, "yaw_noise_mrad"},
+                                std::pair{validate_after_ms, "validate_after_ms"}}) {
     if (v && !(std::isfinite(*v) && *v > 0.0)) throw py::value_error(fmt::format("{} must be a positive number (got {})", name, *v));
   }
   options.fit.pitch_noise_mrad = pitch_noise_mrad;
   options.fit.yaw_noise_mrad = yaw_noise_mrad;
   options.t_max_ms = t_max_ms;
+  options.validate_after_ms = validate_after_ms;
 
   // The input (InputError), then the typed core every front end calls (report/flight.hpp).
   std::string path;
@@ -188,27 +197,6 @@ std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const
   out->rocket = resolve(rocket, record, path, rocket_source);
   out->report = lever::fit_flight(record, out->rocket, std::move(rocket_source), options);
   return out;
-}
-
-py::dict mallaunch_dict(const lever::Mallaunch& m) {
-  py::dict d;
-  d["c_factor"] = m.c_factor;
-  d["c_factor_precession"] = m.c_factor_precession;
-  d["c_factor_paper"] = m.c_factor_paper;
-  d["total_rate_mrad_s"] = m.total.total.magnitude_mrad_s;
-  d["total_sigma_mrad_s"] = m.total.total.sigma_mrad_s;
-  d["rate_pitch_mrad_s"] = m.rate_pitch_mrad_s;
-  d["rate_yaw_mrad_s"] = m.rate_yaw_mrad_s;
-  d["sigma_pitch_mrad_s"] = m.sigma_pitch_mrad_s;
-  d["sigma_yaw_mrad_s"] = m.sigma_yaw_mrad_s;
-  d["magnitude_mrad_s"] = m.magnitude_mrad_s;
-  d["sigma_mrad_s"] = m.sigma_mrad_s;
-  d["goal_mrad_s"] = m.goal_mrad_s;
-  d["misalignment_pitch_mrad_s"] = m.misalignment_pitch_mrad_s;
-  d["misalignment_yaw_mrad_s"] = m.misalignment_yaw_mrad_s;
-  d["misalignment_mrad_s"] = m.misalignment_mrad_s;
-  d["misalignment_sigma_mrad_s"] = m.misalignment_sigma_mrad_s;
-  return d;
 }
 
 /// One channel's samples and (least squares) residuals, as arrays.
@@ -272,7 +260,8 @@ py::dict simulate(const py::object& rocket, double pitch0_mrad, double yaw0_mrad
 struct Diagnosis {
   lever::DiagnoseResult result;
   std::string path;
-  std::string rocket_name;
+  lever::Rocket rocket;
+  lever::FitSamples samples;  ///< the record's samples after its t_eog, as diagnose_flight takes them
   double significance = 0.01;
   std::vector<lever::DetectionLimit> limits;  ///< what the record could not have seen
 };
@@ -305,7 +294,8 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
   std::string source;
   const lever::Rocket r = resolve(rocket, record, out->path, source);
   out->result = lever::diagnose_flight(record, r, options);
-  out->rocket_name = r.name;
+  out->rocket = r;
+  out->samples = lever::select_samples(record);
   out->significance = significance;
   out->limits = lever::detection_limits_after(r, out->result.samples_used, out->result, options);
   return out;
@@ -378,12 +368,12 @@ void bind_rocket(py::module_& m) {
   py::class_<lever::Rocket, std::shared_ptr<lever::Rocket>>(m, "Rocket", "Rocket v1 parameters (formats.md section 2)")
       .def_static("preset", &rocket_preset, py::arg("name"), "a built-in preset: 'gem7' or 'gem8'")
       .def_static("from_toml", &rocket_from_toml, py::arg("path"), "load and validate a rocket v1 TOML file")
-      .def_static("presets", &lever::preset_names)
-      .def_readonly("name", &lever::Rocket::name)
-      .def_readonly("stiffness_N_m_per_rad", &lever::Rocket::stiffness_N_m_per_rad)
-      .def_readonly("damping_N_m_s_per_rad", &lever::Rocket::damping_N_m_s_per_rad)
-      .def_readonly("thrust_N", &lever::Rocket::thrust_N)
-      .def_readonly("spin_rate_rad_s", &lever::Rocket::spin_rate_rad_s)
+      .def_static("presets", &lever::preset_names, "the names of the built-in presets")
+      .def_readonly("name", &lever::Rocket::name, "the rocket's name")
+      .def_readonly("stiffness_N_m_per_rad", &lever::Rocket::stiffness_N_m_per_rad, "joint stiffness k, N m/rad")
+      .def_readonly("damping_N_m_s_per_rad", &lever::Rocket::damping_N_m_s_per_rad, "joint damping c, N m s/rad")
+      .def_readonly("thrust_N", &lever::Rocket::thrust_N, "thrust at EOG, N")
+      .def_readonly("spin_rate_rad_s", &lever::Rocket::spin_rate_rad_s, "spin rate, rad/s")
       .def_property_readonly("c_factor", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).momentum_c_factor(); },
                              "C from the angular momentum at EOG: the factor the mallaunch rate applies")
       .def_property_readonly("c_factor_precession", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); },
@@ -398,69 +388,210 @@ void bind_rocket(py::module_& m) {
                                return d;
                              },
                              "the [tolerance] table: relative 1-sigma per rocket factor (only those given)")
-      .def("describe", &lever::describe)
+      .def("describe", &lever::describe, "the rocket as `lever-fit --print-rocket` describes it")
       .def("__repr__", [](const lever::Rocket& r) { return fmt::format("<leverfit.Rocket '{}'>", r.name); });
 }
 
+/// The report's `mallaunch` object as the JSON writes it (the keys of `--json`).
+py::object json_member(const lever::Report& report, const char* key) {
+  const auto j = lever::to_json(report);
+  if (!j.contains(key) || j[key].is_null()) return py::none();
+  return to_python(j[key]);
+}
+
+/// One line with the headline: what `repr(fit)` shows in a notebook.
+std::string fit_repr(const Fit& f) {
+  const lever::Report& r = f.report;
+  const lever::Mallaunch& m = r.mallaunch();
+  return fmt::format(
+      "<leverfit.Fit {} {}{} ({}): |omega'| = {:.1f} +- {:.1f} mrad/s vibration-induced, total {:.1f} +- {:.1f} "
+      "mrad/s at EOG>",
+      r.model->rocket().name, r.context.input_path, r.context.flight.empty() ? "" : " flight " + r.context.flight,
+      r.least_squares ? "least squares" : "graphical", m.magnitude_mrad_s, m.sigma_mrad_s,
+      m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s);
+}
+
 void bind_fit(py::module_& m) {
-  py::class_<Fit, std::shared_ptr<Fit>>(m, "Fit", "the result of leverfit.fit(): one report, several views")
-      .def_property_readonly_static("names", [](py::object) { return lever::param_names(); })
-      .def_property_readonly_static("units", [](py::object) { return lever::param_units(); })
-      .def_property_readonly("estimates", [](const Fit& f) { return params_array(f.report.value()); })
-      .def_property_readonly("sigmas", [](const Fit& f) { return params_array(f.report.sigma()); })
-      .def_property_readonly("covariance", [](const Fit& f) { return matrix_array(f.report.covariance()); })
+  py::class_<Fit, std::shared_ptr<Fit>> cls(m, "Fit",
+                                             "the result of leverfit.fit(): one report, several views. Fit.names and "
+                                             "Fit.units (tuples) are the six parameters and their display units, in "
+                                             "the order of every array");
+  // Constants of the class, not properties: tuples, the same for every fit.
+  cls.attr("names") = py::tuple(py::cast(lever::param_names()));
+  cls.attr("units") = py::tuple(py::cast(lever::param_units()));
+  cls.def_property_readonly("estimates", [](const Fit& f) { return params_array(f.report.value()); },
+                             "the six estimates (numpy array; mrad and mrad/s, the order of Fit.names)")
+      .def_property_readonly("sigmas", [](const Fit& f) { return params_array(f.report.sigma()); },
+                             "their headline 1-sigma (numpy array; 0 for a fixed parameter)")
+      .def_property_readonly("covariance", [](const Fit& f) { return matrix_array(f.report.covariance()); },
+                             "the headline covariance of the estimates (6 x 6 numpy array, display units)")
       .def_property_readonly("fixed", [](const Fit& f) {
         std::vector<bool> v;
         for (const auto& x : f.report.context.fixed) v.push_back(x.has_value());
         return v;
-      })
+      }, "which parameters were held (list of six bools)")
       .def_property_readonly("pitch", [](const Fit& f) {
         return channel_dict(f.report.samples.pitch, f.report.least_squares ? &f.report.least_squares->pitch : nullptr);
-      })
+      }, "pitch samples as arrays: time_ms (file clock), t_s (after EOG), value_mrad, model_mrad, residual_mrad "
+         "(data - model), and noise_mrad, rms_mrad")
       .def_property_readonly("yaw", [](const Fit& f) {
         return channel_dict(f.report.samples.yaw, f.report.least_squares ? &f.report.least_squares->yaw : nullptr);
-      })
-      .def_property_readonly("mallaunch", [](const Fit& f) { return mallaunch_dict(f.report.mallaunch()); })
-      .def_property_readonly("rocket_uncertainty",
-                             [](const Fit& f) -> py::object {
-                               const auto j = lever::to_json(f.report);
-                               if (!j.contains("rocket_uncertainty")) return py::none();
-                               return to_python(j["rocket_uncertainty"]);
-                             },
+      }, "yaw samples as arrays, the keys of Fit.pitch")
+      .def_property_readonly("mallaunch", [](const Fit& f) { return json_member(f.report, "mallaunch"); },
+                             "the mallaunch rate: the `mallaunch` object of `--json` (its keys), as a dict")
+      .def_property_readonly("rocket_uncertainty", [](const Fit& f) { return json_member(f.report, "rocket_uncertainty"); },
                              "sigma(data), sigma(rocket), combined and the dominant factor (as_dict()'s)")
-      .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; })
-      .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
+      .def_property_readonly("validation", [](const Fit& f) { return json_member(f.report, "validation"); },
+                             "the held-out prediction check of fit(..., validate_after_ms=T): the JSON's `validation` "
+                             "dict (after_ms, n, rms_mrad, noise_mrad, ratio, expected_ratio), None without it")
+      .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; },
+                             "the report's warnings, as the CLI prints them")
+      .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; }, "the Rocket the fit used")
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
-           "the report as `lever-fit FILE --json` writes it (schema lever-fit/2), as Python objects")
+           "the report as `lever-fit FILE --json` writes it (schema lever-fit/3), as Python objects")
       .def("to_json", [](const Fit& f) { return lever::json_text(f.report); },
            "the text `lever-fit FILE --json` prints")
       .def("table", [](const Fit& f) { return lever::format_table(f.report); }, "the text `lever-fit FILE` prints")
-      .def("residuals_csv", [](const Fit& f) { return lever::residuals_csv(f.report); })
+      .def("html", [](const Fit& f) { return lever::fit_html(f.report); }, "the page `lever-fit FILE --html` writes")
+      .def("residuals_csv", [](const Fit& f) { return lever::residuals_csv(f.report); },
+           "the text `lever-fit FILE --residuals` writes")
       .def("model_curves",
-           [](const Fit& f, const std::vector<double>& t_s) {
+           [](const Fit& f, const py::array_t<double, py::array::c_style | py::array::forcecast>& time_ms) {
+             if (time_ms.ndim() != 1) throw py::value_error("model_curves: time_ms must be a 1-D array of times in ms");
+             std::vector<double> t_s(static_cast<std::size_t>(time_ms.size()));
+             for (py::ssize_t i = 0; i < time_ms.size(); ++i) {
+               const double t = time_ms.data()[i];
+               if (!std::isfinite(t)) throw py::value_error(fmt::format("model_curves: time_ms[{}] is not finite", i));
+               t_s[static_cast<std::size_t>(i)] = (t - f.report.context.t_eog_ms) / 1000.0;
+             }
              std::vector<double> p, y;
              lever::model_curves(*f.report.model, f.report.value(), t_s, p, y);
              return py::make_tuple(vector_array(p), vector_array(y));
            },
-           py::arg("t_s"), "model pitch and yaw (mrad) of the estimate at times t_s after EOG");
+           py::arg("time_ms"),
+           "model pitch and yaw (mrad) of the estimate at times time_ms in ms on the file's clock, the clock of "
+           "Fit.pitch['time_ms'] (EOG at t_eog_ms)")
+      .def("__repr__", &fit_repr)
+      .def("_repr_html_", [](const Fit& f) { return lever::fit_html_fragment(f.report); },
+           "the body of the `--html` page, for a notebook cell");
+}
+
+// The headline of a diagnosis as typed objects (estimation/headline.hpp).
+void bind_headline(py::module_& m) {
+  py::class_<lever::ModelHeadline>(m, "CredibleModel", "one model the record finds credible, with its BIC weight")
+      .def_property_readonly("effects", [](const lever::ModelHeadline& h) { return h.names; },
+                             "its catalog effects (names; 'outliers' last when samples were left out; [] the base model)")
+      .def_property_readonly("weight", [](const lever::ModelHeadline& h) { return h.weight; },
+                             "its weight exp(-dBIC/2), normalised over the credible set")
+      .def_property_readonly("bic", [](const lever::ModelHeadline& h) { return h.bic; }, "its BIC")
+      .def_property_readonly("value", [](const lever::ModelHeadline& h) { return h.total.total.magnitude_mrad_s; },
+                             "the total mallaunch rate at EOG under this model, mrad/s")
+      .def_property_readonly("sigma", [](const lever::ModelHeadline& h) { return h.total.total.sigma_mrad_s; },
+                             "its 1-sigma, mrad/s")
+      .def_property_readonly("rate_mrad_s", [](const lever::ModelHeadline& h) { return h.vibration.magnitude_mrad_s; },
+                             "the vibration-induced rate under this model, mrad/s")
+      .def_property_readonly("rate_sigma_mrad_s", [](const lever::ModelHeadline& h) { return h.vibration.sigma_mrad_s; },
+                             "its 1-sigma, mrad/s")
+      .def_property_readonly("coloured_sigma", [](const lever::ModelHeadline& h) { return h.coloured; },
+                             "the sigma is the coloured-residual (sandwich) one")
+      .def("__repr__", [](const lever::ModelHeadline& h) {
+        return fmt::format("<leverfit.CredibleModel {}: weight {:.3f}, total {:.2f} +- {:.2f} mrad/s>",
+                           h.names.empty() ? std::string("base") : fmt::format("{}", fmt::join(h.names, " + ")),
+                           h.weight, h.total.total.magnitude_mrad_s, h.total.total.sigma_mrad_s);
+      });
+  py::class_<lever::Headline>(m, "Headline", "the mallaunch rate of a diagnosis, averaged over the credible models")
+      .def_property_readonly("value", [](const lever::Headline& h) { return h.total_rate_mrad_s; },
+                             "the total mallaunch rate at EOG (every source), model-averaged, mrad/s")
+      .def_property_readonly("sigma", [](const lever::Headline& h) { return h.total_sigma_mrad_s; },
+                             "its 1-sigma with the between-model spread, mrad/s")
+      .def_property_readonly("rate_mrad_s", [](const lever::Headline& h) { return h.rate_mrad_s; },
+                             "the vibration-induced rate, model-averaged, mrad/s")
+      .def_property_readonly("rate_sigma_mrad_s", [](const lever::Headline& h) { return h.rate_sigma_mrad_s; },
+                             "its 1-sigma, mrad/s")
+      .def_property_readonly("determined", [](const lever::Headline& h) { return h.determined; },
+                             "False when two credible models' totals differ by more than their combined sigma")
+      .def_property_readonly("incomplete_model", [](const lever::Headline& h) { return h.incomplete_model; },
+                             "the verdict is unexplained: the models are incomplete")
+      .def_property_readonly("models", [](const lever::Headline& h) { return h.models; },
+                             "the credible models (CredibleModel), lowest BIC first")
+      .def_property_readonly("weights", [](const lever::Headline& h) {
+        std::vector<double> w;
+        for (const auto& x : h.models) w.push_back(x.weight);
+        return vector_array(w);
+      }, "the credible models' weights (numpy array, the order of models; they sum to 1)")
+      .def("__repr__", [](const lever::Headline& h) {
+        return fmt::format("<leverfit.Headline total {:.2f} +- {:.2f} mrad/s, {} credible model(s){}>",
+                           h.total_rate_mrad_s, h.total_sigma_mrad_s, h.models.size(),
+                           h.determined ? "" : ", not determined");
+      });
+}
+
+/// A fit's residuals as arrays: {"pitch": {"time_ms", "residual_mrad"}, "yaw": {...}}.
+py::dict residual_arrays(const lever::FitSamples& samples, const lever::ExtendedFit& fit) {
+  py::dict out;
+  for (int c = 0; c < 2; ++c) {
+    const lever::ChannelSamples& ch = c == 0 ? samples.pitch : samples.yaw;
+    py::dict d;
+    d["time_ms"] = vector_array(ch.time_ms);
+    d["residual_mrad"] = vector_array(c == 0 ? fit.pitch_residual_mrad : fit.yaw_residual_mrad);
+    out[c == 0 ? "pitch" : "yaw"] = d;
+  }
+  return out;
+}
+
+std::string diagnosis_repr(const Diagnosis& d) {
+  const lever::Headline& h = d.result.headline;
+  return fmt::format("<leverfit.Diagnosis {} {}: {}; total |omega| = {:.2f} +- {:.2f} mrad/s at EOG ({} credible "
+                     "model(s){})>",
+                     d.rocket.name, d.path, lever::verdict_name(d.result.verdict), h.total_rate_mrad_s,
+                     h.total_sigma_mrad_s, h.models.size(), h.determined ? "" : ", not determined");
 }
 
 void bind_diagnosis(py::module_& m) {
   py::class_<Diagnosis, std::shared_ptr<Diagnosis>>(m, "Diagnosis", "the result of leverfit.diagnose()")
-      .def_property_readonly("effects_found", [](const Diagnosis& d) { return d.result.effects_found; })
-      .def_property_readonly("c_factor", [](const Diagnosis& d) { return d.result.c_factor; })
-      .def_property_readonly("steps", [](const Diagnosis& d) { return d.result.steps.size(); })
+      .def_property_readonly("verdict", [](const Diagnosis& d) { return lever::verdict_name(d.result.verdict); },
+                             "'complete', 'explained' or 'unexplained' (docs/diagnose.md §V)")
+      .def_property_readonly("verdict_sentence", [](const Diagnosis& d) { return lever::verdict_sentence(d.result); },
+                             "the verdict in one sentence, as the report's headline")
+      .def_property_readonly("effects", [](const Diagnosis& d) { return d.result.effects_found; },
+                             "the effects named, in the order added (catalog names)")
+      .def_property_readonly("effects_found", [](const Diagnosis& d) { return d.result.effects_found; },
+                             "the same as effects (the JSON's key)")
+      .def_property_readonly("alternatives", [](const Diagnosis& d) { return d.result.alternatives; },
+                             "other effect sets of the same size that explain the record as well (look-alikes)")
+      .def_property_readonly("headline", [](const Diagnosis& d) -> const lever::Headline& { return d.result.headline; },
+                             py::return_value_policy::reference_internal,
+                             "the mallaunch rate (Headline): value, sigma, determined, the credible models with weights")
+      .def_property_readonly("residuals_before", [](const Diagnosis& d) { return residual_arrays(d.samples, d.result.steps.front().fit); },
+                             "the base model's residuals: {'pitch': {'time_ms', 'residual_mrad'}, 'yaw': {...}}, numpy "
+                             "arrays, time on the file's clock")
+      .def_property_readonly("residuals_after", [](const Diagnosis& d) { return residual_arrays(d.result.samples_used, d.result.final_step().fit); },
+                             "the final model's residuals, the keys of residuals_before (outliers left out)")
+      .def_property_readonly("c_factor", [](const Diagnosis& d) { return d.result.c_factor; },
+                             "C of the final model's rocket, from the momentum at EOG")
+      .def_property_readonly("steps", [](const Diagnosis& d) { return d.result.steps.size(); },
+                             "the number of steps, the base model included")
+      .def_property_readonly("significance", [](const Diagnosis& d) { return d.significance; },
+                             "the selection's level per round")
       .def("as_dict",
-           [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket_name, d.significance, d.limits)); },
+           [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket.name, d.significance, d.limits)); },
            "the report as `lever-fit diagnose FILE --json` writes it")
-      .def("table", [](const Diagnosis& d) { return lever::format_diagnosis(d.result, d.path, d.rocket_name, d.significance, d.limits); });
+      .def("table", [](const Diagnosis& d) { return lever::format_diagnosis(d.result, d.path, d.rocket.name, d.significance, d.limits); },
+           "the text `lever-fit diagnose FILE` prints")
+      .def("html", [](const Diagnosis& d) {
+        return lever::diagnosis_html(d.result, d.rocket, d.samples, d.path, d.significance, d.limits);
+      }, "the page `lever-fit diagnose FILE --html` writes")
+      .def("__repr__", &diagnosis_repr)
+      .def("_repr_html_", [](const Diagnosis& d) {
+        return lever::diagnosis_html_fragment(d.result, d.rocket, d.samples, d.path, d.significance, d.limits);
+      }, "the body of the `--html` page, for a notebook cell");
 }
 
 void bind_functions(py::module_& m) {
   m.def("fit", &fit, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(), py::arg("method") = "least-squares",
         py::arg("fix") = py::none(), py::arg("loss") = py::none(), py::arg("t_max_ms") = py::none(),
         py::arg("pitch_noise_mrad") = py::none(), py::arg("yaw_noise_mrad") = py::none(),
-        py::arg("drop_before_eog") = false,
+        py::arg("drop_before_eog") = false, py::arg("validate_after_ms") = py::none(),
         "Fit the two-body model to a lever-csv file or a mapping of arrays, as `lever-fit FILE` does.");
   m.def("diagnose", &diagnose, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(),
         py::arg("effects") = py::none(), py::arg("significance") = 0.01, py::arg("max_effects") = 3,
@@ -484,7 +615,9 @@ PYBIND11_MODULE(leverfit, m) {
   m.doc() = "lever-fit: two-body reduction of optical-lever data of spinning free-flight rockets (docs/python.md)";
   leverfit::bind_errors(m);
   leverfit::bind_rocket(m);
+  m.attr("__version__") = LEVER_VERSION;
   leverfit::bind_fit(m);
+  leverfit::bind_headline(m);
   leverfit::bind_diagnosis(m);
   leverfit::bind_functions(m);
 }

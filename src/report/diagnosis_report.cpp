@@ -311,6 +311,9 @@ ojson residual_diagnostics_json(const ResidualDiagnostics& d) {
   for (const auto& l : d.lines)
     j["lines"].push_back({{"channel", l.channel}, {"frequency_hz", l.frequency_hz}, {"power", l.power},
                           {"false_alarm", l.false_alarm}, {"relation", l.relation}});
+  j["acf"] = ojson::object();
+  for (const auto& [name, a] : {std::pair{"pitch", &d.acf_pitch}, std::pair{"yaw", &d.acf_yaw}})
+    j["acf"][name] = {{"rho", a->rho}, {"band", a->band}, {"confidence", a->confidence}};
   return j;
 }
 
@@ -402,7 +405,7 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
                                       const std::string& rocket_name, double significance,
                                       const std::vector<DetectionLimit>& limits) {
   ojson j;
-  j["schema"] = "lever-fit-diagnose/2";
+  j["schema"] = "lever-fit-diagnose/3";
   j["input"] = data_path;
   j["rocket"] = rocket_name;
   j["significance"] = {{"selection", significance},

@@ -1,6 +1,7 @@
 // One flight in, one Report out (flight.hpp).
 #include "lever/report/flight.hpp"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -28,6 +29,7 @@ void check_positive(const std::optional<double>& value, const char* what, const 
 
 void check_options(const FlightOptions& options) {
   check_positive(options.t_max_ms, "the fit window t_max_ms", "ms");
+  check_positive(options.validate_after_ms, "the validation time validate_after_ms", "ms");
   check_positive(options.fit.pitch_noise_mrad, "the pitch noise", "mrad");
   check_positive(options.fit.yaw_noise_mrad, "the yaw noise", "mrad");
   if (options.method == Method::kGraphical && options.fit.loss.kind != LossKind::kSquared) {
@@ -50,7 +52,28 @@ void check_sample_count(const TwoBodyModel& model, const FitSamples& samples, co
   }
   if (detail.empty()) detail = fmt::format("not identifiable: {} samples for {} free parameters", samples.size(), n_free);
   if (options.t_max_ms) detail += fmt::format(" (samples with t - t_eog <= {} ms)", *options.t_max_ms);
+  if (options.validate_after_ms) detail += fmt::format(" (samples before the validation time {} ms)", *options.validate_after_ms);
   throw InputError(record.source, 0, 0, detail);
+}
+
+/// The samples before `after_ms` (returned) and after it (`held_out`); a time that leaves
+/// either side empty is a request that makes no sense for this record (ModelError, exit 2).
+FitSamples validation_split(const FitSamples& samples, const LeverRecord& record, double after_ms,
+                            FitSamples& held_out) {
+  FitSamples fitted;
+  split_samples(samples, after_ms, fitted, held_out);
+  if (fitted.size() == 0 || held_out.size() == 0) {
+    double first_ms = INFINITY, last_ms = -INFINITY;
+    for (const ChannelSamples* ch : {&samples.pitch, &samples.yaw})
+      if (ch->size() > 0) {
+        first_ms = std::min(first_ms, ch->t_s.front() * 1000.0);
+        last_ms = std::max(last_ms, ch->t_s.back() * 1000.0);
+      }
+    throw ModelError(fmt::format("{}: validation after {} ms: no sample {} it (the samples span {} .. {} ms after EOG)",
+                                 record.source, after_ms, fitted.size() == 0 ? "before" : "at or after", first_ms,
+                                 last_ms));
+  }
+  return fitted;
 }
 
 ReportContext context_of(const LeverRecord& record, std::string rocket_source, const FlightOptions& options) {
@@ -101,6 +124,8 @@ Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel>
                   const FlightOptions& options) {
   check_options(options);
   FitSamples samples = select_samples(record, options.t_max_ms);
+  FitSamples held_out;
+  if (options.validate_after_ms) samples = validation_split(samples, record, *options.validate_after_ms, held_out);
   check_sample_count(*model, samples, record, options);
 
   GraphicalOptions graphical_options = options.graphical;
@@ -115,6 +140,12 @@ Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel>
   }
   Report report = make_report(context_of(record, std::move(rocket_source), options), model, std::move(samples),
                               std::move(least_squares), std::move(graphical_result));
+  if (options.validate_after_ms) {
+    const double pitch_noise = report.least_squares ? report.least_squares->pitch.noise_mrad : report.graphical->noise_mrad;
+    const double yaw_noise = report.least_squares ? report.least_squares->yaw.noise_mrad : report.graphical->noise_mrad;
+    report.validation = validate_prediction(*model, report.value(), report.covariance(), pitch_noise, yaw_noise,
+                                            held_out, *options.validate_after_ms);
+  }
   if (report.least_squares) {
     // Refits only for the factors with a tolerance: a rocket without any costs nothing here.
     report.rocket_uncertainty = propagate_tolerances(*model, report.samples, options.fit, *report.least_squares,

@@ -168,9 +168,9 @@ std::string html::limits_table(const std::vector<DetectionLimit>& limits, std::s
   return out + "</table>\n";
 }
 
-std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const FitSamples& record,
-                           const std::string& data_path, double significance,
-                           const std::vector<DetectionLimit>& limits) {
+std::string diagnosis_html_fragment(const DiagnoseResult& r, const Rocket& rocket, const FitSamples& record,
+                                    const std::string& data_path, double significance,
+                                    const std::vector<DetectionLimit>& limits) {
   const std::string verdict = verdict_name(r.verdict);
   std::string body = fmt::format("<h1>lever-fit diagnose: {} — {}</h1>\n", escape(rocket.name), escape(data_path));
   body += fmt::format("<p class=\"verdict {}\" data-json=\"verdict\" data-text=\"{}\"><b>Verdict:</b> {}</p>\n",
@@ -180,7 +180,7 @@ std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const 
       it,
       "<dl class=\"meta\"><dt>file</dt><dd>{}</dd><dt>rocket</dt><dd>{}</dd><dt>samples</dt><dd>{}</dd>"
       "<dt>levels</dt><dd>selection {:g} per round; verdict {:g} for its {} tests together ({:.2g} each)</dd>"
-      "<dt>made by</dt><dd>{} (JSON schema lever-fit-diagnose/2)</dd></dl>\n",
+      "<dt>made by</dt><dd>{} (JSON schema lever-fit-diagnose/3)</dd></dl>\n",
       escape(data_path), escape(rocket.name), r.steps.front().fit.n, significance, r.verdict_significance,
       r.checks.size(), r.check_level(), escape(html::generator()));
   headline_block(body, r);
@@ -209,7 +209,14 @@ std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const 
     body += "<p class=\"small\">90% power at the selection's level (docs/plan.md)</p>\n";
     body += html::limits_table(limits, "detection_limits");
   }
-  return html::page("lever-fit diagnose: " + data_path, body);
+  return body;
+}
+
+std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const FitSamples& record,
+                           const std::string& data_path, double significance,
+                           const std::vector<DetectionLimit>& limits) {
+  return html::page("lever-fit diagnose: " + data_path,
+                    diagnosis_html_fragment(r, rocket, record, data_path, significance, limits));
 }
 
 }  // namespace lever

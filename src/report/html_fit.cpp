@@ -57,7 +57,7 @@ void provenance(std::string& out, const Report& report) {
   fmt::format_to(it, "<dt>t<sub>eog</sub></dt><dd>{} ms; window {}</dd>\n", c.t_eog_ms,
                  c.t_max_ms ? fmt::format("t − t<sub>eog</sub> ≤ {} ms", *c.t_max_ms) : std::string("whole record"));
   fmt::format_to(it, "<dt>method</dt><dd>{}, loss {}</dd>\n", to_string(c.method), escape(c.loss.str()));
-  fmt::format_to(it, "<dt>made by</dt><dd>{} (JSON schema lever-fit/2)</dd>\n</dl>\n", escape(html::generator()));
+  fmt::format_to(it, "<dt>made by</dt><dd>{} (JSON schema lever-fit/3)</dd>\n</dl>\n", escape(html::generator()));
 }
 
 void headline(std::string& out, const Mallaunch& m, const std::string& key) {
@@ -163,14 +163,28 @@ void residuals_table(std::string& out, const FitResult& f) {
       f.coloured_headline ? "NOT white" : "white", escape(f.sigma_basis()));
 }
 
+/// The held-out prediction check (estimation/validation.hpp).
+void validation_block(std::string& out, const Validation& v) {
+  fmt::format_to(std::back_inserter(out),
+                 "<h2>Held-out prediction</h2>\n<p>Fitted to t − t<sub>eog</sub> &lt; {} ms, the {} samples from there "
+                 "on predicted: RMS {} mrad = {} × the noise {} mrad (a correct model: {:.2f} on average, the noise "
+                 "with the estimate's propagated uncertainty).</p>\n",
+                 number(v.after_ms, fmt::format("{:g}", v.after_ms), "validation.after_ms"), v.n,
+                 number(v.rms_mrad, fmt::format("{:.4f}", v.rms_mrad), "validation.rms_mrad"),
+                 number(v.ratio, fmt::format("{:.2f}", v.ratio), "validation.ratio"),
+                 number(v.noise_mrad, fmt::format("{:.4f}", v.noise_mrad), "validation.noise_mrad"), v.expected_ratio);
+}
+
+std::string fit_title(const Report& report) {
+  const ReportContext& c = report.context;
+  return fmt::format("{} — {}{}", report.model->rocket().name, c.input_path,
+                     c.flight.empty() ? "" : " (flight " + c.flight + ")");
+}
+
 }  // namespace
 
-std::string fit_html(const Report& report) {
-  const ReportContext& c = report.context;
-  const std::string rocket = report.model->rocket().name;
-  const std::string title =
-      fmt::format("{} — {}{}", rocket, c.input_path, c.flight.empty() ? "" : " (flight " + c.flight + ")");
-  std::string body = fmt::format("<h1>lever-fit report: {}</h1>\n", escape(title));
+std::string fit_html_fragment(const Report& report) {
+  std::string body = fmt::format("<h1>lever-fit report: {}</h1>\n", escape(fit_title(report)));
   headline(body, report.mallaunch(), "mallaunch");
   provenance(body, report);
   if (report.least_squares) {
@@ -190,6 +204,7 @@ std::string fit_html(const Report& report) {
   if (report.least_squares && report.graphical)
     mallaunch_block(body, *report.graphical_mallaunch, "graphical.mallaunch", " (graphical method)");
   if (report.least_squares) residuals_table(body, *report.least_squares);
+  if (report.validation) validation_block(body, *report.validation);
   body += "<h2>Warnings</h2>\n";
   if (report.warnings.empty()) {
     body += "<p>none</p>\n";
@@ -203,7 +218,9 @@ std::string fit_html(const Report& report) {
       html::figure([&](const std::filesystem::path& p) { write_plot(p, report); }, "fit",
                    "Nose pitch and yaw after end-of-guidance with the fitted two-body model (top) and the residuals "
                    "with the ±1σ noise band (bottom), per channel.");
-  return html::page("lever-fit: " + title, body);
+  return body;
 }
+
+std::string fit_html(const Report& report) { return html::page("lever-fit: " + fit_title(report), fit_html_fragment(report)); }
 
 }  // namespace lever

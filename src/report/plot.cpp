@@ -18,6 +18,9 @@ namespace lever {
 namespace {
 using namespace plot;  // the one style of the fit and diagnose figures (plot_draw.hpp)
 
+/// At most this many lags in the autocorrelation panel (MATLAB's `resid` shows 25).
+constexpr std::size_t kAcfLags = 40;
+
 Range padded(const std::vector<double>& a, const std::vector<double>& b, double frac, double min_span) {
   double lo = 1e300, hi = -1e300;
   for (const auto* v : {&a, &b}) {
@@ -94,6 +97,7 @@ struct Panel {
   const std::vector<double>* lsq;
   const std::vector<double>* gr;
   double sigma;
+  const ChannelFit* fit = nullptr;  ///< the least-squares channel (its residual acf), if any
 };
 
 std::array<Panel, 2> panels_of(const Report& report, const Curves& curves) {
@@ -119,7 +123,8 @@ std::array<Panel, 2> panels_of(const Report& report, const Curves& curves) {
       p.r.push_back(ch.value_mrad[i] - model_at[i]);
     }
     if (report.least_squares) {
-      p.sigma = c == 0 ? report.least_squares->pitch.noise_mrad : report.least_squares->yaw.noise_mrad;
+      p.fit = c == 0 ? &report.least_squares->pitch : &report.least_squares->yaw;
+      p.sigma = p.fit->noise_mrad;
     } else {
       p.sigma = report.graphical->noise_mrad;
     }
@@ -155,7 +160,7 @@ void draw_channel(const PlplotApi& pl, const Panel& p, int c, double x0, double 
   std::vector<double> all = p.y;
   all.insert(all.end(), p.lsq->begin(), p.lsq->end());
   const Range yr = padded(all, *p.gr, 0.06, 0.5);
-  frame(pl, {x0, x1, 0.36, 0.80}, xr, yr, false);
+  frame(pl, {x0, x1, 0.50, 0.80}, xr, yr, false);
   pl.plmtex("l", 4.2, 0.5, 0.5, p.label);
   pl.plschr(0.0, 0.8);
   pl.plmtex("t", 0.7, 0.0, 0.0, c == 0 ? "Pitch" : "Yaw");
@@ -167,7 +172,7 @@ void draw_channel(const PlplotApi& pl, const Panel& p, int c, double x0, double 
   double rmax = 3.0 * p.sigma;
   for (double r : p.r) rmax = std::max(rmax, std::abs(r));
   const Range rr{-1.15 * rmax, 1.15 * rmax};
-  frame(pl, {x0, x1, 0.09, 0.31}, xr, rr, true);
+  frame(pl, {x0, x1, 0.29, 0.45}, xr, rr, true);
   noise_band(pl, xr, p.sigma);
   pl.plcol0(kInk);
   pl.plbox("bcst", 0.0, 0, "bcnstv", 0.0, 0);
@@ -177,6 +182,13 @@ void draw_channel(const PlplotApi& pl, const Panel& p, int c, double x0, double 
   pl.plmtex("b", 2.8, 0.5, 0.5, "time after end-of-guidance (ms)");
   pl.plschr(0.0, 0.55);
   pl.plmtex("t", 0.6, 1.0, 1.0, fmt::format("data − model;  band ±1#gs = ±{:.3f} mrad", p.sigma).c_str());
+  pl.plschr(0.0, kTextScale);
+  // Residual autocorrelation (the fit's whiteness test looks at these lags).
+  if (p.fit == nullptr || p.fit->acf.size() < 2) return;
+  acf_panel(pl, {x0, x1, 0.07, 0.20}, {{&p.fit->acf, p.fit->acf_band, kResidual}}, kAcfLags);
+  pl.plschr(0.0, 0.55);
+  pl.plmtex("t", 0.6, 1.0, 1.0,
+            fmt::format("residual autocorrelation;  band ±{:.3f}: 95% of a white sequence's lags", p.fit->acf_band).c_str());
   pl.plschr(0.0, kTextScale);
 }
 

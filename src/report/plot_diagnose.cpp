@@ -1,7 +1,8 @@
 // Before/after figure of `lever-fit diagnose`, drawn in the one PlotSession (plot_session.hpp)
 // in the style of the fit figure (plot_draw.hpp): the verdict in the header, data with the base
-// and final models on top, the residuals of both, and the residual spectrum before and after
-// with every unexplained line and every model frequency marked.
+// and final models on top, the residuals of both, their autocorrelation with the white band,
+// and the residual spectrum before and after with every unexplained line and every model
+// frequency marked.
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -23,6 +24,9 @@ namespace lever {
 
 namespace {
 using namespace plot;
+
+/// At most this many lags in the autocorrelation panels (MATLAB's `resid` shows 25).
+constexpr std::size_t kAcfLags = 40;
 
 struct Curves {
   std::vector<double> t_ms, pitch, yaw;
@@ -182,8 +186,8 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
   if (verdict.size() > 140) verdict = verdict.substr(0, 137) + "...";  // the page width; the page has it whole
   header(pl, title, {verdict, rates}, 0.865);
   const SampleLook look = sample_look(std::max(tp.size(), ty.size()));
-  const Viewport panels[4] = {
-      {0.075, 0.485, 0.58, 0.80}, {0.575, 0.985, 0.58, 0.80}, {0.075, 0.485, 0.38, 0.53}, {0.575, 0.985, 0.38, 0.53}};
+  const Viewport panels[6] = {{0.075, 0.485, 0.63, 0.80}, {0.575, 0.985, 0.63, 0.80}, {0.075, 0.485, 0.46, 0.58},
+                              {0.575, 0.985, 0.46, 0.58}, {0.075, 0.485, 0.27, 0.38}, {0.575, 0.985, 0.27, 0.38}};
   const Range x{t0 * 1e3, t1 * 1e3};
   for (int ch = 0; ch < 2; ++ch) {
     const std::vector<double>& t = ch == 0 ? tp : ty;
@@ -214,8 +218,18 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
     pl.plschr(0.0, kTextScale);
     plot::samples(pl, t, rb, kBase, look);
     plot::samples(pl, ch == 0 ? tp_final : ty_final, rf, kResidual, look);
+
+    const stats::AutocorrelationBand& ab = ch == 0 ? result.base_diagnostics.acf_pitch : result.base_diagnostics.acf_yaw;
+    const stats::AutocorrelationBand& af = ch == 0 ? result.final_diagnostics.acf_pitch : result.final_diagnostics.acf_yaw;
+    if (af.rho.size() < 2) continue;
+    acf_panel(pl, panels[4 + ch], {{&ab.rho, ab.band, kBase}, {&af.rho, af.band, kResidual}}, kAcfLags);
+    pl.plschr(0.0, 0.55);
+    pl.plmtex("t", 0.6, 1.0, 1.0,
+              fmt::format("residual autocorrelation: base (grey), final (blue); band ±{:.3f} (95%, white)", af.band)
+                  .c_str());
+    pl.plschr(0.0, kTextScale);
   }
-  draw_spectrum(pl, {0.075, 0.985, 0.07, 0.27}, sp, rocket, result);
+  draw_spectrum(pl, {0.075, 0.985, 0.06, 0.19}, sp, rocket, result);
   legend(pl,
          {{"data", kData, !look.line, 1, 0.5},
           {"base model", kBase},

@@ -148,6 +148,51 @@ void samples(const PlplotApi& pl, const std::vector<double>& x, const std::vecto
   pl.plschr(0.0, scale / (def > 0 ? def : 1.0));
 }
 
+void acf_panel(const PlplotApi& pl, const Viewport& v, const std::vector<AcfSeries>& series, std::size_t max_lags) {
+  std::size_t lags = 1;
+  double top = 0.0;
+  for (const AcfSeries& s : series) {
+    const std::size_t k_end = std::min(s.rho->size(), max_lags + 1);
+    if (k_end > 1) lags = std::max(lags, k_end - 1);
+    top = std::max(top, s.band);
+    for (std::size_t k = 1; k < k_end; ++k)
+      if (std::isfinite((*s.rho)[k])) top = std::max(top, std::abs((*s.rho)[k]));
+  }
+  top = std::min(1.0, 1.15 * top + 1e-3);
+  const Range x{0.0, static_cast<double>(lags) + 0.6};
+  const Range y{-top, top};
+  frame(pl, v, x, y, true);
+  for (std::size_t i = 0; i < series.size(); ++i) {
+    const double b = series[i].band;
+    if (!(b > 0.0)) continue;
+    if (i + 1 == series.size()) {
+      PLFLT bx[4] = {x.lo, x.hi, x.hi, x.lo};
+      PLFLT by[4] = {-b, -b, b, b};
+      pl.plcol0(kBand);
+      pl.plfill(4, bx, by);
+    } else {
+      series_line(pl, {x.lo, x.hi}, {b, b}, series[i].colour, 3, 0.8);
+      series_line(pl, {x.lo, x.hi}, {-b, -b}, series[i].colour, 3, 0.8);
+    }
+  }
+  series_line(pl, {x.lo, x.hi}, {0.0, 0.0}, kInk, 1, 0.8);
+  // Stems side by side at each lag, 0.3 of a lag apart.
+  const double spread = series.size() > 1 ? 0.3 : 0.0;
+  for (std::size_t i = 0; i < series.size(); ++i) {
+    const AcfSeries& s = series[i];
+    const double dx = series.size() > 1 ? spread * (static_cast<double>(i) / static_cast<double>(series.size() - 1) - 0.5) : 0.0;
+    const std::size_t k_end = std::min(s.rho->size(), max_lags + 1);
+    for (std::size_t k = 1; k < k_end; ++k) {
+      const double xk = static_cast<double>(k) + dx;
+      series_line(pl, {xk, xk}, {0.0, (*s.rho)[k]}, s.colour, 1, 2.0);
+    }
+  }
+  pl.plcol0(kInk);
+  pl.plbox("bc", 0.0, 0, "bc", 0.0, 0);
+  pl.plmtex("l", 4.2, 0.5, 0.5, "autocorrelation");
+  pl.plmtex("b", 2.8, 0.5, 0.5, "lag (samples)");
+}
+
 void vline(const PlplotApi& pl, double x, Range y, PLINT colour, PLINT style, double width) {
   series_line(pl, {x, x}, {y.lo, y.hi}, colour, style, width);
 }

@@ -90,6 +90,18 @@ void samples(const PlplotApi& pl, const std::vector<double>& x, const std::vecto
 /// A vertical line at x over the current window's y range.
 void vline(const PlplotApi& pl, double x, Range y, PLINT colour, PLINT style, double width);
 
+/// One residual autocorrelation of an acf panel: rho_0 = 1 first, and its white band.
+struct AcfSeries {
+  const std::vector<double>* rho;
+  double band;
+  PLINT colour;
+};
+
+/// A residual autocorrelation panel (MATLAB's `resid`): the 95% band of a white sequence
+/// (the last series' band shaded, every other band as dotted lines) and each series' rho_k
+/// as stems at lags 1..min(K, max_lags), series side by side; x labels "lag (samples)".
+void acf_panel(const PlplotApi& pl, const Viewport& v, const std::vector<AcfSeries>& series, std::size_t max_lags);
+
 /// One legend entry: a line (style, width) or a marker.
 struct LegendEntry {
   std::string text;

@@ -1,4 +1,4 @@
-// The JSON of a report, schema "lever-fit/2" (docs/json-schema.md), written once: each part of
+// The JSON of a report, schema "lever-fit/3" (docs/json-schema.md), written once: each part of
 // the schema is one function template over a writer (json_writer.hpp), and both outputs come
 // from the same templates:
 //   to_json                  JsonTree, the nlohmann tree (Python's as_dict)
@@ -238,6 +238,7 @@ void write_channel(W& w, const ChannelFit& ch) {
   w.key("ljung_box_lags").integer(ch.ljung_box_lags);
   w.key("coloured_lags").integer(ch.coloured_lags);
   w.key("acf").numbers(ch.acf);
+  w.key("acf_band").number(ch.acf_band);
   w.end_object();
 }
 
@@ -357,6 +358,19 @@ void write_rocket_uncertainty(W& w, const RocketUncertainty& u) {
   w.end_object();
 }
 
+/// The "validation" object: the held-out prediction against the noise (validation.hpp).
+template <class W>
+void write_validation(W& w, const Validation& v) {
+  w.begin_object();
+  w.key("after_ms").number(v.after_ms);
+  w.key("n").integer(v.n);
+  w.key("rms_mrad").number(v.rms_mrad);
+  w.key("noise_mrad").number(v.noise_mrad);
+  w.key("ratio").number(v.ratio);
+  w.key("expected_ratio").number(v.expected_ratio);
+  w.end_object();
+}
+
 /// The whole report object (no trailing newline); "description" ends the "rocket" object
 /// when given (lever-fit --json --print-rocket).
 template <class W>
@@ -364,7 +378,7 @@ void write_report(W& w, const Report& report, const std::string* rocket_descript
   std::optional<GraphicalExtras> extras;
   if (report.graphical) extras = graphical_extras(report);
   w.begin_object();
-  w.key("schema").string("lever-fit/2");
+  w.key("schema").string("lever-fit/3");
   w.key("input");
   write_input(w, report);
   w.key("rocket");
@@ -384,6 +398,12 @@ void write_report(W& w, const Report& report, const std::string* rocket_descript
   if (report.graphical) {
     w.key("graphical");
     write_graphical(w, *report.graphical, *extras, *report.graphical_mallaunch);
+  }
+  w.key("validation");
+  if (report.validation) {
+    write_validation(w, *report.validation);
+  } else {
+    w.null();
   }
   w.key("warnings").strings(report.warnings);
   w.end_object();

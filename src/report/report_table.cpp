@@ -226,6 +226,15 @@ void table_rocket_uncertainty(std::string& out, const RocketUncertainty& u) {
   }
 }
 
+/// The held-out prediction check (estimation/validation.hpp).
+void table_validation(std::string& out, const Validation& v) {
+  auto it = std::back_inserter(out);
+  fmt::format_to(it, "\nHeld-out prediction (fitted to t - t_eog < {:g} ms, predicting the {} samples from there on)\n",
+                 v.after_ms, v.n);
+  fmt::format_to(it, "  prediction RMS {:.4f} mrad = {:.2f} x the noise {:.4f} mrad (a correct model: {:.2f} on average)\n",
+                 v.rms_mrad, v.ratio, v.noise_mrad, v.expected_ratio);
+}
+
 }  // namespace
 
 std::string format_table(const Report& report) {
@@ -240,6 +249,7 @@ std::string format_table(const Report& report) {
   if (report.graphical) table_graphical(out, report);
   table_mallaunch(out, report);
   if (report.rocket_uncertainty) table_rocket_uncertainty(out, *report.rocket_uncertainty);
+  if (report.validation) table_validation(out, *report.validation);
   if (!report.warnings.empty()) {
     out += "\nWarnings\n";
     for (const auto& w : report.warnings) fmt::format_to(std::back_inserter(out), "  - {}\n", w);

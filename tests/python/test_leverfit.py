@@ -73,7 +73,7 @@ def test_residuals_are_data_minus_model(root):
     f = leverfit.fit(root / GEM8)
     for ch, idx in (("pitch", 0), ("yaw", 1)):
         d = f.__getattribute__(ch)
-        model = f.model_curves(d["t_s"])[idx]
+        model = f.model_curves(d["time_ms"])[idx]
         assert np.allclose(d["model_mrad"], model, rtol=0, atol=1e-9)
         assert np.allclose(d["residual_mrad"], d["value_mrad"] - d["model_mrad"], rtol=0, atol=1e-12)
 

@@ -61,7 +61,7 @@ def test_fit_carries_the_three_sigmas(root, tmp_path):
     u = f.rocket_uncertainty
     assert u["dominant"] == "joint_stiffness"
     r = u["rate_mrad_s"]
-    assert r["sigma_data"] == pytest.approx(f.mallaunch["sigma_mrad_s"], rel=1e-12)
+    assert r["sigma_data"] == pytest.approx(f.mallaunch["rate_mrad_s"]["sigma"], rel=1e-12)
     assert r["sigma_rocket"] > 0
     assert r["sigma_combined"] == pytest.approx(math.hypot(r["sigma_data"], r["sigma_rocket"]), rel=1e-12)
     assert u == f.as_dict()["rocket_uncertainty"]

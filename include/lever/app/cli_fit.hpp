@@ -26,6 +26,7 @@ struct FitCommand {
   std::vector<std::string> fix;          ///< --fix NAME=VALUE (display units), repeatable
   std::string loss;                      ///< --loss huber:S|cauchy:S|none (S in mrad)
   std::optional<double> t_max_ms;        ///< --t-max-ms: use samples with t - t_eog <= T
+  std::optional<double> validate_after_ms;  ///< --validate-after-ms: fit before T, predict the rest
   std::optional<double> pitch_noise_mrad;  ///< --pitch-noise-mrad
   std::optional<double> yaw_noise_mrad;    ///< --yaw-noise-mrad
   bool drop_before_eog = false;          ///< --drop-before-eog

@@ -78,6 +78,8 @@ struct ResidualDiagnostics {
   residual_tests::TestResult runs;         ///< both channels pooled
   residual_tests::TestResult trend_pitch, trend_yaw;
   std::vector<Line> lines;                 ///< dominant residual frequencies
+  /// Each channel's residual autocorrelation (lags 0..ljung_box_lags) with its 95% white band.
+  stats::AutocorrelationBand acf_pitch, acf_yaw;
 };
 
 /// Residual diagnostics of a fit; `noise_mrad` > 0 overrides the fit's own sigma estimate.

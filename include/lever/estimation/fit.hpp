@@ -124,6 +124,7 @@ struct ChannelFit {
   std::vector<double> residual_mrad;   ///< data - model, per sample in time order
   std::vector<double> model_mrad;      ///< model at the sample times
   std::vector<double> acf;             ///< autocorrelation of the whitened residuals, lags 0..
+  double acf_band = 0.0;               ///< 95% band of a white sequence's acf (stats::white_band)
   int ljung_box_lags = 0;              ///< h of the Ljung-Box statistic (0: too few samples)
   double ljung_box_q = 0.0;
   int coloured_lags = 0;               ///< lags kept in the coloured-residual correction

@@ -39,6 +39,26 @@ double t95(int dof);
 /// records, O(n log n) by FFT for long ones (the same numbers to rounding).
 std::vector<double> autocorrelation(std::span<const double> u, int kmax, double* r0 = nullptr);
 
+/// The half-width z / sqrt(n) of the band inside which the autocorrelation of n samples of a
+/// white sequence stays at each lag with probability `confidence` (z the two-sided normal
+/// quantile; Bartlett's large-n variance 1/n of rho_k, k >= 1). kNormal95 / sqrt(n) exactly at
+/// 0.95; 0 for n = 0.
+double white_band(std::size_t n, double confidence = 0.95);
+
+/// A residual's autocorrelation with the band of a white sequence (MATLAB's `resid`): what the
+/// fit and diagnose figures draw and their JSON carries.
+struct AutocorrelationBand {
+  std::vector<double> rho;  ///< rho_k = R(k) / R(0), k = 0..lags (autocorrelation above)
+  double band = 0.0;        ///< white_band(n, confidence)
+  double confidence = 0.95;
+  std::size_t n = 0;        ///< samples
+  /// How many lags k >= 1 lie outside +-band.
+  int lags_outside() const;
+};
+
+/// The autocorrelation of `u` (time order, about zero) at lags 0..lags with its white band.
+AutocorrelationBand autocorrelation_band(std::span<const double> u, int lags, double confidence = 0.95);
+
 /// Lags h of the Ljung-Box statistic for n samples: n / 4 (at least 1, at most n - 1), and 0
 /// (no test) for fewer than 8 samples.
 int ljung_box_lags(std::size_t n);

@@ -26,6 +26,9 @@ struct FlightOptions {
   Method method = Method::kLeastSquares;
   /// Fit window: samples with t - t_eog <= t_max_ms (whole record when empty).
   std::optional<double> t_max_ms;
+  /// The held-out prediction check (estimation/validation.hpp): fit to the samples with
+  /// t - t_eog < validate_after_ms (within the window), predict the others (Report::validation).
+  std::optional<double> validate_after_ms;
   /// How the CSV is read (used by read_flight / fit_flight_file; a given record is taken as is).
   ReadOptions read;
 };
@@ -36,7 +39,8 @@ struct FlightOptions {
 ///
 /// Throws
 ///  - ModelError for options that make no sense (t_max_ms or a channel noise not a positive
-///    number, a robust loss with the graphical method only);
+///    number, a robust loss with the graphical method only, a validate_after_ms that is not a
+///    positive number or leaves no sample on one side of it: "SOURCE: ...");
 ///  - InputError(rocket_source) when the rocket gives no two-body model, and
 ///    InputError(record.source) when the record has fewer samples (in the window) than free
 ///    parameters: a bad input file rather than a failed fit;

@@ -57,12 +57,22 @@ std::string generator();
 /// the residuals per channel, warnings, and the figure of write_plot.
 std::string fit_html(const Report& report);
 
+/// The body of fit_html's page without the document around it (no doctype, style or script),
+/// for a host page that has its own: a notebook cell (Python's Fit._repr_html_).
+std::string fit_html_fragment(const Report& report);
+
 /// The page of a diagnosis (diagnose --html): the verdict in one sentence first, the gap
 /// shrinking step by step, look-alikes, what is unexplained, the detection limits, the
 /// mallaunch headline and the figure of write_diagnosis_plot (`record` as it draws it).
 std::string diagnosis_html(const DiagnoseResult& result, const Rocket& rocket, const FitSamples& record,
                            const std::string& data_path, double significance,
                            const std::vector<DetectionLimit>& limits);
+
+/// The body of diagnosis_html's page without the document around it (Python's
+/// Diagnosis._repr_html_).
+std::string diagnosis_html_fragment(const DiagnoseResult& result, const Rocket& rocket, const FitSamples& record,
+                                    const std::string& data_path, double significance,
+                                    const std::vector<DetectionLimit>& limits);
 
 /// The page of a plan (plan --html): the sigmas and correlations, the detection limits, the
 /// sweep table and, with a sweep, the figure of write_plan_plot.

@@ -1,7 +1,8 @@
 #pragma once
 // Test-report figure of a fit (PLplot, cairo drivers): pitch and yaw nose angles against time
 // after EOG, measured points and model curves (least squares solid, graphical dashed), with
-// residual panels underneath showing the +-1 sigma noise band.
+// residual panels underneath showing the +-1 sigma noise band, and under those each channel's
+// residual autocorrelation with the 95% band of a white sequence (ChannelFit::acf, acf_band).
 
 #include <filesystem>
 

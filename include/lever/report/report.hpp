@@ -1,5 +1,5 @@
 #pragma once
-// The lever-fit report: terminal table, JSON ("lever-fit/2", docs/json-schema.md) and the
+// The lever-fit report: terminal table, JSON ("lever-fit/3", docs/json-schema.md) and the
 // residual CSV. Everything is built in memory so that a tool prints nothing on failure.
 
 #include <memory>
@@ -13,6 +13,7 @@
 #include "lever/estimation/graphical.hpp"
 #include "lever/estimation/mallaunch.hpp"
 #include "lever/estimation/tolerance.hpp"
+#include "lever/estimation/validation.hpp"
 #include "lever/model/two_body.hpp"
 
 namespace lever {
@@ -49,6 +50,9 @@ struct Report {
   /// The rocket's tolerances propagated into the least-squares estimate (fit_flight; empty
   /// for the graphical method alone): sigma(data), sigma(rocket), combined, the dominant factor.
   std::optional<RocketUncertainty> rocket_uncertainty;
+  /// The held-out prediction check (fit_flight with validate_after_ms): the estimate above is
+  /// fitted to the samples before it, `samples` are those, and this predicts the rest.
+  std::optional<Validation> validation;
   std::vector<std::string> warnings;  ///< all warnings (input, fit, graphical, goal)
 
   /// The primary estimate (least squares when present, else graphical).
@@ -70,7 +74,7 @@ Report make_report(const ReportContext& context, const TwoBodyModel& model, FitS
 /// Human-readable table (fmt), ends with a newline.
 std::string format_table(const Report& report);
 
-/// Machine-readable report, schema "lever-fit/2" (docs/json-schema.md).
+/// Machine-readable report, schema "lever-fit/3" (docs/json-schema.md).
 nlohmann::ordered_json to_json(const Report& report);
 
 /// Residual CSV: `time_ms,pitch_residual_mrad,yaw_residual_mrad` (data minus model of the
