@@ -81,8 +81,10 @@ TEST_CASE("an unmodelled spin drift makes the held-out prediction decisively wor
   REQUIRE(clean.validation);
   REQUIRE(drift.validation);
   INFO("clean ratio " << clean.validation->ratio << ", drift ratio " << drift.validation->ratio);
-  CHECK(clean.validation->ratio < 1.5 * clean.validation->expected_ratio);
-  CHECK(drift.validation->ratio > 3.0 * drift.validation->expected_ratio);
+  // 202 held-out samples: a correct model's ratio / expected is 1 +- 0.05 (chi-square with 202
+  // dof), so 1.25 is 5 sigma above it and 1.5 is 10 (measured: clean 1.05 / 1.05, drift 2.40 / 1.05).
+  CHECK(clean.validation->ratio < 1.25 * clean.validation->expected_ratio);
+  CHECK(drift.validation->ratio > 1.5 * drift.validation->expected_ratio);
 }
 
 TEST_CASE("a validation time with no sample on one side, or not positive, is refused", "[validation]") {

@@ -225,7 +225,7 @@ void write_diagnosis_plot(const std::filesystem::path& path, const Rocket& rocke
     acf_panel(pl, panels[4 + ch], {{&ab.rho, ab.band, kBase}, {&af.rho, af.band, kResidual}}, kAcfLags);
     pl.plschr(0.0, 0.55);
     pl.plmtex("t", 0.6, 1.0, 1.0,
-              fmt::format("residual autocorrelation: base (grey), final (blue); band ±{:.3f} (95%, white)", af.band)
+              fmt::format("autocorrelation: base (grey), final (blue); 95% white band ±{:.3f}", af.band)
                   .c_str());
     pl.plschr(0.0, kTextScale);
   }
