@@ -332,7 +332,7 @@ TEST_CASE("lever-fit: --help explains every flag with units", "[cli]") {
   REQUIRE(h.status == 0);
   for (const char* s : {"--rocket", "--method", "--fix", "--loss", "--t-max-ms", "--pitch-noise-mrad",
                         "--yaw-noise-mrad", "--drop-before-eog", "--json", "--residuals", "--plot", "--print-rocket",
-                        "mrad/s", "[ms]", "diagnose", "batch", "merge", "Exit status"}) {
+                        "--validate-after-ms", "mrad/s", "[ms]", "diagnose", "batch", "merge", "Exit status"}) {
     INFO(s);
     CHECK(h.out.find(s) != std::string::npos);
   }

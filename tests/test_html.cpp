@@ -243,7 +243,7 @@ TEST_CASE("batch --html: every flight in a sortable table, the failed one with i
   CHECK(usage.err.find("--html-per-flight") != std::string::npos);
 }
 
-TEST_CASE("fit page with a held-out prediction: its numbers are the JSON's validation; the fragment is the page's body",
+TEST_CASE("fit page with a held-out prediction: its numbers are the JSON's validation, the fragment is the page's body",
           "[html][validation]") {
   FlightOptions o;
   o.validate_after_ms = 150.0;

@@ -187,8 +187,9 @@ std::string diagnosis_html_fragment(const DiagnoseResult& r, const Rocket& rocke
   body += "<h2>Residuals before and after</h2>\n";
   body +=
       html::figure([&](const std::filesystem::path& p) { write_diagnosis_plot(p, rocket, record, r); }, "diagnose",
-                   "Data with the base and final models, the residuals of both, and the residual spectrum before and "
-                   "after with every unexplained line and model frequency marked.");
+                   "Data with the base and final models, the residuals of both, their autocorrelation with the 95% "
+                   "band of a white sequence, and the residual spectrum before and after with every unexplained line "
+                   "and model frequency marked.");
   steps_table(body, r);
   body += "<h2>Look-alikes</h2>\n";
   if (r.alternatives.empty()) {

@@ -216,8 +216,9 @@ std::string fit_html_fragment(const Report& report) {
   body += "<h2>Data, model and residuals</h2>\n";
   body +=
       html::figure([&](const std::filesystem::path& p) { write_plot(p, report); }, "fit",
-                   "Nose pitch and yaw after end-of-guidance with the fitted two-body model (top) and the residuals "
-                   "with the ±1σ noise band (bottom), per channel.");
+                   "Nose pitch and yaw after end-of-guidance with the fitted two-body model (top), the residuals "
+                   "with the ±1σ noise band, and their autocorrelation with the band a white sequence's lags stay "
+                   "inside with probability 0.95 (bottom), per channel.");
   return body;
 }
 
