@@ -392,7 +392,8 @@ void bind_rocket(py::module_& m) {
       .def("__repr__", [](const lever::Rocket& r) { return fmt::format("<leverfit.Rocket '{}'>", r.name); });
 }
 
-/// The report's `mallaunch` object as the JSON writes it (the keys of `--json`).
+/// A member of the report's JSON object (`mallaunch`, `validation`, ...) as Python objects, the keys
+/// of `--json`; None when absent or null.
 py::object json_member(const lever::Report& report, const char* key) {
   const auto j = lever::to_json(report);
   if (!j.contains(key) || j[key].is_null()) return py::none();
