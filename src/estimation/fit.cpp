@@ -675,6 +675,7 @@ void channel_colour(ChannelFit& ch, const Eigen::VectorXd& u, const Stacked& st,
   ch.ljung_box_lags = lb.lags;
   ch.ljung_box_q = lb.q;
   ch.coloured_lags = lags.lags;
+  ch.acf_band = stats::white_band(static_cast<std::size_t>(n));
   // R(k) with the channel's degrees-of-freedom correction, so that with K = 0 the correction
   // reduces to the white covariance.
   const std::vector<double> R = stats::lag_covariances(lags, ch.dof > 0.5 ? n / ch.dof : 1.0, bartlett);
