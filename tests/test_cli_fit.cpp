@@ -483,6 +483,7 @@ TEST_CASE("lever-fit: a misspelt flag or subcommand gets 'did you mean', on ever
   CHECK(file.status == 0);
   // No suggestion when nothing is near: CLI11's own words, as before.
   check_failure(sb.run({data, "--no-such-flag"}), 2, "--no-such-flag");
+}
 
 TEST_CASE("lever-fit: --validate-after-ms fits before T, predicts the rest, and refuses a T with no sample on a side",
           "[cli][validation]") {
