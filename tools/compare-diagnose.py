@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Compare two outputs of build/diagnose_matrix_dump (the diagnose acceptance matrix, one
 line per fitted parameter): the same effects must be named on every flight and every
-parameter of every step must agree within LIMIT sigma (default 0.1, issue 12's acceptance).
+parameter of every step must agree within LIMIT sigma (default 0.1).
 
 usage: tools/compare-diagnose.py BEFORE.txt AFTER.txt [LIMIT]
 Prints one line per flight and the largest difference; exit 1 when any flight differs."""

@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Compare two lever-fit builds number by number on the shipped GEM 8 files (issue 12).
+"""Compare two lever-fit builds number by number on the shipped GEM 8 files.
 
     tools/compare-json.py BASELINE_LEVER_FIT NEW_LEVER_FIT [--tol 1e-9] [--repo DIR]
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The largest functions and files of the C++ sources (the closing-note table of issue 9).
+# The largest functions and files of the C++ sources (for a closing note).
 # Usage: tools/function-sizes.sh [N] [DIR...]   (default 5, src tools)
 # Lines counted from a function's first to its last line (Universal Ctags' end field).
 set -euo pipefail

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Valgrind memcheck over a fixed set of runs of the Release binaries (issue 14 item 5): the
+# Valgrind memcheck over a fixed set of runs of the Release binaries: the
 # GEM 8 fit, --method both, every degenerate record of tests/fuzz/degenerate/, one diagnose
 # and a 5-flight batch. A memcheck error in any run fails (exit 1); the tools' own exit
 # statuses 0, 3 and 4 (fitted, refused input, refused fit) are outcomes, not failures.
@@ -17,7 +17,6 @@ command -v valgrind >/dev/null || { echo "memcheck: valgrind not installed (tool
 
 # Degenerate records whose memcheck errors are known and owned by an open fix; they are run
 # and reported but do not fail the step. Empty this list as the fixes land.
-# (issue14-7-pitch-samples.csv was one: fixed by fitnum, memcheck clean, refused with exit 4.)
 known_failures=()
 
 scratch="$(mktemp -d)"

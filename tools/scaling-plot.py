@@ -1,6 +1,6 @@
 #!/usr/bin/python3
 """Draw the scaling of lever-fit (log-log CPU time against samples per channel) for the fit
-and for diagnose, as a PNG for docs/performance.md (issue 12).
+and for diagnose, as a PNG for docs/performance.md.
 
 Each record is made by lever-sim (closed form for the fit, the nonlinear simulation for
 diagnose, noise 0.05 mrad, 250 ms), then the whole command is run REPEAT times and the

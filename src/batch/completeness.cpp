@@ -145,7 +145,7 @@ DoneRecord parse_done_record(std::string_view text, const std::string& source) {
   DoneRecord r;
   r.shard = shard_from(j, source);
   r.archive_id = parse_hash_text(j.value("archive_id", ojson()), source, "archive_id");
-  // "fnv1a64w:" since issue 12 (WordHash); "fnv1a64:" from older runs, still checked.
+  // "fnv1a64w:" today (WordHash); "fnv1a64:" from older runs, still checked.
   const ojson results = j.value("results", ojson());
   if (const auto h = hash_with_prefix(results, "fnv1a64w:")) {
     r.results_hash = *h;

@@ -1,6 +1,6 @@
 // fmt's compiled part (what libfmt.so holds: fmt 9's src/format.cc), built into the core
 // from Debian's headers. Debian ships libfmt only as a shared library; linking it made every
-// command load and relocate libfmt.so (issue 12, docs/performance.md "Command start").
+// command load and relocate libfmt.so (docs/performance.md "Command start").
 #include <fmt/format-inl.h>
 
 FMT_BEGIN_NAMESPACE

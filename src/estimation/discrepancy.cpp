@@ -407,12 +407,19 @@ std::string verdict_name(Verdict verdict) {
 
 namespace {
 
-// The noise sigma that a few gross samples cannot inflate (docs/diagnose.md §12): both channels'
-// residuals as one sequence.
+// The noise sigma that a few gross samples cannot inflate (docs/diagnose.md §12): 1.4826 x the
+// upper median of |r| over both channels. Not stats::mad_sigma (the mean of the two middle
+// values): the outlier limits and the residual checks' levels were set with this estimator, and
+// the lower median names outliers on 1 of ~100 clean records more (tests/test_discrepancy.cpp,
+// "clean records: at most 2% ...").
 double robust_sigma(const ExtendedFit& fit) {
-  std::vector<double> both(fit.pitch_residual_mrad);
-  both.insert(both.end(), fit.yaw_residual_mrad.begin(), fit.yaw_residual_mrad.end());
-  return stats::mad_sigma(both);
+  std::vector<double> a;
+  for (double r : fit.pitch_residual_mrad) a.push_back(std::abs(r));
+  for (double r : fit.yaw_residual_mrad) a.push_back(std::abs(r));
+  if (a.empty()) return 0.0;
+  const auto mid = a.begin() + static_cast<std::ptrdiff_t>(a.size() / 2);
+  std::nth_element(a.begin(), mid, a.end());
+  return 1.4826 * *mid;
 }
 
 // The two-sided normal limit that n samples exceed with probability `level` together.

@@ -560,7 +560,6 @@ void estimate_noise(FitState& s, const PassResult& pass, const Design& first, co
       pooled = s.estimate_pitch ? *options.yaw_noise_mrad : *options.pitch_noise_mrad;
     } else {
       // The only channel with samples: its own estimate over all the degrees of freedom.
-      // (Reading the other channel's absent noise here was the uninitialised read of issue 14.)
       pooled = s.estimate_pitch ? channel_scale(e, 0, st.np, res.dof, s.robust)
                                 : channel_scale(e, st.np, st.ny, res.dof, s.robust);
     }

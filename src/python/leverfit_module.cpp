@@ -1,4 +1,4 @@
-// The `leverfit` Python module (issue 9 item 4): pybind11 bindings of the typed library API,
+// The `leverfit` Python module: pybind11 bindings of the typed library API,
 // no logic of its own beyond turning Python arguments into the library's types and its
 // results into numpy arrays and dicts. Errors keep the CLI's one-line messages: InputError
 // (the CLI's exit 3), FitError (exit 4) and ModelError carry exactly the text `lever-fit`

@@ -1,5 +1,5 @@
 #pragma once
-// Arrays in (issue 9 item 4): a lever record from columns of numbers, with the checks the
+// Arrays in: a lever record from columns of numbers, with the checks the
 // lever-csv loader applies to a file's rows (lever_csv.cpp) and its wording, so that arrays
 // and a file with the same numbers give the same record and the same refusals. Messages name
 // the source "<arrays>" and, as LINE, the 1-based row index; COL is the column's position.

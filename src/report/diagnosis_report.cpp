@@ -1,4 +1,4 @@
-// The views of a diagnosis (issue 10 item 4): the readable report and the JSON, both from one
+// The views of a diagnosis: the readable report and the JSON, both from one
 // typed DiagnoseResult. Statistics and physics: docs/diagnose.md.
 #include "lever/report/diagnosis_report.hpp"
 

@@ -1,5 +1,5 @@
 #pragma once
-// PLplot, loaded on demand (private to src/report; issue 12). The tools do not link PLplot:
+// PLplot, loaded on demand (private to src/report). The tools do not link PLplot:
 // its library and the chain it needs (freetype, png, qhull, ltdl, ...) cost every command
 // several milliseconds of dynamic loading although only --plot draws. The first PlotSession
 // dlopen()s the library (LEVER_PLPLOT_SONAME, the soname found at configure time) and looks

@@ -3,7 +3,7 @@
 // from the same templates:
 //   to_json                  JsonTree, the nlohmann tree (Python's as_dict)
 //   json_text, json_line     JsonText, the bytes of that tree's dump(2) / dump(-1) written
-//                            directly (issue 12: building the tree cost ~60 us a flight)
+//                            directly (building the tree cost ~60 us a flight, docs/performance.md)
 // A new field is one line here. A string that is not valid UTF-8 makes JsonText give up and
 // the tree be dumped instead, so that dump()'s type_error (json_text) or its U+FFFD
 // replacement (json_line) stays nlohmann's. tests/test_report.cpp compares the two writers.

@@ -1,4 +1,4 @@
-// Benchmark of the discrepancy workflow (issues 4 and 12): `diagnose` on a GEM 8 flight by the
+// Benchmark of the discrepancy workflow: `diagnose` on a GEM 8 flight by the
 // nonlinear simulation with 50, 150 or 250 samples per channel and all the catalog's
 // candidates, for a clean flight (one selection round) and for a flight with a hidden spin
 // drift (two rounds, every candidate of the second one time-varying).

@@ -133,7 +133,7 @@ void BM_EigenCovariance(benchmark::State& state) {
 BENCHMARK(BM_EigenCovariance)->Unit(benchmark::kMicrosecond);
 
 
-// --- Scaling (issue 12): a closed-form record of n samples per channel over 250 ms ----------
+// --- Scaling: a closed-form record of n samples per channel over 250 ms ----------
 
 lever::FitSamples closed_form_record(int n) {
   lever::Params truth;

@@ -1,4 +1,4 @@
-// The coverage matrix of issue 22 (tests/support/coverage_matrix.hpp): simulated records with
+// The coverage matrix of diagnose's headline (tests/support/coverage_matrix.hpp): simulated records with
 // every catalog effect x GEM 7 and GEM 8, clean and long high-rate clean records; for each,
 // does the reported total transverse rate at EOG lie within 1, 2, 3 of its sigmas of the
 // nonlinear simulation's H_perp / I_T? Prints the table (diagnose per effect x rocket, per
@@ -196,7 +196,7 @@ int main(int argc, char** argv) {
   text += stats_row("clean + high-rate", "both", coverage_stats(out, clean, true));
 
   // Clean records with nothing named: the diagnose total against the plain fit's rate, and
-  // its sigma against the plain fit's (issue 22: equal to 1e-9 relative; sigma within 10%).
+  // its sigma against the plain fit's (equal to 1e-9 relative; sigma within 10%).
   int nothing = 0, equal = 0, sigma_ok = 0;
   double worst_rel = 0.0, worst_sig = 0.0;
   for (const CoverageOutcome& o : out) {

@@ -1,6 +1,6 @@
 #pragma once
-// `lever-fit plan`: argument handling of the plan of a proposed optical-lever setup (issue 13;
-// method in docs/plan.md). The work is make_plan (estimation/plan.hpp), the views are
+// `lever-fit plan`: argument handling of the plan of a proposed optical-lever setup
+// (method in docs/plan.md). The work is make_plan (estimation/plan.hpp), the views are
 // report/plan_report.
 
 #include <iosfwd>

@@ -1,5 +1,5 @@
 #pragma once
-// Detection limits (issue 10 item 4, issue 13): the smallest size of each catalog effect that
+// Detection limits: the smallest size of each catalog effect that
 // a record — or a planned sampling — would have detected with a given power by the forward
 // selection of discrepancy.hpp, and the Cramer-Rao covariance of the six base parameters.
 // Method and derivation: docs/plan.md §1-§2.

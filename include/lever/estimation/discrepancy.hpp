@@ -1,5 +1,5 @@
 #pragma once
-// The discrepancy workflow (issue 4): fit the base two-body model, locate where model and
+// The discrepancy workflow: fit the base two-body model, locate where model and
 // data disagree, name the missing physical effect from the catalog of effects.hpp by
 // nested-model tests and BIC in a forward selection, add it, and show the gap shrink.
 // Statistics and physics: docs/diagnose.md.

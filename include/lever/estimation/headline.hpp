@@ -1,7 +1,7 @@
 #pragma once
 // The headline of a diagnosis: the mallaunch rate under every model the record finds credible,
 // each with its BIC weight, and their average with the between-model spread in its sigma
-// (issue 22; docs/diagnose.md §M "The headline under model uncertainty"). The physics of each
+// (docs/diagnose.md §M "The headline under model uncertainty"). The physics of each
 // model's rate is mallaunch.hpp's: H_perp / I_T right after EOG, split by source.
 
 #include <string>

@@ -1,5 +1,5 @@
 #pragma once
-// The plan of an optical-lever setup before the flight (issue 13; method in docs/plan.md): the
+// The plan of an optical-lever setup before the flight (method in docs/plan.md): the
 // Cramer-Rao sigmas of the six parameters and of |omega'|, their correlations, the detection
 // limit of every catalog effect, sweeps and the cheapest setting reaching a target sigma. One
 // typed value (PlanResult); its text and JSON views are report/plan_report, its figure

@@ -29,7 +29,7 @@ Rocket resolve_rocket(const std::string& name_or_path,
 /// k > 0, c >= 0; a nonzero spin rate (the closed form is for spinning rockets).
 void validate(const Rocket& rocket, const std::string& source);
 
-/// The rocket of an optical-lever record (issue 3): `rocket_flag` (a preset or a path as given
+/// The rocket of an optical-lever record: `rocket_flag` (a preset or a path as given
 /// on the command line) when not empty, else the record's `# rocket:` line (a path there is
 /// relative to the CSV's folder), else an InputError naming the CSV that lists the presets.
 /// `source` (optional) receives the reference used, for messages and reports.

@@ -1,6 +1,6 @@
 #pragma once
 // The catalog of physical effects that the base two-body fit leaves out, each a model
-// extension with its own parameters (issue 4; physics and signatures in docs/diagnose.md).
+// extension with its own parameters (physics and signatures in docs/diagnose.md).
 //
 // An extended model predicts the nose angles from a parameter vector
 //   theta = [ linear parameters | nonlinear parameters ]

@@ -1,5 +1,5 @@
 #pragma once
-// The JSON text of a report as `lever-fit --json` prints it, written directly (issue 12).
+// The JSON text of a report as `lever-fit --json` prints it, written directly.
 
 #include <string>
 

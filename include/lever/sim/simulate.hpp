@@ -15,7 +15,7 @@ namespace lever {
 
 enum class SimModel { kClosedForm, kNonlinear, kModal };
 
-/// Physics put into the truth without marking it in the file (issue 4; docs/diagnose.md).
+/// Physics put into the truth without marking it in the file (docs/diagnose.md).
 /// Every default is neutral. The nonlinear model puts each into its own equations; the
 /// closed-form model uses the extended linear model of effects.hpp.
 struct HiddenEffects {
