@@ -155,6 +155,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/graphical.cpp
   src/estimation/residual_tests.cpp
   src/estimation/stats.cpp
+  src/estimation/goal.cpp
   src/estimation/discrepancy.cpp
   src/estimation/detection.cpp
   src/estimation/mallaunch.cpp
@@ -164,6 +165,8 @@ set(LEVER_CORE_SOURCES
   src/estimation/tolerance.cpp
   src/report/flight.cpp
   src/report/report.cpp
+  src/report/goal_text.cpp
+  src/report/whiteness_text.cpp
   src/report/report_table.cpp
   src/report/report_json.cpp
   src/report/residuals_csv.cpp

@@ -449,7 +449,9 @@ TEST_CASE("batch: 500 flights equal their single-flight --json results, broken o
     CHECK(cells[column("theta_n0_mrad")] == fmt_num(rep["estimates"]["theta_n0_mrad"]["value"]));
     CHECK(cells[column("psi_rate_n0_sigma_mrad_s")] == fmt_num(rep["estimates"]["psi_rate_n0_mrad_s"]["sigma"]));
     CHECK(cells[column("mallaunch_rate_mrad_s")] == fmt_num(rep["mallaunch"]["rate_mrad_s"]["value"]));
-    CHECK(cells[column("exceeds_goal")] == rep["mallaunch"]["exceeds_goal"].dump());
+    CHECK(cells[column("goal_mrad_s")] == fmt_num(rep["mallaunch"]["goal"]["mrad_s"]));
+    CHECK(cells[column("p_exceeds")] == fmt_num(rep["mallaunch"]["goal"]["p_exceeds"]));
+    CHECK(cells[column("goal_decision")] == rep["mallaunch"]["goal"]["decision"].get<std::string>());
     CHECK(cells[column("whiteness_p")] == fmt_num(rep["residuals"]["ljung_box"]["p_value"]));
     CHECK(cells[column("sigma_basis")] == rep["sigma_basis"].get<std::string>());
     CHECK(cells[column("warnings")] == std::to_string(rep["warnings"].size()));
@@ -869,7 +871,7 @@ TEST_CASE("batch: manifest with rockets and labels, --diagnose, bad invocations"
     CHECK(l["diagnose"]["effects_found"].is_array());
     const std::string verdict = l["diagnose"]["verdict"];
     CHECK((verdict == "complete" || verdict == "explained" || verdict == "unexplained"));
-    CHECK(l["diagnose"]["diagnosis"]["schema"] == "lever-fit-diagnose/2");
+    CHECK(l["diagnose"]["diagnosis"]["schema"] == "lever-fit-diagnose/3");
     CHECK(l["diagnose"]["diagnosis"]["verdict"] == verdict);
     CHECK(l["diagnose"]["diagnosis"]["effects_found"] == l["diagnose"]["effects_found"]);
   }

@@ -240,7 +240,7 @@ TEST_CASE("lever-fit: --json parses and holds the documented keys", "[cli][json]
   REQUIRE(r.status == 0);
   CHECK(r.err.empty());
   const auto j = nlohmann::json::parse(r.out);
-  CHECK(j["schema"] == "lever-fit/2");
+  CHECK(j["schema"] == "lever-fit/3");
   CHECK(j["rocket"]["name"] == "GEM 8");
   CHECK(j["method"] == "both");
   for (const char* k : {"theta_n0_mrad", "psi_n0_mrad", "theta_rate_n0_mrad_s", "psi_rate_n0_mrad_s", "alpha_y_mrad",
@@ -252,12 +252,12 @@ TEST_CASE("lever-fit: --json parses and holds the documented keys", "[cli][json]
   CHECK(j["mallaunch"]["c_factor"].get<double>() == Approx(0.276).margin(0.001));
   CHECK(j["mallaunch"]["rate_mrad_s"]["value"].is_number());
   CHECK(j["mallaunch"]["rate_mrad_s"]["sigma"].is_number());
-  // lever-fit/2: the total at EOG from every source; the base model's one source is the vibration.
+  // lever-fit/3: the total at EOG from every source; the base model's one source is the vibration.
   CHECK(j["mallaunch"]["total_rate_mrad_s"]["value"] == j["mallaunch"]["rate_mrad_s"]["value"]);
   CHECK(j["mallaunch"]["total_rate_mrad_s"]["sigma"] == j["mallaunch"]["rate_mrad_s"]["sigma"]);
   CHECK(j["mallaunch"]["sources"].size() == 1);
   CHECK(j["mallaunch"]["sources"]["vibration"]["rate_mrad_s"][0] == j["mallaunch"]["pitch_rate_mrad_s"]["value"]);
-  CHECK(j["mallaunch"]["c_factor_precession"].get<double>() == Approx(0.27598).margin(0.00001));
+  CHECK(j["mallaunch"]["precession_share"].get<double>() == Approx(0.27598).margin(0.00001));
   CHECK(j["residuals"]["pitch_rms_mrad"].get<double>() == Approx(0.1).margin(0.03));
   CHECK(j["residuals"]["yaw_rms_mrad"].get<double>() == Approx(0.1).margin(0.03));
   CHECK(j["input"]["path"].get<std::string>().find("lever.csv") != std::string::npos);
@@ -295,7 +295,9 @@ TEST_CASE("lever-fit: table, --fix, --plot, --residuals, --print-rocket", "[cli]
 
   const Run pr = sb.run({"--print-rocket", "--rocket", "gem8"});
   REQUIRE(pr.status == 0);
-  CHECK(pr.out.find("C factor 0.2760") != std::string::npos);
+  // C is the momentum factor, as in the fit's table and JSON; the precession share has its own name.
+  CHECK(pr.out.find("C = 0.27529") != std::string::npos);
+  CHECK(pr.out.find("precession share while the bending lasts is 0.27598") != std::string::npos);
   const Run prd = sb.run({data, "--print-rocket"});
   REQUIRE(prd.status == 0);
   CHECK(prd.out.find("precession") != std::string::npos);

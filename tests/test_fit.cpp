@@ -91,7 +91,7 @@ void check_regression(const char* file, const Params& truth) {
   // scatters by about 11% (1/sqrt(2 * 41)).
   CHECK(combined_rms(f) == Approx(0.093).margin(0.012));
   // Mallaunch: |omega'| = C |(dTheta_n0, dPsi_n0)| against C times the true rates.
-  const double C = gem8().c_factor();
+  const double C = gem8().precession_share();
   const double mag = C * std::hypot(f.value(kThetaRateN0), f.value(kPsiRateN0));
   const double true_mag = C * std::hypot(truth(kThetaRateN0), truth(kPsiRateN0));
   const Eigen::Vector2d r(f.value(kThetaRateN0), f.value(kPsiRateN0));

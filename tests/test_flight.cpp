@@ -155,7 +155,9 @@ TEST_CASE("the report carries the mallaunch of each estimate: H_perp / I_T of it
   const auto j = to_json(r);
   CHECK(j["mallaunch"]["rate_mrad_s"]["value"].get<double>() == r.least_squares_mallaunch->magnitude_mrad_s);
   CHECK(j["graphical"]["mallaunch"]["rate_mrad_s"]["value"].get<double>() == r.graphical_mallaunch->magnitude_mrad_s);
-  CHECK(j["mallaunch"]["goal_mrad_s"].get<double>() == 10.0);  // the paper's goal
+  CHECK(j["mallaunch"]["goal"]["mrad_s"].get<double>() == 10.0);  // the paper's goal
+  CHECK(j["mallaunch"]["goal"]["decision"] == "exceeds");
+  CHECK(j["mallaunch"]["goal"]["p_exceeds"].get<double>() == r.least_squares_mallaunch->goal.p_exceeds);
 }
 
 TEST_CASE("rocket_fingerprint: a changed field of the rocket changes the identity", "[flight][rocket]") {

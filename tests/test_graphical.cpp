@@ -114,7 +114,7 @@ TEST_CASE("graphical readings: what the plot shows", "[graphical]") {
   CHECK(reading("yaw_rate_eog") == Approx(truth(kPsiRateN0)).epsilon(0.05));
   // The mean rate (bending averaged out) is the vibration-induced rate C * nose rate plus the
   // misalignment's drift of the mean axis (report.hpp, misalignment_rate_map).
-  const double C = gem8().c_factor();
+  const double C = gem8().precession_share();
   const Eigen::Matrix2d A = misalignment_rate_map(gem8());
   const Eigen::Vector2d drift = A * Eigen::Vector2d(truth(kAlphaY), truth(kAlphaZ));
   CHECK(reading("pitch_mean_rate") == Approx(C * truth(kThetaRateN0) + drift(0)).epsilon(0.05));

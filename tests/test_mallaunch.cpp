@@ -66,7 +66,7 @@ TEST_CASE("the vibration-induced rate is the nonlinear simulation's H_perp / I_T
       CHECK(m.magnitude_mrad_s == Approx(linear.norm()).epsilon(1e-12));
       CHECK(m.total.total.magnitude_mrad_s == Approx(linear.norm()).epsilon(1e-12));
       // The precession share C (dTheta, dPsi) overstates the rate the rocket keeps.
-      const double modal = model.c_factor() * std::hypot(display(p)(kThetaRateN0), display(p)(kPsiRateN0));
+      const double modal = model.precession_share() * std::hypot(display(p)(kThetaRateN0), display(p)(kPsiRateN0));
       const double vib_only = model.momentum_c_factor() * std::hypot(display(p)(kThetaRateN0), display(p)(kPsiRateN0));
       CHECK(modal / vib_only - 1.0 == Approx(0.0025).margin(0.0002));
     }

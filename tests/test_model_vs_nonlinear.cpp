@@ -129,10 +129,10 @@ TEST_CASE("C is the vibration-averaged transverse rate after EOG per unit nose r
     }
     const Complex linear_averaged = vibration_averaged_rate(t, linear_rate, lambda);
 
-    INFO(name << ": C = " << linear.c_factor() << ", linear average " << std::abs(linear_averaged) / 0.1
+    INFO(name << ": C = " << linear.precession_share() << ", linear average " << std::abs(linear_averaged) / 0.1
               << ", nonlinear average " << std::abs(averaged) / 0.1);
-    CHECK(std::abs(linear_averaged) / 0.1 == Approx(linear.c_factor()).epsilon(0.002));
-    CHECK(std::abs(averaged) / 0.1 == Approx(linear.c_factor()).epsilon(0.02));
+    CHECK(std::abs(linear_averaged) / 0.1 == Approx(linear.precession_share()).epsilon(0.002));
+    CHECK(std::abs(averaged) / 0.1 == Approx(linear.precession_share()).epsilon(0.02));
     // And it is along the nose rate (pitch), not turned.
     CHECK(std::abs(std::arg(averaged)) < 0.02);
   }

@@ -108,7 +108,7 @@ TEST_CASE("the spread of 500 simulated records' estimates is the predicted sigma
     std::vector<double> rate;
     FitOptions opt;
     opt.pitch_noise_mrad = opt.yaw_noise_mrad = r.noise_mrad;
-    const double c = model.c_factor();
+    const double c = model.precession_share();
     for (int k = 0; k < records; ++k) {
       std::vector<double> p = tp_mrad, y = ty_mrad;
       for (double& v : p) v += gauss(rng);

@@ -69,7 +69,7 @@ TEST_CASE("mallaunch rate: H_perp / I_T of the Eq. (6) state, C_H (dTheta_n0, dP
   const double C_H = q.k1 * (rk.body2.transverse_inertia_kg_m2 + q.sigma_kg * rk.body2.r_m * L) / q.I_T_kg_m2 - q.k1 / q.k2;
   const double c_angle = rk.spin_rate_rad_s * q.k1 * rk.body2.axial_inertia_kg_m2 / q.I_T_kg_m2;
   CHECK(m.c_factor == Approx(C_H).epsilon(1e-12));
-  CHECK(m.c_factor_precession == gem8().c_factor());
+  CHECK(m.precession_share == gem8().precession_share());
   CHECK(m.rate_pitch_mrad_s == Approx(C_H * f.value(kThetaRateN0) + c_angle * f.value(kPsiN0)).epsilon(1e-12));
   CHECK(m.rate_yaw_mrad_s == Approx(C_H * f.value(kPsiRateN0) - c_angle * f.value(kThetaN0)).epsilon(1e-12));
   CHECK(m.magnitude_mrad_s == Approx(std::hypot(m.rate_pitch_mrad_s, m.rate_yaw_mrad_s)));
@@ -98,7 +98,6 @@ TEST_CASE("mallaunch rate: H_perp / I_T of the Eq. (6) state, C_H (dTheta_n0, dP
   }
   const double sd = std::sqrt(s2 / draws - std::pow(s1 / draws, 2));
   CHECK(m.sigma_mrad_s == Approx(sd).epsilon(0.03));
-  CHECK(m.goal_mrad_s == 10.0);
 }
 
 TEST_CASE("the misalignment's mean rate matches the rotating-torque drift", "[report]") {
@@ -155,11 +154,11 @@ TEST_CASE("the misalignment rate map is remembered per rocket, never served stal
   }
 }
 
-TEST_CASE("JSON report: schema lever-fit/2 with the documented keys", "[report][json]") {
+TEST_CASE("JSON report: schema lever-fit/3 with the documented keys", "[report][json]") {
   const Report r = gem8_report(Method::kBoth);
   const nlohmann::ordered_json j = to_json(r);
   CHECK(j.begin().key() == "schema");
-  CHECK(j["schema"] == "lever-fit/2");
+  CHECK(j["schema"] == "lever-fit/3");
   CHECK(j["input"]["path"] == "lever.csv");
   CHECK(j["rocket"]["name"] == "GEM 8");
   CHECK(j["method"] == "both");

@@ -273,8 +273,11 @@ def main():
     with open(os.path.join(out, "results.jsonl")) as f:
         results = [json.loads(l) for l in f if l.strip()]
     failed = [r for r in results if r["status"] != "ok"]
+    decisions = [r["report"]["mallaunch"]["goal"]["decision"] for r in results if r["status"] == "ok"]
     doc = {"results": results, "count": {"flights": len(results), "ok": len(results) - len(failed),
-                                         "failed": len(failed)}}
+                                         "failed": len(failed), "meets": decisions.count("meets"),
+                                         "exceeds": decisions.count("exceeds"),
+                                         "undecided": decisions.count("undecided")}}
     checks.check(len(results) == 100 and len(failed) == 1, f"batch: 100 flights, 1 failed ({len(results)}, {len(failed)})")
     dom, _ = check_page("batch", page, doc, ["count.flights", "count.failed", "results.0.report.mallaunch.rate_mrad_s.value",
                                              "results.98.report.mallaunch.rate_mrad_s.value"], checks, work, report)

@@ -62,7 +62,7 @@ int main(int argc, char** argv) {
                  "refuse records with more samples per channel than N (default 200000), and files larger than "
                  "160 bytes per such sample, before spending memory on them")
       ->check(CLI::PositiveNumber);
-  app.add_flag("--json", cmd.json, "print the report as JSON, schema lever-fit/2 (docs/json-schema.md)");
+  app.add_flag("--json", cmd.json, "print the report as JSON, schema lever-fit/3 (docs/json-schema.md)");
   app.add_option("--residuals", cmd.residuals_path,
                  "write residuals (data minus model) to FILE.csv: time_ms,pitch_residual_mrad,yaw_residual_mrad");
   app.add_option("--plot", cmd.plot_path,
@@ -70,6 +70,7 @@ int main(int argc, char** argv) {
   app.add_option("--html", cmd.html_path,
                  "write the report as one self-contained HTML page to FILE (header, estimates, mallaunch rate, "
                  "warnings, the figure inline; docs/html.md)");
+  lever::add_goal_flags(app, cmd.goal);
   app.add_flag("--print-rocket", cmd.print_rocket,
                "print the rocket's inputs, derived quantities, modes and C factor (with --rocket and no data file: "
                "only that)");

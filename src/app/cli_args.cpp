@@ -34,6 +34,22 @@ std::optional<int> parse_arguments(CLI::App& app, int argc, char** argv, std::os
   return std::nullopt;
 }
 
+void add_goal_flags(CLI::App& app, GoalFlags& flags) {
+  app.add_option_function<double>("--goal-mrad-s", [&flags](const double& v) { flags.goal_mrad_s = v; },
+                 "the mallaunch-rate goal the total rate is decided against [mrad/s]; default the rocket file's "
+                 "[goal] mallaunch_rate_mrad_s, else 10 (docs/goal.md)");
+  app.add_option("--confidence", flags.confidence,
+                 "confidence of the goal decision and of the rate's interval: meets when P(rate > goal) < 1 - c, "
+                 "exceeds when P > c (default 0.95)");
+}
+
+void check_goal_flags(const GoalFlags& flags) {
+  if (flags.goal_mrad_s && !goal_spec_problem({*flags.goal_mrad_s, kGoalConfidence}).empty())
+    throw UsageError(fmt::format("--goal-mrad-s: must be a rate above 0 mrad/s (got {})", *flags.goal_mrad_s));
+  if (!goal_spec_problem({kMallaunchGoal_mrad_s, flags.confidence}).empty())
+    throw UsageError(fmt::format("--confidence: must lie between 0.5 and 1, exclusive (got {})", flags.confidence));
+}
+
 std::string effect_names() {
   std::string names;
   for (const EffectInfo& e : effect_catalog()) {

@@ -89,6 +89,7 @@ int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& er
   app.add_option("-o,--output", outdir, "output folder (created): results.jsonl, summary.csv")->required();
   app.add_option("-j,--jobs", o.jobs, "worker threads (default: all cores)")->check(CLI::NonNegativeNumber);
   app.add_flag("--diagnose", o.diagnose, "also run the model-discrepancy workflow on each fitted flight (effects found)");
+  add_goal_flags(app, o.goal);
   app.add_flag("--resume", o.resume,
                "keep the results already in OUTDIR whose input content and settings are unchanged (failed ones too, "
                "unless --retry-failed); fit the rest");
@@ -113,6 +114,7 @@ int run_batch_command(int argc, char** argv, std::ostream& out, std::ostream& er
       ->check(CLI::PositiveNumber);
   if (const auto status = parse(app, argc, argv, out, err)) return *status;
   return guarded(err, [&] {
+    check_goal_flags(o.goal);
     o.outdir = outdir;
     o.summary_plot = plot;
     if (!shard.empty()) o.shard = parse_shard(shard);

@@ -53,7 +53,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   double noise_mrad = 0.0;
   app.add_option("data", data_path, "optical-lever samples, lever-csv v1")->required();
   app.add_option("--rocket", rocket_flag, "rocket preset (gem7, gem8) or rocket TOML; default: the CSV's '# rocket:'");
-  app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/2)");
+  app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/3)");
   app.add_option("--plot", plot_path, "before/after figure: FILE.png or FILE.svg");
   app.add_option("--html", html_path,
                  "write the diagnosis as one self-contained HTML page to FILE (verdict, steps, the figure; "
@@ -65,15 +65,19 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   app.add_option("--noise-mrad", noise_mrad,
                  "the lever's noise sigma when known [mrad]: the verdict then also tests the residual against it");
   app.add_flag("--drop-before-eog", drop_before_eog, "drop samples before t_eog instead of rejecting the file");
+  GoalFlags goal;
+  add_goal_flags(app, goal);
   if (const auto status = parse_arguments(app, argc, argv, out, err, "lever-fit diagnose")) return *status;
 
   try {
-    const DiagnoseOptions options = diagnose_options(significance, max_effects, noise_mrad, effects_text);
+    DiagnoseOptions options = diagnose_options(significance, max_effects, noise_mrad, effects_text);
+    check_goal_flags(goal);
     if (!plot_path.empty()) check_plot_flag(plot_path);
     ReadOptions ropt;
     ropt.drop_before_eog = drop_before_eog;
     const LeverRecord record = read_lever_csv(data_path, ropt);
     const Rocket rocket = rocket_for_record(rocket_flag, record.rocket_ref, data_path);
+    options.goal = goal_spec(goal, rocket);
     const DiagnoseResult result = diagnose_flight(record, rocket, options);
     const std::vector<DetectionLimit> limits = detection_limits_after(rocket, result.samples_used, result, options);
     const std::string text = json ? diagnosis_json(result, data_path, rocket.name, significance, limits).dump(2) + "\n"

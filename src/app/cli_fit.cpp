@@ -70,8 +70,9 @@ std::string rocket_block(const TwoBodyModel& model) {
     out += fmt::format("    {:<11} body {:8.3f} Hz, inertial {:8.3f} Hz, damping ratio {:.3g}\n", m.kind,
                        m.body_frequency_hz, m.inertial_frequency_hz, m.damping_ratio);
   }
-  out += fmt::format("  C factor {:.4f} (paper's printed formula {:.4f})\n\n", model.c_factor(),
-                     model.c_factor_paper_formula());
+  out += fmt::format("  C = {:.5f} (momentum at EOG; the precession share while the bending lasts is {:.5f}, the paper's "
+                     "printed formula gives {:.4f})\n\n",
+                     model.momentum_c_factor(), model.precession_share(), model.c_factor_paper_formula());
   return out;
 }
 
@@ -113,6 +114,8 @@ FlightOptions flight_options(const FitCommand& cmd) {
   o.fit.yaw_noise_mrad = cmd.yaw_noise_mrad;
   o.read.drop_before_eog = cmd.drop_before_eog;
   o.read.max_samples_per_channel = cmd.max_samples;
+  check_goal_flags(cmd.goal);
+  o.goal = cmd.goal;
   if (!cmd.plot_path.empty() && !plot_format_supported(cmd.plot_path)) {
     usage_error(fmt::format("--plot: {}: unsupported format (use a .png or .svg file name)", cmd.plot_path));
   }

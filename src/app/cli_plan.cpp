@@ -87,10 +87,14 @@ int run_plan_command(int argc, char** argv, std::ostream& out, std::ostream& err
                                   "goal for sigma(|omega'|) [mrad/s]: the cheapest swept setting reaching it");
   app.add_option("--significance", significance, "diagnose's significance level (as its --significance)")
       ->capture_default_str();
+  GoalFlags goal;
+  add_goal_flags(app, goal);
   if (const auto status = parse_arguments(app, argc, argv, out, err, "lever-fit plan")) return *status;
 
   try {
+    check_goal_flags(goal);
     PlanRequest r;
+    r.goal = goal;
     r.rocket = resolve_rocket(rocket_flag);
     r.rocket_name = rocket_flag;
     if (o_rate->count() > 0) r.rate_hz = rate;

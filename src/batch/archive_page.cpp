@@ -17,6 +17,7 @@
 #include "lever/estimation/mallaunch.hpp"
 #include "lever/io/atomic_file.hpp"
 #include "lever/report/flight.hpp"
+#include "lever/report/goal_text.hpp"
 #include "lever/report/html.hpp"
 #include "lever/report/plot_histogram.hpp"
 #include "lever/report/report.hpp"
@@ -90,9 +91,17 @@ void table(std::string& out, const std::vector<Flight>& flights) {
     out += cell(r.mallaunch_rate_mrad_s, "{:.1f}", k + "mallaunch.rate_mrad_s.value");
     out += cell(r.mallaunch_rate_sigma_mrad_s, "{:.1f}", k + "mallaunch.rate_mrad_s.sigma");
     out += cell(r.total_rate_mrad_s, "{:.1f}", k + "mallaunch.total_rate_mrad_s.value");
-    out += r.exceeds_goal
-               ? (*r.exceeds_goal ? "<td class=\"exceeds\">exceeds</td>" : "<td class=\"within\">within</td>")
-               : "<td></td>";
+    if (r.goal_decision.empty() || !r.p_exceeds) {
+      out += "<td></td>";
+    } else {
+      // Under --diagnose the decision is diagnose's headline's.
+      const std::string gk = r.effects ? fmt::format("results.{}.diagnose.diagnosis.mallaunch.goal.", i) : k + "mallaunch.goal.";
+      const GoalDecision d = r.goal_decision == "meets" ? GoalDecision::kMeets
+                             : r.goal_decision == "exceeds" ? GoalDecision::kExceeds
+                                                            : GoalDecision::kUndecided;
+      fmt::format_to(it, "<td class=\"{}\" data-sort=\"{}\">{} (P {})</td>", decision_class(d), *r.p_exceeds,
+                     decision_word(d), number(*r.p_exceeds, probability_text(*r.p_exceeds), gk + "p_exceeds"));
+    }
     out += cell(r.pitch_rms_mrad, "{:.4f}", k + "residuals.pitch_rms_mrad");
     out += cell(r.yaw_rms_mrad, "{:.4f}", k + "residuals.yaw_rms_mrad");
     fmt::format_to(it, "<td class=\"n\">{}</td><td class=\"error\">{}</td></tr>\n",
@@ -113,7 +122,12 @@ bool flight_page(const Flight& f, const ArchivePageOptions& o, const fs::path& f
     rockets.push_back(rk.at("source").get<std::string>());
   for (const std::string& rocket : rockets) {
     try {
-      Report r = fit_flight_file(f.row.path, rocket, FlightOptions{});
+      // The goal as the batch decided it (its row and report say which).
+      FlightOptions options;
+      options.goal.goal_mrad_s = f.row.goal_mrad_s;
+      const ojson& g = f.line.at("report").at("mallaunch").at("goal");
+      if (g.contains("confidence") && g.at("confidence").is_number()) options.goal.confidence = g.at("confidence").get<double>();
+      Report r = fit_flight_file(f.row.path, rocket, options);
       if (r.mallaunch().magnitude_mrad_s != *f.row.mallaunch_rate_mrad_s) continue;
       r.context.flight = f.row.flight;
       write_file_atomically(file, fit_html(r));
@@ -148,8 +162,13 @@ ArchivePageStats write_archive_page(const fs::path& outdir, const ArchivePageOpt
       }
     }
   }
-  const std::size_t exceeding = static_cast<std::size_t>(
-      std::count_if(rates.begin(), rates.end(), [](double r) { return r > kMallaunchGoal_mrad_s; }));
+  std::size_t meets = 0, exceeds = 0, undecided = 0;
+  for (const Flight& f : flights) {
+    if (f.row.status != "ok") continue;
+    if (f.row.goal_decision == "meets") ++meets;
+    if (f.row.goal_decision == "exceeds") ++exceeds;
+    if (f.row.goal_decision == "undecided") ++undecided;
+  }
   std::string body = fmt::format("<h1>lever-fit batch: {} flights, {} failed</h1>\n", stats.flights, stats.failed);
   auto it = std::back_inserter(body);
   fmt::format_to(
@@ -157,10 +176,13 @@ ArchivePageStats write_archive_page(const fs::path& outdir, const ArchivePageOpt
       "<dl class=\"meta\"><dt>results</dt><dd>{}</dd><dt>flights</dt><dd><span data-json=\"count.flights\" "
       "data-value=\"{}\">{}</span></dd><dt>fitted</dt><dd><span data-json=\"count.ok\" data-value=\"{}\">{}</span>"
       "</dd><dt>failed</dt><dd><span data-json=\"count.failed\" data-value=\"{}\">{}</span></dd>"
-      "<dt>above the {:g} mrad/s goal</dt><dd>{} of {}</dd><dt>|ω′| median, 90th percentile, max</dt>"
+      "<dt>goal decisions</dt><dd><span data-json=\"count.meets\" data-value=\"{}\">{}</span> meet, "
+      "<span data-json=\"count.exceeds\" data-value=\"{}\">{}</span> exceed, "
+      "<span data-json=\"count.undecided\" data-value=\"{}\">{}</span> undecided (docs/goal.md)</dd>"
+      "<dt>|ω′| median, 90th percentile, max</dt>"
       "<dd>{}, {}, {} mrad/s</dd><dt>made by</dt><dd>{} (results schema lever-fit-batch/2)</dd></dl>\n",
       escape((outdir / "results.jsonl").string()), stats.flights, stats.flights, stats.flights - stats.failed,
-      stats.flights - stats.failed, stats.failed, stats.failed, kMallaunchGoal_mrad_s, exceeding, rates.size(),
+      stats.flights - stats.failed, stats.failed, stats.failed, meets, meets, exceeds, exceeds, undecided, undecided,
       percentile(rates, 0.5), percentile(rates, 0.9), percentile(rates, 1.0), escape(html::generator()));
   if (!rates.empty()) {
     body += "<h2>Mallaunch rate of the fitted flights</h2>\n";

@@ -131,8 +131,10 @@ FlightOutcome finish(std::string head, const std::string& report_text, const ojs
 /// The discrepancy workflow (docs/diagnose.md) for a fitted flight: the summary fields batch
 /// has always written, the verdict, and under "diagnosis" the very object `lever-fit diagnose
 /// FILE --json` prints (detection limits included).
-ojson diagnose_json(const BatchFlight& f, const LeverRecord& record, const Rocket& rocket, SummaryFields& row) {
-  const DiagnoseOptions options;
+ojson diagnose_json(const BatchFlight& f, const LeverRecord& record, const Rocket& rocket, const GoalSpec& goal,
+                    SummaryFields& row) {
+  DiagnoseOptions options;
+  options.goal = goal;
   const DiagnoseResult d = diagnose_flight(record, rocket, options);
   const std::vector<DetectionLimit> limits = detection_limits_after(rocket, d.samples_used, d, options);
   const ExtendedFit& base = d.steps.front().fit;
@@ -143,6 +145,7 @@ ojson diagnose_json(const BatchFlight& f, const LeverRecord& record, const Rocke
   row.total_rate_mrad_s = finite(h.total_rate_mrad_s);
   row.total_rate_sigma_mrad_s = finite(h.total_sigma_mrad_s);
   row.determined = h.determined;
+  set_goal_fields(row, h.goal);
   return ojson{{"effects_found", d.effects_found},
                {"verdict", verdict_name(d.verdict)},
                {"vibration_rate_mrad_s", num(h.rate_mrad_s)},
@@ -207,15 +210,20 @@ const RocketCache::Entry& RocketCache::get(const std::string& rocket_arg, const 
   return *slot;
 }
 
-std::uint64_t settings_hash(bool diagnose, const std::string& rocket_arg, const RocketCache::Entry& rocket) {
+std::uint64_t settings_hash(bool diagnose, const GoalRequest& goal, const std::string& rocket_arg,
+                            const RocketCache::Entry& rocket) {
   std::uint64_t h = fnv1a64(kBatchSchema);
   h = fnv1a64(diagnose ? "|diagnose" : "|fit", h);
+  // The goal decides a column of every row: a result decided against another goal is refitted.
+  h = fnv1a64(fmt::format("|goal:{}|confidence:{}", goal.goal_mrad_s ? fmt::format("{}", *goal.goal_mrad_s) : "rocket",
+                          goal.confidence),
+              h);
   h = fnv1a64("|rocket:" + rocket_arg + "|", h);
   return fnv1a64(hash_string(rocket.fingerprint), h);
 }
 
 FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const RocketCache::Entry& rocket,
-                             std::uint64_t settings, bool diagnose) {
+                             std::uint64_t settings, bool diagnose, const GoalRequest& goal) {
   SummaryFields row;
   FlightError error;
   std::string report_text = "null";
@@ -225,7 +233,9 @@ FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const
     if (in.error) std::rethrow_exception(in.error);
     if (rocket.error) std::rethrow_exception(rocket.error);
     if (rocket.model_error) std::rethrow_exception(rocket.model_error);  // as fit_flight would throw it
-    const Report report = fit_flight(*in.record, rocket.model, rocket.source, FlightOptions{});
+    FlightOptions options;
+    options.goal = goal;
+    const Report report = fit_flight(*in.record, rocket.model, rocket.source, options);
     report_text = json_line(report);  // the bytes of to_json(report).dump(-1), tests/test_report.cpp
     add_report_fields(row, report);
     if (label.empty()) label = report.context.flight;
@@ -235,7 +245,7 @@ FlightOutcome process_flight(const BatchFlight& f, const LoadedFlight& in, const
   if (error.status == kExitOk && diagnose) {
     // A report is kept when the fit succeeded, even if the diagnosis then fails.
     try {
-      diag = diagnose_json(f, *in.record, rocket.rocket, row);
+      diag = diagnose_json(f, *in.record, rocket.rocket, goal_spec(goal, rocket.rocket), row);
     } catch (const std::exception& e) {
       std::string what = e.what();
       std::replace(what.begin(), what.end(), '\n', ' ');

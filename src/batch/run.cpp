@@ -385,7 +385,7 @@ struct FlightWork {
     const LoadedFlight in = load_flight(f, rocket_arg);
     const std::string csv_ref = in.record ? in.record->rocket_ref : in.rocket_ref;
     const RocketCache::Entry& rocket = rockets.get(rocket_arg, rocket_arg.empty() ? csv_ref : std::string(), f.path);
-    const std::uint64_t settings = settings_hash(opt.diagnose, rocket_arg, rocket);
+    const std::uint64_t settings = settings_hash(opt.diagnose, opt.goal, rocket_arg, rocket);
     if (reusable(i, in, settings)) {
       handoff.push({i, std::string(), std::string()});
       ++count.reused;
@@ -395,7 +395,7 @@ struct FlightWork {
     }
     FlightOutcome o;
     try {
-      o = process_flight(f, in, rocket, settings, opt.diagnose);
+      o = process_flight(f, in, rocket, settings, opt.diagnose, opt.goal);
     } catch (const std::exception& e) {
       // Fault isolation: whatever happens to one flight is that flight's error.
       o = internal_error_outcome(f, in, settings, e.what());

@@ -88,7 +88,7 @@ std::string summary_header() {
     h += param_key(j, "_sigma_");
   }
   h += ",mallaunch_rate_mrad_s,mallaunch_rate_sigma_mrad_s,total_rate_mrad_s,total_rate_sigma_mrad_s,determined,"
-       "exceeds_goal,misalignment_rate_mrad_s,"
+       "goal_mrad_s,p_exceeds,goal_decision,misalignment_rate_mrad_s,"
        "pitch_rms_mrad,yaw_rms_mrad,whiteness_p,sigma_basis,warnings,effects_found,error";
   return h;
 }
@@ -113,8 +113,9 @@ std::string summary_row(const SummaryFields& f) {
   add(row, f.total_rate_sigma_mrad_s);
   row += ',';
   if (f.determined) row += *f.determined ? "true" : "false";
-  row += ',';
-  if (f.exceeds_goal) row += *f.exceeds_goal ? "true" : "false";
+  add(row, f.goal_mrad_s);
+  add(row, f.p_exceeds);
+  add(row, f.goal_decision);
   add(row, f.misalignment_rate_mrad_s);
   add(row, f.pitch_rms_mrad);
   add(row, f.yaw_rms_mrad);
@@ -134,6 +135,12 @@ std::string summary_row(const SummaryFields& f) {
   return row;
 }
 
+void set_goal_fields(SummaryFields& f, const GoalAssessment& goal) {
+  f.goal_mrad_s = finite(goal.goal_mrad_s);
+  f.p_exceeds = finite(goal.p_exceeds);
+  f.goal_decision = std::string(to_string(goal.decision));
+}
+
 void add_report_fields(SummaryFields& f, const Report& report) {
   f.pitch_samples = report.samples.pitch.size();
   f.yaw_samples = report.samples.yaw.size();
@@ -148,7 +155,7 @@ void add_report_fields(SummaryFields& f, const Report& report) {
   f.mallaunch_rate_sigma_mrad_s = finite(m.sigma_mrad_s);
   f.total_rate_mrad_s = finite(m.total.total.magnitude_mrad_s);
   f.total_rate_sigma_mrad_s = finite(m.total.total.sigma_mrad_s);
-  f.exceeds_goal = m.exceeds_goal();
+  set_goal_fields(f, m.goal);
   f.misalignment_rate_mrad_s = finite(m.misalignment_mrad_s);
   // The residual statistics of the least-squares fit (the batch's method); the graphical
   // method has no whiteness test.
@@ -186,9 +193,9 @@ SummaryFields summary_fields(const ojson& r) {
     f.mallaunch_rate_sigma_mrad_s = double_at(report, {"mallaunch", "rate_mrad_s", "sigma"});
     f.total_rate_mrad_s = double_at(report, {"mallaunch", "total_rate_mrad_s", "value"});
     f.total_rate_sigma_mrad_s = double_at(report, {"mallaunch", "total_rate_mrad_s", "sigma"});
-    if (const ojson* e = at(report, {"mallaunch", "exceeds_goal"}); e != nullptr && e->is_boolean()) {
-      f.exceeds_goal = e->get<bool>();
-    }
+    f.goal_mrad_s = double_at(report, {"mallaunch", "goal", "mrad_s"});
+    f.p_exceeds = double_at(report, {"mallaunch", "goal", "p_exceeds"});
+    f.goal_decision = text_at(report, {"mallaunch", "goal", "decision"});
     f.misalignment_rate_mrad_s = double_at(report, {"mallaunch", "misalignment_rate_mrad_s", "value"});
     f.pitch_rms_mrad = double_at(report, {"residuals", "pitch_rms_mrad"});
     f.yaw_rms_mrad = double_at(report, {"residuals", "yaw_rms_mrad"});
@@ -203,6 +210,9 @@ SummaryFields summary_fields(const ojson& r) {
     f.total_rate_mrad_s = double_at(r, {"diagnose", "total_rate_mrad_s"});
     f.total_rate_sigma_mrad_s = double_at(r, {"diagnose", "total_rate_sigma_mrad_s"});
     if (const ojson* b = at(r, {"diagnose", "determined"}); b != nullptr && b->is_boolean()) f.determined = b->get<bool>();
+    f.goal_mrad_s = double_at(r, {"diagnose", "diagnosis", "mallaunch", "goal", "mrad_s"});
+    f.p_exceeds = double_at(r, {"diagnose", "diagnosis", "mallaunch", "goal", "p_exceeds"});
+    f.goal_decision = text_at(r, {"diagnose", "diagnosis", "mallaunch", "goal", "decision"});
   }
   return f;
 }

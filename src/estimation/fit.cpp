@@ -770,6 +770,7 @@ void residual_statistics(const FitState& s, const PassResult& pass, const FitOpt
       for (int b = 0; b < nf; ++b) res.cov_coloured(s.free[static_cast<std::size_t>(a)], s.free[static_cast<std::size_t>(b)]) = cf(a, b);
     }
   }
+  res.whiteness_level = options.whiteness_level;
   res.coloured_headline = res.ljung_box_dof > 0 && res.ljung_box_p < options.whiteness_level;
   if (bartlett_weighted && res.coloured_headline) {
     res.warnings.push_back(

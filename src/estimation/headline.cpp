@@ -6,7 +6,6 @@
 #include <limits>
 #include <map>
 #include <stdexcept>
-#include <tuple>
 
 #include <Eigen/Dense>
 
@@ -53,16 +52,6 @@ RateVector mixture(const std::vector<double>& w, const std::vector<RateVector>& 
     C += w[i] * (v[i].covariance + d * d.transpose());
   }
   return rate_vector(m, C);
-}
-
-// The mixture of scalar estimates (mu_i, sigma_i): the sigma^2 = sum w (s^2 + (mu - m)^2).
-std::pair<double, double> scalar_mixture(const std::vector<double>& w, const std::vector<double>& mu,
-                                         const std::vector<double>& sigma) {
-  double m = 0.0;
-  for (std::size_t i = 0; i < mu.size(); ++i) m += w[i] * mu[i];
-  double var = 0.0;
-  for (std::size_t i = 0; i < mu.size(); ++i) var += w[i] * (sigma[i] * sigma[i] + (mu[i] - m) * (mu[i] - m));
-  return {m, std::sqrt(std::max(0.0, var))};
 }
 
 std::vector<std::string> names_of(const std::vector<Effect>& effects, bool outliers) {
@@ -185,18 +174,16 @@ Headline average_headline(std::vector<ModelHeadline> models, bool incomplete_mod
   std::vector<double> w;
   for (ModelHeadline& m : models) w.push_back(m.weight /= sum);
 
-  std::vector<double> mu, sg, tmu, tsg;
+  std::vector<double> tmu, tsg;
   std::vector<RateVector> totals;
   for (const ModelHeadline& m : models) {
-    mu.push_back(m.vibration.magnitude_mrad_s);
-    sg.push_back(m.vibration.sigma_mrad_s);
     tmu.push_back(m.total.total.magnitude_mrad_s);
     tsg.push_back(m.total.total.sigma_mrad_s);
     totals.push_back(m.total.total);
   }
-  std::tie(h.rate_mrad_s, h.rate_sigma_mrad_s) = scalar_mixture(w, mu, sg);
-  std::tie(h.total_rate_mrad_s, h.total_sigma_mrad_s) = scalar_mixture(w, tmu, tsg);
   h.total = mixture(w, totals);
+  h.total_rate_mrad_s = h.total.magnitude_mrad_s;
+  h.total_sigma_mrad_s = h.total.sigma_mrad_s;
   // Sources in the order the models first name them (vibration first: every model has it).
   std::vector<std::string> names;
   for (const ModelHeadline& m : models)
@@ -209,6 +196,10 @@ Headline average_headline(std::vector<ModelHeadline> models, bool incomplete_mod
       v.push_back(s ? *s : RateVector{});
     }
     h.sources.push_back({name, mixture(w, v)});
+  }
+  if (const RateVector* vib = find_source(TransverseRate{h.total, h.sources}, "vibration")) {
+    h.rate_mrad_s = vib->magnitude_mrad_s;
+    h.rate_sigma_mrad_s = vib->sigma_mrad_s;
   }
   for (std::size_t i = 0; i < models.size(); ++i) {
     for (std::size_t j = i + 1; j < models.size(); ++j) {
@@ -269,8 +260,14 @@ struct Candidate {
 
 }  // namespace
 
+GoalAssessment headline_goal(const Headline& headline, const GoalSpec& spec) {
+  std::vector<stats::PlanarEstimate> totals;
+  for (const ModelHeadline& m : headline.models)
+    totals.push_back({m.total.total.rate_mrad_s, m.total.total.covariance, m.weight});
+  return assess_goal(totals, spec);
+}
+
 Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, const DiagnoseOptions& options) {
-  (void)options;
   const bool incomplete = result.verdict == Verdict::kUnexplained;
   const ExtendedFit& last = result.final_step().fit;
   std::vector<Effect> chosen;
@@ -356,6 +353,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   h.large_motion_corrected = correct;
   h.selected_names = names_of(chosen, !result.outliers.empty());
   h.selected_bic = selected_bic;
+  h.goal = headline_goal(h, options.goal);
   return h;
 }
 

@@ -102,7 +102,7 @@ TransverseRate transverse_rate(const Eigen::MatrixXd& map, const Eigen::VectorXd
 Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov, const Eigen::Matrix2d& A) {
   Mallaunch m;
   m.c_factor = model.momentum_c_factor();
-  m.c_factor_precession = model.c_factor();
+  m.precession_share = model.precession_share();
   m.c_factor_paper = model.c_factor_paper_formula();
   // The momentum at EOG through Eq. (6): the base model's only source is the vibration.
   const Eigen::Matrix<double, 2, kNumParams> M = eog_transverse_rate_map(model.rocket());
@@ -124,6 +124,11 @@ Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix
   const Eigen::Matrix2d Cd = A * Caa * A.transpose();
   m.misalignment_sigma_mrad_s = propagated_sigma(drift, Cd, 1.0);
   return m;
+}
+
+GoalAssessment assess_goal(const RateVector& total, const GoalSpec& spec) {
+  const stats::PlanarEstimate e{total.rate_mrad_s, total.covariance, 1.0};
+  return assess_goal(std::span<const stats::PlanarEstimate>(&e, 1), spec);
 }
 
 Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& cov) {

@@ -183,6 +183,16 @@ PlanResult make_plan(const PlanRequest& given) {
   std::vector<Effect> all;
   for (const EffectInfo& e : effect_catalog()) all.push_back(e.effect);
   out.point = evaluate(request, model, request.rate_hz, request.t_end_ms, all);
+  {
+    PlanPoint& p = out.point;
+    p.goal = goal_spec(request.goal, request.rocket);
+    if (const std::string_view problem = goal_spec_problem(p.goal); !problem.empty())
+      throw ModelError(fmt::format("plan: {}", problem));
+    const Mallaunch m = mallaunch(model, request.eog_display, p.covariance);
+    p.rate_component_sigma_mrad_s = std::sqrt(std::max(0.0, 0.5 * m.total.total.covariance.trace()));
+    p.goal_decision_probability = decision_probability(p.mallaunch_mrad_s, p.rate_component_sigma_mrad_s, p.goal);
+    p.goal_sigma_needed_mrad_s = sigma_to_decide(p.mallaunch_mrad_s, p.goal, kGoalPlanPower);
+  }
   if (has_tolerances(request.rocket)) {
     try {
       out.point.rocket_uncertainty = plan_rocket_uncertainty(request, model, out.point);

@@ -5,13 +5,18 @@
 #include <array>
 #include <cmath>
 #include <complex>
+#include <cstdint>
 #include <cstddef>
+#include <numbers>
 #include <vector>
 
 #include <boost/math/distributions/chi_squared.hpp>
 #include <boost/math/distributions/fisher_f.hpp>
 #include <boost/math/distributions/students_t.hpp>
+#include <boost/math/quadrature/gauss.hpp>
 #include <boost/math/special_functions/gamma.hpp>
+#include <boost/math/tools/roots.hpp>
+#include <Eigen/Eigenvalues>
 #include <unsupported/Eigen/FFT>
 
 namespace lever::stats {
@@ -215,6 +220,161 @@ Eigen::MatrixXd toeplitz_quadratic_forms(std::span<const double> r, const Eigen:
       out(a, b) = out(b, a) = s / static_cast<double>(m);
     }
   }
+  return out;
+}
+
+namespace {
+
+// P(|Y| <= h) for Y ~ N(m, s^2), from the tail nearer to the interval so that a probability
+// near 0 or 1 keeps its digits.
+double centred_interval_probability(double m, double s, double h) {
+  if (!(h > 0.0)) return 0.0;
+  if (!(s > 0.0)) return std::abs(m) < h ? 1.0 : 0.0;
+  const double a = (-h - m) / s, b = (h - m) / s;
+  const auto upper = [](double z) { return 0.5 * std::erfc(z / std::numbers::sqrt2); };  // 1 - Phi(z)
+  if (a > 0.0) return upper(a) - upper(b);
+  if (b < 0.0) return upper(-b) - upper(-a);
+  return 1.0 - upper(b) - upper(-a);
+}
+
+// The covariance's principal axes, the narrower first, and their standard deviations.
+struct Axes {
+  Eigen::Vector2d narrow, wide;
+  double s_narrow = 0.0, s_wide = 0.0;
+};
+
+Axes principal_axes(const Eigen::Matrix2d& covariance) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(0.5 * (covariance + covariance.transpose()));
+  Axes a;
+  a.narrow = es.eigenvectors().col(0);
+  a.wide = es.eigenvectors().col(1);
+  a.s_narrow = std::sqrt(std::max(0.0, es.eigenvalues()(0)));
+  a.s_wide = std::sqrt(std::max(0.0, es.eigenvalues()(1)));
+  return a;
+}
+
+// The disk probability with the mean given in the principal axes (m_n along the narrow one).
+double disk_probability_axes(double m_n, double m_w, double s_n, double s_w, double r) {
+  if (!(r > 0.0)) return 0.0;
+  if (!(s_n > 0.0)) return std::abs(m_n) < r ? centred_interval_probability(m_w, s_w, std::sqrt(r * r - m_n * m_n)) : 0.0;
+  // x = r sin(theta) along the narrow axis: the chord's half-length is r cos(theta), smooth in
+  // theta at the disk's rim where it is not in x. Beyond 9 sigma the density adds below 1e-18.
+  constexpr double kWindow = 9.0;
+  const double x0 = std::max(-r, m_n - kWindow * s_n), x1 = std::min(r, m_n + kWindow * s_n);
+  if (!(x1 > x0)) return 0.0;
+  const double th0 = std::asin(std::clamp(x0 / r, -1.0, 1.0)), th1 = std::asin(std::clamp(x1 / r, -1.0, 1.0));
+  const double norm = 1.0 / (s_n * std::sqrt(2.0 * std::numbers::pi));
+  const auto integrand = [&](double th) {
+    const double x = r * std::sin(th), h = r * std::cos(th);
+    const double z = (x - m_n) / s_n;
+    return norm * std::exp(-0.5 * z * z) * h * centred_interval_probability(m_w, s_w, h);
+  };
+  using Gauss = boost::math::quadrature::gauss<double, 30>;
+  const double mid = 0.5 * (th0 + th1);
+  const double p = Gauss::integrate(integrand, th0, mid) + Gauss::integrate(integrand, mid, th1);
+  return std::clamp(p, 0.0, 1.0);
+}
+
+// The directions of the true vector over which the magnitude's distribution is searched, as
+// angles from the narrow axis: the distribution is symmetric about both principal axes, so a
+// quarter turn holds every value.
+constexpr int kDirections = 7;
+
+MagnitudeCdf magnitude_cdf_axes(double t, double rho, const Axes& a) {
+  // At rho = 0, or for an isotropic covariance, one direction holds them all.
+  if (!(rho > 0.0) || !(a.s_wide - a.s_narrow > 1e-12 * a.s_wide)) {
+    const double p = disk_probability_axes(rho, 0.0, a.s_narrow, a.s_wide, t);
+    return {p, p};
+  }
+  MagnitudeCdf out{1.0, 0.0};
+  for (int k = 0; k < kDirections; ++k) {
+    const double phi = 0.5 * std::numbers::pi * k / (kDirections - 1);
+    const double p = disk_probability_axes(rho * std::cos(phi), rho * std::sin(phi), a.s_narrow, a.s_wide, t);
+    out.low = std::min(out.low, p);
+    out.high = std::max(out.high, p);
+  }
+  return out;
+}
+
+// One estimate prepared for the searches over the true magnitude.
+struct Prepared {
+  double t = 0.0;       // |w_hat|
+  double weight = 0.0;  // normalised
+  double s2 = 0.0;      // tr C / 2
+  Axes axes;
+};
+
+std::vector<Prepared> prepare(std::span<const PlanarEstimate> estimates) {
+  std::vector<Prepared> out;
+  double sum = 0.0;
+  for (const PlanarEstimate& e : estimates)
+    if (e.weight > 0.0) sum += e.weight;
+  for (const PlanarEstimate& e : estimates) {
+    if (!(e.weight > 0.0)) continue;
+    out.push_back({e.value.norm(), e.weight / sum, 0.5 * std::max(0.0, e.covariance.trace()), principal_axes(e.covariance)});
+  }
+  return out;
+}
+
+// The lower tail the interval leaves at a true magnitude rho: none at 0 (where |w_hat| cannot
+// be too small), half the miss once rho is resolved.
+double lower_tail(double alpha, double rho, double s2) {
+  if (!(rho > 0.0)) return 0.0;
+  if (!(s2 > 0.0)) return 0.5 * alpha;
+  return 0.5 * alpha * -std::expm1(-rho * rho / (2.0 * s2));
+}
+
+// The root of a function that falls from f(lo) > 0 to f(hi) < 0.
+template <class F>
+double falling_root(F f, double lo, double hi) {
+  std::uintmax_t iterations = 200;
+  const auto r = boost::math::tools::toms748_solve(f, lo, hi, boost::math::tools::eps_tolerance<double>(40), iterations);
+  return 0.5 * (r.first + r.second);
+}
+
+}  // namespace
+
+double disk_probability(const Eigen::Vector2d& mean, const Eigen::Matrix2d& covariance, double radius) {
+  const Axes a = principal_axes(covariance);
+  return disk_probability_axes(a.narrow.dot(mean), a.wide.dot(mean), a.s_narrow, a.s_wide, radius);
+}
+
+MagnitudeCdf magnitude_cdf(double t, double rho, const Eigen::Matrix2d& covariance) {
+  return magnitude_cdf_axes(t, rho, principal_axes(covariance));
+}
+
+double exceedance_probability(std::span<const PlanarEstimate> estimates, double goal) {
+  double p = 0.0;
+  for (const Prepared& e : prepare(estimates)) {
+    const MagnitudeCdf c = magnitude_cdf_axes(e.t, goal, e.axes);
+    p += e.weight * (c.low > 0.5 ? c.low : c.high < 0.5 ? c.high : 0.5);
+  }
+  return std::clamp(p, 0.0, 1.0);
+}
+
+MagnitudeInterval magnitude_interval(std::span<const PlanarEstimate> estimates, double level) {
+  const std::vector<Prepared> es = prepare(estimates);
+  if (es.empty()) return {};
+  const double alpha = 1.0 - level;
+  double top = 0.0;
+  for (const Prepared& e : es) top = std::max(top, e.t + 12.0 * e.axes.s_wide);
+  if (!(top > 0.0)) return {};
+  // Both fall with rho: the most favourable CDF less the lower tail, and the least favourable
+  // one less the lower tail and the level.
+  const auto upper_test = [&](double rho) {
+    double f = 0.0;
+    for (const Prepared& e : es) f += e.weight * (magnitude_cdf_axes(e.t, rho, e.axes).high - lower_tail(alpha, rho, e.s2));
+    return f;
+  };
+  const auto lower_test = [&](double rho) {
+    double f = -level;
+    for (const Prepared& e : es) f += e.weight * (magnitude_cdf_axes(e.t, rho, e.axes).low - lower_tail(alpha, rho, e.s2));
+    return f;
+  };
+  MagnitudeInterval out;
+  if (upper_test(0.0) > 0.0 && upper_test(top) < 0.0) out.high = falling_root(upper_test, 0.0, top);
+  if (lower_test(0.0) > 0.0 && lower_test(top) < 0.0) out.low = falling_root(lower_test, 0.0, top);
+  out.low = std::min(out.low, out.high);
   return out;
 }
 

@@ -255,6 +255,43 @@ void read_tolerances(const toml::table& root, const std::string& source, Rocket&
   }
 }
 
+/// The optional [goal] table: `mallaunch_rate_mrad_s`, the goal the flights' total rate is
+/// decided against (docs/goal.md). An unknown key here is refused, as in [tolerance]: a
+/// misspelt goal silently replaced by the default would decide against the wrong number.
+void read_goal(const toml::table& root, const std::string& source, Rocket& r) {
+  const toml::node* node = root.get("goal");
+  if (node == nullptr) return;
+  const auto at = [](const toml::source_region& s) {
+    return std::pair{static_cast<int>(s.begin.line), static_cast<int>(s.begin.column)};
+  };
+  const toml::table* t = node->as_table();
+  if (t == nullptr) {
+    const auto [line, column] = at(node->source());
+    throw InputError(source, line, column, fmt::format("goal must be a table (got {})", type_name(node->type())));
+  }
+  for (const auto& [key, value] : *t) {
+    const auto [line, column] = at(key.source());
+    if (key.str() != "mallaunch_rate_mrad_s") {
+      throw InputError(source, line, column,
+                       fmt::format("goal.{} is not a goal field (fields: mallaunch_rate_mrad_s)", key.str()));
+    }
+    double v = 0.0;
+    if (const auto* n = value.as_integer()) {
+      v = static_cast<double>(n->get());
+    } else if (const auto* f = value.as_floating_point()) {
+      v = f->get();
+    } else {
+      throw InputError(source, line, column,
+                       fmt::format("goal.mallaunch_rate_mrad_s must be a number (got {})", type_name(value.type())));
+    }
+    if (!(std::isfinite(v) && v > 0.0)) {
+      throw InputError(source, line, column,
+                       fmt::format("goal.mallaunch_rate_mrad_s must be a rate above 0 mrad/s (got {})", v));
+    }
+    r.goal_mrad_s = v;
+  }
+}
+
 }  // namespace
 
 namespace {
@@ -299,6 +336,7 @@ Rocket parse_rocket_toml_uncached(std::string_view text, const std::string& sour
   r.thrust_N = reader.number(flight, "flight", "thrust_N");
   r.spin_rate_rad_s = reader.number(flight, "flight", "spin_rate_rad_s");
   read_tolerances(root, source, r);
+  read_goal(root, source, r);
 
   if (auto problem = first_problem(r)) {
     const auto [line, column] = reader.where(problem->key);

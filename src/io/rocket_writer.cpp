@@ -59,6 +59,10 @@ std::string rocket_toml(const Rocket& r, const std::string& comment) {
   out += "[flight]\n";
   out += fmt::format("thrust_N = {}\n", toml_number(r.thrust_N));
   out += fmt::format("spin_rate_rad_s = {}\n", toml_number(r.spin_rate_rad_s));
+  if (r.goal_mrad_s) {
+    out += "[goal]  # the mallaunch-rate goal of this rocket's flights (docs/goal.md)\n";
+    out += fmt::format("mallaunch_rate_mrad_s = {}\n", toml_number(*r.goal_mrad_s));
+  }
   if (has_tolerances(r)) {
     out += "[tolerance]  # relative 1-sigma of each property (docs/tolerances.md)\n";
     for (int i = 0; i < kNumRocketFactors; ++i) {

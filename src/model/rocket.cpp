@@ -69,7 +69,7 @@ void add_body(Fnv1a& h, const RigidBody& body) {
 
 std::uint64_t rocket_fingerprint(const Rocket& rocket) {
   // Same guard as add_body: a new Rocket member stops this from compiling.
-  const auto& [name, body1, body2, stiffness, damping, thrust, spin, tolerance] = rocket;
+  const auto& [name, body1, body2, stiffness, damping, thrust, spin, tolerance, goal] = rocket;
   Fnv1a h;
   h.add(static_cast<std::uint64_t>(name.size()));  // length first: "ab"+"c" != "a"+"bc"
   h.add(std::string_view(name));
@@ -77,6 +77,8 @@ std::uint64_t rocket_fingerprint(const Rocket& rocket) {
   add_body(h, body2);
   for (const double v : {stiffness, damping, thrust, spin}) h.add(v);
   for (const double v : tolerance) h.add(v);
+  // Only when given, so a rocket without one keeps the fingerprint it always had.
+  if (goal) h.add(*goal);
   return h.value();
 }
 

@@ -246,7 +246,7 @@ std::vector<Mode> TwoBodyModel::modes() const {
   return out;
 }
 
-double TwoBodyModel::c_factor() const {
+double TwoBodyModel::precession_share() const {
   // omega' is the precession mode's share of w = Omega2 + i Omega3 at EOG for a unit nose
   // pitch rate (§5): the other modes are the bending vibration that averages out.
   Params unit = Params::Zero();

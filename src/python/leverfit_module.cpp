@@ -142,12 +142,23 @@ struct Fit {
   lever::Rocket rocket;
 };
 
+/// The goal arguments as the CLI checks them (ValueError naming the argument).
+lever::GoalRequest checked_goal(std::optional<double> goal_mrad_s, double confidence) {
+  if (goal_mrad_s && !lever::goal_spec_problem({*goal_mrad_s, lever::kGoalConfidence}).empty())
+    throw py::value_error(fmt::format("goal_mrad_s must be a rate above 0 mrad/s (got {})", *goal_mrad_s));
+  if (!lever::goal_spec_problem({lever::kMallaunchGoal_mrad_s, confidence}).empty())
+    throw py::value_error(fmt::format("confidence must lie between 0.5 and 1, exclusive (got {})", confidence));
+  return {goal_mrad_s, confidence};
+}
+
 std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const std::string& method,
                          const std::optional<std::map<std::string, double>>& fix, const std::optional<std::string>& loss,
                          std::optional<double> t_max_ms, std::optional<double> pitch_noise_mrad,
-                         std::optional<double> yaw_noise_mrad, bool drop_before_eog) {
+                         std::optional<double> yaw_noise_mrad, bool drop_before_eog, std::optional<double> goal_mrad_s,
+                         double confidence) {
   // The invocation (the CLI's usage errors: ValueError here).
   lever::FlightOptions options;
+  options.goal = checked_goal(goal_mrad_s, confidence);
   if (method == "least-squares" || method == "lsq") {
     options.method = lever::Method::kLeastSquares;
   } else if (method == "graphical") {
@@ -193,7 +204,7 @@ std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const
 py::dict mallaunch_dict(const lever::Mallaunch& m) {
   py::dict d;
   d["c_factor"] = m.c_factor;
-  d["c_factor_precession"] = m.c_factor_precession;
+  d["precession_share"] = m.precession_share;
   d["c_factor_paper"] = m.c_factor_paper;
   d["total_rate_mrad_s"] = m.total.total.magnitude_mrad_s;
   d["total_sigma_mrad_s"] = m.total.total.sigma_mrad_s;
@@ -203,7 +214,7 @@ py::dict mallaunch_dict(const lever::Mallaunch& m) {
   d["sigma_yaw_mrad_s"] = m.sigma_yaw_mrad_s;
   d["magnitude_mrad_s"] = m.magnitude_mrad_s;
   d["sigma_mrad_s"] = m.sigma_mrad_s;
-  d["goal_mrad_s"] = m.goal_mrad_s;
+  d["goal"] = to_python(lever::goal_json(m.goal));
   d["misalignment_pitch_mrad_s"] = m.misalignment_pitch_mrad_s;
   d["misalignment_yaw_mrad_s"] = m.misalignment_yaw_mrad_s;
   d["misalignment_mrad_s"] = m.misalignment_mrad_s;
@@ -279,7 +290,9 @@ struct Diagnosis {
 
 std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& rocket,
                                     const std::optional<std::vector<std::string>>& effects, double significance,
-                                    int max_effects, double noise_mrad, bool drop_before_eog) {
+                                    int max_effects, double noise_mrad, bool drop_before_eog,
+                                    std::optional<double> goal_mrad_s, double confidence) {
+  const lever::GoalRequest goal = checked_goal(goal_mrad_s, confidence);
   if (!(significance > 0.0 && significance < 1.0)) {
     throw py::value_error(fmt::format("significance must be between 0 and 1 (got {})", significance));
   }
@@ -304,6 +317,7 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
   const lever::LeverRecord record = load(data, drop_before_eog, out->path);
   std::string source;
   const lever::Rocket r = resolve(rocket, record, out->path, source);
+  options.goal = lever::goal_spec(goal, r);
   out->result = lever::diagnose_flight(record, r, options);
   out->rocket_name = r.name;
   out->significance = significance;
@@ -386,8 +400,8 @@ void bind_rocket(py::module_& m) {
       .def_readonly("spin_rate_rad_s", &lever::Rocket::spin_rate_rad_s)
       .def_property_readonly("c_factor", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).momentum_c_factor(); },
                              "C from the angular momentum at EOG: the factor the mallaunch rate applies")
-      .def_property_readonly("c_factor_precession", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); },
-                             "C as the precession mode's share of the EOG state (while the bending lasts)")
+      .def_property_readonly("precession_share", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).precession_share(); },
+                             "the precession mode's share of the EOG state: the mean rate while the bending lasts (not C)")
       .def_property_readonly("tolerances",
                              [](const lever::Rocket& r) {
                                py::dict d;
@@ -421,6 +435,9 @@ void bind_fit(py::module_& m) {
         return channel_dict(f.report.samples.yaw, f.report.least_squares ? &f.report.least_squares->yaw : nullptr);
       })
       .def_property_readonly("mallaunch", [](const Fit& f) { return mallaunch_dict(f.report.mallaunch()); })
+      .def_property_readonly("goal", [](const Fit& f) { return to_python(lever::goal_json(f.report.mallaunch().goal)); },
+                             "the goal decision, as the JSON's mallaunch.goal: mrad_s, p_exceeds, decision "
+                             "(meets, exceeds, undecided), confidence, total_rate_interval_mrad_s (docs/goal.md)")
       .def_property_readonly("rocket_uncertainty",
                              [](const Fit& f) -> py::object {
                                const auto j = lever::to_json(f.report);
@@ -431,7 +448,7 @@ void bind_fit(py::module_& m) {
       .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; })
       .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
-           "the report as `lever-fit FILE --json` writes it (schema lever-fit/2), as Python objects")
+           "the report as `lever-fit FILE --json` writes it (schema lever-fit/3), as Python objects")
       .def("to_json", [](const Fit& f) { return lever::json_text(f.report); },
            "the text `lever-fit FILE --json` prints")
       .def("table", [](const Fit& f) { return lever::format_table(f.report); }, "the text `lever-fit FILE` prints")
@@ -449,6 +466,8 @@ void bind_diagnosis(py::module_& m) {
   py::class_<Diagnosis, std::shared_ptr<Diagnosis>>(m, "Diagnosis", "the result of leverfit.diagnose()")
       .def_property_readonly("effects_found", [](const Diagnosis& d) { return d.result.effects_found; })
       .def_property_readonly("c_factor", [](const Diagnosis& d) { return d.result.c_factor; })
+      .def_property_readonly("goal", [](const Diagnosis& d) { return to_python(lever::goal_json(d.result.headline.goal)); },
+                             "the goal decision on the model-averaged total, as the JSON's mallaunch.goal (docs/goal.md)")
       .def_property_readonly("steps", [](const Diagnosis& d) { return d.result.steps.size(); })
       .def("as_dict",
            [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket_name, d.significance, d.limits)); },
@@ -460,11 +479,12 @@ void bind_functions(py::module_& m) {
   m.def("fit", &fit, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(), py::arg("method") = "least-squares",
         py::arg("fix") = py::none(), py::arg("loss") = py::none(), py::arg("t_max_ms") = py::none(),
         py::arg("pitch_noise_mrad") = py::none(), py::arg("yaw_noise_mrad") = py::none(),
-        py::arg("drop_before_eog") = false,
+        py::arg("drop_before_eog") = false, py::arg("goal_mrad_s") = py::none(), py::arg("confidence") = 0.95,
         "Fit the two-body model to a lever-csv file or a mapping of arrays, as `lever-fit FILE` does.");
   m.def("diagnose", &diagnose, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(),
         py::arg("effects") = py::none(), py::arg("significance") = 0.01, py::arg("max_effects") = 3,
-        py::arg("noise_mrad") = 0.0, py::arg("drop_before_eog") = false, "The discrepancy workflow, as `lever-fit diagnose FILE` runs it.");
+        py::arg("noise_mrad") = 0.0, py::arg("drop_before_eog") = false, py::arg("goal_mrad_s") = py::none(),
+        py::arg("confidence") = 0.95, "The discrepancy workflow, as `lever-fit diagnose FILE` runs it.");
   m.def("simulate", &simulate, py::arg("rocket"), py::kw_only(), py::arg("pitch0_mrad") = 0.0, py::arg("yaw0_mrad") = 0.0,
         py::arg("pitch_rate0_mrad_s") = 0.0, py::arg("yaw_rate0_mrad_s") = 0.0, py::arg("alpha_y_mrad") = 0.0,
         py::arg("alpha_z_mrad") = 0.0, py::arg("t_end_ms") = 250.0, py::arg("dt_ms") = 1.0,

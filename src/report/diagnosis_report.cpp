@@ -8,6 +8,9 @@
 #include <fmt/format.h>
 
 #include "lever/estimation/mallaunch.hpp"
+#include "lever/report/goal_text.hpp"
+#include "lever/report/whiteness_text.hpp"
+#include "lever/report/report_json.hpp"
 
 namespace lever {
 
@@ -48,6 +51,13 @@ std::string best_differs(const Headline& h) {
   const std::string selected = h.selected_names.empty() ? std::string("the base model") : join(h.selected_names, " + ");
   if (std::isnan(h.selected_bic))
     return fmt::format("the best model here is {} (BIC {:.1f}), not the selection's {}", best_names, best.bic, selected);
+  // Never "better" between two numbers that print the same.
+  if (fmt::format("{:.1f}", best.bic) == fmt::format("{:.1f}", h.selected_bic))
+    return fmt::format("{}, {} fits as well as {} (BIC {:.1f} both);\n  the mallaunch rate below rests on "
+                       "every credible model (docs/diagnose.md §M)",
+                       h.large_motion_corrected ? "scored against the nonlinear simulation (large motion)"
+                                                : "scored over every subset of the significant effects",
+                       best_names, selected, best.bic);
   return fmt::format("{}, {} fits better than {} (BIC {:.1f} against {:.1f});\n  the mallaunch rate below "
                      "rests on the models that score best (docs/diagnose.md §M)",
                      h.large_motion_corrected ? "but scored against the nonlinear simulation (large motion)"
@@ -125,9 +135,8 @@ void diagnostics_block(std::string& out, const char* title, const ResidualDiagno
       out += fmt::format("    {:<5} {:7.2f} .. {:7.2f} ms  {:3d} samples  max |r| {:.3f} mrad\n", w.channel,
                          w.t_start_ms, w.t_end_ms, w.samples, w.max_abs_mrad);
   }
-  out += fmt::format("  whiteness: Ljung-Box Q = {:.1f} on {:.0f} lags, p = {:.3g} ({} at {:.2g}); runs test p = {:.3g}\n",
-                     d.ljung_box.statistic, d.ljung_box.dof, d.ljung_box.p_value,
-                     d.ljung_box.p_value < level ? "NOT white" : "white", level, d.runs.p_value);
+  out += fmt::format("  whiteness: {}; runs test p = {:.3g}\n",
+                     whiteness_text(d.ljung_box.statistic, d.ljung_box.dof, d.ljung_box.p_value, level), d.runs.p_value);
   out += fmt::format("  trend: pitch slope p = {:.3g}, yaw slope p = {:.3g}\n", d.trend_pitch.p_value,
                      d.trend_yaw.p_value);
   for (const auto& l : d.lines)
@@ -137,11 +146,21 @@ void diagnostics_block(std::string& out, const char* title, const ResidualDiagno
 
 /// What the record could not have seen: each catalog effect not named, with the smallest
 /// size the selection would have named with the limits' power (docs/plan.md §2).
-void limits_block(std::string& out, const std::vector<DetectionLimit>& limits) {
+void limits_block(std::string& out, const std::vector<DetectionLimit>& limits, const Headline& h) {
   if (limits.empty()) return;
+  const auto credible = [&](const std::string& name) {
+    for (const ModelHeadline& m : h.models)
+      if (std::find(m.names.begin(), m.names.end(), name) != m.names.end()) return true;
+    return false;
+  };
   out += "\nWhat this record could not have seen (90% power at the selection's level; docs/plan.md)\n";
   for (const DetectionLimit& l : limits) {
     if (std::isnan(l.value)) continue;  // no parameter to size (a data defect)
+    if (credible(l.effect_name)) {
+      // Seen: a credible model of the headline holds it (whatever its size alone would need).
+      out += fmt::format("  {:<18} in a credible model of the headline (docs/diagnose.md §M)\n", l.effect_name);
+      continue;
+    }
     if (std::isinf(l.value)) {
       out += fmt::format("  {:<18} not detectable at any size on this record{}{}\n", l.effect_name,
                          l.note.empty() ? "" : ": ", l.note);
@@ -191,8 +210,7 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
     out += fmt::format("  large motion: the closed form is off by chi-square {:.1f} at a candidate's estimate; every model above\n"
                        "  is fitted to the data less the nonlinear simulation's departure from it\n",
                        h.large_motion_chi2);
-  out += fmt::format("  goal < {:g} mrad/s: {}\n", kMallaunchGoal_mrad_s,
-                     h.total_rate_mrad_s < kMallaunchGoal_mrad_s ? "met" : "NOT met");
+  out += fmt::format("  goal: {}\n", goal_sentence(h.goal));
 }
 
 }  // namespace
@@ -270,7 +288,7 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
   for (const auto& c : r.checks) out += fmt::format(" {} p = {:.3g}{}", c.name, c.p_value, c.rejected ? " REJECTED" : "");
   out += "\n\n";
   verdict_block(out, r);
-  limits_block(out, limits);
+  limits_block(out, limits, r.headline);
   const ExtendedFit& last = r.final_step().fit;
   out += "\nEOG estimates under the final model\n";
   for (int j = 0; j < kNumParams; ++j)
@@ -379,21 +397,20 @@ ojson headline_json(const DiagnoseResult& r) {
                       {"total_rate_mrad_s", value_sigma(m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s)},
                       {"sources", sources_json(m.total.sources)},
                       {"coloured_sigma", m.coloured}});
-  return {{"c_factor", r.c_factor},
-          {"rate_mrad_s", value_sigma(h.rate_mrad_s, h.rate_sigma_mrad_s)},
-          {"total_rate_mrad_s", value_sigma(h.total_rate_mrad_s, h.total_sigma_mrad_s)},
-          {"total_components_mrad_s", {h.total.rate_mrad_s.x(), h.total.rate_mrad_s.y()}},
-          {"sources", sources_json(h.sources)},
-          {"models", models},
-          {"determined", h.determined},
-          {"incomplete_model", h.incomplete_model},
-          {"kappa", h.kappa},
-          {"large_motion_chi2", h.large_motion_chi2},
-          {"large_motion_corrected", h.large_motion_corrected},
-          {"selected_effects", h.selected_names},
-          {"selected_bic", std::isnan(h.selected_bic) ? ojson(nullptr) : ojson(h.selected_bic)},
-          {"goal_mrad_s", kMallaunchGoal_mrad_s},
-          {"exceeds_goal", h.total_rate_mrad_s > kMallaunchGoal_mrad_s}};
+  const RateVector* vibration = nullptr;
+  for (const RateSource& s : h.sources)
+    if (s.name == "vibration") vibration = &s.rate;
+  const RateVector none;
+  ojson j = mallaunch_core_json({r.c_factor, vibration ? *vibration : none, h.total, h.sources, h.goal});
+  j["models"] = models;
+  j["determined"] = h.determined;
+  j["incomplete_model"] = h.incomplete_model;
+  j["kappa"] = h.kappa;
+  j["large_motion_chi2"] = h.large_motion_chi2;
+  j["large_motion_corrected"] = h.large_motion_corrected;
+  j["selected_effects"] = h.selected_names;
+  j["selected_bic"] = std::isnan(h.selected_bic) ? ojson(nullptr) : ojson(h.selected_bic);
+  return j;
 }
 
 }  // namespace
@@ -402,7 +419,7 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
                                       const std::string& rocket_name, double significance,
                                       const std::vector<DetectionLimit>& limits) {
   ojson j;
-  j["schema"] = "lever-fit-diagnose/2";
+  j["schema"] = "lever-fit-diagnose/3";
   j["input"] = data_path;
   j["rocket"] = rocket_name;
   j["significance"] = {{"selection", significance},

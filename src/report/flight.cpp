@@ -30,6 +30,9 @@ void check_options(const FlightOptions& options) {
   check_positive(options.t_max_ms, "the fit window t_max_ms", "ms");
   check_positive(options.fit.pitch_noise_mrad, "the pitch noise", "mrad");
   check_positive(options.fit.yaw_noise_mrad, "the yaw noise", "mrad");
+  if (const std::string_view problem = goal_spec_problem({options.goal.goal_mrad_s.value_or(kMallaunchGoal_mrad_s), options.goal.confidence});
+      !problem.empty())
+    throw ModelError(std::string(problem));
   if (options.method == Method::kGraphical && options.fit.loss.kind != LossKind::kSquared) {
     throw ModelError("a robust loss applies to the least-squares method only, not to the graphical method");
   }
@@ -113,7 +116,9 @@ Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel>
   } catch (const FitError& e) {
     throw FitError(fmt::format("{}: fit failed: {}", record.source, e.what()));
   }
-  Report report = make_report(context_of(record, std::move(rocket_source), options), model, std::move(samples),
+  ReportContext context = context_of(record, std::move(rocket_source), options);
+  context.goal = goal_spec(options.goal, model->rocket());
+  Report report = make_report(std::move(context), model, std::move(samples),
                               std::move(least_squares), std::move(graphical_result));
   if (report.least_squares) {
     // Refits only for the factors with a tolerance: a rocket without any costs nothing here.

@@ -106,16 +106,14 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
   const Headline& h = r.headline;
   auto it = std::back_inserter(out);
   out += "<h2>Mallaunch rate at EOG</h2>\n";
-  const bool met = h.total_rate_mrad_s < kMallaunchGoal_mrad_s;
   fmt::format_to(
       it,
-      "<p class=\"headline\">total |ω| = {} ± {} mrad/s (every source); vibration-induced {} ± {} mrad/s; "
-      "goal &lt; {:g} mrad/s: <span class=\"{}\">{}</span></p>\n",
+      "<p class=\"headline\">total |ω| = {} ± {} mrad/s (every source); vibration-induced {} ± {} mrad/s; {}</p>\n",
       number(h.total_rate_mrad_s, fmt::format("{:.2f}", h.total_rate_mrad_s), "mallaunch.total_rate_mrad_s.value"),
       number(h.total_sigma_mrad_s, fmt::format("{:.2f}", h.total_sigma_mrad_s), "mallaunch.total_rate_mrad_s.sigma"),
       number(h.rate_mrad_s, fmt::format("{:.2f}", h.rate_mrad_s), "mallaunch.rate_mrad_s.value"),
       number(h.rate_sigma_mrad_s, fmt::format("{:.2f}", h.rate_sigma_mrad_s), "mallaunch.rate_mrad_s.sigma"),
-      kMallaunchGoal_mrad_s, met ? "within" : "exceeds", met ? "met" : "NOT met");
+      html::goal(h.goal, "mallaunch.goal"));
   out +=
       "<table>\n<tr><th>source</th><th class=\"n\">pitch mrad/s</th><th class=\"n\">yaw mrad/s</th>"
       "<th class=\"n\">|.| ± 1σ mrad/s</th></tr>\n";
@@ -180,7 +178,7 @@ std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const 
       it,
       "<dl class=\"meta\"><dt>file</dt><dd>{}</dd><dt>rocket</dt><dd>{}</dd><dt>samples</dt><dd>{}</dd>"
       "<dt>levels</dt><dd>selection {:g} per round; verdict {:g} for its {} tests together ({:.2g} each)</dd>"
-      "<dt>made by</dt><dd>{} (JSON schema lever-fit-diagnose/2)</dd></dl>\n",
+      "<dt>made by</dt><dd>{} (JSON schema lever-fit-diagnose/3)</dd></dl>\n",
       escape(data_path), escape(rocket.name), r.steps.front().fit.n, significance, r.verdict_significance,
       r.checks.size(), r.check_level(), escape(html::generator()));
   headline_block(body, r);

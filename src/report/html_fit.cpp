@@ -12,6 +12,7 @@
 #include "lever/model/rocket.hpp"
 #include "lever/report/html.hpp"
 #include "lever/report/plot.hpp"
+#include "lever/report/whiteness_text.hpp"
 
 namespace lever {
 
@@ -57,20 +58,15 @@ void provenance(std::string& out, const Report& report) {
   fmt::format_to(it, "<dt>t<sub>eog</sub></dt><dd>{} ms; window {}</dd>\n", c.t_eog_ms,
                  c.t_max_ms ? fmt::format("t − t<sub>eog</sub> ≤ {} ms", *c.t_max_ms) : std::string("whole record"));
   fmt::format_to(it, "<dt>method</dt><dd>{}, loss {}</dd>\n", to_string(c.method), escape(c.loss.str()));
-  fmt::format_to(it, "<dt>made by</dt><dd>{} (JSON schema lever-fit/2)</dd>\n</dl>\n", escape(html::generator()));
+  fmt::format_to(it, "<dt>made by</dt><dd>{} (JSON schema lever-fit/3)</dd>\n</dl>\n", escape(html::generator()));
 }
 
 void headline(std::string& out, const Mallaunch& m, const std::string& key) {
   auto it = std::back_inserter(out);
-  const double ratio = m.magnitude_mrad_s / m.goal_mrad_s;
-  fmt::format_to(it,
-                 "<p class=\"headline\">Vibration-induced mallaunch rate |ω′| = {} ± {} mrad/s: {} × the {} mrad/s "
-                 "goal, <span class=\"{}\">{}</span></p>\n",
+  fmt::format_to(it, "<p class=\"headline\">Vibration-induced mallaunch rate |ω′| = {} ± {} mrad/s; {}</p>\n",
                  number(m.magnitude_mrad_s, fmt::format("{:.1f}", m.magnitude_mrad_s), key + ".rate_mrad_s.value"),
                  number(m.sigma_mrad_s, fmt::format("{:.1f}", m.sigma_mrad_s), key + ".rate_mrad_s.sigma"),
-                 fmt::format("{:.1f}", ratio),
-                 number(m.goal_mrad_s, fmt::format("{:.0f}", m.goal_mrad_s), key + ".goal_mrad_s"),
-                 m.exceeds_goal() ? "exceeds" : "within", m.exceeds_goal() ? "EXCEEDS" : "within");
+                 html::goal(m.goal, key + ".goal"));
 }
 
 void mallaunch_block(std::string& out, const Mallaunch& m, const std::string& key, const char* label) {
@@ -101,7 +97,7 @@ void mallaunch_block(std::string& out, const Mallaunch& m, const std::string& ke
                  "<p class=\"small\">C<sub>H</sub> = {:.5f} (momentum at EOG; precession share {:.5f}, the paper's "
                  "printed formula {:.4f}). For context, the misalignment alone: mean rate {:.1f} ± {:.1f} mrad/s "
                  "(pitch {:+.1f}, yaw {:+.1f}).</p>\n",
-                 m.c_factor, m.c_factor_precession, m.c_factor_paper, m.misalignment_mrad_s,
+                 m.c_factor, m.precession_share, m.c_factor_paper, m.misalignment_mrad_s,
                  m.misalignment_sigma_mrad_s, m.misalignment_pitch_mrad_s, m.misalignment_yaw_mrad_s);
 }
 
@@ -157,10 +153,9 @@ void residuals_table(std::string& out, const FitResult& f) {
   out += "</table>\n";
   fmt::format_to(
       it,
-      "<p class=\"small\">χ² = {:.2f} for {} dof (variance factor {:.3f}); whiteness: Ljung-Box Q = {:.2f} on {} "
-      "lags, p = {:.3f}, residuals {}; headline σ: {}</p>\n",
-      f.chi2, f.dof, f.variance_factor, f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p,
-      f.coloured_headline ? "NOT white" : "white", escape(f.sigma_basis()));
+      "<p class=\"small\">χ² = {:.2f} for {} dof (variance factor {:.3f}); whiteness: {}; headline σ: {}</p>\n",
+      f.chi2, f.dof, f.variance_factor,
+      escape(whiteness_text(f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.whiteness_level)), escape(f.sigma_basis()));
 }
 
 }  // namespace

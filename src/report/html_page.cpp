@@ -15,6 +15,7 @@
 #include <unordered_map>
 
 #include "lever/report/html.hpp"
+#include "lever/report/goal_text.hpp"
 
 #ifndef LEVER_VERSION
 #error "LEVER_VERSION (the project version) is set by CMakeLists.txt"
@@ -32,7 +33,7 @@ h1{font-size:1.45em;margin:.2em 0}h2{font-size:1.15em;margin:1.3em 0 .4em;border
 .verdict{font-size:1.15em;padding:.6em .8em;border-left:6px solid #888;background:#f4f4f4}
 .verdict.unexplained{border-color:#b00;background:#fbeeee}.verdict.explained{border-color:#c80}
 .verdict.complete{border-color:#2a7}.headline{font-size:1.25em;margin:.4em 0}
-.exceeds{color:#b00;font-weight:bold}.within{color:#275;font-weight:bold}
+.exceeds{color:#b00;font-weight:bold}.within{color:#275;font-weight:bold}.undecided{color:#a60;font-weight:bold}
 table{border-collapse:collapse;margin:.3em 0 .8em;font-size:.92em}
 th,td{border:1px solid #ccc;padding:.15em .5em;text-align:left;vertical-align:top}
 td.n,th.n{text-align:right;font-variant-numeric:tabular-nums}th{background:#eee}
@@ -132,6 +133,19 @@ std::string number(double value, std::string_view shown, std::string_view json_k
   if (!std::isfinite(value)) return fmt::format("<span class=\"num\" data-json=\"{}\">–</span>", escape(json_key));
   return fmt::format("<span class=\"num\" data-json=\"{}\" data-value=\"{}\">{}</span>", escape(json_key), value,
                      escape(shown));
+}
+
+std::string goal(const GoalAssessment& g, std::string_view key) {
+  const std::string k(key);
+  return fmt::format(
+      "<span class=\"{}\">{}</span>{} the {} mrad/s goal: P(total &gt; {:g} mrad/s) = {} (meets below {:g}, exceeds above "
+      "{:g}); total {} to {} mrad/s at {:g}%",
+      decision_class(g.decision), decision_word(g.decision), g.decision == GoalDecision::kUndecided ? " on" : "",
+      number(g.goal_mrad_s, fmt::format("{:g}", g.goal_mrad_s), k + ".mrad_s"), g.goal_mrad_s,
+      number(g.p_exceeds, probability_text(g.p_exceeds), k + ".p_exceeds"), 1.0 - g.confidence, g.confidence,
+      number(g.rate_low_mrad_s, fmt::format("{:.2f}", g.rate_low_mrad_s), k + ".total_rate_interval_mrad_s.0"),
+      number(g.rate_high_mrad_s, fmt::format("{:.2f}", g.rate_high_mrad_s), k + ".total_rate_interval_mrad_s.1"),
+      100.0 * g.confidence);
 }
 
 std::string page(std::string_view title, std::string_view body, bool sortable) {

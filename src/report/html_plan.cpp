@@ -82,10 +82,15 @@ std::string plan_html(const PlanResult& plan) {
   fmt::format_to(
       it,
       "<p class=\"headline\">σ(|ω′|) = {} mrad/s predicted (Cramér-Rao) for |ω′| = {} mrad/s at the assumed "
-      "state; the {:g} mrad/s goal is resolved at 3σ: {}</p>\n",
+      "state; a flight there meets or exceeds the {} mrad/s goal at {:g}% confidence with probability {} (σ ≤ {} "
+      "mrad/s per component decides it with probability {:g}; docs/goal.md)</p>\n",
       number(p.mallaunch_sigma_mrad_s, fmt::format("{:.4g}", p.mallaunch_sigma_mrad_s), "sigma.mallaunch_rate_mrad_s"),
       number(p.mallaunch_mrad_s, fmt::format("{:.1f}", p.mallaunch_mrad_s), "mallaunch.rate_mrad_s"),
-      kMallaunchGoal_mrad_s, 3.0 * p.mallaunch_sigma_mrad_s < kMallaunchGoal_mrad_s ? "yes" : "no");
+      number(p.goal.goal_mrad_s, fmt::format("{:g}", p.goal.goal_mrad_s), "mallaunch.goal.mrad_s"), 100.0 * p.goal.confidence,
+      number(p.goal_decision_probability, fmt::format("{:.3f}", p.goal_decision_probability),
+             "mallaunch.goal.decision_probability"),
+      number(p.goal_sigma_needed_mrad_s, fmt::format("{:.4g}", p.goal_sigma_needed_mrad_s), "mallaunch.goal.sigma_needed_mrad_s"),
+      kGoalPlanPower);
   fmt::format_to(
       it,
       "<dl class=\"meta\"><dt>sampling</dt><dd>{} ({} pitch + {} yaw samples)</dd><dt>noise</dt><dd>{:g} mrad "

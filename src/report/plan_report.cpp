@@ -57,8 +57,13 @@ std::string format_plan(const PlanResult& plan) {
                        param_units()[static_cast<std::size_t>(j)]);
   out += fmt::format("  {:<22} {:>10.4g} mrad/s   (|omega'| = {:.1f} mrad/s at the assumed state, C = {:.4f};\n",
                      "mallaunch_rate_mrad_s", p.mallaunch_sigma_mrad_s, p.mallaunch_mrad_s, p.c_factor);
-  out += fmt::format("  {:<22} {:>10}          the 10 mrad/s goal is resolved at 3 sigma: {})\n", "", "",
-                     3.0 * p.mallaunch_sigma_mrad_s < kMallaunchGoal_mrad_s ? "yes" : "no");
+  out += fmt::format("  {:<22} {:>10}          docs/goal.md)\n", "", "");
+  out += fmt::format("  goal {:g} mrad/s at {:g}% confidence: a flight at the assumed state is decided ({}) with "
+                     "probability {:.3f}\n  (sigma {:.4g} mrad/s per component); deciding it with probability {:g} needs "
+                     "sigma <= {:.4g} mrad/s\n",
+                     p.goal.goal_mrad_s, 100.0 * p.goal.confidence,
+                     p.mallaunch_mrad_s <= p.goal.goal_mrad_s ? "meets" : "exceeds", p.goal_decision_probability,
+                     p.rate_component_sigma_mrad_s, kGoalPlanPower, p.goal_sigma_needed_mrad_s);
   if (p.rocket_uncertainty) {
     const RocketUncertainty& u = *p.rocket_uncertainty;
     out += fmt::format("\nWith the rocket file's tolerances (docs/tolerances.md): sigma(|omega'|) data {:.4g}, "
@@ -164,7 +169,15 @@ nlohmann::ordered_json plan_json(const PlanResult& plan) {
     corr.push_back(row);
   }
   j["correlation"] = corr;
-  j["mallaunch"] = {{"rate_mrad_s", p.mallaunch_mrad_s}, {"c_factor", p.c_factor}, {"goal_mrad_s", kMallaunchGoal_mrad_s}};
+  j["mallaunch"] = {{"rate_mrad_s", p.mallaunch_mrad_s},
+                    {"c_factor", p.c_factor},
+                    {"goal",
+                     {{"mrad_s", p.goal.goal_mrad_s},
+                      {"confidence", p.goal.confidence},
+                      {"component_sigma_mrad_s", p.rate_component_sigma_mrad_s},
+                      {"decision_probability", p.goal_decision_probability},
+                      {"power", kGoalPlanPower},
+                      {"sigma_needed_mrad_s", p.goal_sigma_needed_mrad_s}}}};
   j["detection"] = {{"power", r.criterion.power}, {"significance", r.criterion.significance},
                     {"candidates", r.criterion.candidates}};
   j["detection_limits"] = detection_limits_json(p.limits);

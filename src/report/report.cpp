@@ -11,6 +11,7 @@
 #include <Eigen/Dense>
 #include <fmt/format.h>
 
+#include "lever/report/goal_text.hpp"
 #include "report_residuals.hpp"
 
 namespace lever {
@@ -69,9 +70,11 @@ Report make_report(const ReportContext& context, std::shared_ptr<const TwoBodyMo
   const Eigen::Matrix2d rate_map = misalignment_rate_map(*r.model);
   if (r.least_squares) {
     r.least_squares_mallaunch = lever::mallaunch(*r.model, r.least_squares->value, r.least_squares->covariance, rate_map);
+    r.least_squares_mallaunch->goal = assess_goal(r.least_squares_mallaunch->total.total, context.goal);
   }
   if (r.graphical) {
     r.graphical_mallaunch = lever::mallaunch(*r.model, r.graphical->value, r.graphical->covariance, rate_map);
+    r.graphical_mallaunch->goal = assess_goal(r.graphical_mallaunch->total.total, context.goal);
   }
   if (context.dropped_before_eog > 0) {
     r.warnings.push_back(fmt::format("{} sample(s) before t_eog were dropped (--drop-before-eog)",
@@ -88,9 +91,9 @@ Report make_report(const ReportContext& context, std::shared_ptr<const TwoBodyMo
     for (const auto& w : r.graphical->warnings) r.warnings.push_back("graphical: " + w);
   }
   const Mallaunch& m = r.mallaunch();
-  if (m.exceeds_goal()) {
-    r.warnings.push_back(fmt::format("vibration-induced mallaunch rate {:.1f} mrad/s exceeds the {:.0f} mrad/s goal",
-                                     m.magnitude_mrad_s, m.goal_mrad_s));
+  if (m.goal.decision == GoalDecision::kExceeds) {
+    r.warnings.push_back(fmt::format("the mallaunch rate exceeds the {:g} mrad/s goal (P = {} at {:g}% confidence)",
+                                     m.goal.goal_mrad_s, probability_text(m.goal.p_exceeds), 100.0 * m.goal.confidence));
   }
   return r;
 }

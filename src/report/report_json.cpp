@@ -1,4 +1,4 @@
-// The JSON of a report, schema "lever-fit/2" (docs/json-schema.md), written once: each part of
+// The JSON of a report, schema "lever-fit/3" (docs/json-schema.md), written once: each part of
 // the schema is one function template over a writer (json_writer.hpp), and both outputs come
 // from the same templates:
 //   to_json                  JsonTree, the nlohmann tree (Python's as_dict)
@@ -126,23 +126,37 @@ void write_correlations(W& w, const Matrix6& corr) {
   w.end_object();
 }
 
+/// The goal decision (docs/json-schema.md "goal").
 template <class W>
-void write_mallaunch(W& w, const Mallaunch& m) {
+void write_goal(W& w, const GoalAssessment& g) {
   w.begin_object();
+  w.key("mrad_s").number(g.goal_mrad_s);
+  w.key("p_exceeds").number(g.p_exceeds);
+  w.key("decision").string(to_string(g.decision));
+  w.key("confidence").number(g.confidence);
+  w.key("total_rate_interval_mrad_s").begin_array();
+  w.number(g.rate_low_mrad_s);
+  w.number(g.rate_high_mrad_s);
+  w.end_array();
+  w.end_object();
+}
+
+/// The members every mallaunch block has, the fit's and diagnose's (written here once; the
+/// object is left open for the caller's own members).
+template <class W>
+void write_mallaunch_core(W& w, const MallaunchCore& m) {
   w.key("c_factor").number(m.c_factor);
-  w.key("c_factor_precession").number(m.c_factor_precession);
-  w.key("c_factor_paper_formula").number(m.c_factor_paper);
   w.key("rate_mrad_s");
-  write_value_sigma(w, m.magnitude_mrad_s, m.sigma_mrad_s);
-  w.key("pitch_rate_mrad_s");
-  write_value_sigma(w, m.rate_pitch_mrad_s, m.sigma_pitch_mrad_s);
-  w.key("yaw_rate_mrad_s");
-  write_value_sigma(w, m.rate_yaw_mrad_s, m.sigma_yaw_mrad_s);
+  write_value_sigma(w, m.vibration.magnitude_mrad_s, m.vibration.sigma_mrad_s);
   w.key("total_rate_mrad_s");
-  write_value_sigma(w, m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s);
+  write_value_sigma(w, m.total.magnitude_mrad_s, m.total.sigma_mrad_s);
+  w.key("total_components_mrad_s").begin_array();
+  w.number(m.total.rate_mrad_s.x());
+  w.number(m.total.rate_mrad_s.y());
+  w.end_array();
   w.key("sources").begin_object();
-  for (const RateSource& s : m.total.sources) {
-    w.key(s.name).begin_object();
+  for (const RateSource& s : m.sources) {
+    w.any_key(s.name).begin_object();
     w.key("rate_mrad_s").begin_array();
     w.number(s.rate.rate_mrad_s.x());
     w.number(s.rate.rate_mrad_s.y());
@@ -151,8 +165,20 @@ void write_mallaunch(W& w, const Mallaunch& m) {
     w.end_object();
   }
   w.end_object();
-  w.key("goal_mrad_s").number(m.goal_mrad_s);
-  w.key("exceeds_goal").boolean(m.magnitude_mrad_s > m.goal_mrad_s);
+  w.key("goal");
+  write_goal(w, m.goal);
+}
+
+template <class W>
+void write_mallaunch(W& w, const Mallaunch& m) {
+  w.begin_object();
+  write_mallaunch_core(w, MallaunchCore{m.c_factor, m.total.total, m.total.total, m.total.sources, m.goal});
+  w.key("precession_share").number(m.precession_share);
+  w.key("c_factor_paper_formula").number(m.c_factor_paper);
+  w.key("pitch_rate_mrad_s");
+  write_value_sigma(w, m.rate_pitch_mrad_s, m.sigma_pitch_mrad_s);
+  w.key("yaw_rate_mrad_s");
+  write_value_sigma(w, m.rate_yaw_mrad_s, m.sigma_yaw_mrad_s);
   w.key("misalignment_rate_mrad_s");
   write_value_sigma(w, m.misalignment_mrad_s, m.misalignment_sigma_mrad_s);
   w.key("misalignment_pitch_rate_mrad_s").number(m.misalignment_pitch_mrad_s);
@@ -364,7 +390,7 @@ void write_report(W& w, const Report& report, const std::string* rocket_descript
   std::optional<GraphicalExtras> extras;
   if (report.graphical) extras = graphical_extras(report);
   w.begin_object();
-  w.key("schema").string("lever-fit/2");
+  w.key("schema").string("lever-fit/3");
   w.key("input");
   write_input(w, report);
   w.key("rocket");
@@ -399,6 +425,22 @@ json tree_of(const Report& report, const std::string* rocket_description) {
 }  // namespace
 
 json to_json(const Report& report) { return tree_of(report, nullptr); }
+
+json goal_json(const GoalAssessment& goal) {
+  json j;
+  JsonTree w(j);
+  write_goal(w, goal);
+  return j;
+}
+
+json mallaunch_core_json(const MallaunchCore& core) {
+  json j;
+  JsonTree w(j);
+  w.begin_object();
+  write_mallaunch_core(w, core);
+  w.end_object();
+  return j;
+}
 
 std::string json_text(const Report& report, const std::string* rocket_description) {
   try {

@@ -8,6 +8,8 @@
 #include <fmt/format.h>
 
 #include "lever/model/rocket.hpp"
+#include "lever/report/goal_text.hpp"
+#include "lever/report/whiteness_text.hpp"
 #include "lever/report/report.hpp"
 #include "report_residuals.hpp"
 
@@ -29,10 +31,8 @@ void append_mallaunch(std::string& out, const Mallaunch& m, const char* label) {
   auto it = std::back_inserter(out);
   fmt::format_to(it, "  {:<26} omega'_20 = {:8.1f} +- {:5.1f}   omega'_30 = {:8.1f} +- {:5.1f}  mrad/s\n", label,
                  m.rate_pitch_mrad_s, m.sigma_pitch_mrad_s, m.rate_yaw_mrad_s, m.sigma_yaw_mrad_s);
-  const double ratio = m.magnitude_mrad_s / m.goal_mrad_s;
-  fmt::format_to(it, "  {:<26} |omega'|  = {:8.1f} +- {:5.1f} mrad/s   ({:.1f} x the {:.0f} mrad/s goal: {})\n", "",
-                 m.magnitude_mrad_s, m.sigma_mrad_s, ratio, m.goal_mrad_s,
-                 m.magnitude_mrad_s > m.goal_mrad_s ? "EXCEEDS" : "within");
+  fmt::format_to(it, "  {:<26} |omega'|  = {:8.1f} +- {:5.1f} mrad/s\n", "", m.magnitude_mrad_s, m.sigma_mrad_s);
+  fmt::format_to(it, "  {:<26} goal: {}\n", "", goal_sentence(m.goal));
   fmt::format_to(it,
                  "  {:<26} misalignment alone: mean rate {:.1f} +- {:.1f} mrad/s (pitch {:+.1f}, yaw {:+.1f}), "
                  "for context\n",
@@ -89,9 +89,8 @@ void table_estimates(std::string& out, const FitResult& f, bool both) {
                    fmt::format("[{}, {}]", fmt_value(f.value(j) - h, j), fmt_value(f.value(j) + h, j)),
                    fmt_sigma(f.sigma_white(j), j), fmt_sigma(f.sigma_coloured(j), j));
   }
-  fmt::format_to(it,
-                 "  whiteness: Ljung-Box Q = {:.2f} on {} lags, p = {:.3f} -> residuals {}; headline sigma = {}\n",
-                 f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.coloured_headline ? "NOT white" : "white",
+  fmt::format_to(it, "  whiteness: {}; headline sigma = {}\n",
+                 whiteness_text(f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.whiteness_level),
                  f.coloured_headline ? "coloured-corrected (Morelli-Klein), floored at white"
                                      : "white (Ceres covariance)");
   out += "\n";
@@ -192,7 +191,7 @@ void table_mallaunch(std::string& out, const Report& report) {
   fmt::format_to(it,
                  "  C = {:.5f} (momentum at EOG; the precession share while the bending lasts is {:.5f}, the paper's "
                  "printed formula gives {:.4f})\n",
-                 model.momentum_c_factor(), model.c_factor(), model.c_factor_paper_formula());
+                 model.momentum_c_factor(), model.precession_share(), model.c_factor_paper_formula());
   fmt::format_to(it, "  inputs: k1 = {:.4f}, k2 = {:.4f}, I_T = {:.3f} kg m^2, I_A = {:.4f} kg m^2, spin {:.2f} rad/s "
                  "({:.2f} Hz)\n",
                  q.k1, q.k2, q.I_T_kg_m2, q.I_A_kg_m2, rocket.spin_rate_rad_s,

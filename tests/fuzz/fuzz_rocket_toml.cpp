@@ -40,7 +40,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   // at a resonance); nothing else may come out.
   try {
     const lever::TwoBodyModel model(rocket);
-    (void)model.c_factor();
+    (void)model.precession_share();
   } catch (const lever::ModelError&) {
   }
   return 0;

@@ -10,6 +10,7 @@
 #include <string_view>
 #include <vector>
 
+#include "lever/estimation/goal.hpp"
 #include "lever/model/effects.hpp"
 
 namespace CLI {
@@ -35,6 +36,16 @@ void check_plot_flag(const std::string& path, std::string_view flag = "--plot");
 /// Writes the page `make` builds to `path` atomically (io/atomic_file); a failure to build or
 /// to write is a UsageError naming `flag` ("--html: PATH: cannot write ...").
 void write_html_flag(const std::string& path, const std::function<std::string()>& make, std::string_view flag = "--html");
+
+/// --goal-mrad-s and --confidence, the same on every command that decides the goal
+/// (docs/goal.md). The goal is empty when not given (the rocket file's, else 10 mrad/s).
+using GoalFlags = GoalRequest;
+
+/// Adds both flags to `app`; `flags` is filled by the parse.
+void add_goal_flags(CLI::App& app, GoalFlags& flags);
+
+/// UsageError "--goal-mrad-s: ..." or "--confidence: ..." for a value goal_spec_problem refuses.
+void check_goal_flags(const GoalFlags& flags);
 
 /// The catalog's effect names, comma-separated (for --help and messages).
 std::string effect_names();

@@ -16,6 +16,8 @@
 #include <string_view>
 #include <vector>
 
+#include "lever/app/cli_args.hpp"
+
 namespace lever {
 
 /// Arguments of `lever-fit data.csv [...]`, as given (validated by run_fit).
@@ -35,6 +37,7 @@ struct FitCommand {
   std::string plot_path;                 ///< --plot FILE.svg|FILE.png
   std::string html_path;                 ///< --html FILE (report/html.hpp)
   bool print_rocket = false;             ///< --print-rocket
+  GoalFlags goal;                        ///< --goal-mrad-s, --confidence
 };
 
 /// Run the fit command; returns the exit status.

@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "lever/batch/work_list.hpp"
+#include "lever/estimation/goal.hpp"
 
 namespace lever {
 
@@ -43,6 +44,7 @@ struct BatchOptions {
   std::filesystem::path outdir;
   int jobs = 0;               ///< worker threads; 0: all cores
   bool diagnose = false;      ///< also run the discrepancy workflow on each good flight
+  GoalRequest goal;           ///< --goal-mrad-s, --confidence (part of the settings hash)
   /// Reuse the results in OUTDIR whose input content hash and settings hash are unchanged:
   /// ok ones, and failed ones too unless retry_failed (a failure of unchanged input with
   /// unchanged settings would fail the same way; an unreadable file has no hash and is retried).

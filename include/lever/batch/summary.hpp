@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lever/estimation/fit.hpp"
+#include "lever/estimation/goal.hpp"
 
 namespace lever {
 
@@ -26,7 +27,9 @@ struct SummaryFields {
   /// The total transverse rate at EOG (every source; diagnose's model average under --diagnose).
   std::optional<double> total_rate_mrad_s, total_rate_sigma_mrad_s;
   std::optional<bool> determined;  ///< diagnose only: do the credible models agree
-  std::optional<bool> exceeds_goal;
+  /// The goal decision (diagnose's under --diagnose): the goal, P(total > goal), the decision.
+  std::optional<double> goal_mrad_s, p_exceeds;
+  std::string goal_decision;  ///< "meets", "exceeds", "undecided"; "" for a failed flight
   std::optional<double> misalignment_rate_mrad_s;
   std::optional<double> pitch_rms_mrad, yaw_rms_mrad, whiteness_p;
   std::string sigma_basis;
@@ -44,6 +47,9 @@ std::string summary_row(const SummaryFields& fields);
 /// The report's cells (input counts, estimates, mallaunch, residuals, warnings), as its
 /// JSON (to_json) carries them: non-finite numbers are empty cells.
 void add_report_fields(SummaryFields& fields, const Report& report);
+
+/// The goal cells of a decision (the report's, or diagnose's headline under --diagnose).
+void set_goal_fields(SummaryFields& fields, const GoalAssessment& goal);
 
 /// The fields of a stored results.jsonl object (missing or null members: empty cells).
 SummaryFields summary_fields(const nlohmann::ordered_json& result);

@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "lever/model/effects.hpp"
+#include "lever/estimation/goal.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/headline.hpp"
 #include "lever/estimation/residual_tests.hpp"
@@ -26,6 +27,7 @@ struct DiagnoseOptions {
   /// each of the m tests is taken at verdict_significance / m (Bonferroni).
   double verdict_significance = 0.01;
   double noise_mrad = 0.0;         ///< the lever's noise when known (> 0): adds a chi-square test
+  GoalSpec goal;                   ///< what the headline's total is decided against (goal.hpp)
 };
 
 /// A least-squares fit of an extended model (unweighted, in mrad).

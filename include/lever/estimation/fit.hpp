@@ -155,6 +155,7 @@ struct FitResult {
   double ljung_box_q = 0.0;            ///< both channels' statistics summed
   int ljung_box_dof = 0;
   double ljung_box_p = 1.0;            ///< p-value of the whiteness test
+  double whiteness_level = 0.05;       ///< the level it was taken at (FitOptions::whiteness_level)
   double condition_number = 1.0;       ///< of the whitened, column-scaled J'J (free columns)
   int iterations = 0;                  ///< Ceres iterations, all passes
   std::string covariance_algorithm;    ///< which ceres::Covariance algorithm was used

@@ -39,14 +39,18 @@ struct ModelHeadline {
 /// The headline: what diagnose reports as the mallaunch rate.
 struct Headline {
   std::vector<ModelHeadline> models;  ///< the credible set, lowest BIC first
-  /// The model-averaged vibration-induced rate and total rate (magnitudes): mu = sum w_i mu_i,
-  /// sigma^2 = sum w_i (sigma_i^2 + (mu_i - mu)^2).
+  /// The model-averaged vibration-induced rate and total rate: the magnitudes of the mixture
+  /// vectors below (sources' "vibration" and `total`) with their propagated sigmas, so that the
+  /// headline's number and its source row are one number.
   double rate_mrad_s = 0.0, rate_sigma_mrad_s = 0.0;
   double total_rate_mrad_s = 0.0, total_sigma_mrad_s = 0.0;
   /// The averaged total as a vector and the averaged sources (a source a model lacks counts as
   /// zero there), each with the mixture's covariance.
   RateVector total;
   std::vector<RateSource> sources;
+  /// The goal decision on the total, from the mixture of the credible models' totals with
+  /// their weights (headline_goal; diagnose_headline fills it with DiagnoseOptions::goal).
+  GoalAssessment goal;
   /// False when two credible models' totals differ by more than their combined sigma.
   bool determined = true;
   /// The verdict is unexplained: the models are incomplete, their sigmas are the
@@ -91,6 +95,11 @@ Eigen::MatrixXd coloured_covariance(const ExtendedModel& model, const FitSamples
 /// Average the credible models (weights from their BICs, the window kCredibleBic) into the
 /// headline; `models` need not be sorted and may hold models outside the window (dropped).
 Headline average_headline(std::vector<ModelHeadline> models, bool incomplete_model);
+
+/// The goal assessment of a headline's total: the weighted mixture of its credible models'
+/// total rate vectors, each with its covariance (stats::exceedance_probability,
+/// stats::magnitude_interval).
+GoalAssessment headline_goal(const Headline& headline, const GoalSpec& spec);
 
 /// The headline of a finished diagnosis: every subset, up to the selected size, of the effects
 /// that were significant in any round of the selection is fitted to the samples the final

@@ -9,12 +9,10 @@
 
 #include <Eigen/Core>
 
+#include "lever/estimation/goal.hpp"
 #include "lever/model/two_body.hpp"
 
 namespace lever {
-
-/// The paper's stated goal for the mallaunch rate of free-flight rockets (mrad/s).
-inline constexpr double kMallaunchGoal_mrad_s = 10.0;
 
 /// A transverse rate at EOG, (pitch, yaw) = rates about the ground's Y and Z axes, with its
 /// covariance and the magnitude's first-order sigma.
@@ -53,7 +51,7 @@ TransverseRate transverse_rate(const Eigen::MatrixXd& map, const Eigen::VectorXd
 struct Mallaunch {
   /// The factor applied: C from the angular momentum at EOG (TwoBodyModel::momentum_c_factor).
   double c_factor = 0.0;
-  double c_factor_precession = 0.0;   ///< the precession mode's share (TwoBodyModel::c_factor)
+  double precession_share = 0.0;      ///< the precession mode's share (TwoBodyModel::precession_share)
   double c_factor_paper = 0.0;        ///< the paper's printed formula, for comparison
   /// The vibration-induced rate: H_perp / I_T of the Eq. (6) state, C (dTheta_n0, dPsi_n0) plus
   /// the small spin-coupled share of the nose angles (docs/two-body-model.md §7).
@@ -65,21 +63,25 @@ struct Mallaunch {
   double sigma_mrad_s = 0.0;          ///< propagated through the covariance (first order)
   /// Every source of transverse angular momentum at EOG; for the base model the vibration alone.
   TransverseRate total;
-  double goal_mrad_s = kMallaunchGoal_mrad_s;
+  /// The goal decision on the total rate: filled by make_report with the report's GoalSpec
+  /// (assess_goal below); mallaunch() leaves it unassessed, as the tolerance and plan loops that
+  /// call it many times never print it.
+  GoalAssessment goal;
   /// Mean transverse rate of the nose caused by the misalignment alone (drift of the mean
   /// axis per the closed-form model), components and magnitude with its sigma.
   double misalignment_pitch_mrad_s = 0.0;
   double misalignment_yaw_mrad_s = 0.0;
   double misalignment_mrad_s = 0.0;
   double misalignment_sigma_mrad_s = 0.0;
-
-  bool exceeds_goal() const { return magnitude_mrad_s > goal_mrad_s; }
 };
 
 /// The vibration-induced rate (H_perp / I_T of the Eq. (6) state) with uncertainty from `covariance` (display units);
 /// `rate_map` is misalignment_rate_map(model).
 Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& covariance,
                     const Eigen::Matrix2d& rate_map);
+
+/// The goal assessment of a total rate (one estimate, weight 1).
+GoalAssessment assess_goal(const RateVector& total, const GoalSpec& spec);
 
 /// Same, looking the rate map up (misalignment_rate_map).
 Mallaunch mallaunch(const TwoBodyModel& model, const Params& value, const Matrix6& covariance);

@@ -11,6 +11,7 @@
 
 #include "lever/estimation/detection.hpp"
 #include "lever/estimation/fit.hpp"
+#include "lever/estimation/goal.hpp"
 #include "lever/estimation/tolerance.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
@@ -41,7 +42,11 @@ struct PlanRequest {
   Effect sweep_effect = Effect::kJointStiffness;  ///< the detection limit tabulated in sweeps
   std::vector<PlanSweep> sweeps;
   std::optional<double> target_sigma_mrad_s;
+  GoalRequest goal;  ///< --goal-mrad-s, --confidence (else the rocket file's goal, else 10 mrad/s)
 };
+
+/// The probability of the right goal decision a plan asks of a flight (docs/goal.md).
+inline constexpr double kGoalPlanPower = 0.9;
 
 /// The default sampling when neither a rate nor instants are given.
 inline constexpr double kPlanDefaultRate_hz = 1000.0;
@@ -58,6 +63,14 @@ struct PlanPoint {
   double mallaunch_mrad_s = 0.0;          ///< |omega'| at the assumed state
   double mallaunch_sigma_mrad_s = 0.0;
   double c_factor = 0.0;
+  /// The goal decision a flight at the assumed state would get (docs/goal.md; the planned point
+  /// only): the spec, the probability that it is decided the right way at the predicted sigma
+  /// (sqrt(tr C / 2) per component of the rate vector), and the largest sigma per component at
+  /// which that probability is kGoalPlanPower (0 when the assumed rate is the goal itself).
+  GoalSpec goal;
+  double goal_decision_probability = 0.0;
+  double goal_sigma_needed_mrad_s = 0.0;
+  double rate_component_sigma_mrad_s = 0.0;
   std::vector<DetectionLimit> limits;     ///< every catalog effect
   /// The rocket file's tolerances propagated at the assumed state (the planned point only, not
   /// the sweep rows; empty when the rocket has none). sigma(data) is the Cramer-Rao one.

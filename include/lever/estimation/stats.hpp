@@ -81,4 +81,45 @@ Eigen::VectorXd toeplitz_times(std::span<const double> r, const Eigen::Ref<const
 /// kernel: p + 1 transforms and no inverse ones, the same numbers to rounding.
 Eigen::MatrixXd toeplitz_quadratic_forms(std::span<const double> r, const Eigen::Ref<const Eigen::MatrixXd>& X);
 
+/// P(|x| <= radius) for a Gaussian x ~ N(mean, covariance) in the plane: a one-dimensional
+/// Gauss-Legendre integral along the covariance's narrower principal axis of the normal
+/// probability of the chord across the other (docs/goal.md). 0 for radius <= 0.
+double disk_probability(const Eigen::Vector2d& mean, const Eigen::Matrix2d& covariance, double radius);
+
+/// The distribution of the magnitude t = |w_hat| of a planar Gaussian estimate w_hat ~ N(w, C)
+/// whose true vector has |w| = rho: P(|w_hat| <= t) at the least (`low`) and the most (`high`)
+/// favourable direction of w (one value for an isotropic C: the noncentral chi with two
+/// degrees of freedom, Rice). Both fall with rho (Anderson's theorem) and rise with t.
+struct MagnitudeCdf {
+  double low = 0.0;
+  double high = 0.0;
+};
+MagnitudeCdf magnitude_cdf(double t, double rho, const Eigen::Matrix2d& covariance);
+
+/// One planar estimate of a rate vector with its covariance and its weight in a mixture (1 for
+/// a single fit; the BIC weights of the credible models under diagnose).
+struct PlanarEstimate {
+  Eigen::Vector2d value = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d covariance = Eigen::Matrix2d::Zero();
+  double weight = 1.0;
+};
+
+/// The probability that the true magnitude exceeds `goal` (docs/goal.md): the confidence
+/// distribution of |w| from the sampling distribution of |w_hat|, p = P(|w_hat'| <= |w_hat|)
+/// when |w| = goal, taken at the least favourable direction of w on the side of 1/2 it lies
+/// on (low when low > 1/2, high when high < 1/2, else 1/2), weight-averaged over a mixture.
+/// With this p, `p > c` happens with probability at most 1 - c when |w| <= goal and `p < 1 - c`
+/// with probability at most 1 - c when |w| >= goal, for any covariance and direction.
+double exceedance_probability(std::span<const PlanarEstimate> estimates, double goal);
+
+/// A confidence interval for a magnitude |w| >= 0 at `level` (docs/goal.md): the Neyman
+/// inversion of the same sampling distribution with the lower tail beta(rho) =
+/// (1 - level) / 2 * (1 - exp(-rho^2 / (2 s^2))), s^2 = tr C / 2, and the upper tail the rest, so that
+/// it covers at `level` at every |w| including 0 and is never empty or below zero.
+struct MagnitudeInterval {
+  double low = 0.0;
+  double high = 0.0;
+};
+MagnitudeInterval magnitude_interval(std::span<const PlanarEstimate> estimates, double level);
+
 }  // namespace lever::stats

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -36,6 +37,9 @@ struct Rocket {
   /// Relative 1-sigma of each property, in rocket_factor_names() order (0: taken as exact);
   /// the rocket file's optional [tolerance] table (docs/tolerances.md).
   std::array<double, kNumRocketFactors> tolerance{};
+  /// The mallaunch-rate goal of this rocket's flights (mrad/s), the file's optional top-level
+  /// `goal_mrad_s`; `--goal-mrad-s` wins, 10 when neither gives one (docs/goal.md).
+  std::optional<double> goal_mrad_s;
 };
 
 /// The derived quantities of formats.md section 2 (the seed paper's symbols).

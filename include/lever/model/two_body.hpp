@@ -110,10 +110,11 @@ class TwoBodyModel {
   /// The three distinct modes: precession first, then the bending modes by frequency.
   std::vector<Mode> modes() const;
 
-  /// The paper's factor C: mean (vibration-averaged) transverse angular rate of the
-  /// rocket after EOG per unit nose rate at EOG, omega' = C (dTheta_n0, dPsi_n0).
-  /// Computed exactly from the precession mode's share of the Eq. (6) state.
-  double c_factor() const;
+  /// The precession mode's share: the mean (vibration-averaged) transverse angular rate of the
+  /// rocket while the bending lasts, per unit nose rate at EOG, exactly from the precession
+  /// mode's share of the Eq. (6) state (0.27598 for GEM 8). Not the factor C the reports apply
+  /// and print: that is momentum_c_factor() (docs/two-body-model.md §7).
+  double precession_share() const;
 
   /// The precession mode's transverse angular velocity of body 1 at EOG, Omega2 + i Omega3,
   /// for the EOG state of p (angles and rates; misalignment has no share at t = 0). Its
@@ -127,7 +128,7 @@ class TwoBodyModel {
   /// C from the angular momentum at EOG, H^ / I_T per unit nose rate (k1 (J2 + sigma r2 L) /
   /// I_T - k1 / k2): the rate the rocket keeps once internal damping has handed the bending
   /// modes' share of the momentum back to the rigid body (docs/two-body-model.md §7). 0.25%
-  /// below c_factor() for the GEM rockets.
+  /// below precession_share() for the GEM rockets. The reports' C.
   double momentum_c_factor() const;
 
   /// Influence functions: pitch(i, j) = d Theta_n(t_i) / d p_j, yaw likewise, t_i in s

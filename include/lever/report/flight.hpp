@@ -28,6 +28,9 @@ struct FlightOptions {
   std::optional<double> t_max_ms;
   /// How the CSV is read (used by read_flight / fit_flight_file; a given record is taken as is).
   ReadOptions read;
+  /// The goal (--goal-mrad-s; else the rocket file's [goal], else 10 mrad/s) and the confidence
+  /// of its decision (--confidence), goal_spec (estimation/goal.hpp).
+  GoalRequest goal;
 };
 
 /// Fit one flight: select_samples -> the pre-fit sample check -> least squares and/or the

@@ -47,6 +47,10 @@ std::string inline_svg(std::string svg, std::string_view id);
 /// detection_limits object.
 std::string limits_table(const std::vector<DetectionLimit>& limits, std::string_view key);
 
+/// The goal decision as goal_sentence words it, its numbers marked under `key` (the JSON path
+/// of the "goal" object).
+std::string goal(const GoalAssessment& g, std::string_view key);
+
 /// "lever-fit 0.1.0": the version that made the page.
 std::string generator();
 

@@ -1,5 +1,5 @@
 #pragma once
-// The lever-fit report: terminal table, JSON ("lever-fit/2", docs/json-schema.md) and the
+// The lever-fit report: terminal table, JSON ("lever-fit/3", docs/json-schema.md) and the
 // residual CSV. Everything is built in memory so that a tool prints nothing on failure.
 
 #include <memory>
@@ -33,6 +33,9 @@ struct ReportContext {
   LossSpec loss{};
   std::array<std::optional<double>, kNumParams> fixed{};
   std::optional<double> pitch_noise_mrad, yaw_noise_mrad;
+  /// The goal the total rate is decided against and the confidence (--goal-mrad-s, the rocket
+  /// file's goal_mrad_s, --confidence).
+  GoalSpec goal;
 };
 
 /// The result of one flight: everything any view prints (table, JSON, residual CSV, plot,
@@ -70,7 +73,7 @@ Report make_report(const ReportContext& context, const TwoBodyModel& model, FitS
 /// Human-readable table (fmt), ends with a newline.
 std::string format_table(const Report& report);
 
-/// Machine-readable report, schema "lever-fit/2" (docs/json-schema.md).
+/// Machine-readable report, schema "lever-fit/3" (docs/json-schema.md).
 nlohmann::ordered_json to_json(const Report& report);
 
 /// Residual CSV: `time_ms,pitch_residual_mrad,yaw_residual_mrad` (data minus model of the

@@ -20,4 +20,23 @@ std::string json_line(const Report& report);
 /// json_line(report) appended to `out` (a batch line is built in one string).
 void append_json_line(std::string& out, const Report& report);
 
+/// What every "mallaunch" object carries, the fit's (lever-fit/3) and diagnose's
+/// (lever-fit-diagnose/3): C, the vibration-induced rate, the total and its components, the
+/// sources, and the goal decision (docs/json-schema.md).
+struct MallaunchCore {
+  double c_factor = 0.0;
+  const RateVector& vibration;
+  const RateVector& total;
+  const std::vector<RateSource>& sources;
+  const GoalAssessment& goal;
+};
+
+/// The "goal" object of a mallaunch block (mrad_s, p_exceeds, decision, confidence,
+/// total_rate_interval_mrad_s), as the JSON writes it (Python's `goal`).
+nlohmann::ordered_json goal_json(const GoalAssessment& goal);
+
+/// Those members as an object, written by the same code as the fit's (diagnose adds its own
+/// members after them).
+nlohmann::ordered_json mallaunch_core_json(const MallaunchCore& core);
+
 }  // namespace lever

@@ -13,6 +13,7 @@
 #include <unordered_map>
 
 #include "lever/batch/work_list.hpp"
+#include "lever/estimation/goal.hpp"
 #include "lever/io/lever_csv.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/two_body.hpp"
@@ -52,10 +53,12 @@ class RocketCache {
   std::unordered_map<std::string, std::unique_ptr<Entry>> entries_;
 };
 
-/// What decides a flight's result besides its bytes: the schema, --diagnose, the rocket
-/// argument and the rocket itself (its fingerprint). --resume reuses a result only when its
-/// stored settings equal this.
-std::uint64_t settings_hash(bool diagnose, const std::string& rocket_arg, const RocketCache::Entry& rocket);
+/// What decides a flight's result besides its bytes: the schema, --diagnose, the goal request
+/// (--goal-mrad-s, --confidence), the rocket argument and the rocket itself (its fingerprint,
+/// which holds the rocket file's goal). --resume reuses a result only when its stored settings
+/// equal this.
+std::uint64_t settings_hash(bool diagnose, const GoalRequest& goal, const std::string& rocket_arg,
+                            const RocketCache::Entry& rocket);
 
 struct FlightOutcome {
   std::string line;   ///< the results.jsonl line, no newline
@@ -67,7 +70,7 @@ struct FlightOutcome {
 /// Fit (and with `diagnose`, diagnose) one loaded flight. Never throws for the flight's own
 /// faults: they become its error line, with the status `lever-fit FILE` would exit with.
 FlightOutcome process_flight(const BatchFlight& flight, const LoadedFlight& loaded, const RocketCache::Entry& rocket,
-                             std::uint64_t settings, bool diagnose);
+                             std::uint64_t settings, bool diagnose, const GoalRequest& goal);
 
 /// The outcome of a flight whose processing failed unexpectedly (a bug, not its data).
 FlightOutcome internal_error_outcome(const BatchFlight& flight, const LoadedFlight& loaded, std::uint64_t settings,
