@@ -65,10 +65,23 @@ std::string best_differs(const Headline& h) {
                      best_names, selected, best.bic, h.selected_bic);
 }
 
+/// The verdict's other models: the headline's credible set (docs/diagnose.md §M) less the
+/// selection's own model, so that the verdict and the headline name the same models.
+std::string credible_alternatives(const DiagnoseResult& r) {
+  std::string alts;
+  for (const ModelHeadline& m : r.headline.models) {
+    if (m.names == r.headline.selected_names) continue;
+    alts += fmt::format(", or credibly {} (weight {:.2f})", m.names.empty() ? std::string("the base model") : join(m.names, " + "),
+                        m.weight);
+  }
+  return alts;
+}
+
 void verdict_block(std::string& out, const DiagnoseResult& r) {
   const std::string names = join(r.effects_found, " + ");
-  std::string alts;
-  for (const auto& a : r.alternatives) alts += ", or equally " + join(a, " + ");
+  const std::string alts = credible_alternatives(r);
+  std::string lookalikes;
+  for (const auto& a : r.alternatives) lookalikes += ", or equally " + join(a, " + ");
   if (r.verdict == Verdict::kComplete) {
     out += fmt::format("Verdict: complete: no missing effect; the residual passes every test (noise {:.4f} mrad).\n",
                        r.final_step().fit.noise_mrad);
@@ -82,7 +95,7 @@ void verdict_block(std::string& out, const DiagnoseResult& r) {
   }
   if (!r.alternatives.empty())
     out += fmt::format("  look-alikes: {}{}: this record cannot tell them apart (BIC within 2, docs/diagnose.md §L).\n",
-                       names, alts);
+                       names, lookalikes);
   if (const std::string best = best_differs(r.headline); !best.empty()) out += "  " + best + ".\n";
   if (!r.outliers.empty()) {
     out += fmt::format("  outliers left out of the fit ({}):\n", r.outliers.size());
@@ -232,8 +245,7 @@ std::string step_parameters_text(const DiagnoseStep& step, const DiagnoseResult&
 
 std::string verdict_sentence(const DiagnoseResult& r) {
   const std::string names = join(r.effects_found, " + ");
-  std::string alts;
-  for (const auto& a : r.alternatives) alts += ", or equally " + join(a, " + ");
+  const std::string alts = credible_alternatives(r);
   const double noise = r.final_step().fit.noise_mrad;
   if (r.verdict == Verdict::kComplete)
     return fmt::format("complete: no missing effect; the residual passes every test (noise {:.4f} mrad)", noise);
