@@ -69,7 +69,7 @@ std::string match(const std::string& text, const std::string& pattern, int group
 /// The marked number under `key` of a page, shown text and exact value.
 std::pair<std::string, double> marked(const std::string& page, const std::string& key) {
   std::smatch m;
-  const std::string k = std::regex_replace(key, std::regex(R"([.])"), "\\.");
+  const std::string k = std::regex_replace(key, std::regex(R"re([.])re"), "\\.");
   if (!std::regex_search(page, m, std::regex("data-json=\"" + k + "\" data-value=\"([^\"]+)\">([^<]*)<")))
     return {"<missing>", NAN};
   return {m[2].str(), std::stod(m[1].str())};
@@ -84,13 +84,13 @@ std::string decision_of_word(const std::string& w) {
 
 View fit_table_view(const std::string& t) {
   View v;
-  v["rate"] = match(t, R"(\|omega'\|  = +([0-9.]+) \+- +[0-9.]+ mrad/s)");
-  v["sigma"] = match(t, R"(\|omega'\|  = +[0-9.]+ \+- +([0-9.]+) mrad/s)");
-  v["decision"] = decision_of_word(match(t, R"(goal: (meets|EXCEEDS|undecided))"));
-  v["goal"] = match(t, R"(the ([0-9.]+) mrad/s goal)");
-  v["p"] = match(t, R"(P\(total > [0-9.]+ mrad/s\) = ([0-9.]+))");
-  v["interval"] = match(t, R"(total ([0-9.]+ to [0-9.]+) mrad/s at)");
-  v["C"] = match(t, R"(C = ([0-9.]+) \(momentum)");
+  v["rate"] = match(t, R"re(\|omega'\|  = +([0-9.]+) \+- +[0-9.]+ mrad/s)re");
+  v["sigma"] = match(t, R"re(\|omega'\|  = +[0-9.]+ \+- +([0-9.]+) mrad/s)re");
+  v["decision"] = decision_of_word(match(t, R"re(goal: (meets|EXCEEDS|undecided))re"));
+  v["goal"] = match(t, R"re(the ([0-9.]+) mrad/s goal)re");
+  v["p"] = match(t, R"re(P\(total > [0-9.]+ mrad/s\) = ([0-9.]+))re");
+  v["interval"] = match(t, R"re(total ([0-9.]+ to [0-9.]+) mrad/s at)re");
+  v["C"] = match(t, R"re(C = ([0-9.]+) \(momentum)re");
   return v;
 }
 
@@ -122,7 +122,7 @@ View page_view(const std::string& page, const std::string& prefix, int rate_deci
   v["p"] = shown("goal.p_exceeds", 3);
   v["interval"] = shown("goal.total_rate_interval_mrad_s.0", 2) + " to " + shown("goal.total_rate_interval_mrad_s.1", 2);
   v["goal"] = marked(page, prefix + "goal.mrad_s").first;
-  v["decision"] = decision_of_word(match(page, R"(<span class="(?:within|exceeds|undecided)">(meets|EXCEEDS|undecided)</span>)"));
+  v["decision"] = decision_of_word(match(page, R"re(<span class="(?:within|exceeds|undecided)">(meets|EXCEEDS|undecided)</span>)re"));
   return v;
 }
 
@@ -151,13 +151,13 @@ std::map<std::string, View> fit_views(const Report& r) {
 
 View diagnose_text_view(const std::string& t) {
   View v;
-  v["total"] = match(t, R"(total \|omega\| = ([0-9.]+) \+- [0-9.]+ mrad/s)");
-  v["sigma"] = match(t, R"(total \|omega\| = [0-9.]+ \+- ([0-9.]+) mrad/s)");
-  v["decision"] = decision_of_word(match(t, R"(goal: (meets|EXCEEDS|undecided))"));
-  v["p"] = match(t, R"(P\(total > [0-9.]+ mrad/s\) = ([0-9.]+))");
-  v["interval"] = match(t, R"(total ([0-9.]+ to [0-9.]+) mrad/s at)");
-  v["C"] = match(t, R"(\(C = ([0-9.]+);)");
-  v["verdict"] = match(t, R"(Verdict: (complete|explained|unexplained))");
+  v["total"] = match(t, R"re(total \|omega\| = ([0-9.]+) \+- [0-9.]+ mrad/s)re");
+  v["sigma"] = match(t, R"re(total \|omega\| = [0-9.]+ \+- ([0-9.]+) mrad/s)re");
+  v["decision"] = decision_of_word(match(t, R"re(goal: (meets|EXCEEDS|undecided))re"));
+  v["p"] = match(t, R"re(P\(total > [0-9.]+ mrad/s\) = ([0-9.]+))re");
+  v["interval"] = match(t, R"re(total ([0-9.]+ to [0-9.]+) mrad/s at)re");
+  v["C"] = match(t, R"re(\(C = ([0-9.]+);)re");
+  v["verdict"] = match(t, R"re(Verdict: (complete|explained|unexplained))re");
   return v;
 }
 
@@ -180,7 +180,7 @@ View diagnose_page_view(const std::string& page) {
   v["total"] = v["rate"];
   v.erase("rate");
   v.erase("goal");
-  v["verdict"] = match(page, R"(data-json="verdict" data-text="([a-z]+)")");
+  v["verdict"] = match(page, R"re(data-json="verdict" data-text="([a-z]+)")re");
   return v;
 }
 

@@ -125,7 +125,7 @@ bool flight_page(const Flight& f, const ArchivePageOptions& o, const fs::path& f
       // The goal as the batch decided it (its row and report say which).
       FlightOptions options;
       options.goal.goal_mrad_s = f.row.goal_mrad_s;
-      const ojson& g = f.line.at("report").at("mallaunch").at("goal");
+      const ojson g = f.line.at("report").value("mallaunch", ojson::object()).value("goal", ojson::object());
       if (g.contains("confidence") && g.at("confidence").is_number()) options.goal.confidence = g.at("confidence").get<double>();
       Report r = fit_flight_file(f.row.path, rocket, options);
       if (r.mallaunch().magnitude_mrad_s != *f.row.mallaunch_rate_mrad_s) continue;
