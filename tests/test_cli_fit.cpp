@@ -252,7 +252,7 @@ TEST_CASE("lever-fit: --json parses and holds the documented keys", "[cli][json]
   CHECK(j["mallaunch"]["c_factor"].get<double>() == Approx(0.276).margin(0.001));
   CHECK(j["mallaunch"]["rate_mrad_s"]["value"].is_number());
   CHECK(j["mallaunch"]["rate_mrad_s"]["sigma"].is_number());
-  // lever-fit/3: the total at EOG from every source; the base model's one source is the vibration.
+  // lever-fit/2 on: the total at EOG from every source; the base model's one source is the vibration.
   CHECK(j["mallaunch"]["total_rate_mrad_s"]["value"] == j["mallaunch"]["rate_mrad_s"]["value"]);
   CHECK(j["mallaunch"]["total_rate_mrad_s"]["sigma"] == j["mallaunch"]["rate_mrad_s"]["sigma"]);
   CHECK(j["mallaunch"]["sources"].size() == 1);
