@@ -132,6 +132,10 @@ TEST_CASE("isotropic p_exceeds is the Rice CDF at the goal; a mixture averages i
                                                   {Eigen::Vector2d(0.0, 14.0), C, 1.0}};
   CHECK(stats::exceedance_probability(mix, 10.0) ==
         Approx(0.75 * rice_cdf(8.0, 10.0, 2.8) + 0.25 * rice_cdf(14.0, 10.0, 2.8)).margin(1e-9));
+  // No estimate (a headline without a credible model): no probability, and no decision.
+  const GoalAssessment none = assess_goal(std::span<const stats::PlanarEstimate>(), GoalSpec{});
+  CHECK(std::isnan(none.p_exceeds));
+  CHECK(none.decision == GoalDecision::kUndecided);
 }
 
 TEST_CASE("the magnitude interval inverts the Rice distribution and never leaves [0, inf)", "[goal]") {

@@ -7,6 +7,7 @@
 #include <complex>
 #include <cstdint>
 #include <cstddef>
+#include <limits>
 #include <numbers>
 #include <vector>
 
@@ -344,8 +345,10 @@ MagnitudeCdf magnitude_cdf(double t, double rho, const Eigen::Matrix2d& covarian
 }
 
 double exceedance_probability(std::span<const PlanarEstimate> estimates, double goal) {
+  const std::vector<Prepared> es = prepare(estimates);
+  if (es.empty()) return std::numeric_limits<double>::quiet_NaN();  // no estimate: nothing is decided
   double p = 0.0;
-  for (const Prepared& e : prepare(estimates)) {
+  for (const Prepared& e : es) {
     const MagnitudeCdf c = magnitude_cdf_axes(e.t, goal, e.axes);
     p += e.weight * (c.low > 0.5 ? c.low : c.high < 0.5 ? c.high : 0.5);
   }
@@ -354,7 +357,7 @@ double exceedance_probability(std::span<const PlanarEstimate> estimates, double 
 
 MagnitudeInterval magnitude_interval(std::span<const PlanarEstimate> estimates, double level) {
   const std::vector<Prepared> es = prepare(estimates);
-  if (es.empty()) return {};
+  if (es.empty()) return {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()};
   const double alpha = 1.0 - level;
   double top = 0.0;
   for (const Prepared& e : es) top = std::max(top, e.t + 12.0 * e.axes.s_wide);
