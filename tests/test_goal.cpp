@@ -13,8 +13,12 @@
 #include <boost/math/distributions/non_central_chi_squared.hpp>
 #include <Eigen/Dense>
 
+#include "lever/errors.hpp"
 #include "lever/estimation/goal.hpp"
 #include "lever/estimation/stats.hpp"
+#include "lever/io/rocket_file.hpp"
+#include "lever/io/rocket_writer.hpp"
+#include "lever/model/rocket_fingerprint.hpp"
 
 using namespace lever;
 
@@ -218,4 +222,26 @@ TEST_CASE("the sigma a flight needs to decide the goal: decided with the asked p
   CHECK(sigma_to_decide(10.0, spec) == 0.0);
   // Farther from the goal, a larger sigma still decides.
   CHECK(sigma_to_decide(30.0, spec, 0.9) > sigma_to_decide(15.0, spec, 0.9));
+}
+
+TEST_CASE("the rocket file's [goal] table: read, written back, refused when misspelt", "[goal][rocket]") {
+  const Rocket gem8 = rocket_preset("gem8");
+  const std::string text = rocket_toml(gem8);
+  CHECK(text.find("[goal]") == std::string::npos);  // none given, none written
+  const Rocket with = parse_rocket_toml(text + "[goal]\nmallaunch_rate_mrad_s = 8\n", "r.toml");
+  REQUIRE(with.goal_mrad_s);
+  CHECK(*with.goal_mrad_s == 8.0);
+  // Written back and read again: the same rocket, a different one from the goal-less file.
+  Rocket again = parse_rocket_toml(rocket_toml(with), "r.toml");
+  CHECK(again.goal_mrad_s == with.goal_mrad_s);
+  CHECK(rocket_fingerprint(again) == rocket_fingerprint(with));
+  CHECK(rocket_fingerprint(with) != rocket_fingerprint(gem8));
+  CHECK(rocket_fingerprint(parse_rocket_toml(text, "r.toml")) == rocket_fingerprint(gem8));
+  for (const char* bad : {"[goal]\nmallaunch_rate = 8\n", "[goal]\nmallaunch_rate_mrad_s = -1\n",
+                          "[goal]\nmallaunch_rate_mrad_s = \"ten\"\n", "goal = 3\n"}) {
+    INFO(bad);
+    // A top-level key after the [flight] table would belong to it: put it first there.
+    const std::string t = std::string(bad).rfind("goal =", 0) == 0 ? std::string(bad) + text : text + bad;
+    CHECK_THROWS_AS(parse_rocket_toml(t, "r.toml"), InputError);
+  }
 }
