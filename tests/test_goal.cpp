@@ -125,7 +125,7 @@ TEST_CASE("the decision rule: meets below 1 - c, exceeds above c, undecided betw
   CHECK(goal_spec({12.0, 0.9}, r).confidence == 0.9);
 }
 
-TEST_CASE("isotropic p_exceeds is the Rice CDF at the goal; a mixture averages its members'", "[goal]") {
+TEST_CASE("isotropic p_exceeds is the Rice CDF at the goal, and a mixture averages its members'", "[goal]") {
   const Eigen::Matrix2d C = 2.8 * 2.8 * Eigen::Matrix2d::Identity();
   const stats::PlanarEstimate e = estimate(Eigen::Vector2d(8.0, 0.0), C);
   const double p = stats::exceedance_probability(std::span(&e, 1), 10.0);
@@ -142,7 +142,7 @@ TEST_CASE("isotropic p_exceeds is the Rice CDF at the goal; a mixture averages i
   CHECK(none.decision == GoalDecision::kUndecided);
 }
 
-TEST_CASE("the magnitude interval inverts the Rice distribution and never leaves [0, inf)", "[goal]") {
+TEST_CASE("the magnitude interval inverts the Rice distribution, never empty and never below zero", "[goal]") {
   const double s = 2.0, level = 0.95, alpha = 1.0 - level;
   const Eigen::Matrix2d C = s * s * Eigen::Matrix2d::Identity();
   const auto beta = [&](double rho) { return 0.5 * alpha * -std::expm1(-rho * rho / (2.0 * s * s)); };
@@ -224,7 +224,7 @@ TEST_CASE("the sigma a flight needs to decide the goal: decided with the asked p
   CHECK(sigma_to_decide(30.0, spec, 0.9) > sigma_to_decide(15.0, spec, 0.9));
 }
 
-TEST_CASE("the rocket file's [goal] table: read, written back, refused when misspelt", "[goal][rocket]") {
+TEST_CASE("the rocket file's goal table: read, written back, refused when misspelt", "[goal][rocket]") {
   const Rocket gem8 = rocket_preset("gem8");
   const std::string text = rocket_toml(gem8);
   CHECK(text.find("[goal]") == std::string::npos);  // none given, none written
