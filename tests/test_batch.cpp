@@ -449,7 +449,9 @@ TEST_CASE("batch: 500 flights equal their single-flight --json results, broken o
     CHECK(cells[column("theta_n0_mrad")] == fmt_num(rep["estimates"]["theta_n0_mrad"]["value"]));
     CHECK(cells[column("psi_rate_n0_sigma_mrad_s")] == fmt_num(rep["estimates"]["psi_rate_n0_mrad_s"]["sigma"]));
     CHECK(cells[column("mallaunch_rate_mrad_s")] == fmt_num(rep["mallaunch"]["rate_mrad_s"]["value"]));
-    CHECK(cells[column("exceeds_goal")] == rep["mallaunch"]["exceeds_goal"].dump());
+    CHECK(cells[column("goal_mrad_s")] == fmt_num(rep["mallaunch"]["goal"]["mrad_s"]));
+    CHECK(cells[column("p_exceeds")] == fmt_num(rep["mallaunch"]["goal"]["p_exceeds"]));
+    CHECK(cells[column("goal_decision")] == rep["mallaunch"]["goal"]["decision"].get<std::string>());
     CHECK(cells[column("whiteness_p")] == fmt_num(rep["residuals"]["ljung_box"]["p_value"]));
     CHECK(cells[column("sigma_basis")] == rep["sigma_basis"].get<std::string>());
     CHECK(cells[column("warnings")] == std::to_string(rep["warnings"].size()));

@@ -79,6 +79,7 @@ int main(int argc, char** argv) {
   app.add_option("--html", cmd.html_path,
                  "write the report as one self-contained HTML page to FILE (header, estimates, mallaunch rate, "
                  "warnings, the figure inline; docs/html.md)");
+  lever::add_goal_flags(app, cmd.goal);
   app.add_flag("--print-rocket", cmd.print_rocket,
                "print the rocket's inputs, derived quantities, modes and C factor (with --rocket and no data file: "
                "only that)");

@@ -148,13 +148,24 @@ struct Fit {
   lever::Rocket rocket;
 };
 
+/// The goal arguments as the CLI checks them (ValueError naming the argument).
+lever::GoalRequest checked_goal(std::optional<double> goal_mrad_s, double confidence) {
+  if (goal_mrad_s && !lever::goal_spec_problem({*goal_mrad_s, lever::kGoalConfidence}).empty())
+    throw py::value_error(fmt::format("goal_mrad_s must be a rate above 0 mrad/s (got {})", *goal_mrad_s));
+  if (!lever::goal_spec_problem({lever::kMallaunchGoal_mrad_s, confidence}).empty())
+    throw py::value_error(fmt::format("confidence must lie between 0.5 and 1, exclusive (got {})", confidence));
+  return {goal_mrad_s, confidence};
+}
+
 std::shared_ptr<Fit> fit(const py::object& data, const py::object& rocket, const std::string& method,
                          const std::optional<std::map<std::string, double>>& fix, const std::optional<std::string>& loss,
                          std::optional<double> t_max_ms, std::optional<double> pitch_noise_mrad,
                          std::optional<double> yaw_noise_mrad, bool drop_before_eog,
-                         std::optional<double> validate_after_ms) {
+                         std::optional<double> validate_after_ms, std::optional<double> goal_mrad_s,
+                         double confidence) {
   // The invocation (the CLI's usage errors: ValueError here).
   lever::FlightOptions options;
+  options.goal = checked_goal(goal_mrad_s, confidence);
   if (method == "least-squares" || method == "lsq") {
     options.method = lever::Method::kLeastSquares;
   } else if (method == "graphical") {
@@ -268,7 +279,9 @@ struct Diagnosis {
 
 std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& rocket,
                                     const std::optional<std::vector<std::string>>& effects, double significance,
-                                    int max_effects, double noise_mrad, bool drop_before_eog) {
+                                    int max_effects, double noise_mrad, bool drop_before_eog,
+                                    std::optional<double> goal_mrad_s, double confidence) {
+  const lever::GoalRequest goal = checked_goal(goal_mrad_s, confidence);
   if (!(significance > 0.0 && significance < 1.0)) {
     throw py::value_error(fmt::format("significance must be between 0 and 1 (got {})", significance));
   }
@@ -293,6 +306,7 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
   const lever::LeverRecord record = load(data, drop_before_eog, out->path);
   std::string source;
   const lever::Rocket r = resolve(rocket, record, out->path, source);
+  options.goal = lever::goal_spec(goal, r);
   out->result = lever::diagnose_flight(record, r, options);
   out->rocket = r;
   out->samples = lever::select_samples(record);
@@ -376,8 +390,8 @@ void bind_rocket(py::module_& m) {
       .def_readonly("spin_rate_rad_s", &lever::Rocket::spin_rate_rad_s, "spin rate, rad/s")
       .def_property_readonly("c_factor", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).momentum_c_factor(); },
                              "C from the angular momentum at EOG: the factor the mallaunch rate applies")
-      .def_property_readonly("c_factor_precession", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).c_factor(); },
-                             "C as the precession mode's share of the EOG state (while the bending lasts)")
+      .def_property_readonly("precession_share", [](const lever::Rocket& r) { return lever::TwoBodyModel(r).precession_share(); },
+                             "the precession mode's share of the EOG state: the mean rate while the bending lasts (not C)")
       .def_property_readonly("tolerances",
                              [](const lever::Rocket& r) {
                                py::dict d;
@@ -440,6 +454,9 @@ void bind_fit(py::module_& m) {
       }, "yaw samples as arrays, the keys of Fit.pitch")
       .def_property_readonly("mallaunch", [](const Fit& f) { return json_member(f.report, "mallaunch"); },
                              "the mallaunch rate: the `mallaunch` object of `--json` (its keys), as a dict")
+      .def_property_readonly("goal", [](const Fit& f) { return to_python(lever::goal_json(f.report.mallaunch().goal)); },
+                             "the goal decision, as the JSON's mallaunch.goal: mrad_s, p_exceeds, decision "
+                             "(meets, exceeds, undecided), confidence, total_rate_interval_mrad_s (docs/goal.md)")
       .def_property_readonly("rocket_uncertainty", [](const Fit& f) { return json_member(f.report, "rocket_uncertainty"); },
                              "sigma(data), sigma(rocket), combined and the dominant factor (as_dict()'s)")
       .def_property_readonly("validation", [](const Fit& f) { return json_member(f.report, "validation"); },
@@ -574,6 +591,8 @@ void bind_diagnosis(py::module_& m) {
                              "the number of steps, the base model included")
       .def_property_readonly("significance", [](const Diagnosis& d) { return d.significance; },
                              "the selection's level per round")
+      .def_property_readonly("goal", [](const Diagnosis& d) { return to_python(lever::goal_json(d.result.headline.goal)); },
+                             "the goal decision on the model-averaged total, as the JSON's mallaunch.goal (docs/goal.md)")
       .def("as_dict",
            [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket.name, d.significance, d.limits)); },
            "the report as `lever-fit diagnose FILE --json` writes it")
@@ -593,10 +612,12 @@ void bind_functions(py::module_& m) {
         py::arg("fix") = py::none(), py::arg("loss") = py::none(), py::arg("t_max_ms") = py::none(),
         py::arg("pitch_noise_mrad") = py::none(), py::arg("yaw_noise_mrad") = py::none(),
         py::arg("drop_before_eog") = false, py::arg("validate_after_ms") = py::none(),
+        py::arg("goal_mrad_s") = py::none(), py::arg("confidence") = 0.95,
         "Fit the two-body model to a lever-csv file or a mapping of arrays, as `lever-fit FILE` does.");
   m.def("diagnose", &diagnose, py::arg("data"), py::kw_only(), py::arg("rocket") = py::none(),
         py::arg("effects") = py::none(), py::arg("significance") = 0.01, py::arg("max_effects") = 3,
-        py::arg("noise_mrad") = 0.0, py::arg("drop_before_eog") = false, "The discrepancy workflow, as `lever-fit diagnose FILE` runs it.");
+        py::arg("noise_mrad") = 0.0, py::arg("drop_before_eog") = false, py::arg("goal_mrad_s") = py::none(),
+        py::arg("confidence") = 0.95, "The discrepancy workflow, as `lever-fit diagnose FILE` runs it.");
   m.def("simulate", &simulate, py::arg("rocket"), py::kw_only(), py::arg("pitch0_mrad") = 0.0, py::arg("yaw0_mrad") = 0.0,
         py::arg("pitch_rate0_mrad_s") = 0.0, py::arg("yaw_rate0_mrad_s") = 0.0, py::arg("alpha_y_mrad") = 0.0,
         py::arg("alpha_z_mrad") = 0.0, py::arg("t_end_ms") = 250.0, py::arg("dt_ms") = 1.0,

@@ -12,6 +12,7 @@
 #include "lever/model/rocket.hpp"
 #include "lever/report/html.hpp"
 #include "lever/report/plot.hpp"
+#include "lever/report/whiteness_text.hpp"
 
 namespace lever {
 
@@ -62,15 +63,10 @@ void provenance(std::string& out, const Report& report) {
 
 void headline(std::string& out, const Mallaunch& m, const std::string& key) {
   auto it = std::back_inserter(out);
-  const double ratio = m.magnitude_mrad_s / m.goal_mrad_s;
-  fmt::format_to(it,
-                 "<p class=\"headline\">Vibration-induced mallaunch rate |ω′| = {} ± {} mrad/s: {} × the {} mrad/s "
-                 "goal, <span class=\"{}\">{}</span></p>\n",
+  fmt::format_to(it, "<p class=\"headline\">Vibration-induced mallaunch rate |ω′| = {} ± {} mrad/s; {}</p>\n",
                  number(m.magnitude_mrad_s, fmt::format("{:.1f}", m.magnitude_mrad_s), key + ".rate_mrad_s.value"),
                  number(m.sigma_mrad_s, fmt::format("{:.1f}", m.sigma_mrad_s), key + ".rate_mrad_s.sigma"),
-                 fmt::format("{:.1f}", ratio),
-                 number(m.goal_mrad_s, fmt::format("{:.0f}", m.goal_mrad_s), key + ".goal_mrad_s"),
-                 m.exceeds_goal() ? "exceeds" : "within", m.exceeds_goal() ? "EXCEEDS" : "within");
+                 html::goal(m.goal, key + ".goal"));
 }
 
 void mallaunch_block(std::string& out, const Mallaunch& m, const std::string& key, const char* label) {
@@ -101,7 +97,7 @@ void mallaunch_block(std::string& out, const Mallaunch& m, const std::string& ke
                  "<p class=\"small\">C<sub>H</sub> = {:.5f} (momentum at EOG; precession share {:.5f}, the paper's "
                  "printed formula {:.4f}). For context, the misalignment alone: mean rate {:.1f} ± {:.1f} mrad/s "
                  "(pitch {:+.1f}, yaw {:+.1f}).</p>\n",
-                 m.c_factor, m.c_factor_precession, m.c_factor_paper, m.misalignment_mrad_s,
+                 m.c_factor, m.precession_share, m.c_factor_paper, m.misalignment_mrad_s,
                  m.misalignment_sigma_mrad_s, m.misalignment_pitch_mrad_s, m.misalignment_yaw_mrad_s);
 }
 
@@ -157,10 +153,9 @@ void residuals_table(std::string& out, const FitResult& f) {
   out += "</table>\n";
   fmt::format_to(
       it,
-      "<p class=\"small\">χ² = {:.2f} for {} dof (variance factor {:.3f}); whiteness: Ljung-Box Q = {:.2f} on {} "
-      "lags, p = {:.3f}, residuals {}; headline σ: {}</p>\n",
-      f.chi2, f.dof, f.variance_factor, f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p,
-      f.coloured_headline ? "NOT white" : "white", escape(f.sigma_basis()));
+      "<p class=\"small\">χ² = {:.2f} for {} dof (variance factor {:.3f}); whiteness: {}; headline σ: {}</p>\n",
+      f.chi2, f.dof, f.variance_factor,
+      escape(whiteness_text(f.ljung_box_q, f.ljung_box_dof, f.ljung_box_p, f.whiteness_level)), escape(f.sigma_basis()));
 }
 
 /// The held-out prediction check (estimation/validation.hpp).

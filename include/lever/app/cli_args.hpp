@@ -11,6 +11,7 @@
 #include <string_view>
 #include <vector>
 
+#include "lever/estimation/goal.hpp"
 #include "lever/model/effects.hpp"
 
 namespace CLI {
@@ -42,6 +43,16 @@ void check_plot_flag(const std::string& path, std::string_view flag = "--plot");
 /// to write is a UsageError naming the flag that asked for the file ("--html: PATH: cannot
 /// write ..."): every file output of every command exits 2 when it cannot be written.
 void write_flag_file(const std::string& path, const std::function<std::string()>& make, std::string_view flag = "--html");
+
+/// --goal-mrad-s and --confidence, the same on every command that decides the goal
+/// (docs/goal.md). The goal is empty when not given (the rocket file's, else 10 mrad/s).
+using GoalFlags = GoalRequest;
+
+/// Adds both flags to `app`; `flags` is filled by the parse.
+void add_goal_flags(CLI::App& app, GoalFlags& flags);
+
+/// UsageError "--goal-mrad-s: ..." or "--confidence: ..." for a value goal_spec_problem refuses.
+void check_goal_flags(const GoalFlags& flags);
 
 /// The catalog's effect names, comma-separated (for --help and messages).
 std::string effect_names();

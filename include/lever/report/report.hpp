@@ -34,6 +34,9 @@ struct ReportContext {
   LossSpec loss{};
   std::array<std::optional<double>, kNumParams> fixed{};
   std::optional<double> pitch_noise_mrad, yaw_noise_mrad;
+  /// The goal the total rate is decided against and the confidence (--goal-mrad-s, the rocket
+  /// file's goal_mrad_s, --confidence).
+  GoalSpec goal;
 };
 
 /// The result of one flight: everything any view prints (table, JSON, residual CSV, plot,
