@@ -127,6 +127,9 @@ if(LEVER_FUZZ)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# An effect whose physics is its own lives in src/model/effects/ (docs/diagnose.md "Adding an
+# effect"): a new file there is built without a line here.
+file(GLOB LEVER_EFFECT_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/model/effects/*.cpp)
 # The library in layers (docs/architecture.md). Each folder of src/ is one layer; a layer
 # may include the headers of the layers listed before it, never after.
 set(LEVER_CORE_SOURCES
@@ -140,6 +143,7 @@ set(LEVER_CORE_SOURCES
   src/model/nonlinear_sim.cpp
   src/model/beam_modes.cpp
   src/model/modal_model.cpp
+  src/model/effect_catalog.cpp
   src/model/effects.cpp
   src/model/effects_integrators.cpp
   src/io/toml_input.cpp
@@ -205,7 +209,7 @@ set(LEVER_APP_SOURCES
   src/app/cli_pool.cpp
   src/app/exit_status.cpp
 )
-add_library(lever_core STATIC ${LEVER_CORE_SOURCES})
+add_library(lever_core STATIC ${LEVER_CORE_SOURCES} ${LEVER_EFFECT_SOURCES})
 target_include_directories(lever_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(lever_core
   PUBLIC Eigen3::Eigen lever_fmt nlohmann_json::nlohmann_json

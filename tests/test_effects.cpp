@@ -1,10 +1,12 @@
 // Tests of the model extensions (module effects): each path against an independent one.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <vector>
 
+#include "lever/errors.hpp"
 #include "lever/model/effects.hpp"
 #include "lever/model/nonlinear_sim.hpp"
 #include "support/paper_values.hpp"
@@ -32,6 +34,74 @@ TEST_CASE("catalog names are the issue's", "[effects]") {
     CHECK(effect_from_name(expected[i]) == effect_catalog()[i].effect);
   }
   CHECK_FALSE(effect_from_name("gremlins").has_value());
+}
+
+TEST_CASE("every catalog entry is complete: kind, units, ranges, momentum, model and simulation", "[effects][catalog]") {
+  REQUIRE(effect_count() == static_cast<int>(effect_catalog().size()));
+  for (std::size_t i = 0; i < effect_catalog().size(); ++i) {
+    const EffectInfo& e = effect_catalog()[i];
+    INFO(e.name);
+    CHECK(static_cast<std::size_t>(e.effect) == i);  // the enum value is the entry's place, nothing more
+    CHECK(catalog_entry_problems(e).empty());
+    for (const std::string& p : catalog_entry_problems(e)) UNSCOPED_INFO(p);
+  }
+}
+
+TEST_CASE("the completeness check refuses an entry with a field missing", "[effects][catalog]") {
+  auto mentions = [](const std::vector<std::string>& problems, const std::string& what) {
+    return std::any_of(problems.begin(), problems.end(), [&](const std::string& p) { return p.find(what) != std::string::npos; });
+  };
+  const EffectInfo complete = effect_info(Effect::kChannelGain);
+  REQUIRE(catalog_entry_problems(complete).empty());
+  {
+    EffectInfo e = complete;
+    e.kind = EffectKind::kUnstated;  // the kind left to the enum's order, as before the catalog said it
+    CHECK(mentions(catalog_entry_problems(e), "no kind"));
+  }
+  {
+    EffectInfo e = complete;
+    e.params[0].unit.clear();
+    CHECK(mentions(catalog_entry_problems(e), "no unit"));
+  }
+  {
+    EffectInfo e = complete;
+    e.params[0].upper = -0.1;  // the neutral gain difference 0 outside [-0.3, -0.1]
+    CHECK(mentions(catalog_entry_problems(e), "not strictly inside its range"));
+  }
+  {
+    EffectInfo e = complete;
+    e.momentum_source.clear();
+    CHECK(mentions(catalog_entry_problems(e), "no momentum source"));
+  }
+  {
+    EffectInfo e = effect_info(Effect::kLauncherRate);
+    e.momentum = nullptr;  // says it carries momentum, gives no map
+    CHECK(mentions(catalog_entry_problems(e), "a momentum map exactly when"));
+  }
+  {
+    EffectInfo e = effect_info(Effect::kDynamicImbalance);
+    e.nonlinear = nullptr;
+    CHECK(mentions(catalog_entry_problems(e), "without its switch in the nonlinear simulation"));
+  }
+  {
+    EffectInfo e = complete;
+    e.read = nullptr;
+    CHECK(mentions(catalog_entry_problems(e), "a reading without its map"));
+  }
+  {
+    EffectInfo e = complete;
+    e.sim_flag.clear();
+    CHECK(mentions(catalog_entry_problems(e), "no lever-sim flag"));
+  }
+}
+
+TEST_CASE("a misspelt parameter name is an error, never a neutral value", "[effects][catalog]") {
+  const ExtendedModel model(rocket_preset("gem8"), {Effect::kChannelGain});
+  CHECK(model.index_of("gain_difference") >= 0);
+  CHECK(model.index_of("axis_skew_mrad") == -1);  // a catalog parameter whose effect is not in the model
+  CHECK_THROWS_AS(model.index_of("gain_diference"), ModelError);
+  CHECK_THROWS_AS(catalog_param("stifness_factor"), ModelError);
+  CHECK(catalog_param("stiffness_factor").entry->effect == Effect::kJointStiffness);
 }
 
 TEST_CASE("the extended model without effects is the closed form", "[effects]") {

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "lever/io/lever_csv.hpp"
+#include "lever/model/effects.hpp"
 #include "support/run_command.hpp"
 
 using lever::test::run_tool;
@@ -130,5 +131,14 @@ TEST_CASE("lever-sim hides the lever's own defects: clock, gains, skew, outliers
     INFO(args << ": " << r.err);
     CHECK(r.exit_code == 2);
     CHECK(one_line(r.err));
+  }
+}
+
+TEST_CASE("every catalog effect has the lever-sim flag its entry names", "[lever_sim][cli][catalog]") {
+  const auto help = run_tool("lever-sim", "--help");
+  REQUIRE(help.exit_code == 0);
+  for (const lever::EffectInfo& e : lever::effect_catalog()) {
+    INFO(e.name << ": " << e.sim_flag);
+    CHECK(help.out.find(e.sim_flag + " ") != std::string::npos);
   }
 }

@@ -28,8 +28,8 @@ DiagnoseOptions diagnose_options(double significance, int max_effects, double no
                                  const std::string& effects_text) {
   if (!(significance > 0.0 && significance < 1.0))
     throw UsageError(fmt::format("--significance must be between 0 and 1 (got {})", significance));
-  if (max_effects < 0 || max_effects > kNumEffects)
-    throw UsageError(fmt::format("--max-effects must be 0..{} (got {})", kNumEffects, max_effects));
+  if (max_effects < 0 || max_effects > effect_count())
+    throw UsageError(fmt::format("--max-effects must be 0..{} (got {})", effect_count(), max_effects));
   if (!(noise_mrad >= 0.0) || !std::isfinite(noise_mrad))
     throw UsageError(fmt::format("--noise-mrad must be >= 0 (got {})", noise_mrad));
   DiagnoseOptions options;

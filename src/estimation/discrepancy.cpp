@@ -62,30 +62,6 @@ Eigen::MatrixXd stacked_design(const ExtendedModel& model, const Data& data, con
   return G;
 }
 
-// §G: grids on which a new nonlinear parameter is located before the joint refinement; its
-// response is oscillatory (a frequency, a phase), so a local solver from the neutral value
-// could stop in a wrong valley. Ranges are what the workflow can find.
-std::vector<double> locating_grid(const std::string& name) {
-  std::vector<double> g;
-  auto log_grid = [&](double lo, double hi, int n) {
-    for (int i = 0; i < n; ++i) g.push_back(lo * std::pow(hi / lo, i / double(n - 1)));
-  };
-  if (name == "spin_accel_rad_s2") {
-    for (int i = -30; i <= 30; ++i) g.push_back(10.0 * i);
-  } else if (name == "stiffness_factor") {
-    log_grid(0.6, 1.7, 105);
-  } else if (name == "damping_factor") {
-    log_grid(0.1, 30.0, 40);
-  } else if (name == "eog_offset_ms") {
-    for (int i = -20; i <= 20; ++i) g.push_back(0.5 * i);
-  } else if (name == "clock_scale") {
-    // A clock error e drifts the bending phase by e x (cycles in the record): 0.25% steps keep
-    // it within 0.04 cycle of the truth for 250 ms of 120 Hz body-frame bending.
-    for (int i = -20; i <= 20; ++i) g.push_back(0.0025 * i);
-  }
-  return g;  // aero_k, gain_difference, axis_skew_mrad: the response is smooth, no grid needed
-}
-
 class ExtendedCost : public ceres::CostFunction {
  public:
   ExtendedCost(const ExtendedModel& model, const Data& data) : model_(model), data_(data) {
@@ -175,7 +151,9 @@ void locate_new_parameters(const ExtendedModel& model, const Data& data, Eigen::
     if (nl(k) != info.neutral) continue;
     double best = std::numeric_limits<double>::infinity();
     double best_value = nl(k);
-    for (double g : locating_grid(info.name)) {
+    // §G: the catalog's locating grid of the parameter (its response is oscillatory, a
+    // frequency or a phase, so a local solver from the neutral value could stop in a wrong valley).
+    for (double g : catalog_param(info.name).param().locating_grid) {
       Eigen::VectorXd trial = nl;
       trial(k) = g;
       double rss = std::numeric_limits<double>::infinity();
@@ -621,13 +599,13 @@ std::optional<DiagnoseStep> outlier_step(const Rocket& rocket, const std::vector
                                          const DiagnoseOptions& options) {
   // `outliers` is one of the catalog's candidates: tested at the per-candidate level of a
   // selection round (Bonferroni over the whole catalog, §S).
-  const double level = options.significance / static_cast<double>(kNumEffects);
+  const double level = options.significance / static_cast<double>(effect_count());
   std::vector<OutlierSample> found = find_outliers(result.samples_used, now, level, options.noise_mrad);
   if (found.empty()) return std::nullopt;
   const FitSamples cleaned = without(result.samples_used, found);
   const ExtendedModel model(rocket, current);
   DiagnoseStep step;
-  step.added = Effect::kOutliers;
+  step.added = outliers_effect();
   step.fit = fit_extended(model, cleaned, carry_over(now, model));
   double z_max = 0.0;
   for (const OutlierSample& o : found) z_max = std::max(z_max, o.size_sigma);
@@ -683,11 +661,11 @@ void find_alternatives(const Rocket& rocket, DiagnoseResult& result) {
   const ExtendedFit& last = result.final_step().fit;
   std::vector<Effect> chosen;
   for (const DiagnoseStep& s : result.steps)
-    if (s.added && *s.added != Effect::kOutliers) chosen.push_back(*s.added);
+    if (s.added && !is_data_defect(*s.added)) chosen.push_back(*s.added);
   std::vector<std::vector<Effect>> seen = {chosen};
   std::sort(seen.front().begin(), seen.front().end());
   for (const DiagnoseStep& s : result.steps) {
-    if (!s.added || *s.added == Effect::kOutliers) continue;
+    if (!s.added || is_data_defect(*s.added)) continue;
     double chosen_bic = std::numeric_limits<double>::infinity();
     for (const CandidateTest& c : s.candidates)
       if (c.effect == *s.added) chosen_bic = c.bic;
@@ -720,8 +698,9 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
   std::vector<Effect> pool = options.candidates;
   if (pool.empty())
     for (const EffectInfo& info : effect_catalog()) pool.push_back(info.effect);
-  const bool look_for_outliers = std::find(pool.begin(), pool.end(), Effect::kOutliers) != pool.end();
-  pool.erase(std::remove(pool.begin(), pool.end(), Effect::kOutliers), pool.end());
+  // The data defect (outliers) is looked for outside the selection rounds (§12).
+  const bool look_for_outliers = std::any_of(pool.begin(), pool.end(), is_data_defect);
+  std::erase_if(pool, is_data_defect);
 
   // The fit's identifiability rule (docs/fitting.md §3): what lever-fit refuses, diagnose refuses.
   check_sampling(TwoBodyModel(rocket), samples);

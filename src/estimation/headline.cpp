@@ -27,10 +27,10 @@ std::vector<std::string> column_sources(const ExtendedModel& model) {
     const int e = model.params()[static_cast<std::size_t>(c)].effect;
     if (e < 0) {
       out.emplace_back("vibration");
-    } else if (e == static_cast<int>(Effect::kLauncherRate) || e == static_cast<int>(Effect::kDynamicImbalance)) {
-      out.push_back(effect_info(static_cast<Effect>(e)).name);
+    } else if (const EffectInfo& entry = effect_info(static_cast<Effect>(e)); entry.momentum) {
+      out.push_back(entry.momentum_source);
     } else {
-      out.emplace_back();  // a sensor bias: no momentum
+      out.emplace_back();  // its source is "none": no momentum
     }
   }
   return out;
@@ -275,7 +275,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   const ExtendedFit& last = result.final_step().fit;
   std::vector<Effect> chosen;
   for (const DiagnoseStep& s : result.steps)
-    if (s.added && *s.added != Effect::kOutliers) chosen.push_back(*s.added);
+    if (s.added && !is_data_defect(*s.added)) chosen.push_back(*s.added);
   std::sort(chosen.begin(), chosen.end());
   std::vector<Effect> pool = chosen;
   for (const DiagnoseStep& s : result.steps)

@@ -9,11 +9,6 @@ namespace lever {
 
 namespace {
 
-bool is_instrument(int effect) {
-  return effect == static_cast<int>(Effect::kSensorBias) || effect == static_cast<int>(Effect::kEogTimeOffset) ||
-         effect >= static_cast<int>(Effect::kClockScale);
-}
-
 FitSamples less(const FitSamples& samples, const LinearisationDefect& d) {
   FitSamples out = samples;
   for (std::size_t i = 0; i < out.pitch.value_mrad.size(); ++i) out.pitch.value_mrad[i] -= d.pitch_mrad[i];
@@ -36,24 +31,23 @@ LinearisationDefect linearisation_defect(const ExtendedModel& model, const Eigen
   Eigen::VectorXd physical = theta;
   for (int i = 0; i < model.num_params(); ++i) {
     const ExtendedParamInfo& info = model.params()[static_cast<std::size_t>(i)];
-    if (info.effect >= 0 && is_instrument(info.effect)) physical(i) = info.neutral;
+    if (info.effect >= 0 && effect_info(static_cast<Effect>(info.effect)).kind != EffectKind::kRocket)
+      physical(i) = info.neutral;
   }
   Eigen::VectorXd closed_pitch, closed_yaw;
   model.predict(physical, samples.pitch.t_s, samples.yaw.t_s, closed_pitch, closed_yaw);
 
-  const auto value = [&](const char* name, double neutral) {
-    const int i = model.index_of(name);
-    return i < 0 ? neutral : physical(i);
-  };
-  // The same physics as lever-sim's hidden effects (sim/simulate.cpp), in fit units.
+  // The rocket's effects switched on in the simulation by their catalog entries (the same
+  // physics as lever-sim's hidden effects, sim/simulate.cpp), in fit units.
   Rocket rocket = model.rocket();
-  rocket.stiffness_N_m_per_rad *= value("stiffness_factor", 1.0);
-  rocket.damping_N_m_s_per_rad *= value("damping_factor", 1.0);
   NonlinearOptions o;
-  o.spin_torque_N_m = derive(rocket).I_A_kg_m2 * value("spin_accel_rad_s2", 0.0);  // Eq. (2)
-  o.launcher_rate_rad_s = 1e-3 * Eigen::Vector2d(value("launcher_rate_y_mrad_s", 0.0), value("launcher_rate_z_mrad_s", 0.0));
-  o.imbalance_rad = 1e-3 * Eigen::Vector2d(value("imbalance_y_mrad", 0.0), value("imbalance_z_mrad", 0.0));
-  o.aero_k_N_m_per_rad_s2 = value("aero_k_N_m_per_rad_s2", 0.0);
+  for (Effect e : model.effects()) {
+    const EffectInfo& entry = effect_info(e);
+    if (entry.kind != EffectKind::kRocket) continue;
+    std::vector<double> x;
+    for (const EffectParam& p : entry.params) x.push_back(physical(model.index_of(p.name)));
+    entry.nonlinear(x, rocket, o);
+  }
   // 1e-8 relative (the default): the defect is wanted to ~1e-4 of the lever's noise (0.02 mrad
   // and up), not to the 1e-11 the simulation's conservation tests need.
   o.rel_tol = rel_tol;

@@ -18,7 +18,6 @@
 
 namespace lever {
 
-using detail::imbalance_forcing;
 
 // The linear time-varying system of the time-varying effects (docs/diagnose.md §2, §7 and §T),
 // shared by both integrators.
@@ -34,12 +33,12 @@ struct ExtendedModel::TimeVaryingSystem {
 
 ExtendedModel::TimeVaryingSystem ExtendedModel::time_varying_system(const NonlinearValues& v) const {
   Rocket rocket = rocket_;
-  rocket.stiffness_N_m_per_rad *= v.stiffness_factor;
-  rocket.damping_N_m_s_per_rad *= v.damping_factor;
+  rocket.stiffness_N_m_per_rad *= v.dyn.stiffness_factor;
+  rocket.damping_N_m_s_per_rad *= v.dyn.damping_factor;
   TimeVaryingSystem sys;
   sys.spin0_rad_s = rocket.spin_rate_rad_s;
-  sys.spin_accel_rad_s2 = v.spin_accel_rad_s2;
-  sys.aero_k = v.aero_k;
+  sys.spin_accel_rad_s2 = v.dyn.spin_accel_rad_s2;
+  sys.aero_k = v.dyn.aero_k;
 
   // B is a quadratic polynomial in Omega1 (docs/two-body-model.md §3), so three evaluations
   // give it exactly for any Omega1(t) = Omega1(0) + a t (§2 of docs/diagnose.md).
@@ -77,12 +76,20 @@ ExtendedModel::TimeVaryingSystem ExtendedModel::time_varying_system(const Nonlin
     sys.Y0(7, c) = in.euler0.imag();
     sys.F_const.col(c) = sys.I_inv * in.forcing;
   }
-  if (has_imbalance_) {
-    // The imbalance forcing (J2 - A2) Omega1^2 eps (§6) follows the spin as Omega1(t)^2.
-    const auto [fy, fz] = imbalance_forcing(rocket, 1.0);
-    sys.imbalance[static_cast<std::size_t>(n - 2)] = sys.imbalance[static_cast<std::size_t>(n - 1)] = true;
-    sys.F_spin2.col(n - 2) = sys.I_inv * fy;
-    sys.F_spin2.col(n - 1) = sys.I_inv * fz;
+  // A forcing that grows as the spin squared (the imbalance's (J2 - A2) Omega1^2 eps, §6)
+  // follows the spin as Omega1(t)^2: its columns' forcing at unit spin.
+  Eigen::Index col = kNumParams;
+  for (Effect e : effects_) {
+    const EffectInfo& info = effect_info(e);
+    if (info.role != ModelRole::kStateColumns) continue;
+    const std::vector<LinearInput> unit_spin = info.state_inputs(rocket, 1.0);
+    for (const LinearInput& in : unit_spin) {
+      if (info.forcing_follows_spin) {
+        sys.imbalance[static_cast<std::size_t>(col)] = true;
+        sys.F_spin2.col(col) = sys.I_inv * in.forcing;
+      }
+      ++col;
+    }
   }
   return sys;
 }
@@ -375,8 +382,8 @@ struct ExtendedModel::TaylorSolution {
   }
 
   bool matches(const NonlinearValues& v) const {
-    return v.stiffness_factor == stiffness_factor && v.damping_factor == damping_factor &&
-           v.spin_accel_rad_s2 == spin_accel && v.aero_k == aero_k;
+    return v.dyn.stiffness_factor == stiffness_factor && v.dyn.damping_factor == damping_factor &&
+           v.dyn.spin_accel_rad_s2 == spin_accel && v.dyn.aero_k == aero_k;
   }
   std::size_t series(double t_c, const Eigen::MatrixXd& Z, double h);
   void extend(Branch& b, double dir, double t_target);
@@ -550,10 +557,10 @@ struct ExtendedModel::Prepared {
 // the caller), from the cache or made: the quarter-turn pairs and the block structure checked.
 const ExtendedModel::Prepared& ExtendedModel::prepared_system(const NonlinearValues& v) const {
   std::unique_ptr<Prepared>& kept = taylor_cache_.impl->prepared;
-  if (kept && kept->stiffness_factor == v.stiffness_factor && kept->damping_factor == v.damping_factor) return *kept;
+  if (kept && kept->stiffness_factor == v.dyn.stiffness_factor && kept->damping_factor == v.dyn.damping_factor) return *kept;
   auto prep = std::make_unique<Prepared>();
-  prep->stiffness_factor = v.stiffness_factor;
-  prep->damping_factor = v.damping_factor;
+  prep->stiffness_factor = v.dyn.stiffness_factor;
+  prep->damping_factor = v.dyn.damping_factor;
   TimeVaryingSystem& sys = prep->sys;
   sys = time_varying_system(v);
   prep->full_columns = sys.Y0.cols();
@@ -604,14 +611,14 @@ ExtendedModel::TaylorSolution& ExtendedModel::taylor_solution(const NonlinearVal
   } else {
     sol = std::make_unique<TaylorSolution>();
   }
-  sol->stiffness_factor = v.stiffness_factor;
-  sol->damping_factor = v.damping_factor;
-  sol->spin_accel = v.spin_accel_rad_s2;
-  sol->aero_k = v.aero_k;
+  sol->stiffness_factor = v.dyn.stiffness_factor;
+  sol->damping_factor = v.dyn.damping_factor;
+  sol->spin_accel = v.dyn.spin_accel_rad_s2;
+  sol->aero_k = v.dyn.aero_k;
   const Prepared& prep = prepared_system(v);
   sol->sys = prep.sys;
-  sol->sys.spin_accel_rad_s2 = v.spin_accel_rad_s2;
-  sol->sys.aero_k = v.aero_k;
+  sol->sys.spin_accel_rad_s2 = v.dyn.spin_accel_rad_s2;
+  sol->sys.aero_k = v.dyn.aero_k;
   sol->paired = prep.paired;
   sol->blocks = prep.blocks;
   sol->full_columns = prep.full_columns;

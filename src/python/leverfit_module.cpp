@@ -283,8 +283,8 @@ std::shared_ptr<Diagnosis> diagnose(const py::object& data, const py::object& ro
   if (!(significance > 0.0 && significance < 1.0)) {
     throw py::value_error(fmt::format("significance must be between 0 and 1 (got {})", significance));
   }
-  if (max_effects < 0 || max_effects > lever::kNumEffects) {
-    throw py::value_error(fmt::format("max_effects must be 0..{} (got {})", lever::kNumEffects, max_effects));
+  if (max_effects < 0 || max_effects > lever::effect_count()) {
+    throw py::value_error(fmt::format("max_effects must be 0..{} (got {})", lever::effect_count(), max_effects));
   }
   if (!(std::isfinite(noise_mrad) && noise_mrad >= 0.0)) {
     throw py::value_error(fmt::format("noise_mrad must be >= 0 (got {})", noise_mrad));

@@ -28,15 +28,9 @@ std::string join(const std::vector<std::string>& names, const char* sep) {
 
 // What the catalog's instrument effects cannot see (docs/diagnose.md §10, §11).
 void identifiability_notes(std::string& out, const DiagnoseResult& r) {
-  auto found = [&](const char* name) {
-    return std::find(r.effects_found.begin(), r.effects_found.end(), name) != r.effects_found.end();
-  };
-  if (found("channel_gain"))
-    out += "  note: only the difference of the channel gains is seen; a gain common to both scales every angle,\n"
-           "        rate and misalignment above (and the mallaunch rate) by that gain, unseen.\n";
-  if (found("axis_skew"))
-    out += "  note: only the skew of the lever axes is seen; a rotation common to both axes turns the nose\n"
-           "        angles, rates and misalignment above by that angle about the launch line, unseen.\n";
+  for (const EffectInfo& e : effect_catalog())
+    if (std::find(r.effects_found.begin(), r.effects_found.end(), e.name) != r.effects_found.end())
+      out += e.report_note;
 }
 
 /// One line when the headline's best model is not the selection's: scored against the nonlinear
@@ -200,7 +194,7 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
 std::string step_parameters_text(const DiagnoseStep& step, const DiagnoseResult& result, const char* plus_minus,
                                  const char* none) {
   if (!step.added) return none;
-  if (*step.added == Effect::kOutliers) return fmt::format("{} sample(s) left out", result.outliers.size());
+  if (is_data_defect(*step.added)) return fmt::format("{} sample(s) left out", result.outliers.size());
   std::string s;
   const ExtendedFit& f = step.fit;
   for (std::size_t i = 0; i < f.params.size(); ++i) {
@@ -248,11 +242,11 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
                          t.f_statistic, t.p_value, t.bic, t.significant ? "significant" : "");
   };
   for (std::size_t i = 1, round = 1; i < r.steps.size(); ++i) {
-    if (*r.steps[i].added == Effect::kOutliers) continue;
+    if (is_data_defect(*r.steps[i].added)) continue;
     candidates_table(r.steps[i].candidates, fmt::format("round {}: added {}", round++, effect_info(*r.steps[i].added).name));
   }
   int rounds = 0;
-  for (const auto& st : r.steps) rounds += st.added && *st.added != Effect::kOutliers ? 1 : 0;
+  for (const auto& st : r.steps) rounds += st.added && !is_data_defect(*st.added) ? 1 : 0;
   candidates_table(r.rejected, fmt::format("round {}: nothing significant, search stops", rounds + 1));
 
   out += "\nThe gap, step by step\n";

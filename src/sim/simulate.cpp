@@ -1,5 +1,6 @@
 #include "lever/sim/simulate.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <span>
@@ -23,18 +24,52 @@ bool HiddenEffects::any() const {
 
 bool HiddenEffects::instrument() const {
   return clock_scale != 0 || channel_gain != Eigen::Vector2d::Ones() || axis_skew_mrad != 0 ||
-         (outlier_count > 0 && outlier_mrad != 0);
+         (outlier_count > 0 && outlier_mrad != 0) || catalog.any();
+}
+
+void CatalogInstrument::set(std::string_view param, double value) {
+  const CatalogParam p = catalog_param(param);
+  if (p.entry->role != ModelRole::kTimeMap && p.entry->role != ModelRole::kReading)
+    throw ModelError(fmt::format("'{}' is not a parameter of an instrument time map or reading", param));
+  // These have their own fields (the gains as the two channels' absolute scale factors).
+  for (Effect typed : {Effect::kEogTimeOffset, Effect::kClockScale, Effect::kAxisSkew, Effect::kChannelGain})
+    if (p.entry->effect == typed)
+      throw ModelError(fmt::format("the hidden {} is set by its own field, not by name", p.entry->name));
+  if (!std::isfinite(value)) throw ModelError(fmt::format("the hidden {} must be finite (got {})", param, value));
+  auto it = std::find_if(settings.begin(), settings.end(), [&](const Setting& s) { return s.entry == p.entry; });
+  if (it == settings.end()) {
+    Setting s{p.entry, {}};
+    for (const EffectParam& q : p.entry->params) s.values.push_back(q.neutral);
+    settings.push_back(s);
+    it = settings.end() - 1;
+  }
+  it->values[p.index] = value;
+}
+
+bool CatalogInstrument::any() const {
+  for (const Setting& s : settings)
+    for (std::size_t i = 0; i < s.values.size(); ++i)
+      if (s.values[i] != s.entry->params[i].neutral) return true;
+  return false;
 }
 
 namespace {
 
-// docs/diagnose.md §10-§11: the lever reads the nose-angle vector along axes skewed by
-// +-skew/2, then scales each channel by its own gain.
-NoseAngles read_by_lever(const HiddenEffects& h, const NoseAngles& nose) {
-  const double half = 0.5 * h.axis_skew_mrad * 1e-3;
-  const double pitch = std::cos(half) * nose.pitch_rad + std::sin(half) * nose.yaw_rad;
-  const double yaw = std::sin(half) * nose.pitch_rad + std::cos(half) * nose.yaw_rad;
-  return {h.channel_gain.x() * pitch, h.channel_gain.y() * yaw};
+// The instrument's time maps and readings (docs/diagnose.md §8-§11), each with its entry's
+// values, in the order of their stages on the signal path: the catalog's by name, and the
+// typed clock, EOG offset and skew through the same entries.
+std::vector<CatalogInstrument::Setting> instrument_steps(const HiddenEffects& h, ModelRole role) {
+  std::vector<CatalogInstrument::Setting> steps;
+  auto typed = [&](Effect e, double value) {
+    if (value != 0.0 && effect_info(e).role == role) steps.push_back({&effect_info(e), {value}});
+  };
+  typed(Effect::kEogTimeOffset, h.eog_offset_ms);
+  typed(Effect::kClockScale, h.clock_scale);
+  typed(Effect::kAxisSkew, h.axis_skew_mrad);
+  for (const CatalogInstrument::Setting& s : h.catalog.settings)
+    if (s.entry->role == role) steps.push_back(s);
+  std::stable_sort(steps.begin(), steps.end(), [](const auto& a, const auto& b) { return a.entry->stage < b.entry->stage; });
+  return steps;
 }
 
 // §12: isolated bad samples, chosen by their own random stream so that the noise of a
@@ -95,6 +130,7 @@ std::vector<NoseAngles> closed_form_with_effects(const Rocket& rocket, const Sim
   if (hidden.aero_k != 0.0) effects.push_back(Effect::kAeroMoment);
   const ExtendedModel model(rocket, effects);
   Eigen::VectorXd theta = model.neutral_theta(request.truth);
+  // index_of throws for a name no catalog effect has; -1: the effect is not simulated here.
   auto set = [&](const char* name, double v) {
     if (const int i = model.index_of(name); i >= 0) theta(i) = v;
   };
@@ -170,8 +206,15 @@ std::vector<NoseAngles> nose_history(const Rocket& rocket, const SimRequest& req
   return nose;
 }
 
-/// What the lever writes: the nose angles read along its axes, its noise and bias, outliers.
-LeverRecord lever_record(const SimRequest& request, const std::vector<double>& time_ms, std::vector<NoseAngles> nose) {
+/// One channel's samples: the file's time tags, and their true times since EOG.
+struct ChannelTimes {
+  std::vector<double> time_ms, t_s;
+};
+
+/// What the lever writes: the nose angles at each channel's true instants, read by the
+/// instrument's readings, scaled by each channel's gain, with its noise and bias, outliers.
+LeverRecord lever_record(const Rocket& rocket, const SimRequest& request, const ChannelTimes& pitch_times,
+                         const ChannelTimes& yaw_times) {
   const HiddenEffects& hidden = request.hidden;
   LeverRecord record;
   record.source = "lever-sim";
@@ -187,18 +230,47 @@ LeverRecord lever_record(const SimRequest& request, const std::vector<double>& t
                      {"t_eog_ms", "0.0"},
                      {"note", fmt::format("bias-corrected; simulated by lever-sim ({} model, noise {} mrad, seed {})",
                                           model_name, request.noise_mrad, request.seed)}};
+  // The nose angles once per distinct true instant of the two channels.
+  const bool shared = pitch_times.t_s == yaw_times.t_s;
+  std::vector<double> instants = pitch_times.t_s;
+  if (!shared) {
+    instants.insert(instants.end(), yaw_times.t_s.begin(), yaw_times.t_s.end());
+    std::sort(instants.begin(), instants.end());
+    instants.erase(std::unique(instants.begin(), instants.end()), instants.end());
+  }
+  const std::vector<NoseAngles> nose = nose_history(rocket, request, instants);
+  const auto n = static_cast<Eigen::Index>(instants.size());
+  Eigen::MatrixXd pitch(n, 1), yaw(n, 1);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    pitch(i, 0) = nose[static_cast<std::size_t>(i)].pitch_rad;
+    yaw(i, 0) = nose[static_cast<std::size_t>(i)].yaw_rad;
+  }
+  for (const CatalogInstrument::Setting& step : instrument_steps(hidden, ModelRole::kReading))
+    step.entry->read(step.values, pitch, yaw);
+  auto row = [&](const std::vector<double>& t_s, std::size_t i) {
+    if (shared) return static_cast<Eigen::Index>(i);
+    return static_cast<Eigen::Index>(std::lower_bound(instants.begin(), instants.end(), t_s[i]) - instants.begin());
+  };
+
   std::mt19937_64 rng(request.seed);
   std::normal_distribution<double> gauss(0.0, 1.0);
-  for (std::size_t i = 0; i < nose.size(); ++i) {
-    nose[i] = read_by_lever(hidden, nose[i]);
-    const double pitch_noise = request.noise_mrad * gauss(rng);
-    const double yaw_noise = request.noise_mrad * gauss(rng);
-    record.pitch.time_ms.push_back(time_ms[i]);
-    record.pitch.value_mrad.push_back(nose[i].pitch_rad * 1e3 + pitch_noise + hidden.sensor_bias_mrad.x());
-    record.pitch.line.push_back(0);
-    record.yaw.time_ms.push_back(time_ms[i]);
-    record.yaw.value_mrad.push_back(nose[i].yaw_rad * 1e3 + yaw_noise + hidden.sensor_bias_mrad.y());
-    record.yaw.line.push_back(0);
+  const std::size_t np = pitch_times.t_s.size(), ny = yaw_times.t_s.size();
+  for (std::size_t i = 0; i < std::max(np, ny); ++i) {
+    // One draw per channel and file instant, pitch first (the same noise whatever the effects).
+    if (i < np) {
+      const double pitch_noise = request.noise_mrad * gauss(rng);
+      record.pitch.time_ms.push_back(pitch_times.time_ms[i]);
+      record.pitch.value_mrad.push_back(hidden.channel_gain.x() * pitch(row(pitch_times.t_s, i), 0) * 1e3 +
+                                        pitch_noise + hidden.sensor_bias_mrad.x());
+      record.pitch.line.push_back(0);
+    }
+    if (i < ny) {
+      const double yaw_noise = request.noise_mrad * gauss(rng);
+      record.yaw.time_ms.push_back(yaw_times.time_ms[i]);
+      record.yaw.value_mrad.push_back(hidden.channel_gain.y() * yaw(row(yaw_times.t_s, i), 0) * 1e3 + yaw_noise +
+                                      hidden.sensor_bias_mrad.y());
+      record.yaw.line.push_back(0);
+    }
   }
   add_outliers(hidden, request.seed, record);
   return record;
@@ -208,18 +280,24 @@ LeverRecord lever_record(const SimRequest& request, const std::vector<double>& t
 
 LeverRecord simulate_flight(const SimRequest& request) {
   const double count = checked_count(request);
-  const HiddenEffects& hidden = request.hidden;
-  // File times, and the model's time since the true EOG (§8 of docs/diagnose.md): samples
-  // that would fall before the true EOG are not written.
-  std::vector<double> time_ms, t_s;
-  for (int i = 0; i < static_cast<int>(count); ++i) {
-    const double t_file_ms = i * request.dt_ms;
-    const double tau_ms = (1.0 + hidden.clock_scale) * t_file_ms + hidden.eog_offset_ms;  // §9, §8
-    if (tau_ms < 0.0) continue;
-    time_ms.push_back(t_file_ms);
-    t_s.push_back(tau_ms * 1e-3);
-  }
-  return lever_record(request, time_ms, nose_history(true_rocket(request), request, t_s));
+  // File times, and each channel's true time since EOG by the instrument's time maps (§8-§9 of
+  // docs/diagnose.md, on the file's clock in ms): samples that would fall before the true EOG
+  // are not written.
+  const std::vector<CatalogInstrument::Setting> maps = instrument_steps(request.hidden, ModelRole::kTimeMap);
+  auto channel = [&](LeverChannel which) {
+    std::vector<double> file_ms, tau_ms;
+    for (int i = 0; i < static_cast<int>(count); ++i) file_ms.push_back(i * request.dt_ms);
+    tau_ms = file_ms;
+    for (const CatalogInstrument::Setting& step : maps) step.entry->time_map(step.values, which, tau_ms, 1.0);
+    ChannelTimes out;
+    for (std::size_t i = 0; i < file_ms.size(); ++i) {
+      if (tau_ms[i] < 0.0) continue;
+      out.time_ms.push_back(file_ms[i]);
+      out.t_s.push_back(tau_ms[i] * 1e-3);
+    }
+    return out;
+  };
+  return lever_record(true_rocket(request), request, channel(LeverChannel::kPitch), channel(LeverChannel::kYaw));
 }
 
 Eigen::Vector2d true_transverse_rate_mrad_s(const SimRequest& request) {

@@ -30,6 +30,9 @@
 
 namespace lever {
 
+/// The catalog's effects. The value of each is the index of its entry in effect_catalog() (the
+/// table's order, which is also theta's order); nothing else about an effect follows from it:
+/// its kind, parameters and behaviour are the entry's (EffectInfo below).
 enum class Effect : int {
   kSensorBias = 0,
   kSpinRateDrift,
@@ -39,13 +42,43 @@ enum class Effect : int {
   kDynamicImbalance,
   kAeroMoment,
   kEogTimeOffset,
-  // The instrument (docs/diagnose.md §9-§12): the optical lever itself, not the rocket.
   kClockScale,
   kChannelGain,
   kAxisSkew,
-  kOutliers,  ///< a data defect with no model parameters: handled by the workflow, not the model
+  kOutliers,
 };
-inline constexpr int kNumEffects = 12;
+
+/// What an effect is a defect of (docs/diagnose.md "Adding an effect").
+enum class EffectKind {
+  kUnstated,    ///< an entry that forgot to say (catalog_entry_problems refuses it)
+  kRocket,      ///< the rocket's physics: enters the nonlinear simulation's equations
+  kInstrument,  ///< the lever and its data: acts on the closed form and the simulation alike
+  kDataDefect,  ///< no model parameters: handled by the workflow (outliers)
+};
+
+/// How an effect enters the extended model's prediction.
+enum class ModelRole {
+  kUnstated,       ///< an entry that forgot to say (catalog_entry_problems refuses it)
+  kOffsetColumns,  ///< linear: parameter k is a constant added to channel k (pitch, yaw)
+  kStateColumns,   ///< linear: inputs of Eq. (1) through the two-body dynamics (EffectInfo::state_inputs)
+  kDynamics,       ///< nonlinear: changes the rocket's dynamics (EffectInfo::set_dynamics)
+  kTimeMap,        ///< nonlinear: maps a channel's file time to its true time (EffectInfo::time_map)
+  kReading,        ///< nonlinear: maps the true nose angles to the channels' readings (EffectInfo::read)
+  kWorkflow,       ///< none: the workflow handles it (a data defect)
+};
+
+/// The rocket dynamics that the nonlinear parameters of kDynamics effects set: the joint's
+/// spring and damper factors and the time-varying torques (docs/diagnose.md §2-§4, §7).
+struct EffectDynamics {
+  double spin_accel_rad_s2 = 0.0;
+  double stiffness_factor = 1.0;
+  double damping_factor = 1.0;
+  double aero_k = 0.0;
+  bool operator==(const EffectDynamics&) const = default;
+};
+
+/// Which channel a time map acts on.
+enum class LeverChannel { kPitch, kYaw };
 
 struct EffectParam {
   std::string name;  ///< e.g. "bias_pitch_mrad"
@@ -53,19 +86,84 @@ struct EffectParam {
   double neutral;    ///< value at which the effect is absent
   double fd_step;    ///< finite-difference step (nonlinear parameters only)
   bool linear;       ///< enters the prediction linearly
+  /// The physical range (docs/diagnose.md "Physical ranges"): an estimate at or beyond either
+  /// end is no explanation of a record. The neutral value lies strictly inside.
+  double lower;
+  double upper;
+  std::string range_reason;  ///< why the range ends where it does, in a sentence
+  std::string words;         ///< the quantity in words, e.g. "a gain difference"
+  /// The values a new (still neutral) nonlinear parameter is tried at before the joint
+  /// refinement (docs/diagnose.md §G); empty where the response is smooth.
+  std::vector<double> locating_grid;
 };
 
+/// Angular momentum across EOG carried by an effect's linear parameters (docs/diagnose.md §M):
+/// the transverse angular momentum over I_T, (pitch, yaw) mrad/s, per unit of each parameter.
+using MomentumMap = Eigen::MatrixXd (*)(const Rocket& rocket);
+
+/// The rocket-physics parameters of an effect (fit units) put into the nonlinear two-body
+/// simulation: its rocket and options (linearisation.hpp).
+struct NonlinearOptions;
+using NonlinearSwitch = void (*)(std::span<const double> values, Rocket& rocket, NonlinearOptions& options);
+
 struct EffectInfo {
-  Effect effect;
+  Effect effect{};
   std::string name;     ///< the issue's name, e.g. "sensor_bias"
   std::string summary;  ///< one line for reports
   std::vector<EffectParam> params;
+  EffectKind kind = EffectKind::kUnstated;
+  ModelRole role = ModelRole::kUnstated;
+  /// The source name of the momentum it carries across EOG, or "none" (stated, never implied).
+  std::string momentum_source;
+  MomentumMap momentum = nullptr;  ///< set exactly when momentum_source is not "none"
+  /// kStateColumns: the inputs of Eq. (1), one per parameter, for the rocket at this spin.
+  std::vector<LinearInput> (*state_inputs)(const Rocket& rocket, double spin_rad_s) = nullptr;
+  /// kDynamics: the parameters' values put into the dynamics.
+  void (*set_dynamics)(std::span<const double> values, EffectDynamics& dynamics) = nullptr;
+  /// kDynamics: the dynamics vary in time, so the model integrates them (§T).
+  bool time_varying = false;
+  /// kStateColumns: the inputs' forcing grows as the spin squared (the time-varying path
+  /// follows it when the spin drifts, §6).
+  bool forcing_follows_spin = false;
+  /// kTimeMap: a channel's times mapped in place; `ms` is one millisecond in the times' unit.
+  void (*time_map)(std::span<const double> values, LeverChannel channel, std::span<double> t, double ms) = nullptr;
+  /// kReading: the nose angles (rows: instants, columns: inputs) turned into readings in place.
+  void (*read)(std::span<const double> values, Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) = nullptr;
+  /// kTimeMap and kReading: where on the lever's signal path the map acts, from the rocket
+  /// outward (1 nearest the rocket; docs/diagnose.md "Adding an effect"). Maps run in this order.
+  int stage = 0;
+  /// kRocket: the parameters put into the nonlinear simulation (its `--` flags in lever-sim).
+  NonlinearSwitch nonlinear = nullptr;
+  /// The lever-sim flag that puts the effect into a simulated record, e.g. "--sensor-bias-mrad".
+  std::string sim_flag;
+  /// Words the report adds when the effect is named (what it cannot see), or "".
+  std::string report_note;
 };
 
 /// All effects, in the order of the Effect enum.
 const std::vector<EffectInfo>& effect_catalog();
 const EffectInfo& effect_info(Effect effect);
 std::optional<Effect> effect_from_name(std::string_view name);
+/// The number of effects: the size of the table.
+int effect_count();
+/// A data defect (no model parameters; the workflow handles it).
+bool is_data_defect(Effect effect);
+/// The catalog's data defect the workflow looks for: isolated bad samples (docs/diagnose.md §12).
+Effect outliers_effect();
+
+/// What a catalog entry lacks or gets wrong (kind, units, ranges and neutral values, a
+/// momentum source or "none", how the model and the simulation switch it on), one sentence
+/// each; empty for a complete entry.
+std::vector<std::string> catalog_entry_problems(const EffectInfo& entry);
+
+/// The entry and the index within it of a catalog parameter; throws ModelError naming the
+/// parameter when no effect has it (a misspelt name is an error, never a neutral value).
+struct CatalogParam {
+  const EffectInfo* entry;
+  std::size_t index;
+  const EffectParam& param() const { return entry->params[index]; }
+};
+CatalogParam catalog_param(std::string_view name);
 
 /// One parameter of an extended model, for reports.
 struct ExtendedParamInfo {
@@ -98,7 +196,8 @@ class ExtendedModel {
   int num_linear() const { return num_linear_; }
   int num_nonlinear() const { return num_params() - num_linear_; }
   const std::vector<ExtendedParamInfo>& params() const { return params_; }
-  /// Index in theta of a named parameter, or -1.
+  /// Index in theta of a named parameter, or -1 when its effect is not in the model; throws
+  /// ModelError for a name no catalog effect has.
   int index_of(std::string_view name) const;
 
   /// theta for the base parameters p (SI) with every effect at its neutral value.
@@ -120,18 +219,16 @@ class ExtendedModel {
                std::span<const double> yaw_t_s, Eigen::VectorXd& pitch_mrad, Eigen::VectorXd& yaw_mrad) const;
 
  private:
-  struct NonlinearValues {
-    double spin_accel_rad_s2 = 0.0;
-    double stiffness_factor = 1.0;
-    double damping_factor = 1.0;
-    double aero_k = 0.0;
-    double eog_offset_ms = 0.0;
-    double clock_scale = 0.0;     // e of true time = (1 + e) x file time
-    double gain_diff = 0.0;       // g: pitch x (1 + g), yaw x (1 - g)
-    double axis_skew_rad = 0.0;   // the lever axes are 90 deg - skew apart
+  // The nonlinear parameters as the model uses them: the dynamics they set, and the time maps
+  // and readings of the instrument effects, each with its entry's values, in stage order.
+  struct Step {
+    const EffectInfo* entry;
+    std::vector<double> values;
   };
-  // §10-§11: the lever's channels as linear maps of the true nose angles (rows: union times).
-  void apply_instrument(const NonlinearValues& v, Eigen::MatrixXd& pitch, Eigen::MatrixXd& yaw) const;
+  struct NonlinearValues {
+    EffectDynamics dyn;
+    std::vector<Step> time_maps, readings;
+  };
   NonlinearValues unpack(const Eigen::VectorXd& nl) const;
   // Linear inputs of Eq. (1) for the model-state columns (base, launcher rate, imbalance),
   // for a rocket with the given joint; bias columns are added separately.
@@ -168,8 +265,7 @@ class ExtendedModel {
   std::vector<Effect> effects_;
   std::vector<ExtendedParamInfo> params_;
   int num_linear_ = 0;
-  int num_state_columns_ = 0;  // base 6 + launcher 2 + imbalance 2 (those active)
-  bool has_bias_ = false, has_launcher_ = false, has_imbalance_ = false;
+  int num_state_columns_ = 0;  // base 6 + the kStateColumns effects' columns (those active)
   bool time_varying_ = false;
   TimeVaryingIntegrator integrator_ = TimeVaryingIntegrator::kTaylor;
   mutable TaylorCache taylor_cache_;

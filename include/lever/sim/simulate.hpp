@@ -6,14 +6,32 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include "lever/io/lever_csv.hpp"
+#include "lever/model/effects.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/model/two_body.hpp"
 
 namespace lever {
 
 enum class SimModel { kClosedForm, kNonlinear, kModal };
+
+/// Instrument effects of the catalog set by parameter name, in fit units (effects.hpp), and
+/// applied to the simulated samples by their entries' own time maps and readings: the same
+/// code the extended model applies them with.
+struct CatalogInstrument {
+  struct Setting {
+    const EffectInfo* entry = nullptr;
+    std::vector<double> values;  ///< every parameter of the entry, neutral unless set
+  };
+  std::vector<Setting> settings;  ///< one per effect set, in the order first set
+  /// Throws ModelError naming the parameter when it is no instrument effect's time map or
+  /// reading parameter, or the value is not finite.
+  void set(std::string_view param, double value);
+  bool any() const;  ///< some value differs from its neutral one
+};
 
 /// Physics put into the truth without marking it in the file (issue 4; docs/diagnose.md).
 /// Every default is neutral. The nonlinear model puts each into its own equations; the
@@ -34,6 +52,7 @@ struct HiddenEffects {
   double axis_skew_mrad = 0.0;      ///< the lever's axes are 90 deg - skew apart
   int outlier_count = 0;            ///< isolated samples displaced by +-outlier_mrad
   double outlier_mrad = 0.0;
+  CatalogInstrument catalog;        ///< the catalog's other instrument effects, by parameter name
   bool any() const;                 ///< any physical (rocket) effect
   bool instrument() const;          ///< any instrument effect
 };
