@@ -598,3 +598,39 @@ TEST_CASE("an unexplained record's headline rests on an incomplete model: its si
     CHECK(within2 >= c.min_gain_over_white * within2_white);
   }
 }
+
+TEST_CASE("a channel read inverted: channel_gain would need an implausible gain, is refused, the record unexplained",
+          "[discrepancy][ranges][slow]") {
+  // A wiring error outside the catalog: the pitch channel reads -1 x the nose pitch. channel_gain
+  // can mimic it exactly only as (1 + g) / (1 - g) = -1, that is |g| -> infinity with the
+  // response scaled to nothing (a mallaunch rate a fraction of the truth, as on the issue's
+  // record); the local fit, which cannot cross g = 1 where the yaw channel vanishes, stops
+  // beyond the range on the way (0.35 here): either way no instrument error of this kind.
+  Flight f;
+  f.rocket = "gem8";
+  f.noise_mrad = 0.05;
+  f.seed = 29;
+  FitSamples s = simulate(f);
+  for (double& v : s.pitch.value_mrad) v = -v;
+  const Rocket rocket = rocket_preset("gem8");
+
+  DiagnoseOptions only_gain;
+  only_gain.candidates = {Effect::kChannelGain};
+  const DiagnoseResult r1 = diagnose(rocket, s, only_gain);
+  REQUIRE(r1.refusals.size() == 1);
+  CHECK(r1.refusals[0].effect == Effect::kChannelGain);
+  CHECK(std::abs(r1.refusals[0].value) >= 0.3);  // at or beyond the documented range
+  CHECK(r1.effects_found.empty());
+  CHECK(r1.verdict == Verdict::kUnexplained);
+
+  const DiagnoseResult r2 = diagnose(rocket, s);
+  CHECK_FALSE(contains(r2.effects_found, "channel_gain"));
+  for (const DiagnoseStep& step : r2.steps) CHECK_FALSE(range_refusal(step.fit.params, step.fit.theta).has_value());
+  for (const ModelHeadline& m : r2.headline.models) CHECK_FALSE(contains(m.names, "channel_gain"));
+  const std::string text = format_diagnosis(r2, "inverted.csv", "GEM 8", 0.01);
+  INFO(text);
+  CHECK(r2.verdict == Verdict::kUnexplained);  // nothing in the catalog reads a channel inverted
+  CHECK(text.find("refused: channel_gain would need a gain difference of") != std::string::npos);
+  CHECK(text.find("explained by channel_gain") == std::string::npos);
+  CHECK(text.find("mrad/s: met") == std::string::npos);
+}

@@ -621,7 +621,8 @@ std::optional<DiagnoseStep> outlier_step(const Rocket& rocket, const std::vector
 // Returns the index of the chosen candidate in `tests`, or -1.
 int selection_round(const Rocket& rocket, const std::vector<Effect>& current, const std::vector<Effect>& untried,
                     const ExtendedFit& now, const FitSamples& samples, const DiagnoseOptions& options,
-                    std::vector<CandidateTest>& tests, std::vector<ExtendedFit>& fits) {
+                    std::vector<CandidateTest>& tests, std::vector<ExtendedFit>& fits,
+                    std::vector<RangeRefusal>& refusals) {
   // Every candidate is tested at significance / (number of candidates) (Bonferroni), so
   // that a clean flight names nothing with probability at least 1 - significance per step.
   const double level = options.significance / static_cast<double>(untried.size());
@@ -637,7 +638,13 @@ int selection_round(const Rocket& rocket, const std::vector<Effect>& current, co
       test.bic = f.bic;
       test.f_statistic = ft.statistic;
       test.p_value = ft.p_value;
-      test.significant = ft.p_value < level && f.bic < now.bic;
+      // An estimate outside its physical range is no explanation, however well it fits.
+      test.refused = range_refusal(f.params, f.theta);
+      const bool passes = ft.p_value < level && f.bic < now.bic;
+      test.significant = passes && !test.refused;
+      if (passes && test.refused &&
+          std::none_of(refusals.begin(), refusals.end(), [&](const RangeRefusal& r) { return r.effect == e; }))
+        refusals.push_back(*test.refused);
       fits.push_back(std::move(f));
     } catch (const FitError&) {
       test.rss = std::numeric_limits<double>::infinity();
@@ -679,7 +686,7 @@ void find_alternatives(const Rocket& rocket, DiagnoseResult& result) {
       const ExtendedModel model(rocket, set);
       try {
         const ExtendedFit f = fit_extended(model, result.samples_used, carry_over(last, model));
-        if (!(f.bic - last.bic < kEquivalentBic)) continue;
+        if (!(f.bic - last.bic < kEquivalentBic) || range_refusal(f.params, f.theta)) continue;
         std::vector<std::string> names;
         for (Effect e : set) names.push_back(effect_info(e).name);
         if (!result.outliers.empty()) names.push_back("outliers");
@@ -725,7 +732,7 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
     std::vector<CandidateTest> tests;
     std::vector<ExtendedFit> fits;
     const int best = selection_round(rocket, current, untried, result.steps.back().fit, result.samples_used, options,
-                                     tests, fits);
+                                     tests, fits, result.refusals);
     if (best < 0) {
       result.rejected = tests;
       break;
@@ -740,6 +747,10 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
     result.effects_found.push_back(effect_info(*step.added).name);
     result.steps.push_back(std::move(step));
   }
+  // An effect refused in one round and named in a later one within its range is no refusal.
+  std::erase_if(result.refusals, [&](const RangeRefusal& r) {
+    return std::find(current.begin(), current.end(), r.effect) != current.end();
+  });
   // Outliers that a large missing effect hid in the base residual show once it is modelled.
   if (look_for_outliers && result.outliers.empty())
     if (auto step = outlier_step(rocket, current, result.steps.back().fit, result, options))

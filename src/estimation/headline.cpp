@@ -307,6 +307,9 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
       } catch (const FitError&) {
         continue;
       }
+      // A model that needs an implausible value is no credible explanation (docs/diagnose.md
+      // "Physical ranges").
+      if (range_refusal(c.fit.params, c.fit.theta)) continue;
     }
     if (!chosen.empty()) defect_chi2 = std::max(defect_chi2, large_motion_chi2(c.model, c.fit, result.samples_used));
     candidates.push_back(std::move(c));

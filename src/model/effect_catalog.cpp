@@ -302,6 +302,31 @@ CatalogParam catalog_param(std::string_view name) {
   throw ModelError(fmt::format("'{}' is not a parameter of any catalog effect", name));
 }
 
+std::optional<RangeRefusal> range_refusal(const std::vector<ExtendedParamInfo>& params, const Eigen::VectorXd& theta) {
+  for (std::size_t i = 0; i < params.size(); ++i) {
+    if (params[i].effect < 0) continue;  // the six base parameters have no catalog range
+    const CatalogParam c = catalog_param(params[i].name);
+    const EffectParam& p = c.param();
+    const double x = theta(static_cast<Eigen::Index>(i));
+    if (p.lower < x && x < p.upper) continue;
+    RangeRefusal r;
+    r.effect = c.entry->effect;
+    r.parameter = p.name;
+    r.unit = p.unit;
+    r.value = x;
+    r.lower = p.lower;
+    r.upper = p.upper;
+    const std::string unit = p.unit == "1" ? std::string() : " " + p.unit;
+    r.sentence = fmt::format("{} would need {} of {:.3g}{}: not {} (its range is {:g} to {:g}{})", c.entry->name,
+                             p.words, x, unit,
+                             c.entry->kind == EffectKind::kInstrument ? "an instrument error of this kind"
+                                                                       : "the physics of a rocket of this kind",
+                             p.lower, p.upper, unit);
+    return r;
+  }
+  return std::nullopt;
+}
+
 std::vector<std::string> catalog_entry_problems(const EffectInfo& e) {
   std::vector<std::string> out;
   const std::string who = e.name.empty() ? std::string("an unnamed effect") : e.name;

@@ -64,6 +64,8 @@ void verdict_block(std::string& out, const DiagnoseResult& r) {
                        names.empty() ? std::string("no catalog effect is significant") : "named " + names + alts,
                        join(r.unexplained.failed_checks, ", "));
   }
+  for (const RangeRefusal& x : r.refusals)
+    out += fmt::format("  refused: {} (docs/diagnose.md \"Physical ranges\").\n", x.sentence);
   if (!r.alternatives.empty())
     out += fmt::format("  look-alikes: {}{}: this record cannot tell them apart (BIC within 2, docs/diagnose.md §L).\n",
                        names, alts);
@@ -396,7 +398,7 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
                                       const std::string& rocket_name, double significance,
                                       const std::vector<DetectionLimit>& limits) {
   ojson j;
-  j["schema"] = "lever-fit-diagnose/2";
+  j["schema"] = "lever-fit-diagnose/3";
   j["input"] = data_path;
   j["rocket"] = rocket_name;
   j["significance"] = {{"selection", significance},
@@ -412,6 +414,10 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
   for (const auto& c : r.checks) j["checks"].push_back({{"test", c.name}, {"p", c.p_value}, {"rejected", c.rejected}});
   j["outliers"] = outliers_json(r.outliers);
   j["alternatives"] = r.alternatives;
+  j["refused"] = ojson::array();
+  for (const RangeRefusal& x : r.refusals)
+    j["refused"].push_back({{"effect", effect_info(x.effect).name}, {"parameter", x.parameter}, {"value", x.value},
+                            {"lower", x.lower}, {"upper", x.upper}, {"unit", x.unit}, {"sentence", x.sentence}});
   if (!limits.empty()) j["detection_limits"] = detection_limits_json(limits);
   j["unexplained"] = r.verdict == Verdict::kUnexplained ? unexplained_json(r.unexplained) : ojson(nullptr);
   j["mallaunch"] = headline_json(r);

@@ -180,7 +180,7 @@ std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const 
       it,
       "<dl class=\"meta\"><dt>file</dt><dd>{}</dd><dt>rocket</dt><dd>{}</dd><dt>samples</dt><dd>{}</dd>"
       "<dt>levels</dt><dd>selection {:g} per round; verdict {:g} for its {} tests together ({:.2g} each)</dd>"
-      "<dt>made by</dt><dd>{} (JSON schema lever-fit-diagnose/2)</dd></dl>\n",
+      "<dt>made by</dt><dd>{} (JSON schema lever-fit-diagnose/3)</dd></dl>\n",
       escape(data_path), escape(rocket.name), r.steps.front().fit.n, significance, r.verdict_significance,
       r.checks.size(), r.check_level(), escape(html::generator()));
   headline_block(body, r);

@@ -135,6 +135,9 @@ struct CandidateTest {
   double f_statistic = 0.0;
   double p_value = 1.0;
   bool significant = false;
+  /// Its fit needs an estimate at or beyond a physical range: never significant, whatever
+  /// its F-test and BIC (docs/diagnose.md "Physical ranges").
+  std::optional<RangeRefusal> refused = std::nullopt;
 };
 
 struct DiagnoseStep {
@@ -164,6 +167,9 @@ struct DiagnoseResult {
     return checks.empty() ? verdict_significance : verdict_significance / static_cast<double>(checks.size());
   }
   Unexplained unexplained;
+  /// Candidates that passed a round's tests but needed an implausible value, refused and never
+  /// named (one per effect, the first round's): the verdict says which and what they wanted.
+  std::vector<RangeRefusal> refusals;
   /// Other effect sets of the same size that explain the data as well (§L: BIC within 2).
   std::vector<std::vector<std::string>> alternatives;
   std::vector<double> alternative_bic;

@@ -175,6 +175,21 @@ struct ExtendedParamInfo {
   double fd_step = 0.0;
 };
 
+/// An estimate at or beyond its parameter's physical range (docs/diagnose.md "Physical
+/// ranges"): never an explanation of a record.
+struct RangeRefusal {
+  Effect effect{};
+  std::string parameter;
+  std::string unit;
+  double value = 0.0, lower = 0.0, upper = 0.0;
+  /// e.g. "channel_gain would need a gain difference of -31.2: not an instrument error of this kind"
+  std::string sentence;
+};
+
+/// The first effect parameter of an extended model's layout whose value in theta is at or
+/// beyond its physical range (or not a number), or nothing when every one is inside.
+std::optional<RangeRefusal> range_refusal(const std::vector<ExtendedParamInfo>& params, const Eigen::VectorXd& theta);
+
 /// How the time-varying effects' design matrices are computed (docs/diagnose.md §T): by a
 /// Taylor series in body-1 axes (exact to rounding; the default), or by the fixed-step RK4 in
 /// ground axes that the workflow used first (kept as the reference the fast path is tested
