@@ -44,7 +44,7 @@ TEST_CASE("coverage matrix harness: every record is its seed's, sized from its d
   CoverageConfig some = all;
   some.kinds = {"launcher_rate", kHighRateKind};
   const std::vector<CaseSpec> a = coverage_specs(all), b = coverage_specs(some);
-  REQUIRE(a.size() == 12 * 4 + 4);
+  REQUIRE(a.size() == static_cast<std::size_t>(effect_count()) * 4 + 4);
   REQUIRE(b.size() == 6);
   for (const CaseSpec& s : b) {
     bool found = false;

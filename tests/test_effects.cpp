@@ -27,7 +27,8 @@ TEST_CASE("catalog names are the issue's", "[effects]") {
   const std::vector<std::string> expected = {"sensor_bias",       "spin_rate_drift",   "joint_stiffness",
                                              "joint_damping",     "launcher_rate",     "dynamic_imbalance",
                                              "aero_moment",       "eog_time_offset",   "clock_scale",
-                                             "channel_gain",      "axis_skew",         "outliers"};
+                                             "channel_gain",      "axis_skew",         "outliers",
+                                             "channel_delay"};
   REQUIRE(effect_catalog().size() == expected.size());
   for (std::size_t i = 0; i < expected.size(); ++i) {
     CHECK(effect_catalog()[i].name == expected[i]);
@@ -196,6 +197,27 @@ TEST_CASE("instrument effects: the lever's clock, gains and axes act on the clos
   for (std::size_t i = 0; i < ty.size(); ++i) {
     const NoseAngles n = base.nose_angles(paper_gem8_lsq(), (1 + e) * ty[i]);
     CHECK(yaw(static_cast<Eigen::Index>(i)) == Approx((1 - g) * (s * n.pitch_rad + c * n.yaw_rad) * 1e3).margin(1e-10));
+  }
+}
+
+TEST_CASE("channel_delay: the yaw channel is the closed form at its tag less the delay, pitch untouched", "[effects]") {
+  // Independent formulation: the base closed form evaluated at each channel's own instants.
+  const Rocket rocket = rocket_preset("gem8");
+  const TwoBodyModel base(rocket);
+  const ExtendedModel model(rocket, {Effect::kChannelDelay, Effect::kClockScale, Effect::kEogTimeOffset});
+  const std::vector<double> t = grid(0.2, 0.0071, 0.006);
+  const double delay_ms = 1.7, e = 0.004, offset_ms = 0.8;
+  Eigen::VectorXd theta = model.neutral_theta(paper_gem8_lsq());
+  theta(model.index_of("channel_delay_ms")) = delay_ms;
+  theta(model.index_of("clock_scale")) = e;
+  theta(model.index_of("eog_offset_ms")) = offset_ms;
+  Eigen::VectorXd pitch, yaw;
+  model.predict(theta, t, t, pitch, yaw);
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    // The tag is late on the lever's own clock: the clock and the EOG act on the delayed time.
+    const double tp = (1 + e) * t[i] + offset_ms * 1e-3, ty = (1 + e) * (t[i] - delay_ms * 1e-3) + offset_ms * 1e-3;
+    CHECK(pitch(static_cast<Eigen::Index>(i)) == Approx(base.nose_angles(paper_gem8_lsq(), tp).pitch_rad * 1e3).margin(1e-10));
+    CHECK(yaw(static_cast<Eigen::Index>(i)) == Approx(base.nose_angles(paper_gem8_lsq(), ty).yaw_rad * 1e3).margin(1e-10));
   }
 }
 

@@ -142,3 +142,22 @@ TEST_CASE("every catalog effect has the lever-sim flag its entry names", "[lever
     CHECK(help.out.find(e.sim_flag + " ") != std::string::npos);
   }
 }
+
+TEST_CASE("lever-sim --channel-delay-ms: each yaw sample is taken the delay before its tag", "[lever_sim][cli]") {
+  // A delay of one sample interval: the yaw sample tagged t is the undelayed record's at t - dt,
+  // and the first tag (before the true EOG for yaw) is not written; pitch is untouched.
+  const auto plain = run_tool("lever-sim", std::string(kPaperFlags) + " --dt-ms 1");
+  const auto late = run_tool("lever-sim", std::string(kPaperFlags) + " --dt-ms 1 --channel-delay-ms 1");
+  REQUIRE(plain.exit_code == 0);
+  REQUIRE(late.exit_code == 0);
+  const auto a = lever::parse_lever_csv(plain.out, "plain");
+  const auto b = lever::parse_lever_csv(late.out, "late");
+  REQUIRE(b.yaw.time_ms.size() + 1 == a.yaw.time_ms.size());
+  CHECK(b.pitch.value_mrad == a.pitch.value_mrad);
+  for (std::size_t i = 0; i < b.yaw.time_ms.size(); ++i) {
+    CHECK(b.yaw.time_ms[i] == a.yaw.time_ms[i + 1]);
+    CHECK(b.yaw.value_mrad[i] == Approx(a.yaw.value_mrad[i]).margin(1e-9));
+  }
+  const auto bad = run_tool("lever-sim", "--rocket gem8 --channel-delay-ms nan");
+  CHECK(bad.exit_code == 2);
+}

@@ -26,6 +26,7 @@ struct SimFlags {
   std::string beam_file;
   lever::HiddenEffects hidden;
   std::vector<double> bias_mrad, launcher_mrad_s, gains, outliers;
+  double channel_delay_ms = 0.0;
   std::vector<CLI::Option*> modal_flags;
 };
 
@@ -78,6 +79,8 @@ void add_flags(CLI::App& app, SimFlags& f) {
       ->expected(2);
   app.add_option("--axis-skew-mrad", f.hidden.axis_skew_mrad,
                  "hidden: the lever's axes are 90 deg minus this apart [mrad]");
+  app.add_option("--channel-delay-ms", f.channel_delay_ms,
+                 "hidden: the yaw channel's time tags late by this against the pitch's (negative: the pitch's) [ms]");
   app.add_option("--outliers", f.outliers, "hidden: N,SIZE: N isolated samples displaced by +-SIZE [mrad]")
       ->delimiter(',')
       ->expected(2);
@@ -116,6 +119,7 @@ lever::SimRequest request_from(const SimFlags& f) {
     hidden.outlier_count = static_cast<int>(f.outliers[0]);
     hidden.outlier_mrad = f.outliers[1];
   }
+  if (f.channel_delay_ms != 0.0) hidden.catalog.set("channel_delay_ms", f.channel_delay_ms);
   request.hidden = hidden;
   request.noise_mrad = f.noise_mrad;
   request.seed = f.seed;

@@ -15,6 +15,11 @@
 
 namespace lever {
 
+namespace effects {
+// The physics of effects in a file of their own (src/model/effects/).
+void channel_delay_time_map(std::span<const double> x, LeverChannel channel, std::span<double> t, double ms);
+}  // namespace effects
+
 namespace {
 
 std::vector<double> linear_grid(double step, int half_count) {
@@ -260,6 +265,19 @@ std::vector<EffectInfo> make_catalog() {
   {
     EffectInfo e = entry(Effect::kOutliers, "outliers", "isolated bad samples (a data defect): named and left out of the fit", EffectKind::kDataDefect, ModelRole::kWorkflow, "none");
     e.sim_flag = "--outliers";
+    c.push_back(e);
+  }
+  {
+    EffectInfo e = entry(Effect::kChannelDelay, "channel_delay",
+                         "one channel's time tags late against the other's: yaw read at tag - delta (commutated telemetry)",
+                         EffectKind::kInstrument, ModelRole::kTimeMap, "none");
+    e.params = {{"channel_delay_ms", "ms", 0.0, 1e-3, false, -5.0, 5.0,
+                 "commutated telemetry reads the two channels of a frame within one sample interval (1-2.5 ms on "
+                 "these levers); 5 ms is two frames or more, another channel's frame rather than a delay",
+                 "a channel delay", linear_grid(0.25, 19)}};
+    e.time_map = effects::channel_delay_time_map;
+    e.stage = 1;
+    e.sim_flag = "--channel-delay-ms";
     c.push_back(e);
   }
   return c;

@@ -182,6 +182,7 @@ inline double coverage_ceiling(Effect e) {
     case Effect::kClockScale: return 0.05;
     case Effect::kChannelGain: return 0.2;
     case Effect::kAxisSkew: return 200.0;
+    case Effect::kChannelDelay: return 4.0;
     case Effect::kDynamicImbalance: return 50.0;
     default: return std::numeric_limits<double>::infinity();
   }
@@ -285,6 +286,7 @@ inline CoverageCase make_coverage_case(const std::string& kind, const std::strin
       break;
     }
     case Effect::kAxisSkew: h.axis_skew_mrad = sign() * m; break;
+    case Effect::kChannelDelay: h.catalog.set("channel_delay_ms", sign() * m); break;
     case Effect::kOutliers: break;
   }
   return c;

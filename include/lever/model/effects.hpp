@@ -46,6 +46,7 @@ enum class Effect : int {
   kChannelGain,
   kAxisSkew,
   kOutliers,
+  kChannelDelay,
 };
 
 /// What an effect is a defect of (docs/diagnose.md "Adding an effect").
