@@ -150,6 +150,7 @@ set(LEVER_CORE_SOURCES
   src/io/lever_csv.cpp
   src/io/atomic_file.cpp
   src/io/file.cpp
+  src/io/quality.cpp
   src/estimation/fit.cpp
   src/estimation/fit_inputs.cpp
   src/estimation/graphical.cpp
@@ -162,10 +163,12 @@ set(LEVER_CORE_SOURCES
   src/estimation/linearisation.cpp
   src/estimation/plan.cpp
   src/estimation/tolerance.cpp
+  src/estimation/plausibility.cpp
   src/report/flight.cpp
   src/report/report.cpp
   src/report/report_table.cpp
   src/report/report_json.cpp
+  src/report/quality_report.cpp
   src/report/residuals_csv.cpp
   src/report/plot.cpp
   src/report/diagnosis_report.cpp

@@ -869,7 +869,7 @@ TEST_CASE("batch: manifest with rockets and labels, --diagnose, bad invocations"
     CHECK(l["diagnose"]["effects_found"].is_array());
     const std::string verdict = l["diagnose"]["verdict"];
     CHECK((verdict == "complete" || verdict == "explained" || verdict == "unexplained"));
-    CHECK(l["diagnose"]["diagnosis"]["schema"] == "lever-fit-diagnose/2");
+    CHECK(l["diagnose"]["diagnosis"]["schema"] == "lever-fit-diagnose/3");
     CHECK(l["diagnose"]["diagnosis"]["verdict"] == verdict);
     CHECK(l["diagnose"]["diagnosis"]["effects_found"] == l["diagnose"]["effects_found"]);
   }

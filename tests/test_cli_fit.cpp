@@ -240,7 +240,7 @@ TEST_CASE("lever-fit: --json parses and holds the documented keys", "[cli][json]
   REQUIRE(r.status == 0);
   CHECK(r.err.empty());
   const auto j = nlohmann::json::parse(r.out);
-  CHECK(j["schema"] == "lever-fit/2");
+  CHECK(j["schema"] == "lever-fit/3");
   CHECK(j["rocket"]["name"] == "GEM 8");
   CHECK(j["method"] == "both");
   for (const char* k : {"theta_n0_mrad", "psi_n0_mrad", "theta_rate_n0_mrad_s", "psi_rate_n0_mrad_s", "alpha_y_mrad",
@@ -252,7 +252,7 @@ TEST_CASE("lever-fit: --json parses and holds the documented keys", "[cli][json]
   CHECK(j["mallaunch"]["c_factor"].get<double>() == Approx(0.276).margin(0.001));
   CHECK(j["mallaunch"]["rate_mrad_s"]["value"].is_number());
   CHECK(j["mallaunch"]["rate_mrad_s"]["sigma"].is_number());
-  // lever-fit/2: the total at EOG from every source; the base model's one source is the vibration.
+  // lever-fit/3: the total at EOG from every source; the base model's one source is the vibration.
   CHECK(j["mallaunch"]["total_rate_mrad_s"]["value"] == j["mallaunch"]["rate_mrad_s"]["value"]);
   CHECK(j["mallaunch"]["total_rate_mrad_s"]["sigma"] == j["mallaunch"]["rate_mrad_s"]["sigma"]);
   CHECK(j["mallaunch"]["sources"].size() == 1);

@@ -155,11 +155,11 @@ TEST_CASE("the misalignment rate map is remembered per rocket, never served stal
   }
 }
 
-TEST_CASE("JSON report: schema lever-fit/2 with the documented keys", "[report][json]") {
+TEST_CASE("JSON report: schema lever-fit/3 with the documented keys", "[report][json]") {
   const Report r = gem8_report(Method::kBoth);
   const nlohmann::ordered_json j = to_json(r);
   CHECK(j.begin().key() == "schema");
-  CHECK(j["schema"] == "lever-fit/2");
+  CHECK(j["schema"] == "lever-fit/3");
   CHECK(j["input"]["path"] == "lever.csv");
   CHECK(j["rocket"]["name"] == "GEM 8");
   CHECK(j["method"] == "both");

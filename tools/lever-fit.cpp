@@ -62,7 +62,7 @@ int main(int argc, char** argv) {
                  "refuse records with more samples per channel than N (default 200000), and files larger than "
                  "160 bytes per such sample, before spending memory on them")
       ->check(CLI::PositiveNumber);
-  app.add_flag("--json", cmd.json, "print the report as JSON, schema lever-fit/2 (docs/json-schema.md)");
+  app.add_flag("--json", cmd.json, "print the report as JSON, schema lever-fit/3 (docs/json-schema.md)");
   app.add_option("--residuals", cmd.residuals_path,
                  "write residuals (data minus model) to FILE.csv: time_ms,pitch_residual_mrad,yaw_residual_mrad");
   app.add_option("--plot", cmd.plot_path,

@@ -53,7 +53,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
   double noise_mrad = 0.0;
   app.add_option("data", data_path, "optical-lever samples, lever-csv v1")->required();
   app.add_option("--rocket", rocket_flag, "rocket preset (gem7, gem8) or rocket TOML; default: the CSV's '# rocket:'");
-  app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/2)");
+  app.add_flag("--json", json, "print the result as JSON (schema lever-fit-diagnose/3)");
   app.add_option("--plot", plot_path, "before/after figure: FILE.png or FILE.svg");
   app.add_option("--html", html_path,
                  "write the diagnosis as one self-contained HTML page to FILE (verdict, steps, the figure; "
@@ -72,6 +72,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
     if (!plot_path.empty()) check_plot_flag(plot_path);
     ReadOptions ropt;
     ropt.drop_before_eog = drop_before_eog;
+    ropt.keep_unordered_times = true;  // the data-quality checks report and handle them
     const LeverRecord record = read_lever_csv(data_path, ropt);
     const Rocket rocket = rocket_for_record(rocket_flag, record.rocket_ref, data_path);
     const DiagnoseResult result = diagnose_flight(record, rocket, options);

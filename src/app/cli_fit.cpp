@@ -112,6 +112,7 @@ FlightOptions flight_options(const FitCommand& cmd) {
   o.fit.pitch_noise_mrad = cmd.pitch_noise_mrad;
   o.fit.yaw_noise_mrad = cmd.yaw_noise_mrad;
   o.read.drop_before_eog = cmd.drop_before_eog;
+  o.read.keep_unordered_times = true;  // the data-quality checks report and handle them
   o.read.max_samples_per_channel = cmd.max_samples;
   if (!cmd.plot_path.empty() && !plot_format_supported(cmd.plot_path)) {
     usage_error(fmt::format("--plot: {}: unsupported format (use a .png or .svg file name)", cmd.plot_path));

@@ -75,7 +75,7 @@ void table(std::string& out, const std::vector<Flight>& flights) {
       "<table class=\"sortable\" id=\"flights\">\n<thead><tr><th>path</th><th>flight</th><th>status</th>"
       "<th>rocket</th><th class=\"n\">samples</th><th class=\"n\">|ω′| mrad/s</th><th class=\"n\">1σ</th>"
       "<th class=\"n\">total mrad/s</th><th>goal</th><th class=\"n\">pitch RMS mrad</th>"
-      "<th class=\"n\">yaw RMS mrad</th><th class=\"n\">warnings</th><th>error</th></tr></thead>\n<tbody>\n";
+      "<th class=\"n\">yaw RMS mrad</th><th class=\"n\">warnings</th><th class=\"n\">data quality</th><th>error</th></tr></thead>\n<tbody>\n";
   for (std::size_t i = 0; i < flights.size(); ++i) {
     const SummaryFields& r = flights[i].row;
     const std::string k = fmt::format("results.{}.report.", i);
@@ -95,8 +95,9 @@ void table(std::string& out, const std::vector<Flight>& flights) {
                : "<td></td>";
     out += cell(r.pitch_rms_mrad, "{:.4f}", k + "residuals.pitch_rms_mrad");
     out += cell(r.yaw_rms_mrad, "{:.4f}", k + "residuals.yaw_rms_mrad");
-    fmt::format_to(it, "<td class=\"n\">{}</td><td class=\"error\">{}</td></tr>\n",
-                   r.warnings ? std::to_string(*r.warnings) : "", escape(r.error));
+    fmt::format_to(it, "<td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"error\">{}</td></tr>\n",
+                   r.warnings ? std::to_string(*r.warnings) : "",
+                   r.data_quality ? std::to_string(*r.data_quality) : "", escape(r.error));
   }
   out += "</tbody>\n</table>\n";
 }

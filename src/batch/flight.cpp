@@ -164,7 +164,9 @@ LoadedFlight load_flight(const BatchFlight& f, const std::string& rocket_arg) {
   in.bytes = try_read_whole_file(f.path);
   try {
     // An unreadable file: the reader's own message (is a folder, no permission, ...).
-    in.record = in.bytes ? parse_lever_csv(*in.bytes, f.path) : read_lever_csv(f.path);
+    ReadOptions read;
+    read.keep_unordered_times = true;  // the data-quality checks report and handle them
+    in.record = in.bytes ? parse_lever_csv(*in.bytes, f.path, read) : read_lever_csv(f.path, read);
   } catch (const InputError&) {
     in.error = std::current_exception();
     in.record.reset();

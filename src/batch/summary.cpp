@@ -89,7 +89,7 @@ std::string summary_header() {
   }
   h += ",mallaunch_rate_mrad_s,mallaunch_rate_sigma_mrad_s,total_rate_mrad_s,total_rate_sigma_mrad_s,determined,"
        "exceeds_goal,misalignment_rate_mrad_s,"
-       "pitch_rms_mrad,yaw_rms_mrad,whiteness_p,sigma_basis,warnings,effects_found,error";
+       "pitch_rms_mrad,yaw_rms_mrad,whiteness_p,sigma_basis,warnings,data_quality,effects_found,error";
   return h;
 }
 
@@ -121,6 +121,7 @@ std::string summary_row(const SummaryFields& f) {
   add(row, f.whiteness_p);
   add(row, f.sigma_basis);
   add(row, f.warnings);
+  add(row, f.data_quality);
   row += ',';
   if (f.effects) {
     std::string names;
@@ -162,6 +163,7 @@ void add_report_fields(SummaryFields& f, const Report& report) {
     f.sigma_basis = "graphical";
   }
   f.warnings = report.warnings.size();
+  f.data_quality = report.data_quality.findings.size();
 }
 
 SummaryFields summary_fields(const ojson& r) {
@@ -195,6 +197,7 @@ SummaryFields summary_fields(const ojson& r) {
     f.whiteness_p = double_at(report, {"residuals", "ljung_box", "p_value"});
     f.sigma_basis = text_at(report, {"sigma_basis"});
     if (const ojson* w = at(report, {"warnings"}); w != nullptr && w->is_array()) f.warnings = w->size();
+    if (const ojson* q = at(report, {"data_quality"}); q != nullptr && q->is_array()) f.data_quality = q->size();
   }
   if (const ojson* d = at(r, {"diagnose", "effects_found"}); d != nullptr && d->is_array()) {
     f.effects.emplace();

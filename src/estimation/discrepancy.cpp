@@ -6,6 +6,7 @@
 #include <limits>
 #include <numbers>
 #include <numeric>
+#include <optional>
 
 #include <ceres/ceres.h>
 #include <Eigen/Dense>
@@ -786,12 +787,10 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
 }
 
 
-DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, const DiagnoseOptions& options) {
-  try {
-    const TwoBodyModel check(rocket);
-  } catch (const ModelError& e) {
-    throw InputError(record.source, 0, 0, e.what());
-  }
+namespace {
+
+/// The record's samples after its t_eog, diagnosed (no data-quality handling).
+DiagnoseResult diagnose_as_given(const LeverRecord& record, const Rocket& rocket, const DiagnoseOptions& options) {
   const FitSamples samples = select_samples(record);
   if (static_cast<int>(samples.size()) <= kNumParams)
     throw InputError(record.source, 0, 0,
@@ -803,6 +802,47 @@ DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, 
     // The message every front end prints, as fit_flight words it (report/flight.hpp).
     throw FitError(fmt::format("{}: fit failed: {}", record.source, e.what()));
   }
+}
+
+RateVector headline_total(const Headline& h) {
+  RateVector r = h.total;
+  r.magnitude_mrad_s = h.total_rate_mrad_s;
+  r.sigma_mrad_s = h.total_sigma_mrad_s;
+  return r;
+}
+
+}  // namespace
+
+DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, const DiagnoseOptions& options) {
+  std::optional<TwoBodyModel> model;
+  try {
+    model.emplace(rocket);
+  } catch (const ModelError& e) {
+    throw InputError(record.source, 0, 0, e.what());
+  }
+  const RecordQuality quality = check_record(record);
+  DiagnoseResult result = diagnose_as_given(quality.excluded > 0 ? quality.handled : record, rocket, options);
+  DataQuality& dq = result.data_quality;
+  dq.findings = quality.findings;
+  dq.excluded = quality.excluded;
+  // The noise-level criterion judges the data's own scatter, never a given noise figure.
+  for (QualityFinding& f : fit_plausibility(*model, result.samples_used)) dq.findings.push_back(std::move(f));
+  if (dq.handled()) {
+    dq.after = headline_total(result.headline);
+    try {
+      dq.before = headline_total(diagnose_as_given(record_as_given(record), rocket, options).headline);
+    } catch (const std::exception& e) {
+      dq.before_note = e.what();
+    }
+  }
+  for (const QualityFinding& f : dq.findings) result.warnings.push_back(quality_warning(f));
+  if (result.verdict == Verdict::kUnexplained && !dq.findings.empty()) {
+    // What the record's own checks found comes first among the causes outside the catalog.
+    result.unexplained.causes.insert(result.unexplained.causes.begin(),
+                                     fmt::format("the data-quality checks found: the {} channel: {}",
+                                                 dq.findings.front().channel, dq.findings.front().detail));
+  }
+  return result;
 }
 
 }  // namespace lever

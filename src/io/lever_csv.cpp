@@ -270,7 +270,7 @@ class Parser {
       }
     }
     if (!time_ms) fail(line, time_column, "a row with no time (the time cell is empty)");
-    if (previous_time_ms_ && !(*time_ms > *previous_time_ms_)) {
+    if (previous_time_ms_ && !(*time_ms > *previous_time_ms_) && !options_.keep_unordered_times) {
       fail(line, time_column,
            fmt::format("time {} ms is not after previous {} ms (times must be strictly increasing)", exact(*time_ms),
                        exact(*previous_time_ms_)));

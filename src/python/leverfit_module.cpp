@@ -33,6 +33,7 @@
 #include "lever/pool/pool_report.hpp"
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
+#include "lever/report/quality_report.hpp"
 #include "lever/report/report.hpp"
 #include "lever/report/report_json.hpp"
 #include "lever/sim/simulate.hpp"
@@ -111,6 +112,7 @@ lever::LeverRecord load(const py::object& data, bool drop_before_eog, std::strin
     path = py::str(py::module_::import("os").attr("fspath")(data)).cast<std::string>();
     lever::ReadOptions o;
     o.drop_before_eog = drop_before_eog;
+    o.keep_unordered_times = true;  // the data-quality checks report and handle them
     return lever::read_lever_csv(path, o);
   }
   if (!py::isinstance<py::dict>(data) && !py::hasattr(data, "keys")) {
@@ -429,9 +431,12 @@ void bind_fit(py::module_& m) {
                              },
                              "sigma(data), sigma(rocket), combined and the dominant factor (as_dict()'s)")
       .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; })
+      .def_property_readonly("data_quality",
+                             [](const Fit& f) { return to_python(lever::data_quality_json(f.report.data_quality)); },
+                             "the data-quality findings, as JSON `data_quality` (docs/quality.md)")
       .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; })
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
-           "the report as `lever-fit FILE --json` writes it (schema lever-fit/2), as Python objects")
+           "the report as `lever-fit FILE --json` writes it (schema lever-fit/3), as Python objects")
       .def("to_json", [](const Fit& f) { return lever::json_text(f.report); },
            "the text `lever-fit FILE --json` prints")
       .def("table", [](const Fit& f) { return lever::format_table(f.report); }, "the text `lever-fit FILE` prints")
@@ -450,6 +455,11 @@ void bind_diagnosis(py::module_& m) {
       .def_property_readonly("effects_found", [](const Diagnosis& d) { return d.result.effects_found; })
       .def_property_readonly("c_factor", [](const Diagnosis& d) { return d.result.c_factor; })
       .def_property_readonly("steps", [](const Diagnosis& d) { return d.result.steps.size(); })
+      .def_property_readonly("data_quality",
+                             [](const Diagnosis& d) { return to_python(lever::data_quality_json(d.result.data_quality)); },
+                             "the data-quality findings, as JSON `data_quality` (docs/quality.md)")
+      .def_property_readonly("warnings", [](const Diagnosis& d) { return d.result.warnings; },
+                             "every data-quality finding as one line, as JSON `warnings`")
       .def("as_dict",
            [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket_name, d.significance, d.limits)); },
            "the report as `lever-fit diagnose FILE --json` writes it")

@@ -1,6 +1,7 @@
 // The views of a diagnosis (issue 10 item 4): the readable report and the JSON, both from one
 // typed DiagnoseResult. Statistics and physics: docs/diagnose.md.
 #include "lever/report/diagnosis_report.hpp"
+#include "lever/report/quality_report.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -218,14 +219,17 @@ std::string verdict_sentence(const DiagnoseResult& r) {
   for (const auto& a : r.alternatives) alts += ", or equally " + join(a, " + ");
   const double noise = r.final_step().fit.noise_mrad;
   if (r.verdict == Verdict::kComplete)
-    return fmt::format("complete: no missing effect; the residual passes every test (noise {:.4f} mrad)", noise);
+    return fmt::format("complete: no missing effect; the residual passes every test (noise {:.4f} mrad)", noise) +
+           data_quality_clause(r.data_quality, false);
   if (r.verdict == Verdict::kExplained)
     return fmt::format("explained by {}{}; the residual then passes every test (noise {:.4f} mrad)", names, alts,
-                       noise);
+                       noise) +
+           data_quality_clause(r.data_quality, false);
   const std::vector<std::string> parts = leftover_parts(r.unexplained);
   std::string s = "unexplained: " + (parts.empty() ? std::string("the residual is not noise") : join(parts, ", "));
   s += names.empty() ? std::string("; no catalog effect is significant") : "; named " + names + alts;
-  return s + "; the final residual fails: " + join(r.unexplained.failed_checks, ", ");
+  return s + "; the final residual fails: " + join(r.unexplained.failed_checks, ", ") +
+         data_quality_clause(r.data_quality, true);
 }
 
 std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_path, const std::string& rocket_name,
@@ -270,6 +274,10 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
   for (const auto& c : r.checks) out += fmt::format(" {} p = {:.3g}{}", c.name, c.p_value, c.rejected ? " REJECTED" : "");
   out += "\n\n";
   verdict_block(out, r);
+  if (!r.data_quality.findings.empty()) {
+    out += fmt::format("  {}\n\n", verdict_sentence(r));
+    out += format_data_quality(r.data_quality);
+  }
   limits_block(out, limits);
   const ExtendedFit& last = r.final_step().fit;
   out += "\nEOG estimates under the final model\n";
@@ -277,6 +285,10 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
     out += fmt::format("  {:<22} {:>10.4f} +- {:<8.3g} {}\n", last.params[static_cast<std::size_t>(j)].name,
                        last.theta(j), last.sigma(j), last.params[static_cast<std::size_t>(j)].unit);
   headline_block(out, r);
+  if (!r.warnings.empty()) {
+    out += "\nWarnings\n";
+    for (const auto& w : r.warnings) out += "  - " + w + "\n";
+  }
   return out;
 }
 
@@ -402,7 +414,7 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
                                       const std::string& rocket_name, double significance,
                                       const std::vector<DetectionLimit>& limits) {
   ojson j;
-  j["schema"] = "lever-fit-diagnose/2";
+  j["schema"] = "lever-fit-diagnose/3";
   j["input"] = data_path;
   j["rocket"] = rocket_name;
   j["significance"] = {{"selection", significance},
@@ -421,6 +433,9 @@ nlohmann::ordered_json diagnosis_json(const DiagnoseResult& r, const std::string
   if (!limits.empty()) j["detection_limits"] = detection_limits_json(limits);
   j["unexplained"] = r.verdict == Verdict::kUnexplained ? unexplained_json(r.unexplained) : ojson(nullptr);
   j["mallaunch"] = headline_json(r);
+  j["data_quality"] = data_quality_json(r.data_quality);
+  j["data_quality_handling"] = data_quality_handling_json(r.data_quality);
+  j["warnings"] = r.warnings;
   return j;
 }
 

@@ -97,9 +97,11 @@ Report fit_flight(const LeverRecord& record, const Rocket& rocket, std::string r
   return fit_flight(record, std::move(model), std::move(rocket_source), options);
 }
 
-Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel> model, std::string rocket_source,
-                  const FlightOptions& options) {
-  check_options(options);
+namespace {
+
+/// The fit of the record as it is (no data-quality handling).
+Report fit_as_given(const LeverRecord& record, std::shared_ptr<const TwoBodyModel> model, std::string rocket_source,
+                    const FlightOptions& options) {
   FitSamples samples = select_samples(record, options.t_max_ms);
   check_sample_count(*model, samples, record, options);
 
@@ -120,6 +122,43 @@ Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel>
     report.rocket_uncertainty = propagate_tolerances(*model, report.samples, options.fit, *report.least_squares,
                                                      *report.least_squares_mallaunch);
     for (const auto& w : report.rocket_uncertainty->warnings) report.warnings.push_back(w);
+  }
+  return report;
+}
+
+}  // namespace
+
+Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel> model, std::string rocket_source,
+                  const FlightOptions& options) {
+  check_options(options);
+  if (!options.data_quality) return fit_as_given(record, std::move(model), std::move(rocket_source), options);
+  const RecordQuality quality = check_record(record, options.quality);
+  const LeverRecord& used = quality.excluded > 0 ? quality.handled : record;
+  Report report = fit_as_given(used, model, rocket_source, options);
+  DataQuality& dq = report.data_quality;
+  dq.findings = quality.findings;
+  dq.excluded = quality.excluded;
+  // The noise-level criterion judges the data's own scatter (all six parameters free), never a
+  // given noise figure: the same numbers as under diagnose.
+  for (QualityFinding& f : fit_plausibility(*model, report.samples, 0.0, 0.0, options.quality, options.plausibility))
+    dq.findings.push_back(std::move(f));
+  if (dq.handled()) {
+    dq.after = report.mallaunch().total.total;
+    FlightOptions plain = options;
+    plain.data_quality = false;
+    try {
+      dq.before = fit_as_given(record_as_given(record), model, rocket_source, plain).mallaunch().total.total;
+    } catch (const std::exception& e) {
+      dq.before_note = e.what();
+    }
+  }
+  for (const QualityFinding& f : dq.findings) report.warnings.push_back(quality_warning(f));
+  if (dq.handled() && dq.before && dq.after) {
+    report.warnings.push_back(fmt::format(
+        "data quality: {} sample(s) excluded by the handling; the total rate at EOG is {:.2f} +- {:.2f} mrad/s with "
+        "them and {:.2f} +- {:.2f} mrad/s without",
+        dq.excluded, dq.before->magnitude_mrad_s, dq.before->sigma_mrad_s, dq.after->magnitude_mrad_s,
+        dq.after->sigma_mrad_s));
   }
   return report;
 }

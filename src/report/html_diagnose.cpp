@@ -10,6 +10,7 @@
 #include "lever/estimation/mallaunch.hpp"
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/html.hpp"
+#include "lever/report/quality_report.hpp"
 
 namespace lever {
 
@@ -180,10 +181,16 @@ std::string diagnosis_html(const DiagnoseResult& r, const Rocket& rocket, const 
       it,
       "<dl class=\"meta\"><dt>file</dt><dd>{}</dd><dt>rocket</dt><dd>{}</dd><dt>samples</dt><dd>{}</dd>"
       "<dt>levels</dt><dd>selection {:g} per round; verdict {:g} for its {} tests together ({:.2g} each)</dd>"
-      "<dt>made by</dt><dd>{} (JSON schema lever-fit-diagnose/2)</dd></dl>\n",
+      "<dt>made by</dt><dd>{} (JSON schema lever-fit-diagnose/3)</dd></dl>\n",
       escape(data_path), escape(rocket.name), r.steps.front().fit.n, significance, r.verdict_significance,
       r.checks.size(), r.check_level(), escape(html::generator()));
   headline_block(body, r);
+  body += data_quality_html(r.data_quality);
+  if (!r.warnings.empty()) {
+    body += "<h2>Warnings</h2>\n<ul class=\"warnings\">\n";
+    for (const std::string& w : r.warnings) body += "<li>" + escape(w) + "</li>\n";
+    body += "</ul>\n";
+  }
   body += "<h2>Residuals before and after</h2>\n";
   body +=
       html::figure([&](const std::filesystem::path& p) { write_diagnosis_plot(p, rocket, record, r); }, "diagnose",

@@ -12,6 +12,7 @@
 #include "lever/model/rocket.hpp"
 #include "lever/report/html.hpp"
 #include "lever/report/plot.hpp"
+#include "lever/report/quality_report.hpp"
 
 namespace lever {
 
@@ -57,7 +58,7 @@ void provenance(std::string& out, const Report& report) {
   fmt::format_to(it, "<dt>t<sub>eog</sub></dt><dd>{} ms; window {}</dd>\n", c.t_eog_ms,
                  c.t_max_ms ? fmt::format("t − t<sub>eog</sub> ≤ {} ms", *c.t_max_ms) : std::string("whole record"));
   fmt::format_to(it, "<dt>method</dt><dd>{}, loss {}</dd>\n", to_string(c.method), escape(c.loss.str()));
-  fmt::format_to(it, "<dt>made by</dt><dd>{} (JSON schema lever-fit/2)</dd>\n</dl>\n", escape(html::generator()));
+  fmt::format_to(it, "<dt>made by</dt><dd>{} (JSON schema lever-fit/3)</dd>\n</dl>\n", escape(html::generator()));
 }
 
 void headline(std::string& out, const Mallaunch& m, const std::string& key) {
@@ -190,6 +191,7 @@ std::string fit_html(const Report& report) {
   if (report.least_squares && report.graphical)
     mallaunch_block(body, *report.graphical_mallaunch, "graphical.mallaunch", " (graphical method)");
   if (report.least_squares) residuals_table(body, *report.least_squares);
+  body += data_quality_html(report.data_quality);
   body += "<h2>Warnings</h2>\n";
   if (report.warnings.empty()) {
     body += "<p>none</p>\n";

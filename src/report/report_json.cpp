@@ -1,4 +1,4 @@
-// The JSON of a report, schema "lever-fit/2" (docs/json-schema.md), written once: each part of
+// The JSON of a report, schema "lever-fit/3" (docs/json-schema.md), written once: each part of
 // the schema is one function template over a writer (json_writer.hpp), and both outputs come
 // from the same templates:
 //   to_json                  JsonTree, the nlohmann tree (Python's as_dict)
@@ -357,6 +357,50 @@ void write_rocket_uncertainty(W& w, const RocketUncertainty& u) {
   w.end_object();
 }
 
+/// docs/json-schema.md, `data_quality` and `data_quality_handling` (the same keys as
+/// quality_report.hpp's data_quality_json writes for diagnose).
+template <class W>
+void write_data_quality(W& w, const DataQuality& q) {
+  w.key("data_quality").begin_array();
+  for (const QualityFinding& f : q.findings) {
+    w.begin_object();
+    w.key("kind").string(to_string(f.kind));
+    w.key("channel").string(f.channel);
+    w.key("t_ms").number(f.t_ms);
+    w.key("n").integer(f.n);
+    w.key("detail").string(f.detail);
+    w.key("excluded").integer(f.excluded);
+    w.key("effect").string(f.effect());
+    w.end_object();
+  }
+  w.end_array();
+  w.key("data_quality_handling");
+  if (!q.handled()) {
+    w.null();
+    return;
+  }
+  w.begin_object();
+  w.key("excluded").integer(q.excluded);
+  for (const auto& [key, rate] : {std::pair{"before", &q.before}, std::pair{"after", &q.after}}) {
+    w.key(key);
+    if (!*rate) {
+      w.null();
+      continue;
+    }
+    w.begin_object();
+    w.key("total_rate_mrad_s").number((*rate)->magnitude_mrad_s);
+    w.key("sigma_mrad_s").number((*rate)->sigma_mrad_s);
+    w.end_object();
+  }
+  w.key("before_note");
+  if (q.before) {
+    w.null();
+  } else {
+    w.string(q.before_note);
+  }
+  w.end_object();
+}
+
 /// The whole report object (no trailing newline); "description" ends the "rocket" object
 /// when given (lever-fit --json --print-rocket).
 template <class W>
@@ -364,7 +408,7 @@ void write_report(W& w, const Report& report, const std::string* rocket_descript
   std::optional<GraphicalExtras> extras;
   if (report.graphical) extras = graphical_extras(report);
   w.begin_object();
-  w.key("schema").string("lever-fit/2");
+  w.key("schema").string("lever-fit/3");
   w.key("input");
   write_input(w, report);
   w.key("rocket");
@@ -385,6 +429,7 @@ void write_report(W& w, const Report& report, const std::string* rocket_descript
     w.key("graphical");
     write_graphical(w, *report.graphical, *extras, *report.graphical_mallaunch);
   }
+  write_data_quality(w, report.data_quality);
   w.key("warnings").strings(report.warnings);
   w.end_object();
 }

@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 
 #include "lever/model/rocket.hpp"
+#include "lever/report/quality_report.hpp"
 #include "lever/report/report.hpp"
 #include "report_residuals.hpp"
 
@@ -240,6 +241,10 @@ std::string format_table(const Report& report) {
   if (report.graphical) table_graphical(out, report);
   table_mallaunch(out, report);
   if (report.rocket_uncertainty) table_rocket_uncertainty(out, *report.rocket_uncertainty);
+  if (!report.data_quality.findings.empty()) {
+    out += '\n';
+    out += format_data_quality(report.data_quality);
+  }
   if (!report.warnings.empty()) {
     out += "\nWarnings\n";
     for (const auto& w : report.warnings) fmt::format_to(std::back_inserter(out), "  - {}\n", w);

@@ -1,6 +1,8 @@
 // libFuzzer target for the lever-csv reader. A finding is anything but a clean accept or an
 // InputError: another exception, a crash, a sanitizer report, or an accepted record that
-// does not survive write -> parse with the same samples.
+// does not survive write -> parse with the same samples. Read with unordered times kept, the
+// record goes through the data-quality checks (io/quality.hpp): their handled record must have
+// strictly increasing times and exactly the samples the findings did not exclude.
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -9,6 +11,7 @@
 
 #include "lever/errors.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/io/quality.hpp"
 
 namespace {
 
@@ -49,5 +52,18 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     }
     check_round_trip(record);
   }
+  lever::ReadOptions unordered;
+  unordered.keep_unordered_times = true;
+  lever::LeverRecord record;
+  try {
+    record = lever::parse_lever_csv(text, "fuzz.csv", unordered);
+  } catch (const lever::InputError&) {
+    return 0;
+  }
+  const lever::RecordQuality q = lever::check_record(record);
+  if (!lever::times_increasing(q.handled)) finding("the data-quality handling left unordered times");
+  const std::size_t before = record.pitch.time_ms.size() + record.yaw.time_ms.size();
+  const std::size_t after = q.handled.pitch.time_ms.size() + q.handled.yaw.time_ms.size();
+  if (before - after != static_cast<std::size_t>(q.excluded)) finding("excluded samples do not add up");
   return 0;
 }

@@ -31,6 +31,7 @@ struct SummaryFields {
   std::optional<double> pitch_rms_mrad, yaw_rms_mrad, whiteness_p;
   std::string sigma_basis;
   std::optional<std::size_t> warnings;               ///< their number
+  std::optional<std::size_t> data_quality;           ///< the number of data-quality findings
   std::optional<std::vector<std::string>> effects;   ///< nullopt: not diagnosed
   std::string error;
 };

@@ -13,6 +13,7 @@
 #include "lever/model/effects.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/headline.hpp"
+#include "lever/estimation/plausibility.hpp"
 #include "lever/estimation/residual_tests.hpp"
 #include "lever/model/rocket.hpp"
 
@@ -170,13 +171,19 @@ struct DiagnoseResult {
   /// Samples named as outliers and left out of every fit after that step (§12).
   std::vector<OutlierSample> outliers;
   FitSamples samples_used;  ///< the samples the final model was fitted to
+  /// The data-quality findings (diagnose_flight; docs/quality.md), the headline before and after
+  /// their handling, and each finding as a warning line.
+  DataQuality data_quality;
+  std::vector<std::string> warnings;
   const DiagnoseStep& final_step() const { return steps.back(); }
 };
 
 DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const DiagnoseOptions& options = {});
 
-/// The typed entry for front ends (CLI, batch, Python): the record's samples after its t_eog,
-/// diagnosed. Throws InputError (naming record.source) for a rocket the model cannot use or
+/// The typed entry for front ends (CLI, batch, Python): the record's data-quality checks and
+/// their handling (quality.hpp), its samples after its t_eog diagnosed, then the fit-based checks
+/// (plausibility.hpp) and, when the handling left samples out, the record as given diagnosed for
+/// the headline before it. Throws InputError (naming record.source) for a rocket the model cannot use or
 /// too few samples, FitError "SOURCE: fit failed: WHY" when a fit fails.
 DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, const DiagnoseOptions& options = {});
 

@@ -43,6 +43,9 @@ inline constexpr std::size_t kMaxFileBytesPerSample = 160;
 
 struct ReadOptions {
   bool drop_before_eog = false;  ///< drop (and count) samples before t_eog instead of rejecting
+  /// Keep a row whose time is not after the previous row's instead of rejecting the file: the
+  /// data-quality checks (quality.hpp) report it and leave the samples concerned out.
+  bool keep_unordered_times = false;
   /// Refuse a record with more samples than this in either channel (checked while parsing, and
   /// the file size, kMaxFileBytesPerSample per sample, before anything is read).
   std::size_t max_samples_per_channel = kDefaultMaxSamplesPerChannel;

@@ -30,7 +30,7 @@ std::string verdict_sentence(const DiagnoseResult& result);
 std::string step_parameters_text(const DiagnoseStep& step, const DiagnoseResult& result, const char* plus_minus,
                                  const char* none);
 
-/// The same as JSON, schema "lever-fit-diagnose/2" (docs/diagnose.md, section JSON).
+/// The same as JSON, schema "lever-fit-diagnose/3" (docs/diagnose.md, section JSON).
 /// With `limits`, a `detection_limits` object (detection_limits_json).
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& result, const std::string& data_path,
                                       const std::string& rocket_name, double significance,

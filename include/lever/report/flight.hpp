@@ -11,7 +11,9 @@
 
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
+#include "lever/estimation/plausibility.hpp"
 #include "lever/io/lever_csv.hpp"
+#include "lever/io/quality.hpp"
 #include "lever/model/rocket.hpp"
 #include "lever/report/report.hpp"
 
@@ -27,10 +29,17 @@ struct FlightOptions {
   /// Fit window: samples with t - t_eog <= t_max_ms (whole record when empty).
   std::optional<double> t_max_ms;
   /// How the CSV is read (used by read_flight / fit_flight_file; a given record is taken as is).
+  /// Front ends set read.keep_unordered_times: the data-quality checks handle such tags.
   ReadOptions read;
+  /// The data-quality checks and their handling before the fit (docs/quality.md); off: the
+  /// record is fitted as given (the "before" headline of a handled record).
+  bool data_quality = true;
+  QualityLimits quality{};
+  PlausibilityLimits plausibility{};
 };
 
-/// Fit one flight: select_samples -> the pre-fit sample check -> least squares and/or the
+/// Fit one flight: the data-quality checks and their handling (check_record; docs/quality.md) ->
+/// select_samples -> the pre-fit sample check -> least squares and/or the
 /// graphical method -> the mallaunch physics (once) -> warnings. `rocket_source` names the
 /// rocket in messages and in the report (a preset name or a path as given).
 ///
@@ -40,6 +49,9 @@ struct FlightOptions {
 ///  - InputError(rocket_source) when the rocket gives no two-body model, and
 ///    InputError(record.source) when the record has fewer samples (in the window) than free
 ///    parameters: a bad input file rather than a failed fit;
+/// After the fit: fit_plausibility (noise level, an inverted channel, the spin) and, when the
+/// handling left samples out, the record as given fitted again for the headline before it.
+/// Every finding is also a warning.
 ///  - FitError "SOURCE: fit failed: WHY" when a fit fails or is not identifiable.
 Report fit_flight(const LeverRecord& record, const Rocket& rocket, std::string rocket_source,
                   const FlightOptions& options);

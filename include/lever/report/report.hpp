@@ -1,5 +1,5 @@
 #pragma once
-// The lever-fit report: terminal table, JSON ("lever-fit/2", docs/json-schema.md) and the
+// The lever-fit report: terminal table, JSON ("lever-fit/3", docs/json-schema.md) and the
 // residual CSV. Everything is built in memory so that a tool prints nothing on failure.
 
 #include <memory>
@@ -12,6 +12,7 @@
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
 #include "lever/estimation/mallaunch.hpp"
+#include "lever/estimation/plausibility.hpp"
 #include "lever/estimation/tolerance.hpp"
 #include "lever/model/two_body.hpp"
 
@@ -49,7 +50,10 @@ struct Report {
   /// The rocket's tolerances propagated into the least-squares estimate (fit_flight; empty
   /// for the graphical method alone): sigma(data), sigma(rocket), combined, the dominant factor.
   std::optional<RocketUncertainty> rocket_uncertainty;
-  std::vector<std::string> warnings;  ///< all warnings (input, fit, graphical, goal)
+  std::vector<std::string> warnings;  ///< all warnings (input, fit, graphical, goal, data quality)
+  /// The data-quality findings of the record (fit_flight; docs/quality.md) and the headline before
+  /// and after their handling.
+  DataQuality data_quality;
 
   /// The primary estimate (least squares when present, else graphical).
   const Params& value() const;
@@ -70,7 +74,7 @@ Report make_report(const ReportContext& context, const TwoBodyModel& model, FitS
 /// Human-readable table (fmt), ends with a newline.
 std::string format_table(const Report& report);
 
-/// Machine-readable report, schema "lever-fit/2" (docs/json-schema.md).
+/// Machine-readable report, schema "lever-fit/3" (docs/json-schema.md).
 nlohmann::ordered_json to_json(const Report& report);
 
 /// Residual CSV: `time_ms,pitch_residual_mrad,yaw_residual_mrad` (data minus model of the
