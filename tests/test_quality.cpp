@@ -141,7 +141,14 @@ std::string kinds(const Report& r) {
 
 struct DefectTally {
   int records = 0, fired = 0, handled = 0, within_3_sigma = 0, before_reported = 0;
+  std::map<std::string, int> kinds;  ///< every finding raised, by kind
 };
+
+/// A held word whose value is the channel's extreme is flat at the extreme: the record cannot
+/// tell it from saturation, and it is reported (and handled) as that (docs/quality.md).
+bool held_at_extreme(const Defect& d, const Report& r) {
+  return d.kind == QualityKind::kHeldValue && r.data_quality.has(QualityKind::kSaturation);
+}
 
 /// `per_rocket` records of each rocket with the defect, from seeds `seed0`.. .
 DefectTally run_defect(const Defect& d, int per_rocket, std::uint64_t seed0) {
@@ -155,8 +162,10 @@ DefectTally run_defect(const Defect& d, int per_rocket, std::uint64_t seed0) {
       const Report r = fit_sim(s);
       ++t.records;
       INFO(d.name << ", " << rocket << " seed " << seed << ": " << kinds(r));
-      CHECK(has_kind(r, d.kind));
-      t.fired += has_kind(r, d.kind) ? 1 : 0;
+      const bool fired = has_kind(r, d.kind) || held_at_extreme(d, r);
+      CHECK(fired);
+      t.fired += fired ? 1 : 0;
+      for (const QualityFinding& f : r.data_quality.findings) ++t.kinds[std::string(to_string(f.kind))];
       if (r.data_quality.handled()) {
         ++t.handled;
         REQUIRE(r.data_quality.after);
@@ -177,15 +186,15 @@ void check_defects(int per_rocket) {
     INFO(d.name << ": fired on " << t.fired << "/" << t.records << ", handled " << t.handled << ", within 3 sigma "
                 << t.within_3_sigma << ", before reported " << t.before_reported);
     CHECK(t.fired == t.records);
-    if (d.handled) {
-      CHECK(t.handled == t.records);
-      CHECK(t.before_reported == t.handled);
-      CHECK(t.within_3_sigma >= 0.95 * t.handled);
-    } else {
-      CHECK(t.handled == 0);
-    }
+    // A handling may also apply to a defect that has none of its own (a coarse grid's pile at an
+    // extreme): wherever one applies, the headline after it must cover the truth.
+    if (d.handled) CHECK(t.handled == t.records);
+    CHECK(t.before_reported == t.handled);
+    CHECK(t.within_3_sigma >= 0.95 * t.handled);
+    std::string kinds;
+    for (const auto& [kind, n] : t.kinds) kinds += kind + " " + std::to_string(n) + ", ";
     WARN(d.name << ": fired " << t.fired << "/" << t.records << ", within 3 sigma after the handling "
-                << t.within_3_sigma << "/" << t.handled);
+                << t.within_3_sigma << "/" << t.handled << "; findings: " << kinds);
   }
 }
 

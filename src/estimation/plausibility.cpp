@@ -4,6 +4,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <utility>
+#include <cstdint>
 #include <numbers>
 #include <optional>
 
@@ -11,6 +14,8 @@
 #include <fmt/format.h>
 
 #include "lever/errors.hpp"
+#include "lever/model/rocket_fingerprint.hpp"
+#include "lever/recent_cache.hpp"
 
 namespace lever {
 namespace {
@@ -68,6 +73,28 @@ std::optional<double> rss_with_spin(const TwoBodyModel& model, const FitSamples&
   } catch (const ModelError&) {
     return std::nullopt;
   }
+}
+
+using CandidateModels = std::vector<std::optional<TwoBodyModel>>;
+
+/// The models of the candidate spins, built once per rocket: every flight of an archive shares
+/// them (a model costs about a third of the check).
+std::shared_ptr<const CandidateModels> candidate_models(const Rocket& rocket, const std::vector<double>& factors) {
+  static RecentCache<std::uint64_t, std::shared_ptr<const CandidateModels>, 4> recent;
+  const std::uint64_t key = rocket_fingerprint(rocket);
+  if (auto kept = recent.find(key)) return *kept;
+  auto models = std::make_shared<CandidateModels>();
+  for (const double f : factors) {
+    Rocket r = rocket;
+    r.spin_rate_rad_s *= f;
+    try {
+      models->emplace_back(std::in_place, r);
+    } catch (const ModelError&) {
+      models->emplace_back(std::nullopt);
+    }
+  }
+  recent.remember(key, models);
+  return models;
 }
 
 }  // namespace
@@ -133,34 +160,49 @@ std::vector<QualityFinding> fit_plausibility(const TwoBodyModel& model, const Fi
     }
   }
 
-  // 3. The spin: a grid of spins from 1/8 to 8 times the file's (and 2 pi and 1 / 2 pi: a spin
-  // in Hz or in rad/s taken for Hz), the best refined by golden section.
+  // 3. The spin: the record refitted with the spin errors a rocket file has (a spin in Hz or in
+  // rad/s taken for Hz, a factor 2, 3 or 4 either way); the best, when decisive, is refined by
+  // golden section within 10% of it to name the spin the record prefers.
   if (limits.check_spin && model.rocket().spin_rate_rad_s != 0.0) {
-    std::vector<double> grid;
-    for (int k = -15; k <= 15; ++k) grid.push_back(std::pow(8.0, k / 15.0));
-    grid.push_back(2.0 * std::numbers::pi);
-    grid.push_back(0.5 / std::numbers::pi);
-    std::sort(grid.begin(), grid.end());
-    std::vector<double> value(grid.size(), std::numeric_limits<double>::infinity());
-    std::size_t best = 0;
-    for (std::size_t k = 0; k < grid.size(); ++k) {
-      if (auto r = rss_with_spin(model, samples, p.y, w, grid[k])) value[k] = *r;
-      if (value[k] < value[best]) best = k;
+    const double two_pi = 2.0 * std::numbers::pi;
+    const std::vector<double> candidates = {1.0 / two_pi, 0.25, 1.0 / 3.0, 0.5, 2.0, 3.0, 4.0, two_pi};
+    double f_best = 1.0, r_best = rss;
+    const std::shared_ptr<const CandidateModels> models = candidate_models(model.rocket(), candidates);
+    for (std::size_t k = 0; k < candidates.size(); ++k) {
+      if (!(*models)[k]) continue;
+      const double r = residual(stacked_influence(*(*models)[k], samples), p.y, w).squaredNorm();
+      if (r < r_best) {
+        r_best = r;
+        f_best = candidates[k];
+      }
     }
-    double f_best = grid[best], r_best = value[best];
-    if (best > 0 && best + 1 < grid.size()) {
-      double a = std::log(grid[best - 1]), b = std::log(grid[best + 1]);
+    if (f_best != 1.0 && dn * std::log(rss / r_best) > limits.spin_decisive) {
       const double g = (std::sqrt(5.0) - 1.0) / 2.0;
-      for (int it = 0; it < 20; ++it) {
-        const double c = b - g * (b - a), d = a + g * (b - a);
-        const double rc = rss_with_spin(model, samples, p.y, w, std::exp(c)).value_or(std::numeric_limits<double>::infinity());
-        const double rd = rss_with_spin(model, samples, p.y, w, std::exp(d)).value_or(std::numeric_limits<double>::infinity());
-        if (rc < rd) b = d;
-        else a = c;
-        const double rm = std::min(rc, rd);
-        if (rm < r_best) {
-          r_best = rm;
-          f_best = rc < rd ? std::exp(c) : std::exp(d);
+      const auto at = [&](double log_f) {
+        return rss_with_spin(model, samples, p.y, w, std::exp(log_f)).value_or(std::numeric_limits<double>::infinity());
+      };
+      double a = std::log(f_best / 1.1), b = std::log(f_best * 1.1);
+      double c = b - g * (b - a), d = a + g * (b - a);
+      double rc = at(c), rd = at(d);
+      for (int it = 0; it < 14; ++it) {
+        if (rc < rd) {
+          b = d;
+          d = c;
+          rd = rc;
+          c = b - g * (b - a);
+          rc = at(c);
+        } else {
+          a = c;
+          c = d;
+          rc = rd;
+          d = a + g * (b - a);
+          rd = at(d);
+        }
+      }
+      for (const auto& [log_f, r] : {std::pair{c, rc}, std::pair{d, rd}}) {
+        if (r < r_best) {
+          r_best = r;
+          f_best = std::exp(log_f);
         }
       }
     }
@@ -176,11 +218,11 @@ std::vector<QualityFinding> fit_plausibility(const TwoBodyModel& model, const Fi
       f.n = static_cast<int>(N);
       f.detail = fmt::format(
           "the record fits decisively better with a spin of {:.4g} rad/s, {:.3g} times the rocket file's {:.4g} rad/s "
-          "(N ln ratio {:.0f} > {:.0f}){}: C, the rate and the goal decision are computed with the file's spin",
+          "(N ln ratio {:.0f} > {:.0f}): {}; C, the rate and the goal decision are computed with the file's spin",
           spin * f_best, f_best, spin, stat, limits.spin_decisive,
-          hz       ? ": the file's spin in Hz rather than rad/s?"
-          : per_hz ? ": the file's spin in rad/s where the flight's was given in Hz?"
-                   : ": the rocket file of another rocket, or a wrong spin?");
+          hz       ? "the file's spin in Hz rather than rad/s?"
+          : per_hz ? "the file's spin in rad/s where the flight's was given in Hz?"
+                   : "the rocket file of another rocket, or a wrong spin?");
       out.push_back(std::move(f));
     }
   }

@@ -275,7 +275,10 @@ std::string format_diagnosis(const DiagnoseResult& r, const std::string& data_pa
   out += "\n\n";
   verdict_block(out, r);
   if (!r.data_quality.findings.empty()) {
-    out += fmt::format("  {}\n\n", verdict_sentence(r));
+    std::string clause = data_quality_clause(r.data_quality, r.verdict == Verdict::kUnexplained);
+    clause.erase(0, clause.find_first_not_of("; ("));
+    if (!clause.empty() && clause.back() == ')') clause.pop_back();
+    out += fmt::format("  {}\n\n", clause);
     out += format_data_quality(r.data_quality);
   }
   limits_block(out, limits);

@@ -77,14 +77,20 @@ std::string data_quality_html(const DataQuality& q) {
   return out + "</section>\n";
 }
 
+namespace {
+std::string where(const QualityFinding& f) {
+  return f.channel == "both" ? std::string("the record") : fmt::format("the {} channel", f.channel);
+}
+}  // namespace
+
 std::string data_quality_clause(const DataQuality& q, bool unexplained) {
   if (q.findings.empty()) return "";
   const QualityFinding& f = q.findings.front();
   if (unexplained)
-    return fmt::format("; unexplained by the catalog, and the data-quality checks may account for it: the {} channel: {}",
-                       f.channel, f.detail);
+    return fmt::format("; unexplained by the catalog, and the data-quality checks may account for it: {}: {}",
+                       where(f), f.detail);
   if (q.handled()) return fmt::format(" (after the data-quality handling: {} samples excluded)", q.excluded);
-  return fmt::format("; data quality: the {} channel: {}", f.channel, f.detail);
+  return fmt::format("; data quality: {}: {}", where(f), f.detail);
 }
 
 }  // namespace lever

@@ -23,8 +23,8 @@ struct PlausibilityLimits {
   /// "decisively" better (no extra parameter: 10 is decisive on Jeffreys' scale, a likelihood
   /// ratio of 150).
   double sign_decisive = 10.0;
-  /// The same for a fitted spin (one extra parameter located on a grid of 35 spins): 25 keeps
-  /// the chance of a false alarm below 1e-5 per record even for 35 independent tries.
+  /// The same for another spin (8 candidate factors, the best refined): 25 keeps the chance of
+  /// a false alarm below 1e-5 per record for one extra parameter and 8 tries.
   double spin_decisive = 25.0;
   /// A fitted spin within this factor of the rocket file's is not a contradiction (a spin
   /// known to 50% changes C by far less than its sigma).
