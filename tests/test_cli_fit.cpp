@@ -140,8 +140,10 @@ TEST_CASE("lever-fit: bad input files exit 3 with one line naming file, line and
       {"non_numeric.csv", std::string(kGood) + "0,1,2\n1,abc,3\n", "non_numeric.csv:4:2:"},
       {"nan.csv", std::string(kGood) + "0,1,2\n1,nan,3\n", "nan.csv:4:2:"},
       {"inf.csv", std::string(kGood) + "0,1,2\n1,2,inf\n", "inf.csv:4:3:"},
-      {"decreasing.csv", std::string(kGood) + "0,1,2\n5,1,2\n3,1,2\n", "decreasing.csv:5:"},
-      {"duplicate.csv", std::string(kGood) + "0,1,2\n5,1,2\n5,1,2\n", "duplicate.csv:5:"},
+      // Unordered time tags reach the data-quality checks (docs/quality.md), which leave the pair out
+      // and name its line; three rows then leave too few samples.
+      {"decreasing.csv", std::string(kGood) + "0,1,2\n5,1,2\n3,1,2\n", "ms, line 5)"},
+      {"duplicate.csv", std::string(kGood) + "0,1,2\n5,1,2\n5,1,2\n", "ms, line 5)"},
       {"before_eog.csv", "# rocket: gem8\n# t_eog_ms: 10\ntime_ms,pitch_mrad,yaw_mrad\n5,1,2\n10,1,2\n",
        "before_eog.csv:4:"},
       {"five.csv", std::string(kGood) + "0,0.9,0.0\n10,-1.0,0.4\n20,-2.5,\n", "five.csv: "},

@@ -142,4 +142,15 @@ TEST_CASE("a record with a held value and reversed time tags is handled, with th
   const auto t = lever::test::run_tool("lever-fit", path.string() + " --rocket gem8");
   CHECK(t.out.find("Data quality") != std::string::npos);
   CHECK(t.out.find("with them") != std::string::npos);
+  // diagnose: the same findings, before and after as its model-averaged headline, the verdict says so.
+  const auto d = lever::test::run_tool("lever-fit", "diagnose " + path.string() + " --rocket gem8 --json");
+  INFO(d.err);
+  REQUIRE(d.exit_code == 0);
+  const auto dj = nlohmann::json::parse(d.out);
+  CHECK(dj["data_quality"] == j["data_quality"]);
+  REQUIRE(dj["data_quality_handling"].is_object());
+  CHECK(dj["data_quality_handling"]["before"]["total_rate_mrad_s"].is_number());
+  CHECK(dj["data_quality_handling"]["after"]["total_rate_mrad_s"].is_number());
+  const auto dt = lever::test::run_tool("lever-fit", "diagnose " + path.string() + " --rocket gem8");
+  CHECK(dt.out.find("after the data-quality handling: 2 samples excluded") != std::string::npos);
 }

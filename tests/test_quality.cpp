@@ -16,6 +16,7 @@
 
 #include "lever/io/quality.hpp"
 #include "lever/report/flight.hpp"
+#include "lever/report/quality_report.hpp"
 #include "support/coverage_matrix.hpp"
 
 using namespace lever;
@@ -271,6 +272,23 @@ TEST_CASE("a held value, a clipped extreme and repeated or reversed time tags ar
     CHECK(q.findings.empty());
     CHECK(q.excluded == 0);
   }
+}
+
+TEST_CASE("an unexplained verdict names the finding that may account for it", "[quality]") {
+  DataQuality q;
+  QualityFinding f;
+  f.kind = QualityKind::kHeldValue;
+  f.channel = "yaw";
+  f.t_ms = 162.0;
+  f.n = 25;
+  f.detail = "the channel holds one value (0.1234 mrad) for 25 samples from 162.000 to 186.000 ms: a held telemetry word";
+  q.findings.push_back(f);
+  const std::string unexplained = data_quality_clause(q, true);
+  CHECK(unexplained.find("unexplained by the catalog") != std::string::npos);
+  CHECK(unexplained.find("the yaw channel: the channel holds one value") != std::string::npos);
+  q.excluded = 24;
+  CHECK(data_quality_clause(q, false) == " (after the data-quality handling: 24 samples excluded)");
+  CHECK(data_quality_clause(DataQuality{}, true).empty());
 }
 
 TEST_CASE("the noise-level criterion brackets an optical lever's noise", "[quality]") {

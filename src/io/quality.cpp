@@ -54,6 +54,8 @@ std::vector<std::size_t> order_times(const Channel& c, const std::string& name, 
   std::vector<std::size_t> kept;
   int repeated = 0, conflicting = 0, reversed = 0;
   double t_dup = 0.0, t_rev = 0.0;
+  int line_dup = 0, line_rev = 0;
+  const auto line_of = [&](std::size_t i) { return i < c.line.size() ? c.line[i] : 0; };
   for (std::size_t i = 0; i < c.time_ms.size(); ++i) {
     if (kept.empty() || c.time_ms[i] > c.time_ms[kept.back()]) {
       kept.push_back(i);
@@ -62,14 +64,20 @@ std::vector<std::size_t> order_times(const Channel& c, const std::string& name, 
     const std::size_t last = kept.back();
     q.exclude[i] = true;
     if (c.time_ms[i] == c.time_ms[last]) {
-      if (repeated + conflicting == 0) t_dup = c.time_ms[i];
+      if (repeated + conflicting == 0) {
+        t_dup = c.time_ms[i];
+        line_dup = line_of(i);
+      }
       if (c.value_mrad[i] == c.value_mrad[last]) {
         ++repeated;
         continue;
       }
       ++conflicting;
     } else {
-      if (reversed == 0) t_rev = c.time_ms[i];
+      if (reversed == 0) {
+        t_rev = c.time_ms[i];
+        line_rev = line_of(i);
+      }
       ++reversed;
     }
     q.exclude[last] = true;
@@ -83,9 +91,10 @@ std::vector<std::size_t> order_times(const Channel& c, const std::string& name, 
     f.n = repeated + conflicting;
     f.excluded = repeated + 2 * conflicting;
     f.detail = fmt::format(
-        "{} time tag{} repeat the previous sample's (first at {:.3f} ms): {} repeated sample{} (same value, the repeat "
+        "{} time tag{} the previous sample's (first at {:.3f} ms{}): {} repeated sample{} (same value, the repeat "
         "dropped), {} with another value (both left out: which tag is wrong is unknown)",
-        f.n, f.n == 1 ? "" : "s", t_dup, repeated, repeated == 1 ? "" : "s", conflicting);
+        f.n, f.n == 1 ? " repeats" : "s repeat", t_dup, line_dup > 0 ? fmt::format(", line {}", line_dup) : "",
+        repeated, repeated == 1 ? "" : "s", conflicting);
     q.findings.push_back(std::move(f));
   }
   if (reversed > 0) {
@@ -96,9 +105,9 @@ std::vector<std::size_t> order_times(const Channel& c, const std::string& name, 
     f.n = reversed;
     f.excluded = 2 * reversed;
     f.detail = fmt::format(
-        "{} time tag{} before the previous sample's (first at {:.3f} ms): swapped or corrupted tags, both samples of "
-        "each pair left out",
-        reversed, reversed == 1 ? " is" : "s are", t_rev);
+        "{} time tag{} before the previous sample's (first at {:.3f} ms{}): swapped or corrupted tags, both samples "
+        "of each pair left out",
+        reversed, reversed == 1 ? " is" : "s are", t_rev, line_rev > 0 ? fmt::format(", line {}", line_rev) : "");
     q.findings.push_back(std::move(f));
   }
   return kept;

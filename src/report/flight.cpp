@@ -134,7 +134,18 @@ Report fit_flight(const LeverRecord& record, std::shared_ptr<const TwoBodyModel>
   if (!options.data_quality) return fit_as_given(record, std::move(model), std::move(rocket_source), options);
   const RecordQuality quality = check_record(record, options.quality);
   const LeverRecord& used = quality.excluded > 0 ? quality.handled : record;
-  Report report = fit_as_given(used, model, rocket_source, options);
+  std::optional<Report> fitted;
+  try {
+    fitted.emplace(fit_as_given(used, model, rocket_source, options));
+  } catch (const InputError& e) {
+    if (quality.excluded == 0) throw;
+    // Too few samples after the handling: say what the handling took away.
+    throw InputError(e.file(), e.line(), e.column(),
+                     fmt::format("{}; the data-quality handling left out {} samples: {} {}: {}", e.problem(),
+                                 quality.excluded, quality.findings.front().channel,
+                                 to_string(quality.findings.front().kind), quality.findings.front().detail));
+  }
+  Report report = std::move(*fitted);
   DataQuality& dq = report.data_quality;
   dq.findings = quality.findings;
   dq.excluded = quality.excluded;
