@@ -155,6 +155,7 @@ set(LEVER_CORE_SOURCES
   src/io/lever_csv.cpp
   src/io/atomic_file.cpp
   src/io/file.cpp
+  src/io/quality.cpp
   src/estimation/fit.cpp
   src/estimation/fit_inputs.cpp
   src/estimation/graphical.cpp
@@ -169,12 +170,14 @@ set(LEVER_CORE_SOURCES
   src/estimation/plan.cpp
   src/estimation/tolerance.cpp
   src/estimation/validation.cpp
+  src/estimation/plausibility.cpp
   src/report/flight.cpp
   src/report/report.cpp
   src/report/goal_text.cpp
   src/report/whiteness_text.cpp
   src/report/report_table.cpp
   src/report/report_json.cpp
+  src/report/quality_report.cpp
   src/report/residuals_csv.cpp
   src/report/plot.cpp
   src/report/diagnosis_report.cpp

@@ -75,6 +75,7 @@ int run_diagnose_command(int argc, char** argv, std::ostream& out, std::ostream&
     if (!plot_path.empty()) check_plot_flag(plot_path);
     ReadOptions ropt;
     ropt.drop_before_eog = drop_before_eog;
+    ropt.keep_unordered_times = true;  // the data-quality checks report and handle them
     const LeverRecord record = read_lever_csv(data_path, ropt);
     const Rocket rocket = rocket_for_record(rocket_flag, record.rocket_ref, data_path);
     options.goal = goal_spec(goal, rocket);

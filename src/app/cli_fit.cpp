@@ -115,6 +115,7 @@ FlightOptions flight_options(const FitCommand& cmd) {
   o.fit.pitch_noise_mrad = cmd.pitch_noise_mrad;
   o.fit.yaw_noise_mrad = cmd.yaw_noise_mrad;
   o.read.drop_before_eog = cmd.drop_before_eog;
+  o.read.keep_unordered_times = true;  // the data-quality checks report and handle them
   o.read.max_samples_per_channel = cmd.max_samples;
   check_goal_flags(cmd.goal);
   o.goal = cmd.goal;

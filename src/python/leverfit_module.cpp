@@ -35,6 +35,7 @@
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"
 #include "lever/report/html.hpp"
+#include "lever/report/quality_report.hpp"
 #include "lever/report/report.hpp"
 #include "lever/report/report_json.hpp"
 #include "lever/sim/simulate.hpp"
@@ -117,6 +118,7 @@ lever::LeverRecord load(const py::object& data, bool drop_before_eog, std::strin
     path = py::str(py::module_::import("os").attr("fspath")(data)).cast<std::string>();
     lever::ReadOptions o;
     o.drop_before_eog = drop_before_eog;
+    o.keep_unordered_times = true;  // the data-quality checks report and handle them
     return lever::read_lever_csv(path, o);
   }
   if (!py::isinstance<py::dict>(data) && !py::hasattr(data, "keys")) {
@@ -464,6 +466,9 @@ void bind_fit(py::module_& m) {
                              "dict (after_ms, n, rms_mrad, noise_mrad, ratio, expected_ratio), None without it")
       .def_property_readonly("warnings", [](const Fit& f) { return f.report.warnings; },
                              "the report's warnings, as the CLI prints them")
+      .def_property_readonly("data_quality",
+                             [](const Fit& f) { return to_python(lever::data_quality_json(f.report.data_quality)); },
+                             "the data-quality findings, as JSON `data_quality` (docs/quality.md)")
       .def_property_readonly("rocket", [](const Fit& f) { return f.rocket; }, "the Rocket the fit used")
       .def("as_dict", [](const Fit& f) { return to_python(lever::to_json(f.report)); },
            "the report as `lever-fit FILE --json` writes it (schema lever-fit/3), as Python objects")
@@ -593,6 +598,11 @@ void bind_diagnosis(py::module_& m) {
                              "the selection's level per round")
       .def_property_readonly("goal", [](const Diagnosis& d) { return to_python(lever::goal_json(d.result.headline.goal)); },
                              "the goal decision on the model-averaged total, as the JSON's mallaunch.goal (docs/goal.md)")
+      .def_property_readonly("data_quality",
+                             [](const Diagnosis& d) { return to_python(lever::data_quality_json(d.result.data_quality)); },
+                             "the data-quality findings, as JSON `data_quality` (docs/quality.md)")
+      .def_property_readonly("warnings", [](const Diagnosis& d) { return d.result.warnings; },
+                             "every data-quality finding as one line, as JSON `warnings`")
       .def("as_dict",
            [](const Diagnosis& d) { return to_python(lever::diagnosis_json(d.result, d.path, d.rocket.name, d.significance, d.limits)); },
            "the report as `lever-fit diagnose FILE --json` writes it")

@@ -73,16 +73,15 @@ ColumnRoles column_roles(const ArrayColumns& in) {
 }
 
 // Row i's time in ms, checked as the CSV reader checks a time cell.
-double row_time_ms(const ColumnRoles& k, std::size_t i, const std::optional<double>& previous_ms) {
+double row_time_ms(const ColumnRoles& k, std::size_t i) {
   const int row = static_cast<int>(i) + 1;
   const double raw_t = (*k.time)[i];
   if (std::isnan(raw_t)) fail(row, k.time_col, "a row with no time (the time cell is empty)");
   if (!std::isfinite(raw_t)) fail(row, k.time_col, fmt::format("NaN/inf not allowed (got '{}' in column {})", raw_t, k.time_name));
   const double t_ms = raw_t * k.time_factor;
   if (!std::isfinite(t_ms)) fail(row, k.time_col, fmt::format("value '{}' in column {} is out of range after unit conversion", raw_t, k.time_name));
-  if (previous_ms && !(t_ms > *previous_ms)) {
-    fail(row, k.time_col, fmt::format("time {} ms is not after previous {} ms (times must be strictly increasing)", exact(t_ms), exact(*previous_ms)));
-  }
+  // Repeated and reversed tags are kept, as the front ends' CSV reading keeps them: the
+  // data-quality checks (io/quality.hpp) report and handle them before any fit.
   return t_ms;
 }
 
@@ -99,11 +98,9 @@ lever::LeverRecord record_from_arrays(const ArrayColumns& in, bool drop_before_e
   if (!r.rocket_ref.empty()) r.metadata.emplace_back("rocket", r.rocket_ref);
 
   const ColumnRoles k = column_roles(in);
-  std::optional<double> previous_ms;
   for (std::size_t i = 0; i < k.time->size(); ++i) {
     const int row = static_cast<int>(i) + 1;
-    const double t_ms = row_time_ms(k, i, previous_ms);
-    previous_ms = t_ms;
+    const double t_ms = row_time_ms(k, i);
     std::optional<double> p, y;
     for (const auto& [values, col, name, slot] :
          {std::tuple{k.pitch, k.pitch_col, "pitch_mrad", &p}, std::tuple{k.yaw, k.yaw_col, "yaw_mrad", &y}}) {

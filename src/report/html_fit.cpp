@@ -13,6 +13,7 @@
 #include "lever/report/html.hpp"
 #include "lever/report/plot.hpp"
 #include "lever/report/whiteness_text.hpp"
+#include "lever/report/quality_report.hpp"
 
 namespace lever {
 
@@ -200,6 +201,7 @@ std::string fit_html_fragment(const Report& report) {
     mallaunch_block(body, *report.graphical_mallaunch, "graphical.mallaunch", " (graphical method)");
   if (report.least_squares) residuals_table(body, *report.least_squares);
   if (report.validation) validation_block(body, *report.validation);
+  body += data_quality_html(report.data_quality);
   body += "<h2>Warnings</h2>\n";
   if (report.warnings.empty()) {
     body += "<p>none</p>\n";

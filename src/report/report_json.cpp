@@ -397,6 +397,50 @@ void write_validation(W& w, const Validation& v) {
   w.end_object();
 }
 
+/// docs/json-schema.md, `data_quality` and `data_quality_handling` (the same keys as
+/// quality_report.hpp's data_quality_json writes for diagnose).
+template <class W>
+void write_data_quality(W& w, const DataQuality& q) {
+  w.key("data_quality").begin_array();
+  for (const QualityFinding& f : q.findings) {
+    w.begin_object();
+    w.key("kind").string(to_string(f.kind));
+    w.key("channel").string(f.channel);
+    w.key("t_ms").number(f.t_ms);
+    w.key("n").integer(f.n);
+    w.key("detail").string(f.detail);
+    w.key("excluded").integer(f.excluded);
+    w.key("effect").string(f.effect());
+    w.end_object();
+  }
+  w.end_array();
+  w.key("data_quality_handling");
+  if (!q.handled()) {
+    w.null();
+    return;
+  }
+  w.begin_object();
+  w.key("excluded").integer(q.excluded);
+  for (const auto& [key, rate] : {std::pair{"before", &q.before}, std::pair{"after", &q.after}}) {
+    w.key(key);
+    if (!*rate) {
+      w.null();
+      continue;
+    }
+    w.begin_object();
+    w.key("total_rate_mrad_s").number((*rate)->magnitude_mrad_s);
+    w.key("sigma_mrad_s").number((*rate)->sigma_mrad_s);
+    w.end_object();
+  }
+  w.key("before_note");
+  if (q.before) {
+    w.null();
+  } else {
+    w.string(q.before_note);
+  }
+  w.end_object();
+}
+
 /// The whole report object (no trailing newline); "description" ends the "rocket" object
 /// when given (lever-fit --json --print-rocket).
 template <class W>
@@ -431,6 +475,7 @@ void write_report(W& w, const Report& report, const std::string* rocket_descript
   } else {
     w.null();
   }
+  write_data_quality(w, report.data_quality);
   w.key("warnings").strings(report.warnings);
   w.end_object();
 }

@@ -11,6 +11,7 @@
 #include "lever/model/rocket.hpp"
 #include "lever/report/goal_text.hpp"
 #include "lever/report/whiteness_text.hpp"
+#include "lever/report/quality_report.hpp"
 #include "lever/report/report.hpp"
 #include "report_residuals.hpp"
 
@@ -250,6 +251,10 @@ std::string format_table(const Report& report) {
   table_mallaunch(out, report);
   if (report.rocket_uncertainty) table_rocket_uncertainty(out, *report.rocket_uncertainty);
   if (report.validation) table_validation(out, *report.validation);
+  if (!report.data_quality.findings.empty()) {
+    out += '\n';
+    out += format_data_quality(report.data_quality);
+  }
   if (!report.warnings.empty()) {
     out += "\nWarnings\n";
     for (const auto& w : report.warnings) fmt::format_to(std::back_inserter(out), "  - {}\n", w);

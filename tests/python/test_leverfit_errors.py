@@ -127,8 +127,11 @@ def test_bad_arrays_raise_the_loaders_problem(cli, tmp_path, name, cols, t_eog_m
         leverfit.fit(arrays, rocket="gem8")
     got = problem(str(info.value))
     assert str(info.value).startswith("<arrays>")
-    # The file names the flag, the arrays the keyword; otherwise the same words.
-    assert got == problem(message)  # the library's words, the same in every front end
+    # The file names the flag, the arrays the keyword; otherwise the same words. A line quoted
+    # inside the words (a data-quality finding's) is the file's line there and the row here:
+    # as_csv writes three lines before the first row.
+    in_rows = re.sub(r"line (\d+)", lambda m: f"line {int(m.group(1)) - 3}", problem(message))
+    assert got == in_rows  # the library's words, the same in every front end
 
 
 @pytest.mark.parametrize("cols,words", [

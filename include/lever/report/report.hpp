@@ -12,6 +12,7 @@
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/graphical.hpp"
 #include "lever/estimation/mallaunch.hpp"
+#include "lever/estimation/plausibility.hpp"
 #include "lever/estimation/tolerance.hpp"
 #include "lever/estimation/validation.hpp"
 #include "lever/model/two_body.hpp"
@@ -56,7 +57,10 @@ struct Report {
   /// The held-out prediction check (fit_flight with validate_after_ms): the estimate above is
   /// fitted to the samples before it, `samples` are those, and this predicts the rest.
   std::optional<Validation> validation;
-  std::vector<std::string> warnings;  ///< all warnings (input, fit, graphical, goal)
+  std::vector<std::string> warnings;  ///< all warnings (input, fit, graphical, goal, data quality)
+  /// The data-quality findings of the record (fit_flight; docs/quality.md) and the headline before
+  /// and after their handling.
+  DataQuality data_quality;
 
   /// The primary estimate (least squares when present, else graphical).
   const Params& value() const;
