@@ -160,6 +160,7 @@ set(LEVER_CORE_SOURCES
   src/estimation/mallaunch.cpp
   src/estimation/headline.cpp
   src/estimation/linearisation.cpp
+  src/estimation/nonlinear_fit.cpp
   src/estimation/plan.cpp
   src/estimation/tolerance.cpp
   src/report/flight.cpp

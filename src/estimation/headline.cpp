@@ -14,6 +14,8 @@
 #include "lever/estimation/detection.hpp"
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/estimation/linearisation.hpp"
+#include "lever/estimation/nonlinear_fit.hpp"
+#include "lever/estimation/residual_tests.hpp"
 #include "lever/estimation/stats.hpp"
 
 namespace lever {
@@ -267,6 +269,109 @@ struct Candidate {
   ExtendedFit fit;
 };
 
+/// The effects whose subsets are scored for the headline: the selection's, and the others that
+/// were significant in some round, closest in BIC to that round's best first, at most
+/// kHeadlinePool in all. Every subset up to the selection's size is a candidate, so the pool's
+/// size sets the stage's cost: 2^5 sets at most, where an unbounded pool of the catalog's 11
+/// could reach 232 candidates of three effects, each a fit and a simulation (or more, under
+/// large motion). A member ranked sixth was at least five others' BIC worse in its best round.
+std::vector<Effect> headline_pool(const DiagnoseResult& result, const std::vector<Effect>& chosen) {
+  std::vector<std::pair<double, Effect>> others;  // (best BIC gap to its round's best, effect)
+  for (const DiagnoseStep& s : result.steps) {
+    double best = std::numeric_limits<double>::infinity();
+    for (const CandidateTest& c : s.candidates) best = std::min(best, c.bic);
+    for (const CandidateTest& c : s.candidates) {
+      if (!c.significant || std::find(chosen.begin(), chosen.end(), c.effect) != chosen.end()) continue;
+      auto it = std::find_if(others.begin(), others.end(), [&](const auto& o) { return o.second == c.effect; });
+      if (it == others.end()) others.emplace_back(c.bic - best, c.effect);
+      else it->first = std::min(it->first, c.bic - best);
+    }
+  }
+  std::stable_sort(others.begin(), others.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<Effect> pool = chosen;
+  for (const auto& o : others)
+    if (pool.size() < kHeadlinePool) pool.push_back(o.second);
+  std::sort(pool.begin(), pool.end());
+  return pool;
+}
+
+/// A candidate's fit against the nonlinear simulation (docs/diagnose.md §M, "Large motion"):
+/// the defect correction where it settles within the noise; else, for the kNonlinearFits
+/// candidates that the simulation scores best at their start, the output-error fit on the
+/// simulation itself, and for the rest the start (the corrected or the closed-form estimate,
+/// whichever the simulation fits better) scored by the simulation's own residual there: an
+/// upper bound of their RSS, so never a weight they would not earn. When the simulation cannot
+/// be evaluated at all, the closed-form fit, marked unresolved: the candidate is kept (a
+/// correction step never drops a model).
+struct LargeMotionFit {
+  ExtendedFit fit;
+  bool settled = false;     ///< the defect correction carried it
+  bool nonlinear = false;   ///< scored on the output-error fit
+  bool unresolved = false;  ///< no nonlinear score: the closed form's, with its error
+  double start_rss = std::numeric_limits<double>::infinity();  ///< the simulation's RSS at the start
+};
+
+// The simulation's RSS at theta (infinite when it refuses theta).
+double simulated_rss(const ExtendedModel& model, const Eigen::VectorXd& theta, const FitSamples& samples) {
+  Eigen::VectorXd p, y;
+  try {
+    nonlinear_predict(model, theta, samples, p, y);
+  } catch (const std::runtime_error&) {
+    return std::numeric_limits<double>::infinity();
+  }
+  double rss = 0.0;
+  for (Eigen::Index i = 0; i < p.size(); ++i) rss += std::pow(p(i) - samples.pitch.value_mrad[static_cast<std::size_t>(i)], 2);
+  for (Eigen::Index i = 0; i < y.size(); ++i) rss += std::pow(y(i) - samples.yaw.value_mrad[static_cast<std::size_t>(i)], 2);
+  return std::isfinite(rss) ? rss : std::numeric_limits<double>::infinity();
+}
+
+// `fit` rescored by an RSS of the same model on the same samples: noise, covariance and BIC.
+void rescore(ExtendedFit& fit, double rss) {
+  const double scale = rss / fit.rss;
+  fit.rss = rss;
+  fit.noise_mrad = std::sqrt(rss / (fit.n - fit.p));
+  fit.covariance *= scale;
+  fit.sigma = fit.covariance.diagonal().cwiseSqrt();
+  fit.bic = residual_tests::bic(rss, fit.p, fit.n);
+}
+
+LargeMotionFit large_motion_start(const ExtendedModel& model, const ExtendedFit& closed, const FitSamples& samples) {
+  DefectCorrection corrected = correct_for_large_motion(model, closed, samples);
+  LargeMotionFit out;
+  if (corrected.carried) {
+    out.fit = std::move(corrected.fit);
+    out.settled = true;
+    return out;
+  }
+  const double rss_closed = simulated_rss(model, closed.theta, samples);
+  const double rss_corrected = simulated_rss(model, corrected.fit.theta, samples);
+  out.fit = rss_corrected < rss_closed ? std::move(corrected.fit) : closed;
+  out.start_rss = std::min(rss_closed, rss_corrected);
+  if (std::isfinite(out.start_rss)) rescore(out.fit, out.start_rss);
+  else out.unresolved = true;
+  return out;
+}
+
+void finish_large_motion(const ExtendedModel& model, LargeMotionFit& lm, const FitSamples& samples) {
+  try {
+    ExtendedFit f = fit_nonlinear(model, samples, lm.fit.theta);
+    if (f.rss <= lm.fit.rss) lm.fit = std::move(f);
+    lm.nonlinear = true;
+  } catch (const std::runtime_error&) {  // FitError, ModelError: the start's score stands
+  }
+}
+
+/// A total every credible reading of the record allows: the mixture's sigma widened to reach
+/// each unresolved candidate's total (a sigma that covers the spread; the record is then not
+/// determined).
+void cover_unresolved(Headline& h, const std::vector<ModelHeadline>& unresolved) {
+  for (const ModelHeadline& m : unresolved) {
+    h.determined = false;
+    h.total_sigma_mrad_s = std::max(h.total_sigma_mrad_s, std::abs(m.total.total.magnitude_mrad_s - h.total_rate_mrad_s));
+    h.rate_sigma_mrad_s = std::max(h.rate_sigma_mrad_s, std::abs(m.vibration.magnitude_mrad_s - h.rate_mrad_s));
+  }
+}
+
 }  // namespace
 
 Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, const DiagnoseOptions& options) {
@@ -277,11 +382,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   for (const DiagnoseStep& s : result.steps)
     if (s.added && *s.added != Effect::kOutliers) chosen.push_back(*s.added);
   std::sort(chosen.begin(), chosen.end());
-  std::vector<Effect> pool = chosen;
-  for (const DiagnoseStep& s : result.steps)
-    for (const CandidateTest& c : s.candidates)
-      if (c.significant && std::find(pool.begin(), pool.end(), c.effect) == pool.end()) pool.push_back(c.effect);
-  std::sort(pool.begin(), pool.end());
+  std::vector<Effect> pool = headline_pool(result, chosen);
 
   // The samples the final model used: every model is scored on the same data.
   const ExtendedFit* base_on_used = nullptr;
@@ -312,21 +413,33 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
     candidates.push_back(std::move(c));
   }
   const bool correct = defect_chi2 > kLargeMotionChi2;
+  double closed_best = std::numeric_limits<double>::infinity();
+  for (const Candidate& c : candidates) closed_best = std::min(closed_best, c.fit.bic);
   double selected_bic = std::numeric_limits<double>::quiet_NaN();
-  std::vector<ModelHeadline> models;
-  for (const Candidate& c : candidates) {
+  std::vector<ModelHeadline> models, unresolved;
+  int nonlinear_fits = 0;
+  std::vector<LargeMotionFit> large(candidates.size());
+  if (correct) {
+    std::vector<std::size_t> order;
+    for (std::size_t i = 0; i < candidates.size(); ++i) {
+      large[i] = large_motion_start(candidates[i].model, candidates[i].fit, result.samples_used);
+      if (!large[i].settled && !large[i].unresolved) order.push_back(i);
+    }
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+      return large[a].fit.bic < large[b].fit.bic;
+    });
+    for (std::size_t k = 0; k < std::min(order.size(), kNonlinearFits); ++k) {
+      finish_large_motion(candidates[order[k]].model, large[order[k]], result.samples_used);
+      nonlinear_fits += large[order[k]].nonlinear;
+    }
+  }
+  for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
+    const Candidate& c = candidates[ci];
     const std::vector<Effect>& set = c.set;
     const ExtendedModel& model = c.model;
-    ExtendedFit fitted;
-    const ExtendedFit* f = &c.fit;
-    if (correct) {
-      try {
-        fitted = defect_corrected_fit(model, *f, result.samples_used);
-        f = &fitted;
-      } catch (const std::runtime_error&) {
-        continue;
-      }
-    }
+    const ExtendedFit* f = correct ? &large[ci].fit : &c.fit;
+    // Unresolved and credible by the closed form's own score: its total must be covered.
+    const bool is_unresolved = correct && large[ci].unresolved && c.fit.bic - closed_best <= kCredibleBic;
     ModelHeadline m;
     if (set.empty() && !correct) {
       m = base_headline(rocket, result, incomplete);
@@ -348,9 +461,13 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
     // A coloured residual carries the evidence of fewer independent samples: n / kappa.
     const double n_eff = f->n / kappa;
     m.evidence_bic = incomplete ? n_eff * std::log(f->rss / f->n) + f->p * std::log(n_eff) : f->bic;
+    if (is_unresolved) unresolved.push_back(m);
     models.push_back(std::move(m));
   }
   Headline h = average_headline(std::move(models), incomplete);
+  cover_unresolved(h, unresolved);
+  h.large_motion_nonlinear_fits = nonlinear_fits;
+  h.large_motion_unresolved = static_cast<int>(unresolved.size());
   h.kappa = kappa;
   h.large_motion_chi2 = defect_chi2;
   h.large_motion_corrected = correct;

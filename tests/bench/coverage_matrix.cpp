@@ -8,6 +8,7 @@
 //   build/coverage_matrix [--records N] [--clean N] [--high-rate N] [--seed S]
 //                         [--effects a,b] [--jobs J] [--records-out FILE]
 //   build/coverage_matrix --case KIND:ROCKET:SEED     (one record, e.g. a table's worst)
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -126,7 +127,7 @@ int main(int argc, char** argv) {
     else if (a == "--help" || a == "-h") usage("the coverage matrix of the reported mallaunch rate");
     else usage("unknown argument " + a);
   }
-  const std::vector<std::string> known = all_kinds();
+  const std::vector<std::string> known = known_kinds();
   for (const std::string& k : cfg.kinds)
     if (std::find(known.begin(), known.end(), k) == known.end()) usage("no such kind " + k);
 
@@ -141,6 +142,7 @@ int main(int argc, char** argv) {
     }
     const CoverageOutcome o = run_coverage_case(spec);
     std::fputs(record_line(o).c_str(), stdout);
+    std::fprintf(stderr, "coverage_matrix: diagnose %.2f s\n", o.diagnose_seconds);
     return 0;
   }
 
@@ -226,5 +228,18 @@ int main(int argc, char** argv) {
     }
   }
   std::fprintf(stderr, "coverage_matrix: %zu records in %.1f s wall on %d threads\n", out.size(), wall, jobs);
+  // The slowest records (wall time of diagnose alone; it depends on the machine's load, so it is
+  // never in the table).
+  std::vector<const CoverageOutcome*> by_time;
+  for (const CoverageOutcome& o : out) by_time.push_back(&o);
+  std::sort(by_time.begin(), by_time.end(),
+            [](const CoverageOutcome* a, const CoverageOutcome* b) { return a->diagnose_seconds > b->diagnose_seconds; });
+  for (std::size_t i = 0; i < std::min<std::size_t>(by_time.size(), 10); ++i) {
+    const CoverageOutcome& o = *by_time[i];
+    const std::size_t n = std::max(o.c.request.t_end_ms / o.c.request.dt_ms, 0.0) + 1;
+    std::fprintf(stderr, "  slowest %zu: %s:%s:%llu %.2f s (%zu samples per channel, found %s)\n", i + 1,
+                 o.c.kind.c_str(), o.c.rocket.c_str(), static_cast<unsigned long long>(o.c.seed), o.diagnose_seconds, n,
+                 o.effects_found.empty() ? "none" : join(o.effects_found, "+").c_str());
+  }
   return 0;
 }

@@ -15,6 +15,7 @@
 // is the same whichever subset of effects or number of threads is run.
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <exception>
@@ -100,6 +101,7 @@ struct CoverageOutcome {
   int credible_models = 0;  ///< diagnose's credible set (headline.hpp)
   bool determined = true;   ///< diagnose: the credible models agree within their sigmas
   std::string diagnose_error, fit_error;  ///< the exception's message when one threw
+  double diagnose_seconds = 0.0;  ///< wall time of diagnose_flight on this record (not in any table)
 };
 
 // The record's keep masks for irregular sampling, by file-sample index (so that the same file
@@ -187,6 +189,62 @@ inline double coverage_ceiling(Effect e) {
   }
 }
 
+/// The edges of issue 28's extended matrix: kinds beyond one effect at 1-10x its limit.
+///  - imbalance-edge[-halfspin]: dynamic imbalance log-uniform from its detection limit to 50
+///    mrad, at the rocket's spin or at half of it (a rocket file with half the spin rate; the
+///    imbalance's forcing goes as the spin squared, so its limit is higher there);
+///  - imbalance+launcher-adding / -cancelling: the same imbalance at the rocket's spin or half
+///    of it (drawn), with a launcher rate of 0.3-1x the imbalance's own momentum along it or
+///    against it (the truth's two momentum sources then add or nearly cancel);
+///  - lookalike-EFFECT: one member of a look-alike pair of docs/diagnose.md §L (sensor_bias,
+///    dynamic_imbalance, launcher_rate, eog_time_offset) at 1-3x its detection limit, where the
+///    selection is most likely to take its partner.
+inline const std::vector<std::string>& edge_kinds() {
+  static const std::vector<std::string> k = {"imbalance-edge",
+                                             "imbalance-edge-halfspin",
+                                             "imbalance+launcher-adding",
+                                             "imbalance+launcher-cancelling",
+                                             "lookalike-sensor_bias",
+                                             "lookalike-dynamic_imbalance",
+                                             "lookalike-launcher_rate",
+                                             "lookalike-eog_time_offset"};
+  return k;
+}
+
+/// What an edge kind puts in its record: the catalog effect sized from its limit, the range of
+/// the size (as factors of the limit, the upper end capped at coverage_ceiling), the spin.
+struct EdgeKind {
+  Effect effect = Effect::kDynamicImbalance;
+  double lo = 1.0, hi = 10.0;  ///< size from lo x limit to hi x limit (log-uniform)
+  bool to_ceiling = false;     ///< hi is the ceiling itself
+  int spin = 0;                ///< 0: the rocket's, 1: half of it, 2: drawn between the two
+  int launcher = 0;            ///< +1 adding, -1 cancelling, 0 none
+};
+
+inline std::optional<EdgeKind> edge_kind(const std::string& kind) {
+  EdgeKind e;
+  if (kind == "imbalance-edge" || kind == "imbalance-edge-halfspin") {
+    e.to_ceiling = true;
+    e.spin = kind == "imbalance-edge" ? 0 : 1;
+    return e;
+  }
+  if (kind == "imbalance+launcher-adding" || kind == "imbalance+launcher-cancelling") {
+    e.to_ceiling = true;
+    e.spin = 2;
+    e.launcher = kind == "imbalance+launcher-adding" ? 1 : -1;
+    return e;
+  }
+  const std::string prefix = "lookalike-";
+  if (kind.rfind(prefix, 0) == 0) {
+    const std::optional<Effect> f = effect_from_name(kind.substr(prefix.size()));
+    if (!f) return std::nullopt;
+    e.effect = *f;
+    e.hi = 3.0;
+    return e;
+  }
+  return std::nullopt;
+}
+
 /// Regenerate one record from its kind, rocket and seed (the seed printed in the table).
 /// Random flight conditions: EOG nose angles uniform in +-1 mrad, nose rates of 50-500 mrad/s
 /// in a random direction, misalignment 0-5 mrad in a random direction, sampling 1-2.5 ms
@@ -216,9 +274,12 @@ inline CoverageCase make_coverage_case(const std::string& kind, const std::strin
   req.flight = kind + "-" + std::to_string(seed);
   req.model = SimModel::kNonlinear;
   req.seed = seed;
-  const std::optional<Effect> effect = effect_from_name(kind);
+  const std::optional<EdgeKind> edge = edge_kind(kind);
+  const std::optional<Effect> effect = edge ? std::optional<Effect>(edge->effect) : effect_from_name(kind);
   if (!effect && kind != kCleanKind && kind != kHighRateKind)
     throw std::invalid_argument("coverage matrix: no such kind " + kind);
+  const bool half_spin = edge && (edge->spin == 1 || (edge->spin == 2 && unit(rng) < 0.5));
+  if (half_spin) req.rocket.spin_rate_rad_s *= 0.5;
   // Flight conditions, drawn again (at most 20 times) while the effect's detection limit is
   // above its ceiling: there it cannot be put in at a detectable size.
   for (;; ++c.redraws) {
@@ -262,9 +323,10 @@ inline CoverageCase make_coverage_case(const std::string& kind, const std::strin
   // Log-uniform over [limit, 10 limit], within what the tool searches and the simulation
   // takes (coverage_ceiling): capped sizes are drawn from [limit, cap].
   const double cap = coverage_ceiling(*effect);
-  const double m = c.limit * std::pow(std::min(10.0 * c.limit, cap) / c.limit, unit(rng));
+  const double lo = edge ? edge->lo : 1.0, hi = edge ? (edge->to_ceiling ? cap / c.limit : edge->hi) : 10.0;
+  const double m = c.limit * lo * std::pow(std::min(hi * c.limit, cap) / (lo * c.limit), unit(rng));
   c.magnitude = m;
-  c.capped = 10.0 * c.limit > cap;
+  c.capped = hi * c.limit > cap;
   switch (*effect) {
     case Effect::kSensorBias: h.sensor_bias_mrad = m * direction(); break;
     case Effect::kSpinRateDrift: h.spin_accel_rad_s2 = sign() * m; break;
@@ -286,6 +348,14 @@ inline CoverageCase make_coverage_case(const std::string& kind, const std::strin
     }
     case Effect::kAxisSkew: h.axis_skew_mrad = sign() * m; break;
     case Effect::kOutliers: break;
+  }
+  if (edge && edge->launcher != 0) {
+    // The imbalance's own momentum at EOG (the truth with it less the truth without it), and a
+    // launcher rate of 0.3-1 times it along it (adding) or against it (cancelling).
+    SimRequest without = req;
+    without.hidden.imbalance_rad = 0.0;
+    const Eigen::Vector2d own = true_transverse_rate_mrad_s(req) - true_transverse_rate_mrad_s(without);
+    h.launcher_rate_mrad_s = edge->launcher * uniform(0.3, 1.0) * own;
   }
   return c;
 }
@@ -318,14 +388,23 @@ inline std::vector<std::string> all_kinds() {
   return k;
 }
 
+/// Every kind the tools know: the acceptance matrix's and the edges.
+inline std::vector<std::string> known_kinds() {
+  std::vector<std::string> k = all_kinds();
+  k.insert(k.end(), edge_kinds().begin(), edge_kinds().end());
+  return k;
+}
+
 /// The records of the matrix, in print order: kinds in catalog order then clean, high-rate;
 /// within a kind gem7 then gem8 (alternating for the clean kinds' total).
 inline std::vector<CaseSpec> coverage_specs(const CoverageConfig& cfg) {
-  const std::vector<std::string> every = all_kinds();
+  const std::vector<std::string> every = known_kinds();
+  const std::size_t acceptance = all_kinds().size();  // the edges only when asked for by name
   std::vector<CaseSpec> v;
   for (std::size_t k = 0; k < every.size(); ++k) {
     const std::string& kind = every[k];
-    if (!cfg.kinds.empty() && std::find(cfg.kinds.begin(), cfg.kinds.end(), kind) == cfg.kinds.end()) continue;
+    if (cfg.kinds.empty() ? k >= acceptance : std::find(cfg.kinds.begin(), cfg.kinds.end(), kind) == cfg.kinds.end())
+      continue;
     const int total = kind == kCleanKind ? cfg.clean : kind == kHighRateKind ? cfg.high_rate : 2 * cfg.per_cell;
     for (int r = 0; r < 2; ++r) {
       const std::string rocket = r == 0 ? "gem7" : "gem8";
@@ -353,7 +432,9 @@ inline CoverageOutcome run_coverage_case(const CaseSpec& spec) {
   o.truth = o.truth_rate.norm();
   const Rocket& rocket = o.c.request.rocket;
   try {
+    const auto t0 = std::chrono::steady_clock::now();
     const DiagnoseResult d = diagnose_flight(record, rocket);
+    o.diagnose_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     o.diagnose = reported_by_diagnose(d);
     o.z_diagnose = z_of(o.diagnose, o.truth);
     o.effects_found = d.effects_found;

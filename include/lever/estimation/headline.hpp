@@ -60,6 +60,12 @@ struct Headline {
   /// Above kLargeMotionChi2 every model's fit, BIC and rate are the defect-corrected ones.
   double large_motion_chi2 = 0.0;
   bool large_motion_corrected = false;
+  /// Candidates scored on the output-error fit of the nonlinear simulation (nonlinear_fit.hpp)
+  /// because the defect correction did not settle; candidates for which neither fit could be
+  /// made (kept with their closed-form fit; the record is then not determined and the sigma
+  /// reaches their totals).
+  int large_motion_nonlinear_fits = 0;
+  int large_motion_unresolved = 0;
   /// The selection's own model (the verdict's effects) and its BIC as scored here. With the
   /// large-motion correction another model can score better than the one the closed-form
   /// selection chose; the views then say so (NaN when its fit failed).
@@ -71,6 +77,15 @@ struct Headline {
 /// simulation (docs/diagnose.md §M "Large motion"): the closed form's error could then move a
 /// BIC by more than 1, a sixth of the window.
 inline constexpr double kLargeMotionChi2 = 1.0;
+
+/// At most this many effects' subsets are scored for the headline (docs/diagnose.md §M): the
+/// selection's and the closest significant others (2^5 candidates at most).
+inline constexpr std::size_t kHeadlinePool = 5;
+
+/// Under large motion, at most this many candidates whose defect correction does not settle are
+/// refitted by output error on the nonlinear simulation (the best-scoring at their start; each
+/// fit costs ~4 p + 15 simulations): the rest keep their start's score by the simulation.
+inline constexpr std::size_t kNonlinearFits = 4;
 
 /// kappa of a fit's residual: 1 + 2 sum_{k=1..K} (1 - k/(K+1)) rho_k per channel, the lags K
 /// kept as the coloured covariance keeps them, averaged over the channels by their samples,
