@@ -208,3 +208,52 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
   }
   CHECK(nothing >= clean / 2);  // the comparison ran on most clean records, not on none
 }
+
+// The edges of the matrix (coverage_matrix.hpp, edge_kinds): dynamic imbalance from its
+// detection limit to 50 mrad on both rockets at their spin and at half of it, with a launcher
+// rate adding to or cancelling its momentum, and look-alikes at 1-3x their detection limits;
+// 20 records a kind (10 a rocket), nonlinear truth. The unbounded-parameter trap (a record whose
+// best instrument fit needs an implausible value) joins once the catalog's parameters have
+// physical ranges.
+namespace {
+
+std::vector<CoverageOutcome> edge_run() {
+  CoverageConfig cfg;
+  cfg.per_cell = 10;
+  cfg.kinds = edge_kinds();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<CoverageOutcome> out =
+      run_coverage(coverage_specs(cfg), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  WARN(fmt::format("{} edge records in {:.0f} s", out.size(),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()));
+  return out;
+}
+
+void check_edges(const std::vector<CoverageOutcome>& out, double within2, double within3, double worst_allowed) {
+  double worst = 0.0;
+  std::string worst_record;
+  for (const CoverageOutcome& o : out) {
+    const double a = std::isfinite(o.z_diagnose) ? std::abs(o.z_diagnose) : std::numeric_limits<double>::infinity();
+    if (a > worst || worst_record.empty()) {
+      worst = a;
+      worst_record = fmt::format("{}:{}:{}", o.c.kind, o.c.rocket, o.c.seed);
+    }
+  }
+  WARN(fmt::format("edges: worst |z| {:.2f} ({})", worst, worst_record));
+  for (const std::string& kind : edge_kinds()) {
+    const CoverageStats s = coverage_stats(out, [&](const CoverageOutcome& o) { return o.c.kind == kind; }, false);
+    INFO(describe(kind, s));
+    CHECK(s.n >= 20);
+    CHECK(s.frac2() >= within2);
+    CHECK(s.frac3() >= within3);
+  }
+  INFO("worst record " << worst_record);
+  CHECK(worst <= worst_allowed);
+}
+
+}  // namespace
+
+TEST_CASE("coverage target at the edges: every edge kind within 2 and 3 sigma, no record beyond 5 sigma",
+          "[.coverage-open]") {
+  check_edges(edge_run(), 0.90, 0.97, 5.0);
+}

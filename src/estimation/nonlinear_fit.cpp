@@ -203,8 +203,6 @@ ExtendedFit fit_nonlinear(const ExtendedModel& model, const FitSamples& samples,
   std::vector<double> block(start.data(), start.data() + p);
   ceres::Problem problem;
   problem.AddResidualBlock(cost, nullptr, block.data());  // owns the cost
-  cost->freeze_at(start);
-  if (!cost->frozen()) throw FitError("nonlinear output-error fit: the simulation fails at the start");
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
   options.max_num_iterations = kNonlinearFitIterations;
@@ -215,9 +213,16 @@ ExtendedFit fit_nonlinear(const ExtendedModel& model, const FitSamples& samples,
   options.gradient_tolerance = 1e-14;
   options.logging_type = ceres::SILENT;
   options.num_threads = 1;
-  ceres::Solver::Summary summary;
-  ceres::Solve(options, &problem, &summary);
-  if (!summary.IsSolutionUsable()) throw FitError(fmt::format("nonlinear output-error fit: {}", summary.message));
+  // The chord's sensitivities taken afresh at the last iterate, kNonlinearFitRounds times at
+  // most, while the solve stops short of convergence (the start far from the minimum).
+  for (int round = 0; round < kNonlinearFitRounds; ++round) {
+    cost->freeze_at(Eigen::Map<const Eigen::VectorXd>(block.data(), p));
+    if (!cost->frozen()) throw FitError("nonlinear output-error fit: the simulation fails at the start");
+    ceres::Solver::Summary summary;
+    ceres::Solve(options, &problem, &summary);
+    if (!summary.IsSolutionUsable()) throw FitError(fmt::format("nonlinear output-error fit: {}", summary.message));
+    if (summary.termination_type == ceres::CONVERGENCE) break;
+  }
 
   const Eigen::VectorXd theta = Eigen::Map<const Eigen::VectorXd>(block.data(), p);
   // The covariance from the simulation's own sensitivities at the solution, not the chord's.

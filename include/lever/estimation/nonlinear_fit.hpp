@@ -21,7 +21,10 @@ namespace lever {
 /// converges in a few steps (measured: 3-8); each step costs 2 p + 1 simulations, so the limit
 /// bounds the stage's time (docs/performance.md); a fit that needs more stops at the last
 /// iterate, scored by its own residual.
-inline constexpr int kNonlinearFitIterations = 15;
+inline constexpr int kNonlinearFitIterations = 10;
+/// The chord's sensitivities are taken again at the last iterate while a solve of
+/// kNonlinearFitIterations steps stops short of convergence, at most this many times in all.
+inline constexpr int kNonlinearFitRounds = 3;
 
 /// The record as the nonlinear simulation predicts it at theta (fit units), nose angles in mrad
 /// at the samples' times. Throws ModelError when the simulation refuses the times (an EOG offset
