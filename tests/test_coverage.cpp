@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <string>
 #include <thread>
 #include <vector>
@@ -217,10 +218,10 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
 // physical ranges.
 namespace {
 
-std::vector<CoverageOutcome> edge_run() {
+std::vector<CoverageOutcome> edge_run(const std::vector<std::string>& kinds) {
   CoverageConfig cfg;
   cfg.per_cell = 10;
-  cfg.kinds = edge_kinds();
+  cfg.kinds = kinds;
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<CoverageOutcome> out =
       run_coverage(coverage_specs(cfg), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
@@ -229,7 +230,8 @@ std::vector<CoverageOutcome> edge_run() {
   return out;
 }
 
-void check_edges(const std::vector<CoverageOutcome>& out, double within2, double within3, double worst_allowed) {
+void check_edges(const std::vector<CoverageOutcome>& out, const std::vector<std::string>& kinds, double within2,
+                 double within3, double worst_allowed) {
   double worst = 0.0;
   std::string worst_record;
   for (const CoverageOutcome& o : out) {
@@ -240,7 +242,7 @@ void check_edges(const std::vector<CoverageOutcome>& out, double within2, double
     }
   }
   WARN(fmt::format("edges: worst |z| {:.2f} ({})", worst, worst_record));
-  for (const std::string& kind : edge_kinds()) {
+  for (const std::string& kind : kinds) {
     const CoverageStats s = coverage_stats(out, [&](const CoverageOutcome& o) { return o.c.kind == kind; }, false);
     INFO(describe(kind, s));
     CHECK(s.n >= 20);
@@ -253,7 +255,20 @@ void check_edges(const std::vector<CoverageOutcome>& out, double within2, double
 
 }  // namespace
 
+TEST_CASE("coverage at the edges: look-alikes at 1-3x their detection limits within 2 and 3 sigma, none beyond 5",
+          "[coverage][slow]") {
+  // The edge cells that meet the target today (docs/diagnose.md, "Coverage at the edges"); the
+  // large-imbalance cells are in the hidden case below.
+  const std::vector<std::string> kinds = {"lookalike-sensor_bias", "lookalike-launcher_rate", "lookalike-eog_time_offset"};
+  check_edges(edge_run(kinds), kinds, 0.90, 0.97, 5.0);
+}
+
 TEST_CASE("coverage target at the edges: every edge kind within 2 and 3 sigma, no record beyond 5 sigma",
           "[.coverage-open]") {
-  check_edges(edge_run(), 0.90, 0.97, 5.0);
+  // Not met (docs/diagnose.md): imbalance-edge 90 / 90%, imbalance-edge-halfspin 75 / 85%,
+  // imbalance+launcher-cancelling 95 / 95%, lookalike-dynamic_imbalance 95 / 95% within 2 / 3
+  // sigma, worst z -336: on the records with tens of mrad of imbalance the closed-form selection
+  // names joint_stiffness, clock_scale or eog_time_offset, and the imbalance may not reach the
+  // headline's pool.
+  check_edges(edge_run(edge_kinds()), edge_kinds(), 0.90, 0.97, 5.0);
 }
