@@ -361,6 +361,25 @@ void finish_large_motion(const ExtendedModel& model, LargeMotionFit& lm, const F
   }
 }
 
+/// Every candidate scored against the simulation: the defect correction, and for the
+/// kNonlinearFits best-scoring candidates it does not carry, the output-error fit.
+std::vector<LargeMotionFit> large_motion_stage(const std::vector<Candidate>& candidates, const FitSamples& samples,
+                                               int& nonlinear_fits) {
+  std::vector<LargeMotionFit> large(candidates.size());
+  std::vector<std::size_t> order;
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    large[i] = large_motion_start(candidates[i].model, candidates[i].fit, samples);
+    if (!large[i].settled && !large[i].unresolved) order.push_back(i);
+  }
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return large[a].fit.bic < large[b].fit.bic; });
+  for (std::size_t k = 0; k < std::min(order.size(), kNonlinearFits); ++k) {
+    finish_large_motion(candidates[order[k]].model, large[order[k]], samples);
+    nonlinear_fits += large[order[k]].nonlinear;
+  }
+  return large;
+}
+
 /// A total every credible reading of the record allows: the mixture's sigma widened to reach
 /// each unresolved candidate's total (a sigma that covers the spread; the record is then not
 /// determined).
@@ -418,21 +437,8 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   double selected_bic = std::numeric_limits<double>::quiet_NaN();
   std::vector<ModelHeadline> models, unresolved;
   int nonlinear_fits = 0;
-  std::vector<LargeMotionFit> large(candidates.size());
-  if (correct) {
-    std::vector<std::size_t> order;
-    for (std::size_t i = 0; i < candidates.size(); ++i) {
-      large[i] = large_motion_start(candidates[i].model, candidates[i].fit, result.samples_used);
-      if (!large[i].settled && !large[i].unresolved) order.push_back(i);
-    }
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-      return large[a].fit.bic < large[b].fit.bic;
-    });
-    for (std::size_t k = 0; k < std::min(order.size(), kNonlinearFits); ++k) {
-      finish_large_motion(candidates[order[k]].model, large[order[k]], result.samples_used);
-      nonlinear_fits += large[order[k]].nonlinear;
-    }
-  }
+  const std::vector<LargeMotionFit> large =
+      correct ? large_motion_stage(candidates, result.samples_used, nonlinear_fits) : std::vector<LargeMotionFit>{};
   for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
     const Candidate& c = candidates[ci];
     const std::vector<Effect>& set = c.set;
