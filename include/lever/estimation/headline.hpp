@@ -57,7 +57,11 @@ struct Headline {
   double kappa = 1.0;
   /// The closed form's error at each candidate model's estimate, as a chi-square in units of
   /// its noise, the largest over the candidates (linearisation.hpp; 0 when nothing is named).
-  /// Above kLargeMotionChi2 every model's fit, BIC and rate are the defect-corrected ones.
+  /// Above kLargeMotionChi2 every model's fit, BIC and rate are scored against the nonlinear
+  /// simulation: defect-corrected where the correction settles, else by the simulation's own
+  /// residual, the best kNonlinearFits refitted by output error (nonlinear_fit.hpp). Its domain:
+  /// a linearisation error while that is a perturbation; far beyond (1e5 and up) it says only
+  /// that the closed form failed at some candidate's estimate (docs/diagnose.md §M).
   double large_motion_chi2 = 0.0;
   bool large_motion_corrected = false;
   /// Candidates scored on the output-error fit of the nonlinear simulation (nonlinear_fit.hpp)
