@@ -162,11 +162,14 @@ set(LEVER_CORE_SOURCES
   src/estimation/residual_tests.cpp
   src/estimation/stats.cpp
   src/estimation/goal.cpp
+  src/estimation/extended_fit.cpp
+  src/estimation/diagnosis.cpp
   src/estimation/discrepancy.cpp
   src/estimation/detection.cpp
   src/estimation/mallaunch.cpp
   src/estimation/headline.cpp
   src/estimation/linearisation.cpp
+  src/estimation/nonlinear_fit.cpp
   src/estimation/plan.cpp
   src/estimation/tolerance.cpp
   src/estimation/validation.cpp

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <string>
 #include <thread>
 #include <vector>
@@ -207,4 +208,67 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
     CHECK(inflated == 0);
   }
   CHECK(nothing >= clean / 2);  // the comparison ran on most clean records, not on none
+}
+
+// The edges of the matrix (coverage_matrix.hpp, edge_kinds): dynamic imbalance from its
+// detection limit to 50 mrad on both rockets at their spin and at half of it, with a launcher
+// rate adding to or cancelling its momentum, and look-alikes at 1-3x their detection limits;
+// 20 records a kind (10 a rocket), nonlinear truth. The unbounded-parameter trap (a record whose
+// best instrument fit needs an implausible value) joins once the catalog's parameters have
+// physical ranges.
+namespace {
+
+std::vector<CoverageOutcome> edge_run(const std::vector<std::string>& kinds) {
+  CoverageConfig cfg;
+  cfg.per_cell = 10;
+  cfg.kinds = kinds;
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<CoverageOutcome> out =
+      run_coverage(coverage_specs(cfg), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  WARN(fmt::format("{} edge records in {:.0f} s", out.size(),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()));
+  return out;
+}
+
+void check_edges(const std::vector<CoverageOutcome>& out, const std::vector<std::string>& kinds, double within2,
+                 double within3, double worst_allowed) {
+  double worst = 0.0;
+  std::string worst_record;
+  for (const CoverageOutcome& o : out) {
+    const double a = std::isfinite(o.z_diagnose) ? std::abs(o.z_diagnose) : std::numeric_limits<double>::infinity();
+    if (a > worst || worst_record.empty()) {
+      worst = a;
+      worst_record = fmt::format("{}:{}:{}", o.c.kind, o.c.rocket, o.c.seed);
+    }
+  }
+  WARN(fmt::format("edges: worst |z| {:.2f} ({})", worst, worst_record));
+  for (const std::string& kind : kinds) {
+    const CoverageStats s = coverage_stats(out, [&](const CoverageOutcome& o) { return o.c.kind == kind; }, false);
+    INFO(describe(kind, s));
+    CHECK(s.n >= 20);
+    CHECK(s.frac2() >= within2);
+    CHECK(s.frac3() >= within3);
+  }
+  INFO("worst record " << worst_record);
+  CHECK(worst <= worst_allowed);
+}
+
+}  // namespace
+
+TEST_CASE("coverage at the edges: look-alikes at 1-3x their detection limits within 2 and 3 sigma, none beyond 5",
+          "[coverage][slow]") {
+  // The edge cells that meet the target today (docs/diagnose.md, "Coverage at the edges"); the
+  // large-imbalance cells are in the hidden case below.
+  const std::vector<std::string> kinds = {"lookalike-sensor_bias", "lookalike-launcher_rate", "lookalike-eog_time_offset"};
+  check_edges(edge_run(kinds), kinds, 0.90, 0.97, 5.0);
+}
+
+TEST_CASE("coverage target at the edges: every edge kind within 2 and 3 sigma, no record beyond 5 sigma",
+          "[.coverage-open]") {
+  // Not met (docs/diagnose.md): imbalance-edge 90 / 90%, imbalance-edge-halfspin 75 / 85%,
+  // imbalance+launcher-cancelling 95 / 95%, lookalike-dynamic_imbalance 95 / 95% within 2 / 3
+  // sigma, worst z -336: on the records with tens of mrad of imbalance the closed-form selection
+  // names joint_stiffness, clock_scale or eog_time_offset, and the imbalance may not reach the
+  // headline's pool.
+  check_edges(edge_run(edge_kinds()), edge_kinds(), 0.90, 0.97, 5.0);
 }

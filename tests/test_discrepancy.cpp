@@ -16,6 +16,7 @@
 
 #include "lever/app/cli_diagnose.hpp"
 #include "lever/estimation/discrepancy.hpp"
+#include "lever/estimation/headline.hpp"
 #include "lever/sim/simulate.hpp"
 #include "lever/report/diagnosis_report.hpp"
 #include "lever/report/flight.hpp"

@@ -60,7 +60,7 @@ TEST_CASE("every include of src/ and include/ keeps docs/architecture.md's layer
   CHECK(c.status == 0);
 }
 
-TEST_CASE("the include check refuses a later layer, a private header of another folder and an unknown layer",
+TEST_CASE("the include check refuses a later layer, a private header of another folder, a cycle of modules and an unknown layer",
           "[architecture]") {
   Scratch s;
   const fs::path root = s.dir / "tree";
@@ -92,6 +92,17 @@ TEST_CASE("the include check refuses a later layer, a private header of another 
     const Checked c = check_includes(root, s.dir);
     CHECK(c.status == 1);
     CHECK(c.out.find("src/batch/x.cpp:1: private header") == 0);
+  }
+  SECTION("two estimation modules that include each other fail, naming the includes of the cycle") {
+    write(root / "include/lever/estimation/headline.hpp", "#pragma once\n#include \"lever/model/rocket.hpp\"\n");
+    write(root / "src/estimation/headline.cpp", "#include \"lever/estimation/headline.hpp\"\n"
+                                                 "#include \"lever/estimation/discrepancy.hpp\"\n");
+    write(root / "include/lever/estimation/discrepancy.hpp", "#pragma once\n#include \"lever/estimation/headline.hpp\"\n");
+    const Checked c = check_includes(root, s.dir);
+    CHECK(c.status == 1);
+    CHECK(c.out == "include/lever/estimation/discrepancy.hpp:2: estimation modules include each other in a cycle: "
+                   "discrepancy -> headline -> discrepancy (include/lever/estimation/discrepancy.hpp:2, "
+                   "src/estimation/headline.cpp:2)\n");
   }
   SECTION("a folder that is no layer fails") {
     write(root / "src/gui/x.cpp", "#include \"lever/errors.hpp\"\n");

@@ -85,41 +85,8 @@ double required_noncentrality(int q, int n, int p1, const DetectionCriterion& cr
 
 bool DetectionLimit::finite() const { return std::isfinite(value); }
 
-Eigen::MatrixXd extended_jacobian(const ExtendedModel& model, const FitSamples& samples, const Eigen::VectorXd& theta) {
-  const auto np = static_cast<Eigen::Index>(samples.pitch.size());
-  const auto ny = static_cast<Eigen::Index>(samples.yaw.size());
-  const int nlin = model.num_linear(), p = model.num_params();
-  Eigen::MatrixXd J(np + ny, p);
-  Eigen::MatrixXd gp, gy;
-  model.design(theta.tail(model.num_nonlinear()), samples.pitch.t_s, samples.yaw.t_s, gp, gy);
-  J.topLeftCorner(np, nlin) = gp;
-  J.bottomLeftCorner(ny, nlin) = gy;
-  Eigen::VectorXd up_p, up_y, down_p, down_y;
-  for (int k = nlin; k < p; ++k) {
-    const double h = model.params()[static_cast<std::size_t>(k)].fd_step;
-    Eigen::VectorXd up = theta, down = theta;
-    up(k) += h;
-    down(k) -= h;
-    model.predict(up, samples.pitch.t_s, samples.yaw.t_s, up_p, up_y);
-    model.predict(down, samples.pitch.t_s, samples.yaw.t_s, down_p, down_y);
-    J.col(k).head(np) = (up_p - down_p) / (2.0 * h);
-    J.col(k).tail(ny) = (up_y - down_y) / (2.0 * h);
-  }
-  return J;
-}
 
 namespace {
-
-// theta of the context carried over by name into `to`, the new effect's parameters neutral.
-Eigen::VectorXd carry_over(const ExtendedModel& from, const Eigen::VectorXd& theta, const ExtendedModel& to) {
-  Eigen::VectorXd out(to.num_params());
-  for (int i = 0; i < to.num_params(); ++i) {
-    const ExtendedParamInfo& info = to.params()[static_cast<std::size_t>(i)];
-    const int j = from.index_of(info.name);
-    out(i) = j >= 0 ? theta(j) : info.neutral;
-  }
-  return out;
-}
 
 DetectionLimit limit_of(const Rocket& rocket, const FitSamples& samples, const ExtendedModel& current,
                         const DetectionContext& context, double noise_mrad, Effect effect,

@@ -16,7 +16,7 @@
 
 #include <Eigen/Core>
 
-#include "lever/estimation/discrepancy.hpp"
+#include "lever/estimation/diagnosis.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/model/effects.hpp"
 #include "lever/model/rocket.hpp"
@@ -88,11 +88,6 @@ std::vector<DetectionLimit> detection_limits_after(const Rocket& rocket, const F
 /// The number of catalog effects the forward selection tests in its first round (those with a
 /// parameter; a data defect such as outliers is handled outside the rounds).
 int selection_candidates(const std::vector<Effect>& pool = {});
-
-/// Sensitivity of the stacked samples (pitch rows, then yaw rows; mrad per fit unit) to every
-/// parameter of the extended model at theta: exact columns for the linear parameters, central
-/// differences with each parameter's fd_step for the nonlinear ones.
-Eigen::MatrixXd extended_jacobian(const ExtendedModel& model, const FitSamples& samples, const Eigen::VectorXd& theta);
 
 /// Cramer-Rao covariance (display units) of the six base parameters for white noise of
 /// sigma pitch_noise_mrad / yaw_noise_mrad per sample: (J' W J)^-1 with J the closed-form

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "lever/estimation/diagnosis.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/estimation/mallaunch.hpp"
 #include "lever/model/effects.hpp"
@@ -14,67 +15,20 @@
 
 namespace lever {
 
-struct ExtendedFit;
-struct DiagnoseResult;
-struct DiagnoseOptions;
-
-/// A model is credible when its BIC is within this of the best one's (Occam's window: a
-/// Bayes factor above e^3 = 20, "strong" evidence, Kass & Raftery 1995, is needed to drop it).
-inline constexpr double kCredibleBic = 6.0;
-
-/// One credible model's mallaunch rate.
-struct ModelHeadline {
-  std::vector<Effect> effects;     ///< catalog order; outliers are not an effect of the model
-  std::vector<std::string> names;  ///< their catalog names, "outliers" last when samples were left out
-  double bic = 0.0;
-  /// The BIC the weights and the window use: `bic`, or for an unexplained record the BIC of
-  /// n / kappa effectively independent samples (kappa: the residual's variance inflation).
-  double evidence_bic = 0.0;
-  double weight = 0.0;             ///< exp(-d evidence_bic / 2), normalised over the credible set
-  RateVector vibration;            ///< H_perp / I_T of the Eq. (6) state under this model
-  TransverseRate total;            ///< every source of momentum at EOG
-  bool coloured = false;           ///< the sigma is the coloured-residual (sandwich) one
-};
-
-/// The headline: what diagnose reports as the mallaunch rate.
-struct Headline {
-  std::vector<ModelHeadline> models;  ///< the credible set, lowest BIC first
-  /// The model-averaged vibration-induced rate and total rate: the magnitudes of the mixture
-  /// vectors below (sources' "vibration" and `total`) with their propagated sigmas, so that the
-  /// headline's number and its source row are one number.
-  double rate_mrad_s = 0.0, rate_sigma_mrad_s = 0.0;
-  double total_rate_mrad_s = 0.0, total_sigma_mrad_s = 0.0;
-  /// The averaged total as a vector and the averaged sources (a source a model lacks counts as
-  /// zero there), each with the mixture's covariance.
-  RateVector total;
-  std::vector<RateSource> sources;
-  /// The goal decision on the total, from the mixture of the credible models' totals with
-  /// their weights (headline_goal; diagnose_headline fills it with DiagnoseOptions::goal).
-  GoalAssessment goal;
-  /// False when two credible models' totals differ by more than their combined sigma.
-  bool determined = true;
-  /// The verdict is unexplained: the models are incomplete, their sigmas are the
-  /// coloured-residual ones (floored at the white ones).
-  bool incomplete_model = false;
-  /// The final residual's variance inflation kappa = 1 + 2 sum_k (1 - k/(K+1)) rho_k (1 when
-  /// the verdict is not unexplained): n / kappa samples carry the evidence.
-  double kappa = 1.0;
-  /// The closed form's error at each candidate model's estimate, as a chi-square in units of
-  /// its noise, the largest over the candidates (linearisation.hpp; 0 when nothing is named).
-  /// Above kLargeMotionChi2 every model's fit, BIC and rate are the defect-corrected ones.
-  double large_motion_chi2 = 0.0;
-  bool large_motion_corrected = false;
-  /// The selection's own model (the verdict's effects) and its BIC as scored here. With the
-  /// large-motion correction another model can score better than the one the closed-form
-  /// selection chose; the views then say so (NaN when its fit failed).
-  std::vector<std::string> selected_names;
-  double selected_bic = 0.0;
-};
-
 /// The defect chi-square above which the credible models are scored against the nonlinear
 /// simulation (docs/diagnose.md §M "Large motion"): the closed form's error could then move a
 /// BIC by more than 1, a sixth of the window.
 inline constexpr double kLargeMotionChi2 = 1.0;
+
+/// Under large motion, at most this many effects' subsets are scored against the nonlinear
+/// simulation (docs/diagnose.md §M): the selection's and the closest significant others (2^5
+/// candidates at most). The closed form scores every significant effect's subsets.
+inline constexpr std::size_t kHeadlinePool = 5;
+
+/// Under large motion, at most this many candidates whose defect correction does not settle are
+/// refitted by output error on the nonlinear simulation (the best-scoring at their start; each
+/// fit costs ~4 p + 15 simulations): the rest keep their start's score by the simulation.
+inline constexpr std::size_t kNonlinearFits = 4;
 
 /// kappa of a fit's residual: 1 + 2 sum_{k=1..K} (1 - k/(K+1)) rho_k per channel, the lags K
 /// kept as the coloured covariance keeps them, averaged over the channels by their samples,

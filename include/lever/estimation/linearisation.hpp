@@ -11,7 +11,7 @@
 
 #include <Eigen/Core>
 
-#include "lever/estimation/discrepancy.hpp"
+#include "lever/estimation/extended_fit.hpp"
 #include "lever/estimation/fit.hpp"
 #include "lever/model/effects.hpp"
 

@@ -9,7 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "lever/estimation/detection.hpp"
-#include "lever/estimation/discrepancy.hpp"
+#include "lever/estimation/diagnosis.hpp"
 
 namespace lever {
 

@@ -13,7 +13,7 @@
 #include <vector>
 
 #include "lever/estimation/detection.hpp"
-#include "lever/estimation/discrepancy.hpp"
+#include "lever/estimation/diagnosis.hpp"
 #include "lever/estimation/plan.hpp"
 #include "lever/report/report.hpp"
 
