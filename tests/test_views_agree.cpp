@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <numbers>
 #include <optional>
 #include <regex>
 #include <sstream>
@@ -30,6 +31,8 @@
 #include "lever/report/report_json.hpp"
 #include "lever/sim/simulate.hpp"
 #include "support/run_command.hpp"
+
+#include "support/coverage_matrix.hpp"
 
 using namespace lever;
 using json = nlohmann::ordered_json;
@@ -158,6 +161,13 @@ View diagnose_text_view(const std::string& t) {
   v["interval"] = match(t, R"re(total ([0-9.]+ to [0-9.]+) mrad/s at)re");
   v["C"] = match(t, R"re(\(C = ([0-9.]+);)re");
   v["verdict"] = match(t, R"re(Verdict: (complete|explained|unexplained))re");
+  // The effects the verdict names, as the JSON lists them ("none" when it names none).
+  const std::string names = R"re(([a-z_]+(?: \+ [a-z_]+)*))re";
+  if (v["verdict"] == "complete" || t.find("no catalog effect is significant") != std::string::npos) {
+    v["effects"] = "none";
+  } else {
+    v["effects"] = match(t, v["verdict"] == "explained" ? "Verdict: explained by " + names : "Verdict: unexplained: named " + names);
+  }
   return v;
 }
 
@@ -172,6 +182,9 @@ View diagnose_json_view(const json& j) {
                   fixed(m["goal"]["total_rate_interval_mrad_s"][1].get<double>(), 2);
   v["C"] = fixed(m["c_factor"].get<double>(), 5);
   v["verdict"] = j["verdict"].get<std::string>();
+  std::string names;
+  for (const auto& e : j["effects_found"]) names += (names.empty() ? "" : " + ") + e.get<std::string>();
+  v["effects"] = names.empty() ? "none" : names;
   return v;
 }
 
@@ -350,3 +363,31 @@ TEST_CASE("a batch's summary rows carry each flight's JSON goal, one bad file am
   CHECK(ok == 19);
   CHECK(failed == 1);
 }
+
+TEST_CASE("diagnose's text, JSON and page print one answer on a record of every catalog effect, both rockets, "
+          "and on an unexplained one", "[views][slow]") {
+  DiagnoseOptions options;
+  std::uint64_t seed = 31;
+  std::map<std::string, int> verdicts;
+  for (const std::string& kind : all_kinds()) {
+    if (kind == kCleanKind || kind == kHighRateKind) continue;
+    for (const char* rocket : {"gem7", "gem8"}) {
+      const CoverageCase c = make_coverage_case(kind, rocket, seed++);
+      INFO(kind << " on " << rocket);
+      const std::map<std::string, View> v = diagnose_views({coverage_record(c), c.request.rocket}, options);
+      require_agreement(v);
+      ++verdicts[v.at("json").at("verdict")];
+    }
+  }
+  // A 17 Hz line of 0.3 mrad in both channels: no catalog effect makes it.
+  LeverRecord line = simulated("gem8", 100.0, 40.0, 77);
+  for (Channel* ch : {&line.pitch, &line.yaw})
+    for (std::size_t i = 0; i < ch->time_ms.size(); ++i)
+      ch->value_mrad[i] += 0.3 * std::sin(2.0 * std::numbers::pi * 17.0 * (ch->time_ms[i] - line.t_eog_ms) * 1e-3);
+  const std::map<std::string, View> v = diagnose_views({line, rocket_preset("gem8")}, options);
+  INFO("a 17 Hz line");
+  CHECK(v.at("json").at("verdict") == "unexplained");
+  require_agreement(v);
+  CHECK(verdicts["explained"] > 0);
+}
+

@@ -168,9 +168,11 @@ Headline average_headline(std::vector<ModelHeadline> models, bool incomplete_mod
     }
     h.sources.push_back({name, mixture(w, v)});
   }
-  if (const RateVector* vib = find_source(TransverseRate{h.total, h.sources}, "vibration")) {
-    h.rate_mrad_s = vib->magnitude_mrad_s;
-    h.rate_sigma_mrad_s = vib->sigma_mrad_s;
+  // Looked up in h.sources itself: a pointer into a temporary TransverseRate would dangle.
+  const auto vib = std::find_if(h.sources.begin(), h.sources.end(), [](const RateSource& s) { return s.name == "vibration"; });
+  if (vib != h.sources.end()) {
+    h.rate_mrad_s = vib->rate.magnitude_mrad_s;
+    h.rate_sigma_mrad_s = vib->rate.sigma_mrad_s;
   }
   for (std::size_t i = 0; i < models.size(); ++i) {
     for (std::size_t j = i + 1; j < models.size(); ++j) {
