@@ -182,11 +182,7 @@ void fill_statistics(ExtendedFit& fit, const Data& data, const Eigen::VectorXd& 
   fit.p = p;
   fit.rss = r.squaredNorm();
   fit.noise_mrad = std::sqrt(fit.rss / (n - p));
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinV);
-  const Eigen::VectorXd sv = svd.singularValues();
-  Eigen::VectorXd inv2(sv.size());
-  for (Eigen::Index i = 0; i < sv.size(); ++i) inv2(i) = sv(i) > sv(0) * 1e-12 ? 1.0 / (sv(i) * sv(i)) : 0.0;
-  fit.covariance = fit.noise_mrad * fit.noise_mrad * svd.matrixV() * inv2.asDiagonal() * svd.matrixV().transpose();
+  fit.covariance = least_squares_covariance(J, fit.noise_mrad);
   fit.sigma = fit.covariance.diagonal().cwiseSqrt();
 
   fit.pitch_residual_mrad.resize(static_cast<std::size_t>(data.np));
@@ -301,6 +297,14 @@ double ljung_box_both(const std::vector<double>& rp, const std::vector<double>& 
   both.p_value = stats::chi2_sf(both.statistic, both.dof);
   if (out) *out = both;
   return both.p_value;
+}
+
+Eigen::MatrixXd least_squares_covariance(const Eigen::MatrixXd& J, double noise_mrad) {
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinV);
+  const Eigen::VectorXd sv = svd.singularValues();
+  Eigen::VectorXd inv2(sv.size());
+  for (Eigen::Index i = 0; i < sv.size(); ++i) inv2(i) = sv(i) > sv(0) * 1e-12 ? 1.0 / (sv(i) * sv(i)) : 0.0;
+  return noise_mrad * noise_mrad * svd.matrixV() * inv2.asDiagonal() * svd.matrixV().transpose();
 }
 
 }  // namespace lever

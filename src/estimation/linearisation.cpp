@@ -7,17 +7,6 @@
 
 namespace lever {
 
-namespace {
-
-FitSamples less(const FitSamples& samples, const LinearisationDefect& d) {
-  FitSamples out = samples;
-  for (std::size_t i = 0; i < out.pitch.value_mrad.size(); ++i) out.pitch.value_mrad[i] -= d.pitch_mrad[i];
-  for (std::size_t i = 0; i < out.yaw.value_mrad.size(); ++i) out.yaw.value_mrad[i] -= d.yaw_mrad[i];
-  return out;
-}
-
-}  // namespace
-
 double LinearisationDefect::chi2(double noise_mrad) const {
   if (!(noise_mrad > 0.0)) return 0.0;
   double sum = 0.0;
@@ -72,9 +61,16 @@ ExtendedFit defect_corrected_fit(const ExtendedModel& model, const ExtendedFit& 
                                  int rounds) {
   ExtendedFit f = start;
   for (int round = 0; round < rounds; ++round) {
-    f = fit_extended(model, less(samples, linearisation_defect(model, f.theta, samples)), f.theta);
+    f = fit_extended(model, without_defect(samples, linearisation_defect(model, f.theta, samples)), f.theta);
   }
   return f;
+}
+
+FitSamples without_defect(const FitSamples& samples, const LinearisationDefect& d) {
+  FitSamples out = samples;
+  for (std::size_t i = 0; i < out.pitch.value_mrad.size(); ++i) out.pitch.value_mrad[i] -= d.pitch_mrad[i];
+  for (std::size_t i = 0; i < out.yaw.value_mrad.size(); ++i) out.yaw.value_mrad[i] -= d.yaw_mrad[i];
+  return out;
 }
 
 }  // namespace lever

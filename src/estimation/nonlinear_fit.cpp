@@ -239,12 +239,7 @@ ExtendedFit fit_nonlinear(const ExtendedModel& model, const FitSamples& samples,
   fit.p = p;
   fit.rss = r.squaredNorm();
   fit.noise_mrad = std::sqrt(fit.rss / (n - p));
-  // sigma^2 (J'J)^-1 through the SVD of J, as fit_extended's statistics.
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinV);
-  const Eigen::VectorXd sv = svd.singularValues();
-  Eigen::VectorXd inv2(sv.size());
-  for (Eigen::Index i = 0; i < sv.size(); ++i) inv2(i) = sv(i) > sv(0) * 1e-12 ? 1.0 / (sv(i) * sv(i)) : 0.0;
-  fit.covariance = fit.noise_mrad * fit.noise_mrad * svd.matrixV() * inv2.asDiagonal() * svd.matrixV().transpose();
+  fit.covariance = least_squares_covariance(J, fit.noise_mrad);
   fit.sigma = fit.covariance.diagonal().cwiseSqrt();
   const Eigen::Index np = cost->pitch_count();
   const Eigen::VectorXd& d = cost->data();
@@ -264,13 +259,6 @@ ExtendedFit fit_nonlinear(const ExtendedModel& model, const FitSamples& samples,
 
 namespace {
 
-FitSamples less(const FitSamples& samples, const LinearisationDefect& d) {
-  FitSamples out = samples;
-  for (std::size_t i = 0; i < out.pitch.value_mrad.size(); ++i) out.pitch.value_mrad[i] -= d.pitch_mrad[i];
-  for (std::size_t i = 0; i < out.yaw.value_mrad.size(); ++i) out.yaw.value_mrad[i] -= d.yaw_mrad[i];
-  return out;
-}
-
 LinearisationDefect difference(const LinearisationDefect& a, const LinearisationDefect& b) {
   LinearisationDefect d = a;
   for (std::size_t i = 0; i < d.pitch_mrad.size(); ++i) d.pitch_mrad[i] -= b.pitch_mrad[i];
@@ -288,7 +276,7 @@ DefectCorrection correct_for_large_motion(const ExtendedModel& model, const Exte
   try {
     LinearisationDefect used = linearisation_defect(model, start.theta, samples);
     for (int round = 0; round < rounds; ++round) {
-      out.fit = fit_extended(model, less(samples, used), out.fit.theta);
+      out.fit = fit_extended(model, without_defect(samples, used), out.fit.theta);
       LinearisationDefect now = linearisation_defect(model, out.fit.theta, samples);
       out.step_chi2 = difference(now, used).chi2(out.fit.noise_mrad);
       used = std::move(now);

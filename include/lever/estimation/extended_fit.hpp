@@ -56,6 +56,10 @@ ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, 
 /// differences with each parameter's fd_step for the nonlinear ones.
 Eigen::MatrixXd extended_jacobian(const ExtendedModel& model, const FitSamples& samples, const Eigen::VectorXd& theta);
 
+/// sigma^2 (J'J)^-1 through the SVD of J, directions of J below 1e-12 of its largest singular
+/// value left out: the covariance of every extended fit, closed form or nonlinear.
+Eigen::MatrixXd least_squares_covariance(const Eigen::MatrixXd& J, double noise_mrad);
+
 /// The Ljung-Box test of the two channels' residuals together (statistics and degrees of
 /// freedom added); `out` receives the combined test when given. Returns its p-value.
 double ljung_box_both(const std::vector<double>& pitch_residual, const std::vector<double>& yaw_residual,

@@ -36,6 +36,9 @@ struct LinearisationDefect {
 LinearisationDefect linearisation_defect(const ExtendedModel& model, const Eigen::VectorXd& theta,
                                          const FitSamples& samples, double rel_tol = 1e-8);
 
+/// `samples` with the defect taken off their angles: what the closed form should fit.
+FitSamples without_defect(const FitSamples& samples, const LinearisationDefect& defect);
+
 /// The fit of `samples` less the defect at the estimate, `rounds` times from `start`: the
 /// parameters that minimise the misfit to the nonlinear simulation (to the linearisation's
 /// own order). Throws FitError as fit_extended does.
