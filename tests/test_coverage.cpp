@@ -141,6 +141,44 @@ TEST_CASE("a large imbalance's look-alike does not take the headline: every cand
   CHECK(text.find("fits better than " + fmt::format("{}", fmt::join(d.effects_found, " + "))) != std::string::npos);
 }
 
+TEST_CASE("a momentum carrier the selection left out still reaches the headline: half spin, 48 mrad of imbalance",
+          "[coverage][headline]") {
+  // GEM 7 at half its spin with 48 mrad of imbalance: the closed form absorbs the imbalance's
+  // forcing into the misalignment and its second-order shift of the bending frequency into a
+  // stiffness (factor 1.0066), names joint_stiffness alone, and the imbalance is significant in
+  // no round (F 0.45, then 5.0). Its momentum, ~56 mrad/s against the vibration's, was in no
+  // model: 124.4 +- 0.09 against the truth 68.3 (z = +659). The selection's model plus each
+  // momentum carrier is a candidate of the headline; joint_stiffness + dynamic_imbalance is
+  // within the window, and scored against the simulation it carries the momentum.
+  const CoverageOutcome o = run_coverage_case({"imbalance-edge-halfspin", "gem7", 805637338377ULL});
+  REQUIRE(o.diagnose_error.empty());
+  INFO("truth " << o.truth << ", diagnose " << o.diagnose.magnitude << " +- " << o.diagnose.sigma << ", found "
+                << fmt::format("{}", fmt::join(o.effects_found, "+")));
+  CHECK(std::find(o.effects_found.begin(), o.effects_found.end(), "dynamic_imbalance") == o.effects_found.end());
+  CHECK(std::abs(o.z_fit) > 20.0);  // the plain fit misses it
+  CHECK(std::abs(o.z_diagnose) < 3.0);
+  const DiagnoseResult d = diagnose_flight(coverage_record(o.c), o.c.request.rocket);
+  bool carried = false;
+  for (const ModelHeadline& m : d.headline.models)
+    carried = carried || std::find(m.names.begin(), m.names.end(), "dynamic_imbalance") != m.names.end();
+  CHECK(carried);
+}
+
+TEST_CASE("nothing named, a momentum carrier the evidence prefers to the base still counts: an imbalance at its detection limit",
+          "[coverage][headline]") {
+  // GEM 7, 8.5 mrad of imbalance (1.06x its detection limit): round 1's split F-test names
+  // nothing (imbalance p = 0.00115 against 0.01 / 12), yet its BIC is 4.5 below the base's. The
+  // base alone reported lever-fit's 22.9 +- 0.16 against the truth 7.7 (z = +93).
+  const CoverageOutcome o = run_coverage_case({"dynamic_imbalance", "gem7", 581459803786ULL});
+  REQUIRE(o.diagnose_error.empty());
+  INFO("truth " << o.truth << ", diagnose " << o.diagnose.magnitude << " +- " << o.diagnose.sigma);
+  CHECK(o.effects_found.empty());
+  CHECK(std::abs(o.z_fit) > 20.0);
+  CHECK(std::abs(o.z_diagnose) < 3.0);
+  CHECK(o.credible_models >= 2);
+  CHECK_FALSE(o.determined);
+}
+
 TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as calibrated, per effect and overall",
           "[coverage][slow]") {
   const std::vector<CoverageOutcome> out = coverage_run();
@@ -174,7 +212,7 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
 
   // Clean records: where diagnose names nothing its total is the plain fit's rate, and its
   // sigma is not inflated. Offenders are counted (the first few shown), not asserted one by one.
-  int clean = 0, nothing = 0, threw = 0, unequal = 0, inflated = 0;
+  int clean = 0, nothing = 0, threw = 0, unequal = 0, inflated = 0, carried = 0;
   std::string threw_list, unequal_list, inflated_list;
   auto note = [](std::string& list, int count, const CoverageOutcome& o, const std::string& what) {
     if (count <= 5) list += fmt::format("\n  {} {} seed {}: {}", o.c.kind, o.c.rocket, o.c.seed, what);
@@ -188,6 +226,12 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
     }
     if (!o.effects_found.empty()) continue;
     ++nothing;
+    // A momentum carrier the evidence prefers to the base joins it (docs/diagnose.md §M,
+    // "Momentum carriers"); the claim is lever-fit's own numbers wherever the base stands alone.
+    if (o.credible_models != 1) {
+      ++carried;
+      continue;
+    }
     const std::string both = fmt::format("diagnose {:.9g} +- {:.6g}, plain fit {:.9g} +- {:.6g}", o.diagnose.magnitude,
                                          o.diagnose.sigma, o.fit.magnitude, o.fit.sigma);
     if (!(std::abs(o.diagnose.magnitude - o.fit.magnitude) <= 1e-9 * o.fit.magnitude)) note(unequal_list, ++unequal, o, both);
@@ -208,6 +252,10 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
     CHECK(inflated == 0);
   }
   CHECK(nothing >= clean / 2);  // the comparison ran on most clean records, not on none
+  // A carrier's BIC below the base's by noise alone: a chi-square of 2 ln n on its 2 parameters,
+  // p ~ 0.2% each on these records; at most 2% of the clean records where nothing is named.
+  INFO(fmt::format("nothing named but a momentum carrier credible on {} of {}", carried, nothing));
+  CHECK(carried <= nothing / 50);
 }
 
 // The edges of the matrix (coverage_matrix.hpp, edge_kinds): dynamic imbalance from its

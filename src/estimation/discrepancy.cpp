@@ -405,7 +405,6 @@ int selection_round(const Rocket& rocket, const std::vector<Effect>& current, co
 // round's choice swapped for a candidate of that round that was significant and within
 // kEquivalentBic of it, the whole set refitted, kept when its BIC is still within the margin.
 void find_alternatives(const Rocket& rocket, DiagnoseResult& result) {
-  constexpr double kEquivalentBic = 2.0;
   const ExtendedFit& last = result.final_step().fit;
   std::vector<Effect> chosen;
   for (const DiagnoseStep& s : result.steps)

@@ -229,7 +229,41 @@ struct Candidate {
   std::vector<Effect> set;
   ExtendedModel model;
   ExtendedFit fit;
+  /// A momentum set (momentum_sets): scored whatever the capped pool holds.
+  bool carrier = false;
 };
+
+/// The momentum sets of the selection's model (docs/diagnose.md §M, "Momentum carriers"): with
+/// S every non-empty set of the catalog's momentum carriers it lacks, the model plus S, and the
+/// model with S in place of each one of its other effects (a look-alike of §L that carries no
+/// momentum: sensor_bias for an imbalance with a launcher rate against it); at most 3 + 3 k
+/// sets for k effects.
+std::vector<std::vector<Effect>> momentum_sets(const std::vector<Effect>& chosen) {
+  std::vector<Effect> carriers;
+  for (const EffectInfo& e : effect_catalog())
+    if (e.momentum && std::find(chosen.begin(), chosen.end(), e.effect) == chosen.end()) carriers.push_back(e.effect);
+  std::vector<std::vector<Effect>> out;
+  const auto add = [&](std::vector<Effect> set) {
+    std::sort(set.begin(), set.end());
+    if (std::find(out.begin(), out.end(), set) == out.end()) out.push_back(std::move(set));
+  };
+  for (std::size_t mask = 1; mask < (std::size_t{1} << carriers.size()); ++mask) {
+    std::vector<Effect> s;
+    for (std::size_t k = 0; k < carriers.size(); ++k)
+      if (mask & (std::size_t{1} << k)) s.push_back(carriers[k]);
+    std::vector<Effect> plus = chosen;
+    plus.insert(plus.end(), s.begin(), s.end());
+    add(plus);
+    for (Effect x : chosen) {
+      if (effect_info(x).momentum) continue;
+      std::vector<Effect> swapped = s;
+      for (Effect y : chosen)
+        if (y != x) swapped.push_back(y);
+      add(swapped);
+    }
+  }
+  return out;
+}
 
 /// The effects whose subsets are scored for the headline: the selection's, and the others that
 /// were significant in some round, closest in BIC to that round's best first, at most
@@ -342,15 +376,21 @@ std::vector<LargeMotionFit> large_motion_stage(const std::vector<Candidate>& can
   return large;
 }
 
-/// A total every credible reading of the record allows: the mixture's sigma widened to reach
-/// each unresolved candidate's total (a sigma that covers the spread; the record is then not
-/// determined).
-void cover_unresolved(Headline& h, const std::vector<ModelHeadline>& unresolved) {
-  for (const ModelHeadline& m : unresolved) {
+/// A total every reading of the record allows: the mixture's sigma widened to reach each
+/// covered model's total (unresolved by the simulation, or fitting as well outside the window),
+/// the vector's and the magnitude's alike so that every view shows one number; the record is
+/// then not determined.
+void cover(Headline& h, const std::vector<ModelHeadline>& covered) {
+  for (const ModelHeadline& m : covered) {
     h.determined = false;
     h.total_sigma_mrad_s = std::max(h.total_sigma_mrad_s, std::abs(m.total.total.magnitude_mrad_s - h.total_rate_mrad_s));
     h.rate_sigma_mrad_s = std::max(h.rate_sigma_mrad_s, std::abs(m.vibration.magnitude_mrad_s - h.rate_mrad_s));
+    const bool credible = std::any_of(h.models.begin(), h.models.end(), [&](const ModelHeadline& c) { return c.effects == m.effects; });
+    if (!credible) h.covered.push_back(m);  // an unresolved candidate may also be in the window
   }
+  h.total.sigma_mrad_s = h.total_sigma_mrad_s;
+  for (RateSource& s : h.sources)
+    if (s.name == "vibration") s.rate.sigma_mrad_s = h.rate_sigma_mrad_s;
 }
 
 }  // namespace
@@ -359,6 +399,10 @@ GoalAssessment headline_goal(const Headline& headline, const GoalSpec& spec) {
   std::vector<stats::PlanarEstimate> totals;
   for (const ModelHeadline& m : headline.models)
     totals.push_back({m.total.total.rate_mrad_s, m.total.total.covariance, m.weight});
+  // A covered model counts as likely as the best: the record cannot tell it from the best.
+  const double best = headline.models.empty() ? 1.0 : headline.models.front().weight;
+  for (const ModelHeadline& m : headline.covered)
+    totals.push_back({m.total.total.rate_mrad_s, m.total.total.covariance, best});
   return assess_goal(totals, spec);
 }
 
@@ -413,11 +457,37 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
       defect_chi2 = std::max(defect_chi2, large_motion_chi2(c.model, c.fit, result.samples_used));
     candidates.push_back(std::move(c));
   }
+  // The momentum carriers the selection left out, added to its model or in place of one of
+  // its effects: their momentum is the headline's, and a carrier the closed form cannot see (a
+  // large imbalance absorbed into the misalignment and a stiffness, or an imbalance with a
+  // launcher rate against it that looks like a sensor bias) must still be scored, here and
+  // against the simulation, rather than counted as zero (docs/diagnose.md §M, "Momentum
+  // carriers"). Nothing named, the base model is lever-fit's own fit, and a carrier joins only
+  // where the evidence itself prefers it to the base (a lower BIC, though the selection's split
+  // F-test did not name it).
+  const double base_bic = base_on_used ? base_on_used->bic : std::numeric_limits<double>::infinity();
+  for (const std::vector<Effect>& set : momentum_sets(chosen)) {
+    const auto same = std::find_if(candidates.begin(), candidates.end(), [&](const Candidate& c) { return c.set == set; });
+    if (same != candidates.end()) {
+      same->carrier = true;
+      continue;
+    }
+    Candidate c{set, ExtendedModel(rocket, set), {}, true};
+    try {
+      c.fit = fit_extended(c.model, result.samples_used, carry_over(last, c.model));
+    } catch (const FitError&) {
+      continue;
+    }
+    if (range_refusal(c.fit.params, c.fit.theta)) continue;
+    if (chosen.empty() && !(c.fit.bic < base_bic)) continue;
+    defect_chi2 = std::max(defect_chi2, large_motion_chi2(c.model, c.fit, result.samples_used));
+    candidates.push_back(std::move(c));
+  }
   const bool correct = defect_chi2 > kLargeMotionChi2;
   // Scored against the simulation, a candidate's BIC is not comparable with the closed form's:
   // the stage takes the capped pool's candidates only.
   if (correct)
-    candidates.erase(std::remove_if(candidates.begin(), candidates.end(), [&](const Candidate& c) { return !in_capped(c.set); }),
+    candidates.erase(std::remove_if(candidates.begin(), candidates.end(), [&](const Candidate& c) { return !c.carrier && !in_capped(c.set); }),
                      candidates.end());
   double closed_best = std::numeric_limits<double>::infinity();
   for (const Candidate& c : candidates) closed_best = std::min(closed_best, c.fit.bic);
@@ -458,7 +528,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
     models.push_back(std::move(m));
   }
   Headline h = average_headline(std::move(models), incomplete);
-  cover_unresolved(h, unresolved);
+  cover(h, unresolved);
   h.large_motion_nonlinear_fits = nonlinear_fits;
   h.large_motion_unresolved = static_cast<int>(unresolved.size());
   h.kappa = kappa;

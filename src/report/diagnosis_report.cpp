@@ -188,6 +188,9 @@ std::string models_text(const Headline& h) {
     if (!s.empty()) s += ", ";
     s += fmt::format("{:.1f} under {}", m.total.total.magnitude_mrad_s, m.names.empty() ? "the base model" : join(m.names, " + "));
   }
+  for (const ModelHeadline& m : h.covered)
+    s += fmt::format("{}{:.1f} under {} (fits as well, covered by the sigma)", s.empty() ? "" : ", ",
+                     m.total.total.magnitude_mrad_s, m.names.empty() ? "the base model" : join(m.names, " + "));
   return s;
 }
 
@@ -429,6 +432,12 @@ ojson headline_json(const DiagnoseResult& r) {
   const RateVector none;
   ojson j = mallaunch_core_json({r.c_factor, vibration ? *vibration : none, h.total, h.sources, h.goal});
   j["models"] = models;
+  ojson covered = ojson::array();
+  for (const ModelHeadline& m : h.covered)
+    covered.push_back({{"effects", m.names},
+                       {"bic", m.bic},
+                       {"total_rate_mrad_s", value_sigma(m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s)}});
+  j["covered_models"] = covered;
   j["determined"] = h.determined;
   j["incomplete_model"] = h.incomplete_model;
   j["kappa"] = h.kappa;

@@ -22,6 +22,10 @@ namespace lever {
 /// A model is credible when its BIC is within this of the best one's (Occam's window: a
 /// Bayes factor above e^3 = 20, "strong" evidence, Kass & Raftery 1995, is needed to drop it).
 inline constexpr double kCredibleBic = 6.0;
+/// Two explanations are equivalent on a record when their BICs at equal numbers of parameters
+/// differ by less than this (a Bayes factor below e, "not worth more than a bare mention"):
+/// an RSS ratio below exp(2 / n) (docs/diagnose.md §L).
+inline constexpr double kEquivalentBic = 2.0;
 
 /// One credible model's mallaunch rate.
 struct ModelHeadline {
@@ -52,8 +56,15 @@ struct Headline {
   /// The goal decision on the total, from the mixture of the credible models' totals with
   /// their weights (headline_goal; diagnose_headline fills it with DiagnoseOptions::goal).
   GoalAssessment goal;
-  /// False when two credible models' totals differ by more than their combined sigma.
+  /// False when two credible models' totals differ by more than their combined sigma, or a
+  /// model is covered (below).
   bool determined = true;
+  /// Models outside the credible set whose totals the sigma is widened to reach (headline.cpp
+  /// `cover`; docs/diagnose.md §M): a candidate the nonlinear simulation could not score, and a
+  /// momentum set in place of one of the selection's effects that fits as well as the best model
+  /// (§L's equivalence) though its extra parameters' BIC penalty leaves it outside the window.
+  /// The goal decision counts each as likely as the best model.
+  std::vector<ModelHeadline> covered;
   /// The verdict is unexplained: the models are incomplete, their sigmas are the
   /// coloured-residual ones (floored at the white ones).
   bool incomplete_model = false;
