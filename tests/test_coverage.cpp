@@ -305,18 +305,20 @@ void check_edges(const std::vector<CoverageOutcome>& out, const std::vector<std:
 
 TEST_CASE("coverage at the edges: look-alikes at 1-3x their detection limits within 2 and 3 sigma, none beyond 5",
           "[coverage][slow]") {
-  // The edge cells that meet the target today (docs/diagnose.md, "Coverage at the edges"); the
-  // large-imbalance cells are in the hidden case below.
-  const std::vector<std::string> kinds = {"lookalike-sensor_bias", "lookalike-launcher_rate", "lookalike-eog_time_offset"};
+  // The edge cells that meet the target today (docs/diagnose.md, "Coverage at the edges"): the
+  // large imbalance at each rocket's spin and at half of it, with a launcher rate adding to it,
+  // and three look-alikes; the cancelling launcher rate and the imbalance look-alike are in the
+  // hidden case below.
+  const std::vector<std::string> kinds = {"imbalance-edge",        "imbalance-edge-halfspin", "imbalance+launcher-adding",
+                                          "lookalike-sensor_bias", "lookalike-launcher_rate", "lookalike-eog_time_offset"};
   check_edges(edge_run(kinds), kinds, 0.90, 0.97, 5.0);
 }
 
 TEST_CASE("coverage target at the edges: every edge kind within 2 and 3 sigma, no record beyond 5 sigma",
           "[.coverage-open]") {
-  // Not met (docs/diagnose.md): imbalance-edge 90 / 90%, imbalance-edge-halfspin 75 / 85%,
-  // imbalance+launcher-cancelling 95 / 95%, lookalike-dynamic_imbalance 95 / 95% within 2 / 3
-  // sigma, worst z -336: on the records with tens of mrad of imbalance the closed-form selection
-  // names joint_stiffness, clock_scale or eog_time_offset, and the imbalance may not reach the
-  // headline's pool.
+  // Not met (docs/diagnose.md, "Coverage at the edges"): imbalance+launcher-cancelling 85 / 90%
+  // within 2 / 3 sigma, worst z +55 (an imbalance with a launcher rate against it fits like a
+  // sensor bias with two parameters fewer: BIC 10.9 against the truth), and
+  // lookalike-dynamic_imbalance 85 / 95%, worst z -16.
   check_edges(edge_run(edge_kinds()), edge_kinds(), 0.90, 0.97, 5.0);
 }

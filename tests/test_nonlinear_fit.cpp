@@ -107,11 +107,13 @@ TEST_CASE("the output-error fit recovers a noise-free large-motion record's para
   CHECK((got.total.rate_mrad_s - want).norm() < 1e-2 * want.norm());
 }
 
-// Not met (docs/diagnose.md §M): on these records the closed-form forward selection names
-// joint_stiffness, clock_scale and eog_time_offset and never takes the imbalance into its pool,
-// so the headline's nonlinear stage has no momentum-carrying candidate to refit.
+// The closed-form forward selection names joint_stiffness, clock_scale, eog_time_offset or
+// spin_rate_drift on these records and the imbalance is significant in no round: the momentum
+// carriers (docs/diagnose.md §M) bring it into the headline, scored against the simulation, and
+// the momentum is the simulation's own (noise-free, the closed form's map was off by 5e-4 of
+// the total, ~3,000 of the fit's sigmas).
 TEST_CASE("large motion at half spin: diagnose's total within 3 sigma of H_perp / I_T, noise-free and noisy",
-          "[.coverage-open][nonlinear_fit]") {
+          "[nonlinear_fit][slow]") {
   for (const double imbalance : {30.0, 40.0, 50.0}) {
     for (const double noise : {0.0, 0.05}) {
       const SimRequest req = half_spin_gem7(imbalance, noise, 7);

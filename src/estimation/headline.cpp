@@ -224,6 +224,24 @@ double large_motion_chi2(const ExtendedModel& model, const ExtendedFit& fit, con
   }
 }
 
+// Scored against the simulation, a model's momentum is the simulation's too: the closed form's
+// linear map is off by the large motion's second-order terms (5e-4 of the total at 40 mrad of
+// imbalance on GEM 7 at half spin, 3,000 times a noise-free record's sigma). The difference is a
+// source of its own, `large_motion`, so that the sources still add up to the total; the
+// covariance stays the linear map's (the sensitivities differ at second order only). Unchanged
+// when the simulation fails at theta.
+void add_large_motion_source(const ExtendedModel& model, const ExtendedFit& fit, TransverseRate& rate) {
+  Eigen::Vector2d h;
+  try {
+    h = nonlinear_transverse_rate_mrad_s(model, fit.theta);
+  } catch (const Error&) {
+    return;
+  }
+  if (!h.allFinite()) return;
+  rate.sources.push_back({"large_motion", rate_vector(h - rate.total.rate_mrad_s, Eigen::Matrix2d::Zero())});
+  rate.total = rate_vector(h, rate.total.covariance);
+}
+
 /// One candidate of the credible set with its closed-form fit.
 struct Candidate {
   std::vector<Effect> set;
@@ -516,6 +534,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
       } else {
         m.total = transverse_rate_of(model, *f);
       }
+      if (correct) add_large_motion_source(model, *f, m.total);
       const RateVector* vib = find_source(m.total, "vibration");
       m.vibration = vib ? *vib : RateVector{};
     }

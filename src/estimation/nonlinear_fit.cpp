@@ -50,24 +50,49 @@ Instants distinct_instants(const FitSamples& samples) {
   return in;
 }
 
-}  // namespace
+// The rocket's effects of theta as lever-sim puts them into the simulation (sim/simulate.cpp),
+// in fit units; the same map as linearisation_defect's.
+struct RocketEffects {
+  Rocket rocket;
+  NonlinearOptions options;
+};
 
-void nonlinear_predict(const ExtendedModel& model, const Eigen::VectorXd& theta, const FitSamples& samples,
-                       Eigen::VectorXd& pitch_mrad, Eigen::VectorXd& yaw_mrad, double rel_tol) {
+RocketEffects rocket_effects(const ExtendedModel& model, const Eigen::VectorXd& theta, double rel_tol) {
   const auto value = [&](const char* name, double neutral) { return value_of(model, theta, name, neutral); };
-  // The rocket's effects as lever-sim puts them into the simulation (sim/simulate.cpp), in fit
-  // units; the same map as linearisation_defect's.
-  Rocket rocket = model.rocket();
-  rocket.stiffness_N_m_per_rad *= value("stiffness_factor", 1.0);
-  rocket.damping_N_m_s_per_rad *= value("damping_factor", 1.0);
-  NonlinearOptions o;
-  o.spin_torque_N_m = derive(rocket).I_A_kg_m2 * value("spin_accel_rad_s2", 0.0);  // Eq. (2)
+  RocketEffects r{model.rocket(), {}};
+  r.rocket.stiffness_N_m_per_rad *= value("stiffness_factor", 1.0);
+  r.rocket.damping_N_m_s_per_rad *= value("damping_factor", 1.0);
+  NonlinearOptions& o = r.options;
+  o.spin_torque_N_m = derive(r.rocket).I_A_kg_m2 * value("spin_accel_rad_s2", 0.0);  // Eq. (2)
   o.launcher_rate_rad_s =
       1e-3 * Eigen::Vector2d(value("launcher_rate_y_mrad_s", 0.0), value("launcher_rate_z_mrad_s", 0.0));
   o.imbalance_rad = 1e-3 * Eigen::Vector2d(value("imbalance_y_mrad", 0.0), value("imbalance_z_mrad", 0.0));
   o.aero_k_N_m_per_rad_s2 = value("aero_k_N_m_per_rad_s2", 0.0);
   o.rel_tol = rel_tol;
   o.abs_tol = 1e-2 * rel_tol;
+  return r;
+}
+
+}  // namespace
+
+Eigen::Vector2d nonlinear_transverse_rate_mrad_s(const ExtendedModel& model, const Eigen::VectorXd& theta) {
+  const RocketEffects r = rocket_effects(model, theta, 1e-8);
+  const Params p = 1e-3 * theta.head<kNumParams>();
+  const double t0 = 0.0;
+  const NonlinearSample s = simulate_nonlinear(r.rocket, p, std::span<const double>(&t0, 1), r.options).front();
+  // As true_transverse_rate_mrad_s (sim/simulate.cpp) reads the truth: H about the mass centre
+  // less its component along body 1's axis, over I_T, at the true EOG.
+  const Eigen::Vector3d& x1 = s.body1_axis;
+  const Eigen::Vector3d h_perp = s.angular_momentum_N_m_s - s.angular_momentum_N_m_s.dot(x1) * x1;
+  return 1e3 * Eigen::Vector2d(h_perp.y(), h_perp.z()) / derive(model.rocket()).I_T_kg_m2;
+}
+
+void nonlinear_predict(const ExtendedModel& model, const Eigen::VectorXd& theta, const FitSamples& samples,
+                       Eigen::VectorXd& pitch_mrad, Eigen::VectorXd& yaw_mrad, double rel_tol) {
+  const auto value = [&](const char* name, double neutral) { return value_of(model, theta, name, neutral); };
+  const RocketEffects effects = rocket_effects(model, theta, rel_tol);
+  const Rocket& rocket = effects.rocket;
+  const NonlinearOptions& o = effects.options;
   const Params p = 1e-3 * theta.head<kNumParams>();  // mrad, mrad/s -> rad, rad/s
 
   // docs/diagnose.md §9 then §8: file time to true time after the true EOG.
@@ -215,13 +240,17 @@ ExtendedFit fit_nonlinear(const ExtendedModel& model, const FitSamples& samples,
   options.num_threads = 1;
   // The chord's sensitivities taken afresh at the last iterate, kNonlinearFitRounds times at
   // most, while the solve stops short of convergence (the start far from the minimum).
-  for (int round = 0; round < kNonlinearFitRounds; ++round) {
-    cost->freeze_at(Eigen::Map<const Eigen::VectorXd>(block.data(), p));
+  bool converged = false;
+  Eigen::VectorXd last_step = Eigen::VectorXd::Zero(p);
+  for (int round = 0; round < kNonlinearFitRounds && !converged; ++round) {
+    const Eigen::VectorXd before = Eigen::Map<const Eigen::VectorXd>(block.data(), p);
+    cost->freeze_at(before);
     if (!cost->frozen()) throw FitError("nonlinear output-error fit: the simulation fails at the start");
     ceres::Solver::Summary summary;
     ceres::Solve(options, &problem, &summary);
     if (!summary.IsSolutionUsable()) throw FitError(fmt::format("nonlinear output-error fit: {}", summary.message));
-    if (summary.termination_type == ceres::CONVERGENCE) break;
+    converged = summary.termination_type == ceres::CONVERGENCE;
+    last_step = Eigen::Map<const Eigen::VectorXd>(block.data(), p) - before;
   }
 
   const Eigen::VectorXd theta = Eigen::Map<const Eigen::VectorXd>(block.data(), p);
@@ -240,6 +269,10 @@ ExtendedFit fit_nonlinear(const ExtendedModel& model, const FitSamples& samples,
   fit.rss = r.squaredNorm();
   fit.noise_mrad = std::sqrt(fit.rss / (n - p));
   fit.covariance = least_squares_covariance(J, fit.noise_mrad);
+  // Stopped short of convergence, the minimum may lie about a last round's step away (a chord
+  // iteration converges linearly): that step joins the covariance, so that the sigma of a rate
+  // knows how far the iterate may be from the minimum where the noise alone would not.
+  if (!converged) fit.covariance += last_step * last_step.transpose();
   fit.sigma = fit.covariance.diagonal().cwiseSqrt();
   const Eigen::Index np = cost->pitch_count();
   const Eigen::VectorXd& d = cost->data();

@@ -32,6 +32,12 @@ inline constexpr int kNonlinearFitRounds = 3;
 void nonlinear_predict(const ExtendedModel& model, const Eigen::VectorXd& theta, const FitSamples& samples,
                        Eigen::VectorXd& pitch_mrad, Eigen::VectorXd& yaw_mrad, double rel_tol = 1e-8);
 
+/// The transverse angular momentum over I_T right after EOG, (pitch, yaw) mrad/s, of the
+/// nonlinear simulation at theta (fit units), read as true_transverse_rate_mrad_s reads the
+/// truth: the momentum of a large motion that the closed form's linear map only approximates
+/// (docs/diagnose.md §M, "Large motion"). Throws ModelError when the simulation fails.
+Eigen::Vector2d nonlinear_transverse_rate_mrad_s(const ExtendedModel& model, const Eigen::VectorXd& theta);
+
 /// The output-error fit of `samples` on the nonlinear simulation, from `start` (fit units):
 /// unweighted least squares in Ceres, every parameter's sensitivity by central differences of
 /// the simulation; the statistics (noise, covariance sigma^2 (J'J)^-1, BIC, residuals) as
