@@ -135,3 +135,58 @@ TEST_CASE("large motion at half spin: diagnose's total within 3 sigma of H_perp 
     }
   }
 }
+
+// Exact look-alikes (docs/diagnose.md §L): in the closed form sensor_bias, launcher_rate and
+// dynamic_imbalance span one space beside the base model on a slowly spinning GEM 8, so any two
+// of them fit a record with the same RSS (to 1e-13 of the BIC). Every one of the three pairs is
+// a candidate (a subset of the pool or a momentum set), each is scored the same way, and none is
+// dropped by a correction step: all three stay in the credible set, with equal weights where the
+// stage was not entered (within §L's equivalence where it was), each pair's total within 3 sigma
+// of the headline, and the record not determined. Measured: after the stage the three weigh
+// 0.171 / 0.167 / 0.162 beside the selection's sensor_bias + eog_time_offset (0.500), totals
+// 56.7 / 25.0 / 42.7 mrad/s, headline 32.5 +- 11.0.
+TEST_CASE("exact look-alikes keep their weight through every stage and the sigma covers their totals",
+          "[nonlinear_fit][headline]") {
+  SimRequest req;
+  req.rocket = rocket_preset("gem8");
+  req.rocket.spin_rate_rad_s *= 0.5;
+  req.rocket_ref = "gem8-half-spin";
+  req.model = SimModel::kNonlinear;
+  req.truth << 0.2e-3, -0.1e-3, 0.06, 0.03, 1.0e-3, -0.5e-3;
+  req.dt_ms = 2.0;
+  req.t_end_ms = 250.0;
+  req.noise_mrad = 0.03;
+  req.seed = 11;
+  req.hidden.sensor_bias_mrad = Eigen::Vector2d(0.15, -0.10);
+  req.hidden.launcher_rate_mrad_s = Eigen::Vector2d(8.0, -4.0);
+  const DiagnoseResult d = diagnose_flight(simulate_flight(req), req.rocket);
+  const Headline& h = d.headline;
+  const std::vector<std::vector<std::string>> pairs = {
+      {"sensor_bias", "launcher_rate"}, {"sensor_bias", "dynamic_imbalance"}, {"launcher_rate", "dynamic_imbalance"}};
+  std::string models;
+  for (const ModelHeadline& m : h.models)
+    models += fmt::format(" [{} bic {:.6f} w {:.6f}: {:.3f} +- {:.3f}]", fmt::join(m.names, "+"), m.bic, m.weight,
+                          m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s);
+  INFO(fmt::format("found {}, total {:.3f} +- {:.3f}, large motion chi2 {:.3g} corrected {}, models{}",
+                   fmt::join(d.effects_found, "+"), h.total_rate_mrad_s, h.total_sigma_mrad_s, h.large_motion_chi2,
+                   h.large_motion_corrected, models));
+  REQUIRE(d.effects_found.size() == 2);
+  std::vector<const ModelHeadline*> found;
+  for (const auto& pair : pairs)
+    for (const ModelHeadline& m : h.models)
+      if (m.names == pair || m.names == std::vector<std::string>{pair[1], pair[0]}) found.push_back(&m);
+  REQUIRE(found.size() == 3);
+  for (const ModelHeadline* m : found) {
+    if (h.large_motion_corrected) {
+      // Scored against the simulation they differ only by its nonlinear terms: never by more
+      // than §L's equivalence (a weight ratio of e).
+      CHECK(m->weight <= std::exp(0.5 * kEquivalentBic) * found.front()->weight);
+      CHECK(m->weight >= std::exp(-0.5 * kEquivalentBic) * found.front()->weight);
+    } else {
+      CHECK(m->weight == Approx(found.front()->weight).epsilon(1e-6));
+    }
+    CHECK(std::abs(m->total.total.magnitude_mrad_s - h.total_rate_mrad_s) <= 3.0 * h.total_sigma_mrad_s);
+  }
+  // Their totals differ by tens of mrad/s: the record does not determine the rate, and says so.
+  CHECK_FALSE(h.determined);
+}

@@ -247,8 +247,6 @@ struct Candidate {
   std::vector<Effect> set;
   ExtendedModel model;
   ExtendedFit fit;
-  /// A momentum set (momentum_sets): scored whatever the capped pool holds.
-  bool carrier = false;
 };
 
 /// The momentum sets of the selection's model (docs/diagnose.md §M, "Momentum carriers"): with
@@ -395,12 +393,12 @@ std::vector<LargeMotionFit> large_motion_stage(const std::vector<Candidate>& can
 }
 
 /// A total every reading of the record allows: the mixture's sigma widened to reach each
-/// covered model's total (unresolved by the simulation, or fitting as well outside the window),
-/// the vector's and the magnitude's alike so that every view shows one number; the record is
-/// then not determined.
-void cover(Headline& h, const std::vector<ModelHeadline>& covered) {
+/// covered model's total, the vector's and the magnitude's alike so that every view shows one
+/// number; `undetermined`: the record is then not determined (an unresolved candidate), else it
+/// keeps average_headline's verdict (a credible equivalent).
+void cover(Headline& h, const std::vector<ModelHeadline>& covered, bool undetermined = true) {
   for (const ModelHeadline& m : covered) {
-    h.determined = false;
+    if (undetermined) h.determined = false;
     h.total_sigma_mrad_s = std::max(h.total_sigma_mrad_s, std::abs(m.total.total.magnitude_mrad_s - h.total_rate_mrad_s));
     h.rate_sigma_mrad_s = std::max(h.rate_sigma_mrad_s, std::abs(m.vibration.magnitude_mrad_s - h.rate_mrad_s));
     const bool credible = std::any_of(h.models.begin(), h.models.end(), [&](const ModelHeadline& c) { return c.effects == m.effects; });
@@ -431,18 +429,12 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   for (const DiagnoseStep& s : result.steps)
     if (s.added && !is_data_defect(*s.added)) chosen.push_back(*s.added);
   std::sort(chosen.begin(), chosen.end());
-  // Every effect significant in some round is scored by the closed form (a fit each); only the
-  // large-motion stage, where each candidate costs simulations, is held to the capped pool.
-  std::vector<Effect> pool = chosen;
-  for (const DiagnoseStep& s : result.steps)
-    for (const CandidateTest& c : s.candidates)
-      if (c.significant && std::find(pool.begin(), pool.end(), c.effect) == pool.end()) pool.push_back(c.effect);
-  std::sort(pool.begin(), pool.end());
-  const std::vector<Effect> capped = headline_pool(result, chosen);
-  const auto in_capped = [&](const std::vector<Effect>& set) {
-    return std::all_of(set.begin(), set.end(), [&](Effect e) { return std::find(capped.begin(), capped.end(), e) != capped.end(); });
-  };
-
+  // The subsets of the capped pool (headline_pool), and the momentum sets below: at most 26 + 12
+  // candidates for three effects, each a closed-form fit and, under large motion, simulations.
+  // Every significant effect's subsets (174 candidates on an imbalance record with ten
+  // significant effects, 9.7 s of its 11.9 s) gave the same coverage table to the record once
+  // the momentum sets were in (docs/performance.md).
+  const std::vector<Effect> pool = headline_pool(result, chosen);
   // The samples the final model used: every model is scored on the same data.
   const ExtendedFit* base_on_used = nullptr;
   for (const DiagnoseStep& s : result.steps)
@@ -471,8 +463,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
       // "Physical ranges").
       if (range_refusal(c.fit.params, c.fit.theta)) continue;
     }
-    if (!chosen.empty() && in_capped(set))
-      defect_chi2 = std::max(defect_chi2, large_motion_chi2(c.model, c.fit, result.samples_used));
+    if (!chosen.empty()) defect_chi2 = std::max(defect_chi2, large_motion_chi2(c.model, c.fit, result.samples_used));
     candidates.push_back(std::move(c));
   }
   // The momentum carriers the selection left out, added to its model or in place of one of
@@ -485,12 +476,8 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   // F-test did not name it).
   const double base_bic = base_on_used ? base_on_used->bic : std::numeric_limits<double>::infinity();
   for (const std::vector<Effect>& set : momentum_sets(chosen)) {
-    const auto same = std::find_if(candidates.begin(), candidates.end(), [&](const Candidate& c) { return c.set == set; });
-    if (same != candidates.end()) {
-      same->carrier = true;
-      continue;
-    }
-    Candidate c{set, ExtendedModel(rocket, set), {}, true};
+    if (std::any_of(candidates.begin(), candidates.end(), [&](const Candidate& c) { return c.set == set; })) continue;
+    Candidate c{set, ExtendedModel(rocket, set), {}};
     try {
       c.fit = fit_extended(c.model, result.samples_used, carry_over(last, c.model));
     } catch (const FitError&) {
@@ -502,11 +489,6 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
     candidates.push_back(std::move(c));
   }
   const bool correct = defect_chi2 > kLargeMotionChi2;
-  // Scored against the simulation, a candidate's BIC is not comparable with the closed form's:
-  // the stage takes the capped pool's candidates only.
-  if (correct)
-    candidates.erase(std::remove_if(candidates.begin(), candidates.end(), [&](const Candidate& c) { return !c.carrier && !in_capped(c.set); }),
-                     candidates.end());
   double closed_best = std::numeric_limits<double>::infinity();
   for (const Candidate& c : candidates) closed_best = std::min(closed_best, c.fit.bic);
   double selected_bic = std::numeric_limits<double>::quiet_NaN();
@@ -548,6 +530,14 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   }
   Headline h = average_headline(std::move(models), incomplete);
   cover(h, unresolved);
+  // A credible model the record cannot tell from the best (§L's equivalence: BIC within
+  // kEquivalentBic, a Bayes factor below e) is reached by the sigma whatever its weight: exact
+  // look-alikes (sensor_bias, launcher_rate and dynamic_imbalance on a slowly spinning rocket:
+  // any two fit alike) may carry totals tens of mrad/s apart.
+  std::vector<ModelHeadline> equivalent;
+  for (const ModelHeadline& m : h.models)
+    if (m.evidence_bic - h.models.front().evidence_bic < kEquivalentBic) equivalent.push_back(m);
+  cover(h, equivalent, /*undetermined=*/false);
   h.large_motion_nonlinear_fits = nonlinear_fits;
   h.large_motion_unresolved = static_cast<int>(unresolved.size());
   h.kappa = kappa;
