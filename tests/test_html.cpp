@@ -11,7 +11,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
-#include <regex>
+#include <cctype>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -63,11 +64,43 @@ struct MarkedNumber {
   std::string shown;
 };
 
+// Read by hand rather than by std::regex: GCC 12's <regex> warns (-Wmaybe-uninitialized, inside
+// libstdc++) in the sanitizer build.
+
+/// The text from `from` up to the next `stop`, or nullopt when there is none.
+std::optional<std::string> read_until(const std::string& page, std::size_t from, char stop) {
+  const std::size_t end = page.find(stop, from);
+  if (end == std::string::npos) return std::nullopt;
+  return page.substr(from, end - from);
+}
+
+/// Every value of the attribute `name="..."`, where `name` starts a word.
+std::vector<std::string> attribute_values(const std::string& page, const std::string& name) {
+  std::vector<std::string> out;
+  const std::string open = name + "=\"";
+  for (std::size_t p = page.find(open); p != std::string::npos; p = page.find(open, p + 1)) {
+    const bool word_start = p == 0 || !(std::isalnum(static_cast<unsigned char>(page[p - 1])) || page[p - 1] == '_');
+    if (!word_start) continue;
+    if (const auto v = read_until(page, p + open.size(), '"')) out.push_back(*v);
+  }
+  return out;
+}
+
+/// Every `data-json="KEY" data-value="VALUE">SHOWN<` of the page.
 std::vector<MarkedNumber> marked_numbers(const std::string& page) {
-  static const std::regex re(R"re(data-json="([^"]+)" data-value="([^"]+)">([^<]*)<)re");
+  const std::string open = "data-json=\"", between = "\" data-value=\"";
   std::vector<MarkedNumber> out;
-  for (auto it = std::sregex_iterator(page.begin(), page.end(), re); it != std::sregex_iterator(); ++it)
-    out.push_back({(*it)[1].str(), std::stod((*it)[2].str()), (*it)[3].str()});
+  for (std::size_t p = page.find(open); p != std::string::npos; p = page.find(open, p + 1)) {
+    const std::size_t k = p + open.size();
+    const std::size_t key_end = page.find('"', k);
+    if (key_end == std::string::npos || key_end == k || page.compare(key_end, between.size(), between) != 0) continue;
+    const std::size_t v = key_end + between.size();
+    const std::size_t value_end = page.find('"', v);
+    if (value_end == std::string::npos || value_end == v || page.compare(value_end, 2, "\">") != 0) continue;
+    const auto shown = read_until(page, value_end + 2, '<');
+    if (!shown) continue;
+    out.push_back({page.substr(k, key_end - k), std::stod(page.substr(v, value_end - v)), *shown});
+  }
   return out;
 }
 
@@ -113,12 +146,8 @@ TEST_CASE("fit page: self-contained, one inline SVG figure with ids of its own, 
   CHECK(svgs == 1);
   // Nothing to fetch: no src, no href to anything but an id of the page, no CSS url() outside.
   CHECK(page.find("src=") == std::string::npos);
-  static const std::regex href(R"re(href="([^"]*)")re");
-  for (auto it = std::sregex_iterator(page.begin(), page.end(), href); it != std::sregex_iterator(); ++it)
-    CHECK((*it)[1].str().rfind("#fit-", 0) == 0);
-  static const std::regex ids(R"re(\bid="([^"]*)")re");
-  for (auto it = std::sregex_iterator(page.begin(), page.end(), ids); it != std::sregex_iterator(); ++it)
-    CHECK((*it)[1].str().rfind("fit", 0) == 0);
+  for (const std::string& h : attribute_values(page, "href")) CHECK(h.rfind("#fit-", 0) == 0);
+  for (const std::string& id : attribute_values(page, "id")) CHECK(id.rfind("fit", 0) == 0);
 }
 
 TEST_CASE("html building blocks: escaping, marked numbers, inlined SVG ids", "[html]") {
