@@ -80,11 +80,7 @@ Eigen::Vector2d nonlinear_transverse_rate_mrad_s(const ExtendedModel& model, con
   const Params p = 1e-3 * theta.head<kNumParams>();
   const double t0 = 0.0;
   const NonlinearSample s = simulate_nonlinear(r.rocket, p, std::span<const double>(&t0, 1), r.options).front();
-  // As true_transverse_rate_mrad_s (sim/simulate.cpp) reads the truth: H about the mass centre
-  // less its component along body 1's axis, over I_T, at the true EOG.
-  const Eigen::Vector3d& x1 = s.body1_axis;
-  const Eigen::Vector3d h_perp = s.angular_momentum_N_m_s - s.angular_momentum_N_m_s.dot(x1) * x1;
-  return 1e3 * Eigen::Vector2d(h_perp.y(), h_perp.z()) / derive(model.rocket()).I_T_kg_m2;
+  return transverse_rate_mrad_s(s, derive(model.rocket()).I_T_kg_m2);  // as the truth is read
 }
 
 void nonlinear_predict(const ExtendedModel& model, const Eigen::VectorXd& theta, const FitSamples& samples,

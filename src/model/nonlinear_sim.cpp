@@ -403,6 +403,13 @@ std::vector<State> integrate(const NonlinearSystem& system, State& x, double t0,
 
 }  // namespace nonlinear
 
+Eigen::Vector2d transverse_rate_mrad_s(const NonlinearSample& sample, double I_T_kg_m2) {
+  const Eigen::Vector3d& x1 = sample.body1_axis;
+  const Eigen::Vector3d& h = sample.angular_momentum_N_m_s;
+  const Eigen::Vector3d h_perp = h - h.dot(x1) * x1;
+  return 1e3 * Eigen::Vector2d(h_perp.y(), h_perp.z()) / I_T_kg_m2;
+}
+
 std::vector<NonlinearSample> simulate_nonlinear(const Rocket& rocket, const Params& p,
                                                 std::span<const double> t_s, const NonlinearOptions& options) {
   for (std::size_t i = 0; i < t_s.size(); ++i) {

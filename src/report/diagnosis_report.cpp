@@ -189,7 +189,7 @@ std::string models_text(const Headline& h) {
     s += fmt::format("{:.1f} under {}", m.total.total.magnitude_mrad_s, m.names.empty() ? "the base model" : join(m.names, " + "));
   }
   for (const ModelHeadline& m : h.covered)
-    s += fmt::format("{}{:.1f} under {} (fits as well, covered by the sigma)", s.empty() ? "" : ", ",
+    s += fmt::format("{}{:.1f} under {} (not scored by the simulation, covered by the sigma)", s.empty() ? "" : ", ",
                      m.total.total.magnitude_mrad_s, m.names.empty() ? "the base model" : join(m.names, " + "));
   return s;
 }

@@ -309,13 +309,7 @@ Eigen::Vector2d true_transverse_rate_mrad_s(const SimRequest& request) {
   const NonlinearSample s =
       simulate_nonlinear(rocket, request.truth, std::span<const double>(&t0, 1), nonlinear_options(rocket, request.hidden))
           .front();
-  // H about the mass centre, less its component along body 1's axis (the spin's momentum):
-  // what the rocket must follow as a rigid body once the bending has died out.
-  const Eigen::Vector3d& x1 = s.body1_axis;
-  const Eigen::Vector3d h = s.angular_momentum_N_m_s;
-  const Eigen::Vector3d h_perp = h - h.dot(x1) * x1;
-  // OXYZ's Y and Z rates are the pitch and yaw rates at EOG (d Theta = omega_Y, d Psi = omega_Z).
-  return 1e3 * Eigen::Vector2d(h_perp.y(), h_perp.z()) / derive(request.rocket).I_T_kg_m2;
+  return transverse_rate_mrad_s(s, derive(request.rocket).I_T_kg_m2);
 }
 
 }  // namespace lever

@@ -60,10 +60,9 @@ struct Headline {
   /// model is covered (below).
   bool determined = true;
   /// Models outside the credible set whose totals the sigma is widened to reach (headline.cpp
-  /// `cover`; docs/diagnose.md §M): a candidate the nonlinear simulation could not score, and a
-  /// momentum set in place of one of the selection's effects that fits as well as the best model
-  /// (§L's equivalence) though its extra parameters' BIC penalty leaves it outside the window.
-  /// The goal decision counts each as likely as the best model.
+  /// `cover`; docs/diagnose.md §M): candidates credible by the closed form's own score that the
+  /// nonlinear simulation could not score. The goal decision counts each as likely as the best
+  /// model.
   std::vector<ModelHeadline> covered;
   /// The verdict is unexplained: the models are incomplete, their sigmas are the
   /// coloured-residual ones (floored at the white ones).

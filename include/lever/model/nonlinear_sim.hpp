@@ -60,6 +60,12 @@ struct NonlinearSample {
   Eigen::Vector3d theta_rad = Eigen::Vector3d::Zero();  ///< rotation vector of q_rel, body-1 axes
 };
 
+/// The rate the rocket keeps as a rigid body once the bending has died out, (pitch, yaw) mrad/s:
+/// H about the mass centre less its component along body 1's axis (the spin's momentum), over
+/// I_T; OXYZ's Y and Z rates are the pitch and yaw rates (d Theta = omega_Y, d Psi = omega_Z).
+/// Read at EOG it is the mallaunch rate H_perp / I_T (docs/diagnose.md §M).
+Eigen::Vector2d transverse_rate_mrad_s(const NonlinearSample& sample, double I_T_kg_m2);
+
 /// Simulate the free flight from end-of-guidance (t = 0) with the EOG state built from p
 /// (nose angles and rates; alpha_y, alpha_z enter only the thrust direction) and return one
 /// sample per entry of t_s (sorted, >= 0, seconds after EOG; repeats allowed).
