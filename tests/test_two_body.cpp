@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <complex>
+#include <memory>
 #include <numbers>
 #include <random>
 
@@ -253,4 +254,25 @@ TEST_CASE("influence of general linear inputs reproduces the parameter influence
   // The extra rigid rate: at t = 0 it moves nothing, later the nose drifts in pitch.
   CHECK(std::abs(p2(0, 6)) < 1e-15);
   CHECK(p2(1, 6) == Approx(0.01 * 0.013).epsilon(0.2));
+}
+
+TEST_CASE("the shared model of a rocket is built once and answers as a model built anew", "[two_body]") {
+  const Rocket gem8 = rocket_preset("gem8");
+  const std::shared_ptr<const TwoBodyModel> shared = shared_two_body_model(gem8);
+  // The candidates of a diagnosis ask for the model of one rocket many times: one instance.
+  CHECK(shared_two_body_model(Rocket(gem8)).get() == shared.get());
+  Rocket stiffer = gem8;
+  stiffer.stiffness_N_m_per_rad = std::nextafter(stiffer.stiffness_N_m_per_rad, 2e6);
+  const std::shared_ptr<const TwoBodyModel> other = shared_two_body_model(stiffer);
+  CHECK(other.get() != shared.get());
+  CHECK(other->rocket().stiffness_N_m_per_rad == stiffer.stiffness_N_m_per_rad);
+
+  const TwoBodyModel fresh(gem8);
+  const Params p = paper_gem8_lsq();
+  for (double t_s : {0.0, 0.05, 0.25}) {
+    const NoseAngles a = shared->nose_angles(p, t_s), b = fresh.nose_angles(p, t_s);
+    CHECK(a.pitch_rad == b.pitch_rad);
+    CHECK(a.yaw_rad == b.yaw_rad);
+  }
+  CHECK(shared->momentum_c_factor() == fresh.momentum_c_factor());
 }

@@ -7,6 +7,7 @@
 #include <limits>
 #include <numbers>
 #include <numeric>
+#include <memory>
 #include <optional>
 
 #include <ceres/ceres.h>
@@ -31,7 +32,7 @@ struct ModelFrequency {
 };
 
 std::vector<ModelFrequency> model_frequencies(const Rocket& rocket) {
-  const TwoBodyModel model(rocket);
+  const TwoBodyModel& model = *shared_two_body_model(rocket);
   const double spin_hz = std::abs(rocket.spin_rate_rad_s) / (2 * std::numbers::pi);
   std::vector<ModelFrequency> base = {{"spin", spin_hz}};
   int bending = 0;
@@ -450,7 +451,7 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
   std::erase_if(pool, is_data_defect);
 
   // The fit's identifiability rule (docs/fitting.md §3): what lever-fit refuses, diagnose refuses.
-  check_sampling(TwoBodyModel(rocket), samples);
+  check_sampling(*shared_two_body_model(rocket), samples);
   DiagnoseResult result;
   result.samples_used = samples;
   const ExtendedModel base_model(rocket, {});
@@ -510,7 +511,7 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
   }
   find_alternatives(rocket, result);
   // C of the final model's rocket (the momentum form does not depend on the joint, §M).
-  result.c_factor = TwoBodyModel(rocket).momentum_c_factor();
+  result.c_factor = shared_two_body_model(rocket)->momentum_c_factor();
   result.headline = diagnose_headline(rocket, result, options);
   return result;
 }
@@ -543,9 +544,9 @@ RateVector headline_total(const Headline& h) {
 }  // namespace
 
 DiagnoseResult diagnose_flight(const LeverRecord& record, const Rocket& rocket, const DiagnoseOptions& options) {
-  std::optional<TwoBodyModel> model;
+  std::shared_ptr<const TwoBodyModel> model;
   try {
-    model.emplace(rocket);
+    model = shared_two_body_model(rocket);
   } catch (const ModelError& e) {
     throw InputError(record.source, 0, 0, e.what());
   }

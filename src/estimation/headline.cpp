@@ -195,7 +195,7 @@ ModelHeadline base_headline(const Rocket& rocket, const DiagnoseResult& result, 
   ModelHeadline m;
   m.names = names_of({}, !result.outliers.empty());
   try {
-    const TwoBodyModel model(rocket);
+    const TwoBodyModel& model = *shared_two_body_model(rocket);
     const FitResult f = fit(model, result.samples_used);
     const Mallaunch ml = mallaunch(model, f.value, f.covariance);
     m.total = ml.total;

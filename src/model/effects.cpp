@@ -105,8 +105,8 @@ ExtendedModel::NonlinearValues ExtendedModel::unpack(const Eigen::VectorXd& nl) 
   return v;
 }
 
-std::vector<LinearInput> ExtendedModel::state_inputs(const Rocket& rocket, double spin_rad_s) const {
-  const TwoBodyModel base(rocket);
+std::vector<LinearInput> ExtendedModel::state_inputs(const TwoBodyModel& base, double spin_rad_s) const {
+  const Rocket& rocket = base.rocket();
   std::vector<LinearInput> inputs;
   for (int j = 0; j < kNumParams; ++j) inputs.push_back(base.parameter_input(j));
   for (Effect e : effects_) {
@@ -197,6 +197,14 @@ void ExtendedModel::design(const Eigen::VectorXd& nl, std::span<const double> pi
   }
 }
 
+std::shared_ptr<const TwoBodyModel> ExtendedModel::joint_model(const NonlinearValues& v) const {
+  if (v.dyn.stiffness_factor == 1.0 && v.dyn.damping_factor == 1.0) return shared_two_body_model(rocket_);
+  Rocket rocket = rocket_;
+  rocket.stiffness_N_m_per_rad *= v.dyn.stiffness_factor;  // §3
+  rocket.damping_N_m_s_per_rad *= v.dyn.damping_factor;    // §4
+  return std::make_shared<const TwoBodyModel>(rocket);
+}
+
 std::shared_ptr<const ExtendedModel::ClosedForm> ExtendedModel::closed_form(const NonlinearValues& v) const {
   {
     const std::lock_guard<std::mutex> lock(taylor_cache_.impl->mutex);
@@ -204,11 +212,9 @@ std::shared_ptr<const ExtendedModel::ClosedForm> ExtendedModel::closed_form(cons
     if (kept && kept->stiffness_factor == v.dyn.stiffness_factor && kept->damping_factor == v.dyn.damping_factor)
       return kept;
   }
-  Rocket rocket = rocket_;
-  rocket.stiffness_N_m_per_rad *= v.dyn.stiffness_factor;  // §3
-  rocket.damping_N_m_s_per_rad *= v.dyn.damping_factor;    // §4
+  const std::shared_ptr<const TwoBodyModel> model = joint_model(v);
   auto made = std::make_shared<const ClosedForm>(
-      ClosedForm{v.dyn.stiffness_factor, v.dyn.damping_factor, TwoBodyModel(rocket), state_inputs(rocket, rocket.spin_rate_rad_s)});
+      ClosedForm{v.dyn.stiffness_factor, v.dyn.damping_factor, model, state_inputs(*model, model->rocket().spin_rate_rad_s)});
   const std::lock_guard<std::mutex> lock(taylor_cache_.impl->mutex);
   taylor_cache_.impl->closed_form = made;
   return made;
@@ -219,7 +225,7 @@ void ExtendedModel::design_closed_form(const NonlinearValues& v, std::span<const
   const std::shared_ptr<const ClosedForm> cf = closed_form(v);
   pitch.resize(static_cast<Eigen::Index>(t_s.size()), static_cast<Eigen::Index>(cf->inputs.size()));
   yaw.resizeLike(pitch);
-  cf->model.influence(cf->inputs, t_s, pitch, yaw);
+  cf->model->influence(cf->inputs, t_s, pitch, yaw);
 }
 
 void ExtendedModel::predict(const Eigen::VectorXd& theta, std::span<const double> pitch_t_s,

@@ -21,10 +21,11 @@ struct ExtendedModel::TaylorCache::Impl {
 
 // The closed form of one joint and its inputs (docs/diagnose.md §3-§4). Kept for the last
 // joint: the clock-offset, clock-scale, gain and skew grids and their central differences keep
-// it, and each TwoBodyModel costs an eigendecomposition (two per design before).
+// it, and each TwoBodyModel costs an eigendecomposition. The nominal joint's model is the
+// process's shared one (shared_two_body_model), so the candidates of a diagnosis build it once.
 struct ExtendedModel::ClosedForm {
   double stiffness_factor, damping_factor;
-  TwoBodyModel model;
+  std::shared_ptr<const TwoBodyModel> model;
   std::vector<LinearInput> inputs;
 };
 

@@ -63,7 +63,7 @@ ExtendedModel::TimeVaryingSystem ExtendedModel::time_varying_system(const Nonlin
   Bd(3, 4) = -c4;
   sys.Ad = sys.I_inv * Bd;
 
-  const std::vector<LinearInput> inputs = state_inputs(rocket, sys.spin0_rad_s);
+  const std::vector<LinearInput> inputs = state_inputs(*joint_model(v), sys.spin0_rad_s);
   const auto n = static_cast<Eigen::Index>(inputs.size());
   sys.Y0.resize(8, n);
   sys.F_const.resize(6, n);
@@ -545,7 +545,7 @@ void ExtendedModel::TaylorSolution::read_off(std::span<const double> t_s, Eigen:
 // The system to integrate without its spin acceleration and aero coefficient, which enter only
 // through M's expansion about each step (expand_about): the same for every grid point and
 // Ceres step that keeps the joint's stiffness and damping, so it is kept (the set-up, three
-// linear_matrices and a TwoBodyModel for the inputs, cost as much as a few steps).
+// linear_matrices and the joint's TwoBodyModel for the inputs, cost as much as a few steps).
 struct ExtendedModel::Prepared {
   double stiffness_factor = 0.0, damping_factor = 0.0;
   TimeVaryingSystem sys;  // one column of each quarter-turn pair when `paired`

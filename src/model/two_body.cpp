@@ -13,6 +13,8 @@
 #include <fmt/format.h>
 
 #include "lever/errors.hpp"
+#include "lever/model/rocket_fingerprint.hpp"
+#include "lever/recent_cache.hpp"
 
 namespace lever {
 
@@ -472,6 +474,15 @@ void TwoBodyModel::modal_influence(const ModalColumns& eta0, const ModalColumns&
       yaw(row, c) = n.imag();
     }
   }
+}
+
+std::shared_ptr<const TwoBodyModel> shared_two_body_model(const Rocket& rocket) {
+  static RecentCache<std::uint64_t, std::shared_ptr<const TwoBodyModel>, 4> recent;
+  const std::uint64_t fingerprint = rocket_fingerprint(rocket);
+  if (auto kept = recent.find(fingerprint)) return *kept;
+  auto model = std::make_shared<const TwoBodyModel>(rocket);
+  recent.remember(fingerprint, model);
+  return model;
 }
 
 }  // namespace lever

@@ -13,9 +13,7 @@
 
 #include "lever/errors.hpp"
 #include "lever/io/rocket_file.hpp"
-#include "lever/model/rocket_fingerprint.hpp"
 #include "lever/model/two_body.hpp"
-#include "lever/recent_cache.hpp"
 
 namespace lever {
 
@@ -99,21 +97,11 @@ ReportContext context_of(const LeverRecord& record, std::string rocket_source, c
 }  // namespace
 
 std::shared_ptr<const TwoBodyModel> flight_model(const Rocket& rocket, const std::string& rocket_source) {
-  // A model costs about as much as a quarter of a fit (its modes); a process that fits many
-  // flights of one rocket (the Python module, benchmarks, a test suite) builds it once. The
-  // model is immutable, so one instance is shared by every report and thread. Only models
-  // built without error are kept: a failure is rethrown with this caller's source.
-  const std::uint64_t fingerprint = rocket_fingerprint(rocket);
-  static RecentCache<std::uint64_t, std::shared_ptr<const TwoBodyModel>, 4> recent;
-  if (auto kept = recent.find(fingerprint)) return *kept;
-  std::shared_ptr<const TwoBodyModel> model;
   try {
-    model = std::make_shared<const TwoBodyModel>(rocket);
+    return shared_two_body_model(rocket);
   } catch (const ModelError& e) {
     throw InputError(rocket_source, 0, 0, e.what());
   }
-  recent.remember(fingerprint, model);
-  return model;
 }
 
 Report fit_flight(const LeverRecord& record, const Rocket& rocket, std::string rocket_source,

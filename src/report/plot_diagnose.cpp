@@ -95,7 +95,7 @@ std::vector<double> mean_power(const FitSamples& s, const ExtendedFit& fit, cons
 /// ground and, for bending, in body axes, the spin and twice the spin.
 std::vector<std::pair<std::string, double>> model_lines(const Rocket& rocket) {
   std::vector<std::pair<std::string, double>> out;
-  const TwoBodyModel model(rocket);
+  const TwoBodyModel& model = *shared_two_body_model(rocket);
   for (const Mode& m : model.modes()) {
     out.emplace_back(m.kind == "precession" ? "precession" : "bending", m.inertial_frequency_hz);
     if (m.kind != "precession") out.emplace_back("bending (body)", m.body_frequency_hz);

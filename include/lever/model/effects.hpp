@@ -247,8 +247,11 @@ class ExtendedModel {
   };
   NonlinearValues unpack(const Eigen::VectorXd& nl) const;
   // Linear inputs of Eq. (1) for the model-state columns (base, launcher rate, imbalance),
-  // for a rocket with the given joint; bias columns are added separately.
-  std::vector<LinearInput> state_inputs(const Rocket& rocket, double spin_rad_s) const;
+  // for the rocket of `base` (its joint); bias columns are added separately.
+  std::vector<LinearInput> state_inputs(const TwoBodyModel& base, double spin_rad_s) const;
+  // The two-body model of these dynamics' joint: the shared nominal one when the joint is
+  // the rocket's. It takes no lock of this model's caches, so it may be called holding them.
+  std::shared_ptr<const TwoBodyModel> joint_model(const NonlinearValues& v) const;
   struct ClosedForm;
   std::shared_ptr<const ClosedForm> closed_form(const NonlinearValues& v) const;
   void design_closed_form(const NonlinearValues& v, std::span<const double> t_s, Eigen::MatrixXd& pitch,

@@ -10,6 +10,7 @@
 
 #include <array>
 #include <complex>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -201,5 +202,11 @@ class TwoBodyModel {
   std::array<int, 6> conjugate_of_{};
   ExponentialSums parameter_sums_;  // of the six parameters' inputs
 };
+
+/// The model of `rocket` (force at P), built once per process for the last few rockets seen
+/// and shared after: a diagnosis scores some forty candidate models of one rocket, each with
+/// the same nominal two-body model (its modes cost about a quarter of a fit). Keyed by
+/// rocket_fingerprint. Throws ModelError as the constructor does; a failure is not kept.
+std::shared_ptr<const TwoBodyModel> shared_two_body_model(const Rocket& rocket);
 
 }  // namespace lever
