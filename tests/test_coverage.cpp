@@ -179,6 +179,30 @@ TEST_CASE("nothing named, a momentum carrier the evidence prefers to the base st
   CHECK_FALSE(o.determined);
 }
 
+TEST_CASE("a channel reading 12x the other: channel_gain refused, the record unexplained, and the sigma reaches its reading",
+          "[coverage][headline][ranges]") {
+  // GEM 8, gain difference -0.86 (the yaw channel 12x the pitch), 2.9x beyond the range's 0.3.
+  // The refused channel_gain fits far better than any credible model (BIC -1454 against about
+  // -1115). The headline rested on sensor_bias + aero_moment + spin_rate_drift before:
+  // 146.7 +- 0.30 against the truth 106.8 (z = +132).
+  const CoverageOutcome o = run_coverage_case({"trap-channel_gain", "gem8", 992593823020ULL});
+  REQUIRE(o.diagnose_error.empty());
+  INFO("truth " << o.truth << ", diagnose " << o.diagnose.magnitude << " +- " << o.diagnose.sigma << ", found "
+                << fmt::format("{}", fmt::join(o.effects_found, "+")));
+  CHECK(o.verdict == "unexplained");
+  CHECK(std::find(o.effects_found.begin(), o.effects_found.end(), "channel_gain") == o.effects_found.end());
+  CHECK_FALSE(o.determined);
+  CHECK(std::abs(o.z_diagnose) < 2.0);
+  const DiagnoseResult d = diagnose_flight(coverage_record(o.c), o.c.request.rocket);
+  bool reached = false;
+  for (const ModelHeadline& m : d.headline.covered)
+    reached = reached || std::find(m.names.begin(), m.names.end(), "channel_gain") != m.names.end();
+  CHECK(reached);  // the implausible reading is covered, never credible
+  for (const ModelHeadline& m : d.headline.models)
+    CHECK(std::find(m.names.begin(), m.names.end(), "channel_gain") == m.names.end());
+  CHECK(d.headline.goal.decision != GoalDecision::kMeets);
+}
+
 TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as calibrated, per effect and overall",
           "[coverage][slow]") {
   const std::vector<CoverageOutcome> out = coverage_run();
@@ -261,9 +285,9 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
 // The edges of the matrix (coverage_matrix.hpp, edge_kinds): dynamic imbalance from its
 // detection limit to 50 mrad on both rockets at their spin and at half of it, with a launcher
 // rate adding to or cancelling its momentum, and look-alikes at 1-3x their detection limits;
-// 20 records a kind (10 a rocket), nonlinear truth. The unbounded-parameter trap (a record whose
-// best instrument fit needs an implausible value) joins once the catalog's parameters have
-// physical ranges.
+// 20 records a kind (10 a rocket), nonlinear truth; and the unbounded-parameter traps, records
+// whose best instrument fit needs an implausible value (a channel gain or an EOG offset 1.5-3x
+// beyond its range).
 namespace {
 
 std::vector<CoverageOutcome> edge_run(const std::vector<std::string>& kinds) {
@@ -307,10 +331,11 @@ TEST_CASE("coverage at the edges: look-alikes at 1-3x their detection limits wit
           "[coverage][slow]") {
   // The edge cells that meet the target today (docs/diagnose.md, "Coverage at the edges"): the
   // large imbalance at each rocket's spin and at half of it, with a launcher rate adding to it,
-  // and three look-alikes; the cancelling launcher rate and the imbalance look-alike are in the
-  // hidden case below.
-  const std::vector<std::string> kinds = {"imbalance-edge",        "imbalance-edge-halfspin", "imbalance+launcher-adding",
-                                          "lookalike-sensor_bias", "lookalike-launcher_rate", "lookalike-eog_time_offset"};
+  // three look-alikes and the channel-gain trap; the cancelling launcher rate, the imbalance
+  // look-alike and the EOG-offset trap are in the hidden case below.
+  const std::vector<std::string> kinds = {"imbalance-edge",          "imbalance-edge-halfspin", "imbalance+launcher-adding",
+                                          "lookalike-sensor_bias",   "lookalike-launcher_rate", "lookalike-eog_time_offset",
+                                          "trap-channel_gain"};
   check_edges(edge_run(kinds), kinds, 0.90, 0.97, 5.0);
 }
 
@@ -318,7 +343,9 @@ TEST_CASE("coverage target at the edges: every edge kind within 2 and 3 sigma, n
           "[.coverage-open]") {
   // Not met (docs/diagnose.md, "Coverage at the edges"): imbalance+launcher-cancelling 85 / 90%
   // within 2 / 3 sigma, worst z +55 (an imbalance with a launcher rate against it fits like a
-  // sensor bias with two parameters fewer: BIC 10.9 against the truth), and
-  // lookalike-dynamic_imbalance 85 / 95%, worst z -16.
+  // sensor bias with two parameters fewer: BIC 10.9 against the truth),
+  // lookalike-dynamic_imbalance 85 / 95%, worst z -16, and trap-eog_time_offset 30 / 35%, worst
+  // z +747 (an EOG 22-45 ms before t = 0, beyond the offset's range and its locating grid, is
+  // explained by sensor_bias + launcher_rate within their ranges).
   check_edges(edge_run(edge_kinds()), edge_kinds(), 0.90, 0.97, 5.0);
 }

@@ -440,6 +440,28 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   for (const DiagnoseStep& s : result.steps)
     if (s.fit.effects.empty() && s.fit.n == last.n) base_on_used = &s.fit;
   const double kappa = incomplete ? residual_inflation(last) : 1.0;
+  // A coloured residual carries the evidence of fewer independent samples: n / kappa.
+  const auto evidence_bic = [&](const ExtendedFit& f) {
+    const double n_eff = f.n / kappa;
+    return incomplete ? n_eff * std::log(f.rss / f.n) + f.p * std::log(n_eff) : f.bic;
+  };
+  const auto model_headline = [&](const std::vector<Effect>& set, const ExtendedModel& model, const ExtendedFit& f,
+                                  bool large_motion) {
+    ModelHeadline m;
+    m.effects = set;
+    m.names = names_of(set, !result.outliers.empty());
+    if (incomplete) {
+      const Eigen::MatrixXd cov = coloured_covariance(model, result.samples_used, f);
+      m.total = transverse_rate_of(model, f, &cov);
+      m.coloured = true;
+    } else {
+      m.total = transverse_rate_of(model, f);
+    }
+    if (large_motion) add_large_motion_source(model, f, m.total);
+    const RateVector* vib = find_source(m.total, "vibration");
+    m.vibration = vib ? *vib : RateVector{};
+    return m;
+  };
   // Every candidate fitted by the closed form first; then the large-motion check on each at its
   // own estimate. Above kLargeMotionChi2 on any of them, every candidate is scored against the
   // nonlinear simulation: a model that carries a large motion (an imbalance of tens of mrad) is
@@ -503,33 +525,45 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
     const ExtendedFit* f = correct ? &large[ci].fit : &c.fit;
     // Unresolved and credible by the closed form's own score: its total must be covered.
     const bool is_unresolved = correct && large[ci].unresolved && c.fit.bic - closed_best <= kCredibleBic;
-    ModelHeadline m;
-    if (set.empty() && !correct) {
-      m = base_headline(rocket, result, incomplete);
-    } else {
-      m.effects = set;
-      m.names = names_of(set, !result.outliers.empty());
-      if (incomplete) {
-        const Eigen::MatrixXd cov = coloured_covariance(model, result.samples_used, *f);
-        m.total = transverse_rate_of(model, *f, &cov);
-        m.coloured = true;
-      } else {
-        m.total = transverse_rate_of(model, *f);
-      }
-      if (correct) add_large_motion_source(model, *f, m.total);
-      const RateVector* vib = find_source(m.total, "vibration");
-      m.vibration = vib ? *vib : RateVector{};
-    }
+    ModelHeadline m = set.empty() && !correct ? base_headline(rocket, result, incomplete)
+                                              : model_headline(set, model, *f, correct);
     m.bic = f->bic;
     if (set == chosen) selected_bic = f->bic;
-    // A coloured residual carries the evidence of fewer independent samples: n / kappa.
-    const double n_eff = f->n / kappa;
-    m.evidence_bic = incomplete ? n_eff * std::log(f->rss / f->n) + f->p * std::log(n_eff) : f->bic;
+    m.evidence_bic = evidence_bic(*f);
     if (is_unresolved) unresolved.push_back(m);
     models.push_back(std::move(m));
   }
   Headline h = average_headline(std::move(models), incomplete);
   cover(h, unresolved);
+  // A reading the record prefers though an estimate of it is implausible (a channel reading
+  // 2.6x the other wants a gain difference of 0.45, beyond the range's 0.3): no explanation,
+  // but the record cannot rule its total out either. Where it fits at least as well as the best
+  // credible model (evidence within kEquivalentBic), the sigma reaches its total and the record
+  // is not determined (docs/diagnose.md "Physical ranges"). Scored by the closed form even under
+  // large motion: the refusals are instrument readings, which carry no momentum of their own.
+  std::vector<ModelHeadline> refused;
+  if (!h.models.empty()) {
+    for (const RangeRefusal& r : result.refusals) {
+      std::vector<Effect> set = chosen;
+      if (std::find(set.begin(), set.end(), r.effect) != set.end()) continue;
+      set.push_back(r.effect);
+      std::sort(set.begin(), set.end());
+      const ExtendedModel model(rocket, set);
+      ExtendedFit f;
+      try {
+        f = fit_extended(model, result.samples_used, carry_over(last, model));
+      } catch (const FitError&) {
+        continue;
+      }
+      if (!range_refusal(f.params, f.theta)) continue;  // within its range here: the selection's to name
+      if (evidence_bic(f) - h.models.front().evidence_bic >= kEquivalentBic) continue;
+      ModelHeadline m = model_headline(set, model, f, false);
+      m.bic = f.bic;
+      m.evidence_bic = evidence_bic(f);
+      refused.push_back(std::move(m));
+    }
+  }
+  cover(h, refused);
   // A credible model the record cannot tell from the best (§L's equivalence: BIC within
   // kEquivalentBic, a Bayes factor below e) is reached by the sigma whatever its weight: exact
   // look-alikes (sensor_bias, launcher_rate and dynamic_imbalance on a slowly spinning rocket:

@@ -214,38 +214,45 @@ RigidBody read_body(TomlReader& reader, const std::string& name) {
   return b;
 }
 
+std::pair<int, int> line_column(const toml::source_region& s) {
+  return {static_cast<int>(s.begin.line), static_cast<int>(s.begin.column)};
+}
+
+/// The optional table [name] of the file (nullptr when absent), refused when it is no table.
+const toml::table* optional_table(const toml::table& root, const char* name, const std::string& source) {
+  const toml::node* node = root.get(name);
+  if (node == nullptr) return nullptr;
+  const toml::table* t = node->as_table();
+  if (t == nullptr) {
+    const auto [line, column] = line_column(node->source());
+    throw InputError(source, line, column, fmt::format("{} must be a table (got {})", name, type_name(node->type())));
+  }
+  return t;
+}
+
+/// The number `key` of an optional table holds (an integer or a float; anything else refused).
+double optional_table_number(const toml::node& value, const std::string& key, const std::string& source,
+                             std::pair<int, int> at) {
+  if (const auto* n = value.as_integer()) return static_cast<double>(n->get());
+  if (const auto* f = value.as_floating_point()) return f->get();
+  throw InputError(source, at.first, at.second, fmt::format("{} must be a number (got {})", key, type_name(value.type())));
+}
+
 /// The optional [tolerance] table: relative 1-sigma per rocket factor (rocket_factors.hpp).
 /// Unlike the rest of the file, an unknown key here is refused: a misspelt tolerance that is
 /// silently ignored would make the reported sigma(rocket) too small.
 void read_tolerances(const toml::table& root, const std::string& source, Rocket& r) {
-  const toml::node* node = root.get("tolerance");
-  if (node == nullptr) return;
-  const auto at = [](const toml::node& n) {
-    return std::pair{static_cast<int>(n.source().begin.line), static_cast<int>(n.source().begin.column)};
-  };
-  const toml::table* t = node->as_table();
-  if (t == nullptr) {
-    const auto [line, column] = at(*node);
-    throw InputError(source, line, column, fmt::format("tolerance must be a table (got {})", type_name(node->type())));
-  }
+  const toml::table* t = optional_table(root, "tolerance", source);
+  if (t == nullptr) return;
   for (const auto& [key, value] : *t) {
-    const auto [line, column] = std::pair{static_cast<int>(key.source().begin.line),
-                                          static_cast<int>(key.source().begin.column)};
+    const auto [line, column] = line_column(key.source());
     const int i = rocket_factor_index(key.str());
     if (i < 0) {
       throw InputError(source, line, column,
                        fmt::format("tolerance.{} is not a rocket factor (factors: {})", key.str(),
                                    fmt::join(rocket_factor_names(), ", ")));
     }
-    double v = 0.0;
-    if (const auto* n = value.as_integer()) {
-      v = static_cast<double>(n->get());
-    } else if (const auto* f = value.as_floating_point()) {
-      v = f->get();
-    } else {
-      throw InputError(source, line, column,
-                       fmt::format("tolerance.{} must be a number (got {})", key.str(), type_name(value.type())));
-    }
+    const double v = optional_table_number(value, "tolerance." + std::string(key.str()), source, {line, column});
     // A relative 1-sigma of 100% or more leaves the property's sign undetermined: no
     // linearised propagation means anything there.
     if (!(std::isfinite(v) && v >= 0.0 && v < 1.0)) {
@@ -260,31 +267,15 @@ void read_tolerances(const toml::table& root, const std::string& source, Rocket&
 /// decided against (docs/goal.md). An unknown key here is refused, as in [tolerance]: a
 /// misspelt goal silently replaced by the default would decide against the wrong number.
 void read_goal(const toml::table& root, const std::string& source, Rocket& r) {
-  const toml::node* node = root.get("goal");
-  if (node == nullptr) return;
-  const auto at = [](const toml::source_region& s) {
-    return std::pair{static_cast<int>(s.begin.line), static_cast<int>(s.begin.column)};
-  };
-  const toml::table* t = node->as_table();
-  if (t == nullptr) {
-    const auto [line, column] = at(node->source());
-    throw InputError(source, line, column, fmt::format("goal must be a table (got {})", type_name(node->type())));
-  }
+  const toml::table* t = optional_table(root, "goal", source);
+  if (t == nullptr) return;
   for (const auto& [key, value] : *t) {
-    const auto [line, column] = at(key.source());
+    const auto [line, column] = line_column(key.source());
     if (key.str() != "mallaunch_rate_mrad_s") {
       throw InputError(source, line, column,
                        fmt::format("goal.{} is not a goal field (fields: mallaunch_rate_mrad_s)", key.str()));
     }
-    double v = 0.0;
-    if (const auto* n = value.as_integer()) {
-      v = static_cast<double>(n->get());
-    } else if (const auto* f = value.as_floating_point()) {
-      v = f->get();
-    } else {
-      throw InputError(source, line, column,
-                       fmt::format("goal.mallaunch_rate_mrad_s must be a number (got {})", type_name(value.type())));
-    }
+    const double v = optional_table_number(value, "goal.mallaunch_rate_mrad_s", source, {line, column});
     if (!(std::isfinite(v) && v > 0.0)) {
       throw InputError(source, line, column,
                        fmt::format("goal.mallaunch_rate_mrad_s must be a rate above 0 mrad/s (got {})", v));

@@ -84,12 +84,15 @@ std::vector<Linearisation> linearise(const Rocket& rocket, const std::vector<int
 
 namespace {
 
-/// r = w (model - y) with model = (A0 + sum_k (F_k - f_ref_k) B_k) p; blocks {p (6 + m), F (K)}.
-class FlightCost final : public ceres::CostFunction {
+/// Rows [first, first + n) of a flight: r = w (model - y) with model = (A0 + sum_k (F_k - f_ref_k)
+/// B_k) p; blocks {p (6 + m), F (K)}. The whole flight is one block under squared loss; a
+/// robust loss is applied per sample, so each sample is then a block of its own.
+class FlightRowsCost final : public ceres::CostFunction {
  public:
-  FlightCost(const FlightData& d, const Linearisation& lin, const Eigen::VectorXd& f_ref)
-      : d_(d), lin_(lin), f_ref_(f_ref) {
-    set_num_residuals(static_cast<int>(d.y.size()));
+  FlightRowsCost(const FlightData& d, const Linearisation& lin, const Eigen::VectorXd& f_ref, Eigen::Index first,
+                 Eigen::Index n)
+      : d_(d), lin_(lin), f_ref_(f_ref), first_(first), n_(n) {
+    set_num_residuals(static_cast<int>(n));
     mutable_parameter_block_sizes()->push_back(static_cast<int>(d.p.size()));
     mutable_parameter_block_sizes()->push_back(static_cast<int>(f_ref.size()));
   }
@@ -97,19 +100,20 @@ class FlightCost final : public ceres::CostFunction {
     const Eigen::Index P = d_.p.size();
     const Eigen::Map<const Eigen::VectorXd> p(x[0], P);
     const auto K = f_ref_.size();
-    const Eigen::Index n = d_.y.size();
-    Eigen::MatrixXd a = lin_.A0;
-    for (Eigen::Index k = 0; k < K; ++k) a += (x[1][k] - f_ref_(k)) * lin_.B[static_cast<std::size_t>(k)];
-    Eigen::Map<Eigen::VectorXd>(residual, n) = d_.w.cwiseProduct(a * p - d_.y);
+    const auto w = d_.w.segment(first_, n_);
+    const auto B = [&](Eigen::Index k) { return lin_.B[static_cast<std::size_t>(k)].middleRows(first_, n_); };
+    Eigen::MatrixXd a = lin_.A0.middleRows(first_, n_);
+    for (Eigen::Index k = 0; k < K; ++k) a += (x[1][k] - f_ref_(k)) * B(k);
+    Eigen::Map<Eigen::VectorXd>(residual, n_) = w.cwiseProduct(a * p - d_.y.segment(first_, n_));
     if (jacobian == nullptr) return true;
     if (jacobian[0] != nullptr) {  // row-major n x P
-      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(jacobian[0], n, P) =
-          d_.w.asDiagonal() * a;
+      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(jacobian[0], n_, P) =
+          w.asDiagonal() * a;
     }
     if (jacobian[1] != nullptr) {  // row-major n x K
       for (Eigen::Index k = 0; k < K; ++k) {
-        const Eigen::VectorXd col = d_.w.cwiseProduct(lin_.B[static_cast<std::size_t>(k)] * p);
-        for (Eigen::Index i = 0; i < n; ++i) jacobian[1][i * K + k] = col(i);
+        const Eigen::VectorXd col = w.cwiseProduct(B(k) * p);
+        for (Eigen::Index i = 0; i < n_; ++i) jacobian[1][i * K + k] = col(i);
       }
     }
     return true;
@@ -119,38 +123,7 @@ class FlightCost final : public ceres::CostFunction {
   const FlightData& d_;
   const Linearisation& lin_;
   const Eigen::VectorXd& f_ref_;
-};
-
-/// One sample of a flight: r = w (a p - y), a = A0 row + sum_k (F_k - f_ref_k) B_k row.
-class RowCost final : public ceres::CostFunction {
- public:
-  RowCost(const FlightData& d, const Linearisation& lin, const Eigen::VectorXd& f_ref, Eigen::Index row)
-      : d_(d), lin_(lin), f_ref_(f_ref), row_(row) {
-    set_num_residuals(1);
-    mutable_parameter_block_sizes()->push_back(static_cast<int>(d.p.size()));
-    mutable_parameter_block_sizes()->push_back(static_cast<int>(f_ref.size()));
-  }
-  bool Evaluate(double const* const* x, double* residual, double** jacobian) const override {
-    const Eigen::Index P = d_.p.size();
-    const Eigen::Map<const Eigen::VectorXd> p(x[0], P);
-    const auto K = f_ref_.size();
-    Eigen::RowVectorXd a = lin_.A0.row(row_);
-    for (Eigen::Index k = 0; k < K; ++k) a += (x[1][k] - f_ref_(k)) * lin_.B[static_cast<std::size_t>(k)].row(row_);
-    const double w = d_.w(row_);
-    residual[0] = w * (a.dot(p) - d_.y(row_));
-    if (jacobian == nullptr) return true;
-    if (jacobian[0] != nullptr)
-      for (Eigen::Index j = 0; j < P; ++j) jacobian[0][j] = w * a(j);
-    if (jacobian[1] != nullptr)
-      for (Eigen::Index k = 0; k < K; ++k) jacobian[1][k] = w * lin_.B[static_cast<std::size_t>(k)].row(row_).dot(p);
-    return true;
-  }
-
- private:
-  const FlightData& d_;
-  const Linearisation& lin_;
-  const Eigen::VectorXd& f_ref_;
-  Eigen::Index row_;
+  Eigen::Index first_, n_;
 };
 
 /// The loss of one sample with weight w: the scale S mrad in whitened units (S w).
@@ -210,10 +183,10 @@ Eigen::VectorXd solve_linearised(std::vector<FlightData>& flights, const std::ve
   for (std::size_t i = 0; i < flights.size(); ++i) {
     double* p = blocks.data() + start[i];
     if (loss.kind == LossKind::kSquared) {
-      problem.AddResidualBlock(new FlightCost(flights[i], lin[i], f_ref), nullptr, p, f.data());
+      problem.AddResidualBlock(new FlightRowsCost(flights[i], lin[i], f_ref, 0, flights[i].y.size()), nullptr, p, f.data());
     } else {
       for (Eigen::Index row = 0; row < flights[i].y.size(); ++row) {
-        problem.AddResidualBlock(new RowCost(flights[i], lin[i], f_ref, row), make_loss(loss, flights[i].w(row)), p,
+        problem.AddResidualBlock(new FlightRowsCost(flights[i], lin[i], f_ref, row, 1), make_loss(loss, flights[i].w(row)), p,
                                  f.data());
       }
     }

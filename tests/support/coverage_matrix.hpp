@@ -199,7 +199,11 @@ inline double coverage_ceiling(Effect e) {
 ///    against it (the truth's two momentum sources then add or nearly cancel);
 ///  - lookalike-EFFECT: one member of a look-alike pair of docs/diagnose.md §L (sensor_bias,
 ///    dynamic_imbalance, launcher_rate, eog_time_offset) at 1-3x its detection limit, where the
-///    selection is most likely to take its partner.
+///    selection is most likely to take its partner;
+///  - trap-EFFECT: the unbounded-parameter traps, an instrument defect of the kind of EFFECT
+///    (channel_gain, eog_time_offset) 1.5-3x beyond the upper end of its physical range
+///    (docs/diagnose.md "Physical ranges"), so that the best fit of that effect needs an
+///    implausible value: a channel reading 2.6-19x the other, an EOG 22-45 ms before t = 0.
 inline const std::vector<std::string>& edge_kinds() {
   static const std::vector<std::string> k = {"imbalance-edge",
                                              "imbalance-edge-halfspin",
@@ -208,7 +212,9 @@ inline const std::vector<std::string>& edge_kinds() {
                                              "lookalike-sensor_bias",
                                              "lookalike-dynamic_imbalance",
                                              "lookalike-launcher_rate",
-                                             "lookalike-eog_time_offset"};
+                                             "lookalike-eog_time_offset",
+                                             "trap-channel_gain",
+                                             "trap-eog_time_offset"};
   return k;
 }
 
@@ -220,6 +226,7 @@ struct EdgeKind {
   bool to_ceiling = false;     ///< hi is the ceiling itself
   int spin = 0;                ///< 0: the rocket's, 1: half of it, 2: drawn between the two
   int launcher = 0;            ///< +1 adding, -1 cancelling, 0 none
+  bool beyond_range = false;   ///< lo, hi are factors of the range's upper end, not of the limit
 };
 
 inline std::optional<EdgeKind> edge_kind(const std::string& kind) {
@@ -233,6 +240,16 @@ inline std::optional<EdgeKind> edge_kind(const std::string& kind) {
     e.to_ceiling = true;
     e.spin = 2;
     e.launcher = kind == "imbalance+launcher-adding" ? 1 : -1;
+    return e;
+  }
+  const std::string trap = "trap-";
+  if (kind.rfind(trap, 0) == 0) {
+    const std::optional<Effect> f = effect_from_name(kind.substr(trap.size()));
+    if (!f || (*f != Effect::kChannelGain && *f != Effect::kEogTimeOffset)) return std::nullopt;
+    e.effect = *f;
+    e.beyond_range = true;
+    e.lo = 1.5;
+    e.hi = 3.0;
     return e;
   }
   const std::string prefix = "lookalike-";
@@ -325,9 +342,13 @@ inline CoverageCase make_coverage_case(const std::string& kind, const std::strin
   // takes (coverage_ceiling): capped sizes are drawn from [limit, cap].
   const double cap = coverage_ceiling(*effect);
   const double lo = edge ? edge->lo : 1.0, hi = edge ? (edge->to_ceiling ? cap / c.limit : edge->hi) : 10.0;
-  const double m = c.limit * lo * std::pow(std::min(hi * c.limit, cap) / (lo * c.limit), unit(rng));
+  double m = c.limit * lo * std::pow(std::min(hi * c.limit, cap) / (lo * c.limit), unit(rng));
+  if (edge && edge->beyond_range) {
+    const double upper = effect_info(*effect).params.at(0).upper;
+    m = upper * lo * std::pow(hi / lo, unit(rng));
+  }
   c.magnitude = m;
-  c.capped = hi * c.limit > cap;
+  c.capped = !(edge && edge->beyond_range) && hi * c.limit > cap;
   switch (*effect) {
     case Effect::kSensorBias: h.sensor_bias_mrad = m * direction(); break;
     case Effect::kSpinRateDrift: h.spin_accel_rad_s2 = sign() * m; break;
@@ -342,7 +363,8 @@ inline CoverageCase make_coverage_case(const std::string& kind, const std::strin
     case Effect::kEogTimeOffset: h.eog_offset_ms = sign() * m; break;
     case Effect::kClockScale: h.clock_scale = sign() * m; break;
     case Effect::kChannelGain: {
-      // Symmetric, so that the common gain (not identifiable, docs/diagnose.md §10) is 1.
+      // Symmetric, so that the common gain (not identifiable, docs/diagnose.md §10) is 1; a
+      // trap's |g| of 0.45-0.9 is one channel reading (1 + g) / (1 - g) = 2.6-19x the other.
       const double g = sign() * m;
       h.channel_gain = Eigen::Vector2d(1.0 + g, 1.0 - g);
       break;

@@ -60,9 +60,10 @@ struct Headline {
   /// model is covered (below).
   bool determined = true;
   /// Models outside the credible set whose totals the sigma is widened to reach (headline.cpp
-  /// `cover`; docs/diagnose.md §M): candidates credible by the closed form's own score that the
-  /// nonlinear simulation could not score. The goal decision counts each as likely as the best
-  /// model.
+  /// `cover`; docs/diagnose.md §M and "Physical ranges"): candidates credible by the closed
+  /// form's own score that the nonlinear simulation could not score, and refused readings (an
+  /// effect at an implausible value) that fit at least as well as the best credible model. The
+  /// goal decision counts each as likely as the best model.
   std::vector<ModelHeadline> covered;
   /// The verdict is unexplained: the models are incomplete, their sigmas are the
   /// coloured-residual ones (floored at the white ones).
