@@ -203,6 +203,30 @@ TEST_CASE("a channel reading 12x the other: channel_gain refused, the record une
   CHECK(d.headline.goal.decision != GoalDecision::kMeets);
 }
 
+TEST_CASE("a record that starts 32 ms after EOG: the offset is fitted where it is, refused, and the sigma reaches its reading",
+          "[coverage][headline][ranges]") {
+  // GEM 7, an EOG offset of 32.4 ms, twice the range's 15 ms. sensor_bias + launcher_rate fit
+  // it as well as the offset does (RSS 0.329 against 0.330), within their ranges, and explain
+  // it; with the locating grid ending at 10 ms the offset was never tried where it is, and the
+  // headline was 155.0 +- 0.11 against the truth 69.3 (z = +747).
+  const CoverageOutcome o = run_coverage_case({"trap-eog_time_offset", "gem7", 612901179049ULL});
+  REQUIRE(o.diagnose_error.empty());
+  INFO("truth " << o.truth << ", diagnose " << o.diagnose.magnitude << " +- " << o.diagnose.sigma << ", found "
+                << fmt::format("{}", fmt::join(o.effects_found, "+")));
+  CHECK(std::find(o.effects_found.begin(), o.effects_found.end(), "eog_time_offset") == o.effects_found.end());
+  CHECK_FALSE(o.determined);
+  CHECK(std::abs(o.z_diagnose) < 2.0);
+  const DiagnoseResult d = diagnose_flight(coverage_record(o.c), o.c.request.rocket);
+  bool refused = false;
+  for (const RangeRefusal& r : d.refusals)
+    refused = refused || (r.effect == Effect::kEogTimeOffset && std::abs(std::abs(r.value) - o.c.magnitude) < 1.0);
+  CHECK(refused);  // fitted at its own value, not at an alias within the range
+  bool reached = false;
+  for (const ModelHeadline& m : d.headline.covered)
+    reached = reached || std::find(m.names.begin(), m.names.end(), "eog_time_offset") != m.names.end();
+  CHECK(reached);
+}
+
 TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as calibrated, per effect and overall",
           "[coverage][slow]") {
   const std::vector<CoverageOutcome> out = coverage_run();
@@ -344,8 +368,7 @@ TEST_CASE("coverage target at the edges: every edge kind within 2 and 3 sigma, n
   // Not met (docs/diagnose.md, "Coverage at the edges"): imbalance+launcher-cancelling 85 / 90%
   // within 2 / 3 sigma, worst z +55 (an imbalance with a launcher rate against it fits like a
   // sensor bias with two parameters fewer: BIC 10.9 against the truth),
-  // lookalike-dynamic_imbalance 85 / 95%, worst z -16, and trap-eog_time_offset 30 / 35%, worst
-  // z +747 (an EOG 22-45 ms before t = 0, beyond the offset's range and its locating grid, is
-  // explained by sensor_bias + launcher_rate within their ranges).
+  // lookalike-dynamic_imbalance 85 / 95%, worst z -16, and trap-eog_time_offset 95 / 95%, worst
+  // z +93 (an EOG 38 ms before t = 0 aliased by whole bending periods into the range).
   check_edges(edge_run(edge_kinds()), edge_kinds(), 0.90, 0.97, 5.0);
 }

@@ -364,7 +364,7 @@ std::optional<DiagnoseStep> outlier_step(const Rocket& rocket, const std::vector
 int selection_round(const Rocket& rocket, const std::vector<Effect>& current, const std::vector<Effect>& untried,
                     const ExtendedFit& now, const FitSamples& samples, const DiagnoseOptions& options,
                     std::vector<CandidateTest>& tests, std::vector<ExtendedFit>& fits,
-                    std::vector<RangeRefusal>& refusals) {
+                    std::vector<RangeRefusal>& refusals, std::vector<DiagnoseResult::RefusedReading>& readings) {
   // Every candidate is tested at significance / (number of candidates) (Bonferroni), so
   // that a clean flight names nothing with probability at least 1 - significance per step.
   const double level = options.significance / static_cast<double>(untried.size());
@@ -385,8 +385,10 @@ int selection_round(const Rocket& rocket, const std::vector<Effect>& current, co
       const bool passes = ft.p_value < level && f.bic < now.bic;
       test.significant = passes && !test.refused;
       if (passes && test.refused &&
-          std::none_of(refusals.begin(), refusals.end(), [&](const RangeRefusal& r) { return r.effect == e; }))
+          std::none_of(refusals.begin(), refusals.end(), [&](const RangeRefusal& r) { return r.effect == e; })) {
         refusals.push_back(*test.refused);
+        readings.push_back({model.effects(), f});
+      }
       fits.push_back(std::move(f));
     } catch (const FitError&) {
       test.rss = std::numeric_limits<double>::infinity();
@@ -473,9 +475,10 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
     std::vector<CandidateTest> tests;
     std::vector<ExtendedFit> fits;
     const int best = selection_round(rocket, current, untried, result.steps.back().fit, result.samples_used, options,
-                                     tests, fits, result.refusals);
+                                     tests, fits, result.refusals, result.refused_readings);
     if (best < 0) {
       result.rejected = tests;
+      result.rejected_fits = std::move(fits);
       break;
     }
     DiagnoseStep step;
@@ -489,9 +492,12 @@ DiagnoseResult diagnose(const Rocket& rocket, const FitSamples& samples, const D
     result.steps.push_back(std::move(step));
   }
   // An effect refused in one round and named in a later one within its range is no refusal.
-  std::erase_if(result.refusals, [&](const RangeRefusal& r) {
-    return std::find(current.begin(), current.end(), r.effect) != current.end();
-  });
+  const auto named = [&](Effect e) { return std::find(current.begin(), current.end(), e) != current.end(); };
+  for (std::size_t i = result.refusals.size(); i-- > 0;) {
+    if (!named(result.refusals[i].effect)) continue;
+    result.refusals.erase(result.refusals.begin() + static_cast<std::ptrdiff_t>(i));
+    result.refused_readings.erase(result.refused_readings.begin() + static_cast<std::ptrdiff_t>(i));
+  }
   // Outliers that a large missing effect hid in the base residual show once it is modelled.
   if (look_for_outliers && result.outliers.empty())
     if (auto step = outlier_step(rocket, current, result.steps.back().fit, result, options))

@@ -281,6 +281,24 @@ std::vector<std::vector<Effect>> momentum_sets(const std::vector<Effect>& chosen
   return out;
 }
 
+/// The last selection round's fit of `set` where `set` is the selection's model plus one effect
+/// and that round ran on the samples and from the fit the headline starts from (no outlier step
+/// after it): the same model, data and start give the same fit, so it is not made twice (a
+/// time-varying model's fit is most of a diagnosis' cost). nullptr otherwise.
+const ExtendedFit* last_round_fit(const DiagnoseResult& result, const std::vector<Effect>& chosen,
+                                  const std::vector<Effect>& set) {
+  if (set.size() != chosen.size() + 1 || result.rejected_fits.size() != result.rejected.size()) return nullptr;
+  if (result.steps.back().added && is_data_defect(*result.steps.back().added)) return nullptr;
+  for (std::size_t i = 0; i < result.rejected.size(); ++i) {
+    std::vector<Effect> tried = chosen;
+    tried.push_back(result.rejected[i].effect);
+    std::sort(tried.begin(), tried.end());
+    const ExtendedFit& f = result.rejected_fits[i];
+    if (tried == set && std::isfinite(result.rejected[i].rss) && f.n == result.final_step().fit.n) return &f;
+  }
+  return nullptr;
+}
+
 /// The effects whose subsets are scored for the headline: the selection's, and the others that
 /// were significant in some round, closest in BIC to that round's best first, at most
 /// kHeadlinePool in all. Every subset up to the selection's size is a candidate, so the pool's
@@ -500,10 +518,14 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   for (const std::vector<Effect>& set : momentum_sets(chosen)) {
     if (std::any_of(candidates.begin(), candidates.end(), [&](const Candidate& c) { return c.set == set; })) continue;
     Candidate c{set, ExtendedModel(rocket, set), {}};
-    try {
-      c.fit = fit_extended(c.model, result.samples_used, carry_over(last, c.model));
-    } catch (const FitError&) {
-      continue;
+    if (const ExtendedFit* tried = last_round_fit(result, chosen, set)) {
+      c.fit = *tried;
+    } else {
+      try {
+        c.fit = fit_extended(c.model, result.samples_used, carry_over(last, c.model));
+      } catch (const FitError&) {
+        continue;
+      }
     }
     if (range_refusal(c.fit.params, c.fit.theta)) continue;
     if (chosen.empty() && !(c.fit.bic < base_bic)) continue;
@@ -536,30 +558,20 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   Headline h = average_headline(std::move(models), incomplete);
   cover(h, unresolved);
   // A reading the record prefers though an estimate of it is implausible (a channel reading
-  // 2.6x the other wants a gain difference of 0.45, beyond the range's 0.3): no explanation,
-  // but the record cannot rule its total out either. Where it fits at least as well as the best
-  // credible model (evidence within kEquivalentBic), the sigma reaches its total and the record
-  // is not determined (docs/diagnose.md "Physical ranges"). Scored by the closed form even under
-  // large motion: the refusals are instrument readings, which carry no momentum of their own.
+  // 2.6x the other wants a gain difference of 0.45, beyond the range's 0.3; a record that starts
+  // 30 ms after EOG wants an offset twice the range): no explanation, but the record cannot rule
+  // its total out either. The refused candidate's own fit (its round's model plus the effect),
+  // where it fitted the samples the headline scores and its evidence is within kEquivalentBic of
+  // the best credible model's or better: the sigma reaches its total and the record is not
+  // determined (docs/diagnose.md "Physical ranges"). Scored by the closed form: a value beyond
+  // its range is beyond what the simulation stage is checked for as well.
   std::vector<ModelHeadline> refused;
   if (!h.models.empty()) {
-    for (const RangeRefusal& r : result.refusals) {
-      std::vector<Effect> set = chosen;
-      if (std::find(set.begin(), set.end(), r.effect) != set.end()) continue;
-      set.push_back(r.effect);
-      std::sort(set.begin(), set.end());
-      const ExtendedModel model(rocket, set);
-      ExtendedFit f;
-      try {
-        f = fit_extended(model, result.samples_used, carry_over(last, model));
-      } catch (const FitError&) {
-        continue;
-      }
-      if (!range_refusal(f.params, f.theta)) continue;  // within its range here: the selection's to name
-      if (evidence_bic(f) - h.models.front().evidence_bic >= kEquivalentBic) continue;
-      ModelHeadline m = model_headline(set, model, f, false);
-      m.bic = f.bic;
-      m.evidence_bic = evidence_bic(f);
+    for (const DiagnoseResult::RefusedReading& r : result.refused_readings) {
+      if (r.fit.n != last.n || evidence_bic(r.fit) - h.models.front().evidence_bic >= kEquivalentBic) continue;
+      ModelHeadline m = model_headline(r.effects, ExtendedModel(rocket, r.effects), r.fit, false);
+      m.bic = r.fit.bic;
+      m.evidence_bic = evidence_bic(r.fit);
       refused.push_back(std::move(m));
     }
   }

@@ -28,6 +28,20 @@ std::vector<double> linear_grid(double step, int half_count) {
   return g;
 }
 
+// The EOG offset's locating grid: 0.5 ms steps to 10 ms (a sixth of a body-frame bending period
+// of these rockets), then 1 ms steps to 45 ms, three times the range. An offset beyond the range
+// is then fitted where it is, refused and its reading covered (docs/diagnose.md "Physical
+// ranges"), rather than aliased by whole bending periods into the range and explained with two
+// more effects.
+std::vector<double> eog_offset_grid() {
+  std::vector<double> g = linear_grid(0.5, 20);
+  for (int ms = 11; ms <= 45; ++ms) {
+    g.insert(g.begin(), -ms);
+    g.push_back(ms);
+  }
+  return g;
+}
+
 std::vector<double> log_grid(double lo, double hi, int n) {
   std::vector<double> g;
   for (int i = 0; i < n; ++i) g.push_back(lo * std::pow(hi / lo, i / double(n - 1)));
@@ -216,8 +230,8 @@ std::vector<EffectInfo> make_catalog() {
     EffectInfo e = entry(Effect::kEogTimeOffset, "eog_time_offset", "data clock offset from the true end-of-guidance", EffectKind::kInstrument, ModelRole::kTimeMap, "none");
     e.params = {{"eog_offset_ms", "ms", 0.0, 1e-3, false, -15.0, 15.0,
                  "the guidance sequence times EOG to a few ms; beyond 15 ms (two body-frame bending periods of a "
-                 "GEM rocket) an offset aliases by whole periods and is not resolved",
-                 "an EOG time offset", linear_grid(0.5, 20)}};
+                 "GEM rocket) the record was cut at another event than EOG, not timed late",
+                 "an EOG time offset", eog_offset_grid()}};
     e.time_map = eog_time_map;
     e.stage = 3;
     e.sim_flag = "--eog-offset-ms";
@@ -368,8 +382,12 @@ std::vector<std::string> catalog_entry_problems(const EffectInfo& e) {
     if (!(std::isfinite(p.lower) && std::isfinite(p.upper))) problem(at + "an unbounded range");
     if (p.linear != linear_role) problem(at + "linear exactly when its effect adds columns");
     if (!p.linear && !(p.fd_step > 0.0)) problem(at + "a nonlinear parameter needs a positive finite-difference step");
+    // A grid may reach beyond the range, so that a value there is fitted where it is and refused
+    // rather than aliased into the range, but not beyond three times the range about neutral.
+    const double reach = 3.0 * std::max(p.upper - p.neutral, p.neutral - p.lower);
     for (double g : p.locating_grid)
-      if (!(p.lower < g && g < p.upper)) problem(at + fmt::format("locating grid point {} outside its range", g));
+      if (!(std::abs(g - p.neutral) <= reach))
+        problem(at + fmt::format("locating grid point {} beyond three times its range", g));
   }
   if (e.momentum_source.empty()) problem("no momentum source: name it, or state \"none\"");
   if ((e.momentum_source == "none") == (e.momentum != nullptr))

@@ -197,6 +197,9 @@ struct DiagnoseResult {
   std::vector<std::string> effects_found;   ///< names, in the order added
   ResidualDiagnostics base_diagnostics, final_diagnostics;
   std::vector<CandidateTest> rejected;      ///< the last round's candidates (none significant)
+  /// Their fits, in the same order (an empty fit where one failed): the selection's model
+  /// plus each untried effect, which the headline scores again for a momentum carrier.
+  std::vector<ExtendedFit> rejected_fits;
   double c_factor = 0.0;  ///< C of the final model's rocket, from the momentum at EOG (mallaunch.hpp)
   /// The mallaunch rate: every source of momentum at EOG, under every credible model, averaged
   /// (headline.hpp, docs/diagnose.md §M).
@@ -214,6 +217,14 @@ struct DiagnoseResult {
   /// Candidates that passed a round's tests but needed an implausible value, refused and never
   /// named (one per effect, the first round's): the verdict says which and what they wanted.
   std::vector<RangeRefusal> refusals;
+  /// The refused candidates' own fits (the round's model plus the effect, on that round's
+  /// samples), one per refusal, in the same order: the readings the headline covers where the
+  /// record prefers them (docs/diagnose.md "Physical ranges").
+  struct RefusedReading {
+    std::vector<Effect> effects;
+    ExtendedFit fit;
+  };
+  std::vector<RefusedReading> refused_readings;
   /// Other effect sets of the same size that explain the data as well (§L: BIC within 2).
   std::vector<std::vector<std::string>> alternatives;
   std::vector<double> alternative_bic;
