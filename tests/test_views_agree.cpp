@@ -3,6 +3,12 @@
 // reads it (the table's text, the --json object, the HTML page's marked numbers, the batch
 // summary row) and must agree with the others to the printed rounding. The comparator is shown
 // to catch a view that is changed.
+// GCC 12's <regex> warns -Wmaybe-uninitialized inside libstdc++ (the std::function of its NFA
+// states, std_function.h) in the sanitizer build only: the library's false positive, not this
+// file's. Off for this file, before the includes, since the warning is placed in std_function.h.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #include <catch2/catch.hpp>
 
 #include <cmath>
