@@ -180,7 +180,7 @@ TEST_CASE("nothing named, a momentum carrier the evidence prefers to the base st
 }
 
 TEST_CASE("a channel reading 12x the other: channel_gain refused, the record unexplained, and the sigma reaches its reading",
-          "[coverage][headline][ranges]") {
+          "[coverage][headline][ranges][slow]") {
   // GEM 8, gain difference -0.86 (the yaw channel 12x the pitch), 2.9x beyond the range's 0.3.
   // The refused channel_gain fits far better than any credible model (BIC -1454 against about
   // -1115). The headline rested on sensor_bias + aero_moment + spin_rate_drift before:
@@ -204,7 +204,7 @@ TEST_CASE("a channel reading 12x the other: channel_gain refused, the record une
 }
 
 TEST_CASE("a record that starts 32 ms after EOG: the offset is fitted where it is, refused, and the sigma reaches its reading",
-          "[coverage][headline][ranges]") {
+          "[coverage][headline][ranges][slow]") {
   // GEM 7, an EOG offset of 32.4 ms, twice the range's 15 ms. sensor_bias + launcher_rate fit
   // it as well as the offset does (RSS 0.329 against 0.330), within their ranges, and explain
   // it; with the locating grid ending at 10 ms the offset was never tried where it is, and the
