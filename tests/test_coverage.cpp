@@ -142,7 +142,7 @@ TEST_CASE("a large imbalance's look-alike does not take the headline: every cand
 }
 
 TEST_CASE("a momentum carrier the selection left out still reaches the headline: half spin, 48 mrad of imbalance",
-          "[coverage][headline]") {
+          "[coverage][headline][slow]") {
   // GEM 7 at half its spin with 48 mrad of imbalance: the closed form absorbs the imbalance's
   // forcing into the misalignment and its second-order shift of the bending frequency into a
   // stiffness (factor 1.0066), names joint_stiffness alone, and the imbalance is significant in
@@ -162,6 +162,28 @@ TEST_CASE("a momentum carrier the selection left out still reaches the headline:
   for (const ModelHeadline& m : d.headline.models)
     carried = carried || std::find(m.names.begin(), m.names.end(), "dynamic_imbalance") != m.names.end();
   CHECK(carried);
+}
+
+TEST_CASE("an axis skew below its detection limit: its reading fits as well and the sigma reaches it",
+          "[coverage][headline]") {
+  // GEM 7, a skew of 168 mrad against this record's detection limit of 155 mrad (90% power):
+  // round 1 names nothing, axis_skew's fit is 1.0 in BIC from the base and moves the total by
+  // 2.5 mrad/s. The base alone reported 101.1 +- 0.44 against the truth 95.1 (z = +13.7).
+  const CoverageOutcome o = run_coverage_case({"axis_skew", "gem7", 436939096374ULL});
+  REQUIRE(o.diagnose_error.empty());
+  INFO("truth " << o.truth << ", diagnose " << o.diagnose.magnitude << " +- " << o.diagnose.sigma);
+  CHECK(o.effects_found.empty());  // not named: no explanation
+  CHECK(std::abs(o.z_fit) > 5.0);  // the plain fit misses it
+  CHECK(o.unseen_readings >= 1);
+  CHECK(std::abs(o.z_diagnose) < 3.0);
+  CHECK_FALSE(o.determined);
+  const DiagnoseResult d = diagnose_flight(coverage_record(o.c), o.c.request.rocket);
+  bool skew = false;
+  for (const ModelHeadline& m : d.headline.covered)
+    skew = skew || (m.cover_reason == CoverReason::kUnseen && m.names == std::vector<std::string>{"axis_skew"});
+  CHECK(skew);
+  const std::string text = format_diagnosis(d, "skew.csv", "gem7", 0.01, {});
+  CHECK(text.find("under axis_skew (not named, fits as well, covered by the sigma)") != std::string::npos);
 }
 
 TEST_CASE("nothing named, a momentum carrier the evidence prefers to the base still counts: an imbalance at its detection limit",
@@ -259,8 +281,9 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
   }
 
   // Clean records: where diagnose names nothing its total is the plain fit's rate, and its
-  // sigma is not inflated. Offenders are counted (the first few shown), not asserted one by one.
-  int clean = 0, nothing = 0, threw = 0, unequal = 0, inflated = 0, carried = 0;
+  // sigma is not inflated but to reach an unseen reading (docs/diagnose.md §M, "Unseen
+  // readings"). Offenders are counted (the first few shown), not asserted one by one.
+  int clean = 0, nothing = 0, threw = 0, unequal = 0, inflated = 0, carried = 0, unseen = 0;
   std::string threw_list, unequal_list, inflated_list;
   auto note = [](std::string& list, int count, const CoverageOutcome& o, const std::string& what) {
     if (count <= 5) list += fmt::format("\n  {} {} seed {}: {}", o.c.kind, o.c.rocket, o.c.seed, what);
@@ -283,7 +306,9 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
     const std::string both = fmt::format("diagnose {:.9g} +- {:.6g}, plain fit {:.9g} +- {:.6g}", o.diagnose.magnitude,
                                          o.diagnose.sigma, o.fit.magnitude, o.fit.sigma);
     if (!(std::abs(o.diagnose.magnitude - o.fit.magnitude) <= 1e-9 * o.fit.magnitude)) note(unequal_list, ++unequal, o, both);
-    if (!(o.diagnose.sigma >= 0.9 * o.fit.sigma && o.diagnose.sigma <= 1.1 * o.fit.sigma))
+    unseen += o.unseen_readings > 0;
+    const bool widened = o.unseen_readings > 0 && o.diagnose.sigma >= 0.9 * o.fit.sigma;
+    if (!widened && !(o.diagnose.sigma >= 0.9 * o.fit.sigma && o.diagnose.sigma <= 1.1 * o.fit.sigma))
       note(inflated_list, ++inflated, o, both);
   }
   INFO(fmt::format("{} clean records, nothing named on {}", clean, nothing));
@@ -304,6 +329,13 @@ TEST_CASE("coverage by simulation: diagnose's total rate within 1, 2, 3 sigma as
   // p ~ 0.2% each on these records; at most 2% of the clean records where nothing is named.
   INFO(fmt::format("nothing named but a momentum carrier credible on {} of {}", carried, nothing));
   CHECK(carried <= nothing / 50);
+  // An unseen reading within kEquivalentBic of the base by noise alone: a chi-square beyond
+  // ln n - 2 on one parameter (p ~ 5% at n ~ 300) for the catalog's 8 one-parameter candidates,
+  // 1 - 0.95^8 = 34% of the records, the two-parameter ones (2 ln n - 2, p ~ 0.2%) adding little.
+  // Measured 2026-12-25: 91 of 271 (34%), 44 of them widened by more than 10%; the clean cells'
+  // coverage (asserted above) 72 / 92 / 100%.
+  INFO(fmt::format("nothing named, an unseen reading covered on {} of {}", unseen, nothing));
+  CHECK(unseen <= 2 * nothing / 5);
 }
 
 // The edges of the matrix (coverage_matrix.hpp, edge_kinds): dynamic imbalance from its

@@ -438,6 +438,28 @@ TEST_CASE("a gain or a rotation common to both channels is absorbed exactly by t
   CHECK(std::hypot(r.theta(4), r.theta(5)) == Approx(1e3 * std::hypot(req.truth(4), req.truth(5))).epsilon(1e-6));
 }
 
+TEST_CASE("an EOG offset between two grid points is fitted in its own basin, not in the alias 1.5 ms on",
+          "[discrepancy][grid]") {
+  // GEM 7, the closed form itself, no noise: an offset of 1.1 ms lies between the grid points
+  // 1.0 and 1.5 ms, and the grid's profile is 0.0163 mrad^2 at 1.0 ms, 0.0162 at 2.5 ms (the
+  // basin of an alias near 2.6 ms, 0.0073 at its floor): from the best grid point alone the fit
+  // stopped at 2.585 ms. Both basins are refined (docs/diagnose.md §G); the truth's is exact.
+  SimRequest req;
+  req.rocket = rocket_preset("gem7");
+  req.truth << 0.306758409e-3, -0.106543674e-3, 472.110367e-3, -77.369386e-3, -3.054293e-3, -1.89291221e-3;
+  req.dt_ms = 1.5684185;
+  req.t_end_ms = 275.158963;
+  for (const double offset_ms : {1.1, 1.22042, 1.7}) {
+    req.hidden.eog_offset_ms = offset_ms;
+    const FitSamples samples = select_samples(simulate_flight(req));
+    const ExtendedModel model(req.rocket, {Effect::kEogTimeOffset});
+    const ExtendedFit f = fit_extended(model, samples, model.neutral_theta(Params::Zero()));
+    INFO("offset " << offset_ms << " ms, fitted " << f.value("eog_offset_ms") << " ms, rss " << f.rss);
+    CHECK(f.value("eog_offset_ms") == Approx(offset_ms).margin(1e-4));
+    CHECK(f.noise_mrad < 1e-4);  // the lever file's 6 decimals
+  }
+}
+
 namespace {
 // 80 ms of GEM 7 at 1 kHz, 0.05 mrad noise, a 2% fast clock (the look-alike cases below).
 SimRequest short_gem7_clock_record() {

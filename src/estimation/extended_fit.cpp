@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include <ceres/ceres.h>
 #include <Eigen/Dense>
@@ -124,31 +125,59 @@ double profile_rss(const ExtendedModel& model, const Data& data, const Eigen::Ve
 
 /// Each new (still neutral) nonlinear parameter put at the best point of its locating grid,
 /// the linear ones solved at every trial: the joint refinement then starts in the right basin.
-void locate_new_parameters(const ExtendedModel& model, const Data& data, Eigen::VectorXd& nl) {
+/// Returns the start in the runner-up basin (the second-lowest local minimum of the grid's
+/// profile, the other parameters as located) where one parameter was located and that basin's
+/// profile is within kRunnerUpRatio times or kRunnerUpChi2 noise variances of the best's, else
+/// nothing.
+std::optional<Eigen::VectorXd> locate_new_parameters(const ExtendedModel& model, const Data& data, Eigen::VectorXd& nl) {
   const int nlin = model.num_linear();
+  std::optional<Eigen::VectorXd> runner_up;
+  int located = 0;
+  double best_rss = std::numeric_limits<double>::infinity(), second_rss = best_rss;
+  double second_value = 0.0;
+  Eigen::Index second_k = -1;
   for (Eigen::Index k = 0; k < nl.size(); ++k) {
     const ExtendedParamInfo& info = model.params()[static_cast<std::size_t>(nlin + k)];
     if (nl(k) != info.neutral) continue;
-    double best = std::numeric_limits<double>::infinity();
-    double best_value = nl(k);
+    ++located;
     // §G: the catalog's locating grid of the parameter (its response is oscillatory, a
     // frequency or a phase, so a local solver from the neutral value could stop in a wrong valley).
-    for (double g : catalog_param(info.name).param().locating_grid) {
+    const std::vector<double>& grid = catalog_param(info.name).param().locating_grid;
+    std::vector<double> rss(grid.size(), std::numeric_limits<double>::infinity());
+    for (std::size_t i = 0; i < grid.size(); ++i) {
       Eigen::VectorXd trial = nl;
-      trial(k) = g;
-      double rss = std::numeric_limits<double>::infinity();
+      trial(k) = grid[i];
       try {
-        rss = profile_rss(model, data, trial, nullptr);
+        rss[i] = profile_rss(model, data, trial, nullptr);
       } catch (const Error&) {
         continue;
       }
-      if (rss < best) {
-        best = rss;
-        best_value = g;
-      }
     }
-    nl(k) = best_value;
+    if (grid.empty()) continue;
+    const auto best = static_cast<std::size_t>(std::min_element(rss.begin(), rss.end()) - rss.begin());
+    if (!std::isfinite(rss[best])) continue;
+    // The runner-up: the lowest grid point, other than the best, lower than both neighbours.
+    double second = std::numeric_limits<double>::infinity();
+    std::size_t second_i = best;
+    for (std::size_t i = 0; i < grid.size(); ++i) {
+      if (i == best || !std::isfinite(rss[i])) continue;
+      const bool low_left = i == 0 || rss[i] <= rss[i - 1];
+      const bool low_right = i + 1 == grid.size() || rss[i] <= rss[i + 1];
+      if (low_left && low_right && rss[i] < second) second = rss[i], second_i = i;
+    }
+    nl(k) = grid[best];
+    best_rss = rss[best];
+    second_rss = second;
+    second_value = grid[second_i];
+    second_k = k;
   }
+  const double dof = static_cast<double>(data.d.size() - model.num_params());
+  if (located == 1 && second_k >= 0 && dof > 0.0 && std::isfinite(second_rss) &&
+      (second_rss < kRunnerUpRatio * best_rss || second_rss - best_rss < kRunnerUpChi2 * best_rss / dof)) {
+    runner_up = nl;
+    (*runner_up)(second_k) = second_value;
+  }
+  return runner_up;
 }
 
 /// Joint refinement of all parameters in Ceres (linear ones with their exact Jacobian,
@@ -213,13 +242,38 @@ ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, 
   if (n <= p) throw FitError(fmt::format("{} samples cannot determine the {} parameters of the extended model", n, p));
 
   Eigen::VectorXd lin = start.head(nlin), nl = start.tail(nnl);
-  locate_new_parameters(model, data, nl);
-  profile_rss(model, data, nl, &lin);  // a consistent linear start for the joint refinement
-
-  std::vector<double> lin_block(lin.data(), lin.data() + nlin), nl_block(nl.data(), nl.data() + nnl);
-  ceres::Problem problem;  // owns the cost, which is evaluated once more below
-  auto* cost = new ExtendedCost(model, data);
-  refine_jointly(problem, cost, lin_block, nl_block);
+  const std::optional<Eigen::VectorXd> runner_up = locate_new_parameters(model, data, nl);
+  // A refinement from nl: the linear start consistent with it, then Ceres on all parameters.
+  const auto refine_from = [&](const Eigen::VectorXd& nl_start, std::vector<double>& lin_block,
+                               std::vector<double>& nl_block) {
+    Eigen::VectorXd lin_start;
+    profile_rss(model, data, nl_start, &lin_start);
+    lin_block.assign(lin_start.data(), lin_start.data() + nlin);
+    nl_block.assign(nl_start.data(), nl_start.data() + nnl);
+    ceres::Problem problem;
+    refine_jointly(problem, new ExtendedCost(model, data), lin_block, nl_block);
+  };
+  std::vector<double> lin_block, nl_block;
+  refine_from(nl, lin_block, nl_block);
+  ExtendedCost cost_at_solution(model, data);
+  const auto rss_of = [&](const std::vector<double>& a, const std::vector<double>& b) {
+    Eigen::VectorXd r(n);
+    const double* par[2] = {a.data(), b.data()};
+    return cost_at_solution.Evaluate(par, r.data(), nullptr) ? r.squaredNorm() : std::numeric_limits<double>::infinity();
+  };
+  // §G: two basins whose grid profiles are alike (an EOG offset 1.1 ms and its neighbour near
+  // 2.6 ms on a GEM 7 record differ by 0.5% there) are both refined; the lower RSS is the fit.
+  if (runner_up) {
+    std::vector<double> lin2, nl2;
+    try {
+      refine_from(*runner_up, lin2, nl2);
+      if (rss_of(lin2, nl2) < rss_of(lin_block, nl_block)) {
+        lin_block = std::move(lin2);
+        nl_block = std::move(nl2);
+      }
+    } catch (const FitError&) {  // that basin's refinement failed: the best grid point's stands
+    }
+  }
 
   ExtendedFit fit;
   fit.effects = model.effects();
@@ -233,7 +287,7 @@ ExtendedFit fit_extended(const ExtendedModel& model, const FitSamples& samples, 
   Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> J0(n, nlin), J1(n, std::max(nnl, 1));
   double* jac[2] = {J0.data(), J1.data()};
   const double* par[2] = {lin_block.data(), nl_block.data()};
-  if (!cost->Evaluate(par, r.data(), jac)) throw FitError("extended fit: the model cannot be evaluated at the solution");
+  if (!cost_at_solution.Evaluate(par, r.data(), jac)) throw FitError("extended fit: the model cannot be evaluated at the solution");
   Eigen::MatrixXd J(n, p);
   J.leftCols(nlin) = J0;
   if (nnl > 0) J.rightCols(nnl) = J1.leftCols(nnl);

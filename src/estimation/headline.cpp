@@ -417,6 +417,12 @@ std::vector<LargeMotionFit> large_motion_stage(const std::vector<Candidate>& can
 void cover(Headline& h, const std::vector<ModelHeadline>& covered, bool undetermined = true) {
   for (const ModelHeadline& m : covered) {
     if (undetermined) h.determined = false;
+    // A reading that fits as well and moves the total beyond both sigmas: not determined, the
+    // rule for two credible models (average_headline).
+    if (m.cover_reason == CoverReason::kUnseen && !h.models.empty() &&
+        std::abs(m.total.total.magnitude_mrad_s - h.models.front().total.total.magnitude_mrad_s) >
+            std::hypot(m.total.total.sigma_mrad_s, h.models.front().total.total.sigma_mrad_s))
+      h.determined = false;
     h.total_sigma_mrad_s = std::max(h.total_sigma_mrad_s, std::abs(m.total.total.magnitude_mrad_s - h.total_rate_mrad_s));
     h.rate_sigma_mrad_s = std::max(h.rate_sigma_mrad_s, std::abs(m.vibration.magnitude_mrad_s - h.rate_mrad_s));
     const bool credible = std::any_of(h.models.begin(), h.models.end(), [&](const ModelHeadline& c) { return c.effects == m.effects; });
@@ -552,7 +558,10 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
     m.bic = f->bic;
     if (set == chosen) selected_bic = f->bic;
     m.evidence_bic = evidence_bic(*f);
-    if (is_unresolved) unresolved.push_back(m);
+    if (is_unresolved) {
+      unresolved.push_back(m);
+      unresolved.back().cover_reason = CoverReason::kUnscored;
+    }
     models.push_back(std::move(m));
   }
   Headline h = average_headline(std::move(models), incomplete);
@@ -572,6 +581,7 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
       ModelHeadline m = model_headline(r.effects, ExtendedModel(rocket, r.effects), r.fit, false);
       m.bic = r.fit.bic;
       m.evidence_bic = evidence_bic(r.fit);
+      m.cover_reason = CoverReason::kRefused;
       refused.push_back(std::move(m));
     }
   }
@@ -584,6 +594,30 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
   for (const ModelHeadline& m : h.models)
     if (m.evidence_bic - h.models.front().evidence_bic < kEquivalentBic) equivalent.push_back(m);
   cover(h, equivalent, /*undetermined=*/false);
+  // An effect the last round tried and did not name, whose fit the record cannot tell from the
+  // best (evidence within kEquivalentBic): a lever's axis skew of 168 mrad on a GEM 7 record is
+  // below its detection limit there (155 mrad at 90% power), fits 1.0 in BIC from the base and
+  // moves the total by 3%, 13 times the base's sigma. No explanation, since the selection's test
+  // did not name it, but a reading the record allows (docs/diagnose.md §M, "Unseen readings").
+  // Closed-form fits: under large motion the credible set is the simulation's, and these are not.
+  std::vector<ModelHeadline> unseen;
+  if (!correct && !h.models.empty() && result.rejected_fits.size() == result.rejected.size()) {
+    for (std::size_t i = 0; i < result.rejected.size(); ++i) {
+      const CandidateTest& t = result.rejected[i];
+      const ExtendedFit& f = result.rejected_fits[i];
+      if (!std::isfinite(t.rss) || t.refused || is_data_defect(t.effect) || f.n != last.n) continue;
+      if (evidence_bic(f) - h.models.front().evidence_bic >= kEquivalentBic) continue;
+      std::vector<Effect> set = chosen;
+      set.push_back(t.effect);
+      std::sort(set.begin(), set.end());
+      ModelHeadline m = model_headline(set, ExtendedModel(rocket, set), f, false);
+      m.bic = f.bic;
+      m.evidence_bic = evidence_bic(f);
+      m.cover_reason = CoverReason::kUnseen;
+      unseen.push_back(std::move(m));
+    }
+  }
+  cover(h, unseen, /*undetermined=*/false);
   h.large_motion_nonlinear_fits = nonlinear_fits;
   h.large_motion_unresolved = static_cast<int>(unresolved.size());
   h.kappa = kappa;

@@ -182,6 +182,26 @@ void limits_block(std::string& out, const std::vector<DetectionLimit>& limits, c
   }
 }
 
+std::string cover_reason_words(CoverReason r) {
+  switch (r) {
+    case CoverReason::kUnscored: return "not scored by the simulation";
+    case CoverReason::kRefused: return "an implausible value, refused";
+    case CoverReason::kUnseen: return "not named, fits as well";
+    case CoverReason::kNone: break;
+  }
+  return "credible";
+}
+
+std::string cover_reason_key(CoverReason r) {
+  switch (r) {
+    case CoverReason::kUnscored: return "unscored";
+    case CoverReason::kRefused: return "refused";
+    case CoverReason::kUnseen: return "unseen";
+    case CoverReason::kNone: break;
+  }
+  return "credible";
+}
+
 std::string models_text(const Headline& h) {
   std::string s;
   for (const ModelHeadline& m : h.models) {
@@ -189,8 +209,9 @@ std::string models_text(const Headline& h) {
     s += fmt::format("{:.1f} under {}", m.total.total.magnitude_mrad_s, m.names.empty() ? "the base model" : join(m.names, " + "));
   }
   for (const ModelHeadline& m : h.covered)
-    s += fmt::format("{}{:.1f} under {} (not scored by the simulation, covered by the sigma)", s.empty() ? "" : ", ",
-                     m.total.total.magnitude_mrad_s, m.names.empty() ? "the base model" : join(m.names, " + "));
+    s += fmt::format("{}{:.1f} under {} ({}, covered by the sigma)", s.empty() ? "" : ", ",
+                     m.total.total.magnitude_mrad_s, m.names.empty() ? "the base model" : join(m.names, " + "),
+                     cover_reason_words(m.cover_reason));
   return s;
 }
 
@@ -435,6 +456,7 @@ ojson headline_json(const DiagnoseResult& r) {
   ojson covered = ojson::array();
   for (const ModelHeadline& m : h.covered)
     covered.push_back({{"effects", m.names},
+                       {"reason", cover_reason_key(m.cover_reason)},
                        {"bic", m.bic},
                        {"total_rate_mrad_s", value_sigma(m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s)}});
   j["covered_models"] = covered;

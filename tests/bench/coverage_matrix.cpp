@@ -142,6 +142,14 @@ int main(int argc, char** argv) {
     }
     const CoverageOutcome o = run_coverage_case(spec);
     std::fputs(record_line(o).c_str(), stdout);
+    // The true EOG state, to simulate the record again by hand (lever-sim's flags, mrad, mrad/s).
+    const SimRequest& r = o.c.request;
+    std::fprintf(stderr,
+                 "coverage_matrix: truth --pitch0-mrad %.9g --yaw0-mrad %.9g --pitch-rate0-mrad-s %.9g "
+                 "--yaw-rate0-mrad-s %.9g --alpha-y-mrad %.9g --alpha-z-mrad %.9g --dt-ms %.9g --t-end-ms %.9g "
+                 "--noise-mrad %.9g (jitter %d, spin %.9g rad/s)\n",
+                 1e3 * r.truth(0), 1e3 * r.truth(1), 1e3 * r.truth(2), 1e3 * r.truth(3), 1e3 * r.truth(4),
+                 1e3 * r.truth(5), r.dt_ms, r.t_end_ms, r.noise_mrad, o.c.jitter ? 1 : 0, r.rocket.spin_rate_rad_s);
     std::fprintf(stderr, "coverage_matrix: diagnose %.2f s\n", o.diagnose_seconds);
     return 0;
   }

@@ -99,6 +99,7 @@ struct CoverageOutcome {
   std::vector<std::string> effects_found;
   std::string verdict;
   int credible_models = 0;  ///< diagnose's credible set (headline.hpp)
+  int unseen_readings = 0;  ///< covered readings of effects the selection did not name (CoverReason::kUnseen)
   bool determined = true;   ///< diagnose: the credible models agree within their sigmas
   std::string diagnose_error, fit_error;  ///< the exception's message when one threw
   double diagnose_seconds = 0.0;  ///< wall time of diagnose_flight on this record (not in any table)
@@ -464,6 +465,9 @@ inline CoverageOutcome run_coverage_case(const CaseSpec& spec) {
     o.effects_found = d.effects_found;
     o.verdict = verdict_name(d.verdict);
     o.credible_models = static_cast<int>(d.headline.models.size());
+    o.unseen_readings = static_cast<int>(std::count_if(d.headline.covered.begin(), d.headline.covered.end(), [](const ModelHeadline& m) {
+      return m.cover_reason == CoverReason::kUnseen;
+    }));
     o.determined = d.headline.determined;
   } catch (const std::exception& e) {
     o.diagnose_error = e.what();

@@ -27,6 +27,14 @@ inline constexpr double kCredibleBic = 6.0;
 /// an RSS ratio below exp(2 / n) (docs/diagnose.md §L).
 inline constexpr double kEquivalentBic = 2.0;
 
+/// Why a model outside the credible set is reached by the headline's sigma (headline.cpp `cover`).
+enum class CoverReason {
+  kNone,      ///< a credible model
+  kUnscored,  ///< credible by the closed form's score; the nonlinear simulation could not score it
+  kRefused,   ///< an effect at an implausible value, refused as an explanation ("Physical ranges")
+  kUnseen,    ///< an effect the selection did not name that fits within kEquivalentBic of the best
+};
+
 /// One credible model's mallaunch rate.
 struct ModelHeadline {
   std::vector<Effect> effects;     ///< catalog order; outliers are not an effect of the model
@@ -39,6 +47,7 @@ struct ModelHeadline {
   RateVector vibration;            ///< H_perp / I_T of the Eq. (6) state under this model
   TransverseRate total;            ///< every source of momentum at EOG
   bool coloured = false;           ///< the sigma is the coloured-residual (sandwich) one
+  CoverReason cover_reason = CoverReason::kNone;  ///< set for the members of Headline::covered
 };
 
 /// The headline: what diagnose reports as the mallaunch rate.
@@ -61,9 +70,10 @@ struct Headline {
   bool determined = true;
   /// Models outside the credible set whose totals the sigma is widened to reach (headline.cpp
   /// `cover`; docs/diagnose.md §M and "Physical ranges"): candidates credible by the closed
-  /// form's own score that the nonlinear simulation could not score, and refused readings (an
-  /// effect at an implausible value) that fit at least as well as the best credible model. The
-  /// goal decision counts each as likely as the best model.
+  /// form's own score that the nonlinear simulation could not score, refused readings (an
+  /// effect at an implausible value) and unseen readings (an effect the last selection round
+  /// tried and did not name) whose evidence is within kEquivalentBic of the best credible
+  /// model's. The goal decision counts each as likely as the best model.
   std::vector<ModelHeadline> covered;
   /// The verdict is unexplained: the models are incomplete, their sigmas are the
   /// coloured-residual ones (floored at the white ones).
