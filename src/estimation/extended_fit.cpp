@@ -127,8 +127,7 @@ double profile_rss(const ExtendedModel& model, const Data& data, const Eigen::Ve
 /// the linear ones solved at every trial: the joint refinement then starts in the right basin.
 /// Returns the start in the runner-up basin (the second-lowest local minimum of the grid's
 /// profile, the other parameters as located) where one parameter was located and that basin's
-/// profile is within kRunnerUpRatio times or kRunnerUpChi2 noise variances of the best's, else
-/// nothing.
+/// profile is within kRunnerUpChi2 noise variances of the best's, else nothing.
 std::optional<Eigen::VectorXd> locate_new_parameters(const ExtendedModel& model, const Data& data, Eigen::VectorXd& nl) {
   const int nlin = model.num_linear();
   std::optional<Eigen::VectorXd> runner_up;
@@ -173,7 +172,7 @@ std::optional<Eigen::VectorXd> locate_new_parameters(const ExtendedModel& model,
   }
   const double dof = static_cast<double>(data.d.size() - model.num_params());
   if (located == 1 && second_k >= 0 && dof > 0.0 && std::isfinite(second_rss) &&
-      (second_rss < kRunnerUpRatio * best_rss || second_rss - best_rss < kRunnerUpChi2 * best_rss / dof)) {
+      second_rss - best_rss < kRunnerUpChi2 * best_rss / dof) {
     runner_up = nl;
     (*runner_up)(second_k) = second_value;
   }

@@ -28,16 +28,17 @@ std::vector<double> linear_grid(double step, int half_count) {
   return g;
 }
 
-// The EOG offset's locating grid: 0.5 ms steps to 10 ms (a sixth of a body-frame bending period
-// of these rockets), then 1 ms steps to 45 ms, three times the range. An offset beyond the range
-// is then fitted where it is, refused and its reading covered (docs/diagnose.md "Physical
-// ranges"), rather than aliased by whole bending periods into the range and explained with two
-// more effects.
+// The EOG offset's locating grid: 0.25 ms steps within the range (15 ms), a sixth of the ~1.5 ms
+// spacing of the offset's aliases on these rockets (docs/diagnose.md §G "Two basins"), then
+// 0.5 ms steps to 45 ms, three times the range. An offset beyond the range is then fitted where
+// it is, refused and its reading covered (docs/diagnose.md "Physical ranges"), rather than
+// aliased into the range and explained with two more effects. 1 ms steps beyond 10 ms left a
+// GEM 7 record cut 38.5 ms after EOG aliased into the range (z = +93).
 std::vector<double> eog_offset_grid() {
-  std::vector<double> g = linear_grid(0.5, 20);
-  for (int ms = 11; ms <= 45; ++ms) {
-    g.insert(g.begin(), -ms);
-    g.push_back(ms);
+  std::vector<double> g = linear_grid(0.25, 60);
+  for (int i = 31; i <= 90; ++i) {
+    g.insert(g.begin(), -0.5 * i);
+    g.push_back(0.5 * i);
   }
   return g;
 }

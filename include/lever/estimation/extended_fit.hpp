@@ -22,10 +22,6 @@ namespace lever {
 /// grid point is off the basin's floor by up to half a step, so two basins 25 variances (5 sigma
 /// on one parameter) apart on the grid may still swap order at their floors (docs/diagnose.md §G).
 inline constexpr double kRunnerUpChi2 = 25.0;
-/// ... or within this factor of it: on a record of little noise the grid's RSS is mostly the
-/// half step's misfit, which is the same order in both basins (GEM 7, an EOG offset of 1.22 ms:
-/// 0.5 ms off the truth's floor on the grid, the alias 1.5 ms on ranks first).
-inline constexpr double kRunnerUpRatio = 2.0;
 
 /// A least-squares fit of an extended model (unweighted, in mrad).
 struct ExtendedFit {
