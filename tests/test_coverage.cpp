@@ -19,6 +19,7 @@
 #include "lever/estimation/discrepancy.hpp"
 #include "lever/io/rocket_file.hpp"
 #include "lever/report/diagnosis_report.hpp"
+#include "lever/report/html.hpp"
 #include "lever/sim/simulate.hpp"
 
 using namespace lever;
@@ -184,6 +185,8 @@ TEST_CASE("an axis skew below its detection limit: its reading fits as well and 
   CHECK(skew);
   const std::string text = format_diagnosis(d, "skew.csv", "gem7", 0.01, {});
   CHECK(text.find("under axis_skew (not named, fits as well, covered by the sigma)") != std::string::npos);
+  const std::string page = diagnosis_html(d, o.c.request.rocket, d.samples_used, "skew.csv", 0.01, {});
+  CHECK(page.find("under axis_skew (not named, fits as well)</li>") != std::string::npos);
 }
 
 TEST_CASE("nothing named, a momentum carrier the evidence prefers to the base still counts: an imbalance at its detection limit",

@@ -182,26 +182,6 @@ void limits_block(std::string& out, const std::vector<DetectionLimit>& limits, c
   }
 }
 
-std::string cover_reason_words(CoverReason r) {
-  switch (r) {
-    case CoverReason::kUnscored: return "not scored by the simulation";
-    case CoverReason::kRefused: return "an implausible value, refused";
-    case CoverReason::kUnseen: return "not named, fits as well";
-    case CoverReason::kNone: break;
-  }
-  return "credible";
-}
-
-std::string cover_reason_key(CoverReason r) {
-  switch (r) {
-    case CoverReason::kUnscored: return "unscored";
-    case CoverReason::kRefused: return "refused";
-    case CoverReason::kUnseen: return "unseen";
-    case CoverReason::kNone: break;
-  }
-  return "credible";
-}
-
 std::string models_text(const Headline& h) {
   std::string s;
   for (const ModelHeadline& m : h.models) {
@@ -517,6 +497,26 @@ nlohmann::ordered_json detection_limits_json(const std::vector<DetectionLimit>& 
     j[l.effect_name] = e;
   }
   return j;
+}
+
+std::string cover_reason_words(CoverReason reason) {
+  switch (reason) {
+    case CoverReason::kUnscored: return "not scored by the simulation";
+    case CoverReason::kRefused: return "an implausible value, refused";
+    case CoverReason::kUnseen: return "not named, fits as well";
+    case CoverReason::kNone: break;
+  }
+  return "credible";
+}
+
+std::string cover_reason_key(CoverReason reason) {
+  switch (reason) {
+    case CoverReason::kUnscored: return "unscored";
+    case CoverReason::kRefused: return "refused";
+    case CoverReason::kUnseen: return "unseen";
+    case CoverReason::kNone: break;
+  }
+  return "credible";
 }
 
 }  // namespace lever

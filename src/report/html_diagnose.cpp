@@ -139,9 +139,18 @@ void headline_block(std::string& out, const DiagnoseResult& r) {
                      m.total.total.magnitude_mrad_s, m.total.total.sigma_mrad_s);
     out += "</table>\n";
   }
+  if (!h.covered.empty()) {
+    out += "<p>The σ also reaches these readings, none of them credible (docs/diagnose.md §M):</p>\n<ul>\n";
+    for (const ModelHeadline& m : h.covered)
+      fmt::format_to(it, "<li>{:.2f} ± {:.2f} mrad/s under {} ({})</li>\n", m.total.total.magnitude_mrad_s,
+                     m.total.total.sigma_mrad_s, m.names.empty() ? std::string("the base model") : escape(join(m.names, " + ")),
+                     escape(cover_reason_words(m.cover_reason)));
+    out += "</ul>\n";
+  }
   if (!h.determined)
     out +=
-        "<p class=\"exceeds\">This record does not determine the mallaunch rate (the credible models disagree).</p>\n";
+        "<p class=\"exceeds\">This record does not determine the mallaunch rate (the credible models, or the readings "
+        "its σ reaches, disagree).</p>\n";
   if (h.incomplete_model)
     out +=
         "<p class=\"small\">The headline comes from an incomplete model (the verdict is unexplained): its σ is the "

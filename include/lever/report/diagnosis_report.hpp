@@ -30,6 +30,11 @@ std::string verdict_sentence(const DiagnoseResult& result);
 std::string step_parameters_text(const DiagnoseStep& step, const DiagnoseResult& result, const char* plus_minus,
                                  const char* none);
 
+/// Why a covered model is reached by the headline's sigma: in words for the text and the page
+/// ("not named, fits as well"), and as JSON `covered_models[].reason` ("unseen").
+std::string cover_reason_words(CoverReason reason);
+std::string cover_reason_key(CoverReason reason);
+
 /// The same as JSON, schema "lever-fit-diagnose/3" (docs/diagnose.md, section JSON).
 /// With `limits`, a `detection_limits` object (detection_limits_json).
 nlohmann::ordered_json diagnosis_json(const DiagnoseResult& result, const std::string& data_path,
