@@ -439,10 +439,16 @@ GoalAssessment headline_goal(const Headline& headline, const GoalSpec& spec) {
   std::vector<stats::PlanarEstimate> totals;
   for (const ModelHeadline& m : headline.models)
     totals.push_back({m.total.total.rate_mrad_s, m.total.total.covariance, m.weight});
-  // A covered model counts as likely as the best: the record cannot tell it from the best.
+  // A covered model counts as likely as the best: the record cannot tell it from the best. An
+  // unseen reading has its own evidence, a fit of the same samples: its weight is the best's
+  // times the Bayes factor (within e of the best's by construction), so that the dozen of them a
+  // record may have do not outweigh the credible set.
   const double best = headline.models.empty() ? 1.0 : headline.models.front().weight;
-  for (const ModelHeadline& m : headline.covered)
-    totals.push_back({m.total.total.rate_mrad_s, m.total.total.covariance, best});
+  const double best_evidence = headline.models.empty() ? 0.0 : headline.models.front().evidence_bic;
+  for (const ModelHeadline& m : headline.covered) {
+    const double w = m.cover_reason == CoverReason::kUnseen ? best * std::exp(-0.5 * (m.evidence_bic - best_evidence)) : best;
+    totals.push_back({m.total.total.rate_mrad_s, m.total.total.covariance, w});
+  }
   return assess_goal(totals, spec);
 }
 

@@ -73,7 +73,8 @@ struct Headline {
   /// form's own score that the nonlinear simulation could not score, refused readings (an
   /// effect at an implausible value) and unseen readings (an effect the last selection round
   /// tried and did not name) whose evidence is within kEquivalentBic of the best credible
-  /// model's. The goal decision counts each as likely as the best model.
+  /// model's. The goal decision counts each as likely as the best model, an unseen reading
+  /// by its own evidence (the best's weight times its Bayes factor).
   std::vector<ModelHeadline> covered;
   /// The verdict is unexplained: the models are incomplete, their sigmas are the
   /// coloured-residual ones (floored at the white ones).
