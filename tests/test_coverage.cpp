@@ -165,6 +165,35 @@ TEST_CASE("a momentum carrier the selection left out still reaches the headline:
   CHECK(carried);
 }
 
+TEST_CASE("exact look-alikes in the closed form: the one the simulation's score puts outside the window is still reached",
+          "[coverage][headline][slow]") {
+  // GEM 8 at half spin, 16 mrad of imbalance with a launcher rate against it: sensor_bias +
+  // launcher_rate, sensor_bias + dynamic_imbalance and the truth's launcher_rate +
+  // dynamic_imbalance fit alike in the closed form (RSS 0.6666 each). The simulation scores the
+  // truth's set 2.7 in BIC worse than sensor_bias + launcher_rate and outside the window (7.9
+  // from sensor_bias + eog_time_offset); its total was dropped: 67.8 +- 0.68 against 120.8
+  // (z = -77).
+  const CoverageOutcome o = run_coverage_case({"imbalance+launcher-cancelling", "gem8", 411599180621ULL});
+  REQUIRE(o.diagnose_error.empty());
+  INFO("truth " << o.truth << ", diagnose " << o.diagnose.magnitude << " +- " << o.diagnose.sigma << ", found "
+                << fmt::format("{}", fmt::join(o.effects_found, "+")));
+  CHECK(std::abs(o.z_fit) > 5.0);  // the plain fit misses it
+  CHECK(std::abs(o.z_diagnose) < 3.0);
+  CHECK_FALSE(o.determined);
+  const DiagnoseResult d = diagnose_flight(coverage_record(o.c), o.c.request.rocket);
+  REQUIRE(d.headline.large_motion_corrected);
+  const ModelHeadline* truth_set = nullptr;
+  for (const ModelHeadline& m : d.headline.covered)
+    if (m.cover_reason == CoverReason::kLookalike && m.effects == std::vector<Effect>{Effect::kLauncherRate, Effect::kDynamicImbalance})
+      truth_set = &m;
+  REQUIRE(truth_set != nullptr);
+  // The look-alike carries the truth's momentum: its own total within 3 of its sigmas of H_perp / I_T.
+  CHECK(std::abs(truth_set->total.total.magnitude_mrad_s - o.truth) < 3.0 * truth_set->total.total.sigma_mrad_s + 0.05 * o.truth);
+  CHECK(std::abs(truth_set->total.total.magnitude_mrad_s - d.headline.total_rate_mrad_s) <= d.headline.total_sigma_mrad_s + 1e-9);
+  const std::string text = format_diagnosis(d, "cancel.csv", "gem8-half", 0.01, {});
+  CHECK(text.find("a look-alike, parted only by the large-motion score") != std::string::npos);
+}
+
 TEST_CASE("an axis skew below its detection limit: its reading fits as well and the sigma reaches it",
           "[coverage][headline]") {
   // GEM 7, a skew of 168 mrad against this record's detection limit of 155 mrad (90% power):
@@ -390,20 +419,20 @@ TEST_CASE("coverage at the edges: look-alikes at 1-3x their detection limits wit
           "[coverage][slow]") {
   // The edge cells that meet the target today (docs/diagnose.md, "Coverage at the edges"): the
   // large imbalance at each rocket's spin and at half of it, with a launcher rate adding to it,
-  // three look-alikes and the channel-gain trap; the cancelling launcher rate, the imbalance
-  // look-alike and the EOG-offset trap are in the hidden case below.
-  const std::vector<std::string> kinds = {"imbalance-edge",          "imbalance-edge-halfspin", "imbalance+launcher-adding",
-                                          "lookalike-sensor_bias",   "lookalike-launcher_rate", "lookalike-eog_time_offset",
-                                          "trap-channel_gain"};
+  // the four look-alikes and the channel-gain trap; the cancelling launcher rate and the
+  // EOG-offset trap are in the hidden case below.
+  const std::vector<std::string> kinds = {"imbalance-edge",          "imbalance-edge-halfspin",     "imbalance+launcher-adding",
+                                          "lookalike-sensor_bias",   "lookalike-dynamic_imbalance", "lookalike-launcher_rate",
+                                          "lookalike-eog_time_offset", "trap-channel_gain"};
   check_edges(edge_run(kinds), kinds, 0.90, 0.97, 5.0);
 }
 
 TEST_CASE("coverage target at the edges: every edge kind within 2 and 3 sigma, no record beyond 5 sigma",
           "[.coverage-open]") {
-  // Not met (docs/diagnose.md, "Coverage at the edges"): imbalance+launcher-cancelling 85 / 90%
+  // Not met (docs/diagnose.md, "Coverage at the edges"): imbalance+launcher-cancelling 95 / 95%
   // within 2 / 3 sigma, worst z +55 (an imbalance with a launcher rate against it fits like a
-  // sensor bias with two parameters fewer: BIC 10.9 against the truth),
-  // lookalike-dynamic_imbalance 85 / 95%, worst z -16, and trap-eog_time_offset 95 / 95%, worst
-  // z +93 (an EOG 38 ms before t = 0 aliased by whole bending periods into the range).
+  // sensor bias with two parameters fewer: BIC 10.9 against the truth), and
+  // trap-eog_time_offset 95 / 95%, worst z -5.05 (an EOG 44 ms before t = 0 explained within the
+  // ranges by sensor_bias and an in-range alias of the offset, with a white residual).
   check_edges(edge_run(edge_kinds()), edge_kinds(), 0.90, 0.97, 5.0);
 }

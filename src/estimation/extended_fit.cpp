@@ -142,53 +142,28 @@ std::optional<Eigen::VectorXd> locate_new_parameters(const ExtendedModel& model,
     // §G: the catalog's locating grid of the parameter (its response is oscillatory, a
     // frequency or a phase, so a local solver from the neutral value could stop in a wrong valley).
     const std::vector<double>& grid = catalog_param(info.name).param().locating_grid;
-    if (grid.empty()) continue;
-    const std::size_t n = grid.size();
-    std::vector<double> rss(n, std::numeric_limits<double>::infinity());
-    std::vector<bool> done(n, false);
-    const auto evaluate = [&](std::size_t i) {
-      if (done[i]) return;
-      done[i] = true;
+    std::vector<double> rss(grid.size(), std::numeric_limits<double>::infinity());
+    for (std::size_t i = 0; i < grid.size(); ++i) {
       Eigen::VectorXd trial = nl;
       trial(k) = grid[i];
       try {
         rss[i] = profile_rss(model, data, trial, nullptr);
-      } catch (const Error&) {  // a point the model refuses stays at infinity
-      }
-    };
-    // The evaluated points in grid order, and their local minima, lowest first.
-    const auto minima = [&] {
-      std::vector<std::size_t> at;
-      for (std::size_t i = 0; i < n; ++i)
-        if (done[i]) at.push_back(i);
-      std::vector<std::pair<double, std::size_t>> out;
-      for (std::size_t j = 0; j < at.size(); ++j) {
-        const double r = rss[at[j]];
-        if (!std::isfinite(r)) continue;
-        if ((j == 0 || r <= rss[at[j - 1]]) && (j + 1 == at.size() || r <= rss[at[j + 1]])) out.emplace_back(r, at[j]);
-      }
-      std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
-      return out;
-    };
-    // A long grid coarse to fine: every other point, then the points beside the kFineBasins
-    // lowest minima of that (the EOG offset's 241 points: 127 profiles instead of 241).
-    const std::size_t stride = n > kCoarseGridPoints ? 2 : 1;
-    for (std::size_t i = 0; i < n; i += stride) evaluate(i);
-    evaluate(n - 1);
-    if (stride > 1) {
-      const auto coarse = minima();
-      for (std::size_t b = 0; b < std::min(coarse.size(), kFineBasins); ++b) {
-        const std::size_t i = coarse[b].second;
-        if (i > 0) evaluate(i - 1);
-        if (i + 1 < n) evaluate(i + 1);
+      } catch (const Error&) {
+        continue;
       }
     }
-    // The best point, and the runner-up: the lowest other local minimum.
-    const auto found = minima();
-    if (found.empty()) continue;
-    const std::size_t best = found.front().second;
-    const double second = found.size() > 1 ? found[1].first : std::numeric_limits<double>::infinity();
-    const std::size_t second_i = found.size() > 1 ? found[1].second : best;
+    if (grid.empty()) continue;
+    const auto best = static_cast<std::size_t>(std::min_element(rss.begin(), rss.end()) - rss.begin());
+    if (!std::isfinite(rss[best])) continue;
+    // The runner-up: the lowest grid point, other than the best, lower than both neighbours.
+    double second = std::numeric_limits<double>::infinity();
+    std::size_t second_i = best;
+    for (std::size_t i = 0; i < grid.size(); ++i) {
+      if (i == best || !std::isfinite(rss[i])) continue;
+      const bool low_left = i == 0 || rss[i] <= rss[i - 1];
+      const bool low_right = i + 1 == grid.size() || rss[i] <= rss[i + 1];
+      if (low_left && low_right && rss[i] < second) second = rss[i], second_i = i;
+    }
     nl(k) = grid[best];
     best_rss = rss[best];
     second_rss = second;

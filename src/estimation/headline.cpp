@@ -419,7 +419,7 @@ void cover(Headline& h, const std::vector<ModelHeadline>& covered, bool undeterm
     if (undetermined) h.determined = false;
     // A reading that fits as well and moves the total beyond both sigmas: not determined, the
     // rule for two credible models (average_headline).
-    if (m.cover_reason == CoverReason::kUnseen && !h.models.empty() &&
+    if ((m.cover_reason == CoverReason::kUnseen || m.cover_reason == CoverReason::kLookalike) && !h.models.empty() &&
         std::abs(m.total.total.magnitude_mrad_s - h.models.front().total.total.magnitude_mrad_s) >
             std::hypot(m.total.total.sigma_mrad_s, h.models.front().total.total.sigma_mrad_s))
       h.determined = false;
@@ -440,13 +440,14 @@ GoalAssessment headline_goal(const Headline& headline, const GoalSpec& spec) {
   for (const ModelHeadline& m : headline.models)
     totals.push_back({m.total.total.rate_mrad_s, m.total.total.covariance, m.weight});
   // A covered model counts as likely as the best: the record cannot tell it from the best. An
-  // unseen reading has its own evidence, a fit of the same samples: its weight is the best's
-  // times the Bayes factor (within e of the best's by construction), so that the dozen of them a
-  // record may have do not outweigh the credible set.
+  // unseen reading and a look-alike have their own evidence, a fit of the same samples: the
+  // weight is the best's times the Bayes factor (an unseen reading's within e of the best's by
+  // construction), so that the dozen of them a record may have do not outweigh the credible set.
   const double best = headline.models.empty() ? 1.0 : headline.models.front().weight;
   const double best_evidence = headline.models.empty() ? 0.0 : headline.models.front().evidence_bic;
   for (const ModelHeadline& m : headline.covered) {
-    const double w = m.cover_reason == CoverReason::kUnseen ? best * std::exp(-0.5 * (m.evidence_bic - best_evidence)) : best;
+    const bool own_evidence = m.cover_reason == CoverReason::kUnseen || m.cover_reason == CoverReason::kLookalike;
+    const double w = own_evidence ? best * std::exp(-0.5 * (m.evidence_bic - best_evidence)) : best;
     totals.push_back({m.total.total.rate_mrad_s, m.total.total.covariance, w});
   }
   return assess_goal(totals, spec);
@@ -570,8 +571,42 @@ Headline diagnose_headline(const Rocket& rocket, const DiagnoseResult& result, c
     }
     models.push_back(std::move(m));
   }
+  // The candidates' closed-form evidence, by set: the look-alikes below are judged on it.
+  std::vector<double> closed_evidence;
+  for (const Candidate& c : candidates) closed_evidence.push_back(evidence_bic(c.fit));
+  const double closed_best_evidence =
+      closed_evidence.empty() ? 0.0 : *std::min_element(closed_evidence.begin(), closed_evidence.end());
   Headline h = average_headline(std::move(models), incomplete);
   cover(h, unresolved);
+  // A look-alike the correction step parted from a credible model: by the closed form the
+  // record cannot tell the two apart (evidence within kEquivalentBic), and under large motion the
+  // simulation's score differs by the closed form's own error. On a GEM 8 record at half spin
+  // with an imbalance and a launcher rate against it, sensor_bias + launcher_rate, sensor_bias +
+  // dynamic_imbalance and the truth fit alike (RSS 0.6666 each); the simulation scores the truth
+  // 2.7 worse than the first, 7.9 from the best, and its total (124 mrad/s) 56 beyond the
+  // headline's. Such a set is never dropped by the correction step: the sigma reaches its total
+  // (docs/diagnose.md §M, "Large motion").
+  std::vector<ModelHeadline> lookalikes;
+  if (correct) {
+    for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
+      const Candidate& c = candidates[ci];
+      const auto in_set = [&](const std::vector<Effect>& set) {
+        return std::any_of(h.models.begin(), h.models.end(), [&](const ModelHeadline& m) { return m.effects == set; });
+      };
+      if (in_set(c.set) || large[ci].unresolved || closed_evidence[ci] - closed_best_evidence > kCredibleBic) continue;
+      bool twin = false;
+      for (std::size_t cj = 0; cj < candidates.size() && !twin; ++cj)
+        twin = cj != ci && in_set(candidates[cj].set) &&
+               std::abs(closed_evidence[ci] - closed_evidence[cj]) < kEquivalentBic;
+      if (!twin) continue;
+      ModelHeadline m = model_headline(c.set, c.model, large[ci].fit, true);
+      m.bic = large[ci].fit.bic;
+      m.evidence_bic = evidence_bic(large[ci].fit);
+      m.cover_reason = CoverReason::kLookalike;
+      lookalikes.push_back(std::move(m));
+    }
+  }
+  cover(h, lookalikes, /*undetermined=*/false);
   // A reading the record prefers though an estimate of it is implausible (a channel reading
   // 2.6x the other wants a gain difference of 0.45, beyond the range's 0.3; a record that starts
   // 30 ms after EOG wants an offset twice the range): no explanation, but the record cannot rule

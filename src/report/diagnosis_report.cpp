@@ -504,6 +504,7 @@ std::string cover_reason_words(CoverReason reason) {
     case CoverReason::kUnscored: return "not scored by the simulation";
     case CoverReason::kRefused: return "an implausible value, refused";
     case CoverReason::kUnseen: return "not named, fits as well";
+    case CoverReason::kLookalike: return "a look-alike, parted only by the large-motion score";
     case CoverReason::kNone: break;
   }
   return "credible";
@@ -514,6 +515,7 @@ std::string cover_reason_key(CoverReason reason) {
     case CoverReason::kUnscored: return "unscored";
     case CoverReason::kRefused: return "refused";
     case CoverReason::kUnseen: return "unseen";
+    case CoverReason::kLookalike: return "lookalike";
     case CoverReason::kNone: break;
   }
   return "credible";

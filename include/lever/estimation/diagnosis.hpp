@@ -33,6 +33,7 @@ enum class CoverReason {
   kUnscored,  ///< credible by the closed form's score; the nonlinear simulation could not score it
   kRefused,   ///< an effect at an implausible value, refused as an explanation ("Physical ranges")
   kUnseen,    ///< an effect the selection did not name that fits within kEquivalentBic of the best
+  kLookalike, ///< the closed form's equivalent of a credible model, parted from it by the large-motion score
 };
 
 /// One credible model's mallaunch rate.
@@ -73,8 +74,10 @@ struct Headline {
   /// form's own score that the nonlinear simulation could not score, refused readings (an
   /// effect at an implausible value) and unseen readings (an effect the last selection round
   /// tried and did not name) whose evidence is within kEquivalentBic of the best credible
-  /// model's. The goal decision counts each as likely as the best model, an unseen reading
-  /// by its own evidence (the best's weight times its Bayes factor).
+  /// model's, and under large motion the closed form's look-alikes of a credible model that
+  /// the simulation's score put outside the window. The goal decision counts each as likely
+  /// as the best model, an unseen reading and a look-alike by their own evidence (the best's
+  /// weight times the Bayes factor).
   std::vector<ModelHeadline> covered;
   /// The verdict is unexplained: the models are incomplete, their sigmas are the
   /// coloured-residual ones (floored at the white ones).

@@ -6,7 +6,6 @@
 // alternatives, headline, detection limits, the large-motion fit) fits through here and none of
 // them is needed to do so. docs/diagnose.md §F and §G.
 
-#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -23,14 +22,6 @@ namespace lever {
 /// grid point is off the basin's floor by up to half a step, so two basins 25 variances (5 sigma
 /// on one parameter) apart on the grid may still swap order at their floors (docs/diagnose.md §G).
 inline constexpr double kRunnerUpChi2 = 25.0;
-
-/// A locating grid of more than this many points is profiled coarse to fine: every other point,
-/// then the points beside the kFineBasins lowest local minima of that. The profile of a linear
-/// fit at every point is the grid's cost; beyond the EOG offset's range its basins are ~1.5 ms
-/// apart (docs/diagnose.md §G), six points of its 0.25 ms steps, so no basin falls between
-/// two of every other point.
-inline constexpr std::size_t kCoarseGridPoints = 200;
-inline constexpr std::size_t kFineBasins = 3;
 
 /// A least-squares fit of an extended model (unweighted, in mrad).
 struct ExtendedFit {
